@@ -1,0 +1,117 @@
+"""Fixed-step RK4 for hybrid (mode-switching) systems, decision M7.
+
+The mode is decided at the start of each step (thesis chapter 3: "at the
+start of each time step, a check is performed to determine the mode of
+operation").  Within the step the mode is frozen.  A guard function (a slip
+speed) that changes sign inside the step is an event: the step is cut at the
+crossing, located by the Illinois variant of regula falsi on the RK4 step
+length, the system's event handler runs there (lock-up with a
+momentum-preserving projection), the mode is decided again and the rest of
+the step is taken.
+
+A system provides::
+
+    derivatives(t, x, mode) -> list          dx/dt with the mode frozen
+    select_mode(t, x, mode) -> mode          the mode at a step start
+    guards(t, x, mode) -> {key: value}       sign change => event
+    guard_values(t, x, mode, keys) -> {key: value}
+    on_event(t, x, mode, keys) -> (x, mode)
+    after_step(t, x, mode)                   bookkeeping at each (sub)step end
+
+Standard library only.
+"""
+from __future__ import annotations
+
+import math
+
+#: the crossing is located to this fraction of a second
+EVENT_TIME_TOL = 1e-13
+MAX_EVENTS_PER_STEP = 64
+
+
+class IntegrationError(RuntimeError):
+    """The step could not be completed (non-finite state, event storm)."""
+
+
+def rk4(sys, t: float, x: list, mode, h: float) -> list:
+    """One classical fourth-order Runge-Kutta step of length h."""
+    k1 = sys.derivatives(t, x, mode)
+    x2 = [a + 0.5 * h * b for a, b in zip(x, k1)]
+    k2 = sys.derivatives(t + 0.5 * h, x2, mode)
+    x3 = [a + 0.5 * h * b for a, b in zip(x, k2)]
+    k3 = sys.derivatives(t + 0.5 * h, x3, mode)
+    x4 = [a + h * b for a, b in zip(x, k3)]
+    k4 = sys.derivatives(t + h, x4, mode)
+    return [a + h / 6.0 * (b + 2.0 * c + 2.0 * d + e)
+            for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
+
+
+def _crossed(g0: float, g1: float) -> bool:
+    return g1 == 0.0 or (g0 > 0.0) != (g1 > 0.0)
+
+
+def _locate(sys, t, x, mode, h, key, g0, g1):
+    """Fraction tau in (0, 1] of the step just past the zero of guard
+    ``key`` (Illinois regula falsi on the RK4 step length)."""
+    lo, hi, f_lo, f_hi = 0.0, 1.0, g0, g1
+    side = 0
+    for _ in range(200):
+        if (hi - lo) * h <= EVENT_TIME_TOL or f_hi == 0.0:
+            break
+        tau = hi - f_hi * (hi - lo) / (f_hi - f_lo) if f_hi != f_lo else 0.5 * (lo + hi)
+        if not lo < tau < hi:
+            tau = 0.5 * (lo + hi)
+        xt = rk4(sys, t, x, mode, tau * h)
+        f = sys.guard_values(t + tau * h, xt, mode, (key,))[key]
+        if _crossed(g0, f):
+            hi, f_hi = tau, f
+            if side == -1:
+                f_lo *= 0.5
+            side = -1
+        else:
+            lo, f_lo = tau, f
+            if side == 1:
+                f_hi *= 0.5
+            side = 1
+    return hi
+
+
+def hybrid_step(sys, t: float, x: list, mode, h: float):
+    """Advance the hybrid system by h.  Returns (x, mode, events) with
+    events the list of (time, keys) handled inside the step."""
+    if not (h > 0.0 and math.isfinite(h)):
+        raise IntegrationError(f"step size must be positive and finite, got {h!r}")
+    t_end = t + h
+    events = []
+    for _ in range(MAX_EVENTS_PER_STEP):
+        rem = t_end - t
+        mode = sys.select_mode(t, x, mode)
+        g0 = sys.guards(t, x, mode)
+        x1 = rk4(sys, t, x, mode, rem)
+        if not all(math.isfinite(v) for v in x1):
+            raise IntegrationError(f"non-finite state at t = {t + rem:.6f} s")
+        g1 = sys.guard_values(t + rem, x1, mode, tuple(g0)) if g0 else {}
+        crossed = [k for k in g0 if _crossed(g0[k], g1[k])]
+        if not crossed:
+            sys.after_step(t_end, x1, mode)
+            return x1, mode, events
+        taus = {k: _locate(sys, t, x, mode, rem, k, g0[k], g1[k]) for k in crossed}
+        tau = min(taus.values())
+        xt = rk4(sys, t, x, mode, tau * rem) if tau < 1.0 else x1
+        t_ev = t_end if tau >= 1.0 else t + tau * rem
+        gt = sys.guard_values(t_ev, xt, mode, tuple(crossed))
+        keys = tuple(k for k in crossed if taus[k] <= tau or _crossed(g0[k], gt[k]))
+        x, mode = sys.on_event(t_ev, xt, mode, keys)
+        events.append((t_ev, keys))
+        t = t_ev
+        if t_end - t <= EVENT_TIME_TOL:
+            sys.after_step(t_end, x, mode)
+            return x, mode, events
+        sys.after_step(t, x, mode)
+    raise IntegrationError(f"more than {MAX_EVENTS_PER_STEP} events in one step at t = {t:.6f} s")
+
+
+def substeps(h: float, h_max: float) -> int:
+    """Number of equal internal steps no longer than h_max that make up h."""
+    n = int(math.ceil(h / h_max - 1e-9))
+    return max(n, 1)

@@ -1,0 +1,508 @@
+"""Stateful models with a fixed-step ``advance(h)``: the units the FMUs wrap
+and the monolithic powertrain the reference runs on.
+
+* :class:`TransmissionModel`: converter + gearbox + engine/pump inertia;
+  inputs engine torque, shaft torque and the seven pressures (held over a
+  step).
+* :class:`DrivelineModel`: shaft spring, vehicle and road load; input the
+  transmission output speed.
+* :class:`EngineModel`: the mean-value engine; inputs throttle and speed.
+* :class:`PowertrainModel`: all three coupled in one state vector (no
+  sample-and-hold between them): the accuracy yardstick.
+
+Every model integrates with RK4 in internal steps of at most ``h_max``
+(1 ms, M10), the mode decided at each step start (M7).  Standard library only.
+"""
+from __future__ import annotations
+
+import bisect
+import copy
+import math
+
+from .integrate import IntegrationError, hybrid_step, substeps
+from .params import DEFAULT, HM440
+from .physics import planetary as pl
+from .physics.checks import finite, in_range, nonnegative
+from .physics.driveline import DrivelinePhysics
+from .physics.engine import EnginePhysics
+from .physics.gearbox import ELEMENTS
+from .physics.transmission import Mode, TransmissionPhysics, check_pressures
+
+H_MAX = 1e-3
+SPEED_NAMES = pl.COORDS  # w_P, w_T, w_SI, w_RR, w_SR, w_CR
+
+
+def _speeds(w0) -> list:
+    if isinstance(w0, dict):
+        w = [finite(n, w0.get(n, 0.0)) for n in SPEED_NAMES]
+    else:
+        w = [finite(n, v) for n, v in zip(SPEED_NAMES, w0)]
+        if len(w) != 6:
+            raise ValueError("six initial speeds are needed (w_P, w_T, w_SI, w_RR, w_SR, w_CR)")
+    return w
+
+
+class _Hybrid:
+    """Shared driver: time, state vector, mode and the fixed-step loop."""
+
+    h_max = H_MAX
+
+    def advance(self, h: float):
+        """Advance by h (> 0) in internal RK4 steps of at most h_max."""
+        h = finite("communication step size", h)
+        if h <= 0.0:
+            raise ValueError(f"communication step size must be positive, got {h!r}")
+        n = substeps(h, self.h_max)
+        hs = h / n
+        t0 = self.t
+        for i in range(n):
+            t = t0 + i * hs
+            self.x, self.mode, ev = hybrid_step(self, t, self.x, self.mode, hs)
+            self.events.extend(ev)
+        self.t = t0 + h
+        if not all(math.isfinite(v) for v in self.x):
+            raise IntegrationError(f"non-finite state at t = {self.t:.6f} s")
+
+    def after_step(self, t, x, mode):
+        pass
+
+
+class TransmissionModel(_Hybrid):
+    """Converter + HM440 gearbox; state: the six speeds, clutch heats E_X and
+    the converter loss."""
+
+    N_X = 6 + len(ELEMENTS) + 1
+
+    def __init__(self, params: HM440 = DEFAULT, w0=None, t0: float = 0.0):
+        self.params = params
+        self.phys = TransmissionPhysics(params)
+        self.t = finite("start time", t0)
+        self.x = _speeds(w0 or [0.0] * 6) + [0.0] * (len(ELEMENTS) + 1)
+        self.T_E = 0.0
+        self.T_S = 0.0
+        self.pressures = {n: 0.0 for n in ELEMENTS}
+        self.mode = Mode()
+        self.events = []
+
+    # -- inputs --------------------------------------------------------------
+    def set_inputs(self, T_E=None, T_S=None, pressures=None):
+        if T_E is not None:
+            self.T_E = finite("engine torque", T_E)
+        if T_S is not None:
+            self.T_S = finite("shaft torque", T_S)
+        if pressures is not None:
+            merged = dict(self.pressures)
+            merged.update(pressures)
+            self.pressures = check_pressures(merged)
+
+    def initialize(self):
+        """Decide the initial mode (elements at zero slip with pressure lock)."""
+        self.mode = self.phys.select_mode(self.x[:6], self.mode, self.T_E, self.T_S,
+                                          self.pressures)
+
+    # -- hybrid system protocol ---------------------------------------------
+    def derivatives(self, t, x, mode):
+        acc, info = self.phys.evaluate(x[:6], mode, self.T_E, self.T_S, self.pressures)
+        slip, frc = info["slip"], info["friction"]
+        heat = [frc.get(n, 0.0) * slip[n] for n in ELEMENTS]
+        conv = info["T_P"] * x[pl.P] - info["T_T"] * x[pl.T]
+        return acc + heat + [conv]
+
+    def select_mode(self, t, x, mode):
+        return self.phys.select_mode(x[:6], mode, self.T_E, self.T_S, self.pressures)
+
+    def guards(self, t, x, mode):
+        return self.phys.guards(x[:6], mode, self.pressures)
+
+    def guard_values(self, t, x, mode, keys):
+        return self.phys.guard_values(x[:6], keys)
+
+    def on_event(self, t, x, mode, keys):
+        w, new, losses = self.phys.lock_up(x[:6], mode, self.T_E, self.T_S,
+                                           self.pressures, keys)
+        x = w + x[6:]
+        for n, e in losses.items():
+            x[6 + ELEMENTS.index(n)] += e
+        return x, new
+
+    # -- outputs -----------------------------------------------------------
+    def outputs(self) -> dict:
+        w = self.x[:6]
+        _, info = self.phys.evaluate(w, self.mode, self.T_E, self.T_S, self.pressures)
+        torque = self.phys.element_torque_outputs(info)
+        out = {
+            "engine_speed": w[pl.P], "turbine_speed": w[pl.T], "w_SI": w[pl.SI],
+            "w_RR": w[pl.RR], "w_SR": w[pl.SR], "w_CR": w[pl.CR],
+            "output_speed": self.params.planetary.R_D * w[pl.CR],
+            "pump_torque": info["T_P"], "turbine_torque": info["T_T"],
+            "gear": self.phys.gear(self.mode), "tc_mode": info["tc_mode"],
+            "converter_loss": self.x[6 + len(ELEMENTS)],
+        }
+        for i, n in enumerate(ELEMENTS):
+            out[f"T_{n}"] = torque[n]
+            out[f"slip_{n}"] = info["slip"][n]
+            out[f"locked_{n}"] = n in self.mode.locked
+            out[f"E_{n}"] = self.x[6 + i]
+        return out
+
+    # -- state ---------------------------------------------------------------
+    def get_state(self) -> dict:
+        return {"t": self.t, "x": list(self.x), "locked": sorted(self.mode.locked),
+                "signs": [list(s) for s in self.mode.signs],
+                "inputs": [self.T_E, self.T_S, dict(self.pressures)]}
+
+    def set_state(self, s: dict):
+        self.t = s["t"]
+        self.x = list(s["x"])
+        self.mode = Mode(frozenset(s["locked"]), tuple(tuple(v) for v in s["signs"]))
+        self.T_E, self.T_S, p = s["inputs"]
+        self.pressures = dict(p)
+
+
+class DrivelineModel(_Hybrid):
+    """Output shaft spring + vehicle + road load; state T_S, w_V and the
+    road-load work W_L."""
+
+    def __init__(self, params: HM440 = DEFAULT, T_S0: float = 0.0, w_V0: float = 0.0,
+                 t0: float = 0.0):
+        self.params = params
+        self.phys = DrivelinePhysics(params.driveline)
+        self.t = finite("start time", t0)
+        self.x = [finite("initial shaft torque", T_S0), finite("initial wheel speed", w_V0), 0.0]
+        self.w_o = 0.0
+        self.mode = False  # stuck at rest
+        self.events = []
+
+    def set_inputs(self, w_o=None):
+        if w_o is not None:
+            self.w_o = finite("output speed", w_o)
+
+    def initialize(self):
+        self.mode = self.select_mode(self.t, self.x, self.mode)
+
+    def derivatives(self, t, x, mode):
+        dT, dw, T_L = self.phys.derivatives(x[0], x[1], self.w_o, mode)
+        return [dT, dw, T_L * x[1]]
+
+    def select_mode(self, t, x, mode):
+        return self.phys.is_stuck(x[1], x[0])
+
+    def guards(self, t, x, mode):
+        if mode:
+            return {}
+        w = x[1]
+        if abs(w) <= self.phys.eps:
+            w = math.copysign(self.phys.eps, x[0])
+        return {"w_V": w}
+
+    def guard_values(self, t, x, mode, keys):
+        return {"w_V": x[1]}
+
+    def on_event(self, t, x, mode, keys):
+        x = list(x)
+        x[1] = 0.0  # the car comes to rest; static road load from here on
+        return x, self.phys.is_stuck(0.0, x[0])
+
+    def outputs(self) -> dict:
+        T_S, w_V = self.x[0], self.x[1]
+        dT, dw, T_L = self.phys.derivatives(T_S, w_V, self.w_o, self.mode)
+        r = self.params.driveline.tire_radius
+        return {"shaft_torque": T_S, "shaft_torque_rate": dT, "wheel_speed": w_V,
+                "vehicle_speed": w_V * r, "vehicle_speed_mph": w_V * r / 0.44704,
+                "vehicle_acceleration": dw * r, "load_torque": T_L,
+                "load_work": self.x[2]}
+
+    def get_state(self) -> dict:
+        return {"t": self.t, "x": list(self.x), "stuck": self.mode, "w_o": self.w_o}
+
+    def set_state(self, s: dict):
+        self.t, self.x, self.mode, self.w_o = s["t"], list(s["x"]), s["stuck"], s["w_o"]
+
+
+class _EngineCore:
+    """Engine torque from the air path, delay history and torque request."""
+
+    def _engine_init(self, params: HM440):
+        self.eng = EnginePhysics(params.engine)
+        self.en = params.engine
+        self.hist_t: list = []
+        self.hist_m: list = []
+        self.throttle = 0.0
+        self.spark = params.engine.spark_advance
+        self.afr = params.engine.air_fuel_ratio
+        self.torque_request = 0.0
+        self.request_active = False
+
+    def _record(self, t, P_m, N):
+        self.hist_t.append(t)
+        self.hist_m.append(self.eng.charge(P_m, N))
+        horizon = self.en.delay_angle / self.en.delay_min_speed + 4 * H_MAX
+        cut = bisect.bisect_left(self.hist_t, t - horizon) - 1
+        if cut > 0:
+            del self.hist_t[:cut]
+            del self.hist_m[:cut]
+
+    def _charge_at(self, t_query, P_m, N):
+        """Cylinder charge of the intake event at time t_query (history,
+        linear interpolation; the current charge if t_query is not yet in
+        the history)."""
+        ts = self.hist_t
+        if not ts or t_query >= ts[-1]:
+            return self.eng.charge(P_m, N)
+        i = bisect.bisect_right(ts, t_query)
+        if i == 0:
+            return self.hist_m[0]
+        t0, t1 = ts[i - 1], ts[i]
+        f = (t_query - t0) / (t1 - t0) if t1 > t0 else 1.0
+        return self.hist_m[i - 1] + f * (self.hist_m[i] - self.hist_m[i - 1])
+
+    def _air_torque(self, t, P_m, N):
+        m_a = self._charge_at(t - self.eng.delay(N), P_m, N)
+        return self.eng.indicated_torque(m_a, N, self.spark, self.afr)
+
+    def _delivered(self, t, P_m, N, T_lag):
+        """Engine torque: the air path, or the torque request (ideal actuator,
+        optional lag and limits) when it is active."""
+        if not self.request_active:
+            return self._air_torque(t, P_m, N)
+        T = T_lag if self.en.request_lag > 0.0 else self.torque_request
+        return min(max(T, self.en.request_min), self.en.request_max)
+
+    def _lag_rate(self, T_lag):
+        if self.en.request_lag > 0.0:
+            return (self.torque_request - T_lag) / self.en.request_lag
+        return 0.0
+
+    def _set_engine_inputs(self, throttle=None, spark=None, afr=None,
+                           torque_request=None, request_active=None):
+        if throttle is not None:
+            self.throttle = in_range("throttle", throttle, 0.0, self.en.throttle_max)
+        if spark is not None:
+            self.spark = finite("spark advance", spark)
+        if afr is not None:
+            self.afr = finite("air-fuel ratio", afr)
+            if self.afr <= 0.0:
+                raise ValueError(f"air-fuel ratio must be positive, got {self.afr!r}")
+        if torque_request is not None:
+            self.torque_request = finite("torque request", torque_request)
+        if request_active is not None:
+            self.request_active = bool(request_active)
+
+
+class EngineModel(_Hybrid, _EngineCore):
+    """Engine alone: state manifold pressure P_m and the request lag;
+    input speed held over a step."""
+
+    def __init__(self, params: HM440 = DEFAULT, speed0: float = 800 * 2 * math.pi / 60,
+                 throttle0: float = 12.0, P_m0: float | None = None, t0: float = 0.0):
+        self._engine_init(params)
+        self.params = params
+        self.t = finite("start time", t0)
+        self.speed = finite("engine speed", speed0)
+        self.throttle = in_range("throttle", throttle0, 0.0, params.engine.throttle_max)
+        P = self.eng.steady_manifold_pressure(self.throttle, self.speed) if P_m0 is None else P_m0
+        self.x = [nonnegative("manifold pressure", P), 0.0]
+        self.mode = None
+        self.events = []
+
+    def set_inputs(self, speed=None, **kw):
+        if speed is not None:
+            self.speed = finite("engine speed", speed)
+        self._set_engine_inputs(**kw)
+
+    def initialize(self):
+        self.x[1] = self.torque_request
+        self._record(self.t, self.x[0], self.speed)
+
+    def derivatives(self, t, x, mode):
+        return [self.eng.dP_m(max(x[0], 0.0), self.throttle, self.speed),
+                self._lag_rate(x[1])]
+
+    def select_mode(self, t, x, mode):
+        return None
+
+    def guards(self, t, x, mode):
+        return {}
+
+    def guard_values(self, t, x, mode, keys):
+        return {}
+
+    def on_event(self, t, x, mode, keys):
+        return x, mode
+
+    def after_step(self, t, x, mode):
+        self._record(t, x[0], self.speed)
+
+    def outputs(self) -> dict:
+        P_m = self.x[0]
+        return {"engine_torque": self._delivered(self.t, P_m, self.speed, self.x[1]),
+                "manifold_pressure": P_m,
+                "air_charge": self.eng.charge(P_m, self.speed)}
+
+    def get_state(self) -> dict:
+        return {"t": self.t, "x": list(self.x), "hist_t": list(self.hist_t),
+                "hist_m": list(self.hist_m), "speed": self.speed,
+                "inputs": [self.throttle, self.spark, self.afr, self.torque_request,
+                           self.request_active]}
+
+    def set_state(self, s: dict):
+        self.t, self.x, self.speed = s["t"], list(s["x"]), s["speed"]
+        self.hist_t, self.hist_m = list(s["hist_t"]), list(s["hist_m"])
+        (self.throttle, self.spark, self.afr, self.torque_request,
+         self.request_active) = s["inputs"]
+
+
+# -- the monolithic powertrain ----------------------------------------------
+IX_TS, IX_WV, IX_PM, IX_LAG = 6, 7, 8, 9
+IX_E = 10
+IX_CONV = IX_E + len(ELEMENTS)
+IX_WE = IX_CONV + 1
+IX_WL = IX_CONV + 2
+
+
+class PowertrainModel(_Hybrid, _EngineCore):
+    """Engine + transmission + driveline in one state vector.
+
+    x = (w_P, w_T, w_SI, w_RR, w_SR, w_CR, T_S, w_V, P_m, T_lag,
+         E_C1 ... E_LU, E_conv, W_E, W_L)
+    mode = (transmission Mode, vehicle at rest)
+    """
+
+    def __init__(self, params: HM440 = DEFAULT, w0=None, T_S0: float = 0.0,
+                 w_V0: float = 0.0, throttle0: float = 0.0, P_m0: float | None = None,
+                 t0: float = 0.0):
+        self._engine_init(params)
+        self.params = params
+        self.trans = TransmissionPhysics(params)
+        self.drive = DrivelinePhysics(params.driveline)
+        self.t = finite("start time", t0)
+        w = _speeds(w0 or [0.0] * 6)
+        self.throttle = in_range("throttle", throttle0, 0.0, params.engine.throttle_max)
+        P = self.eng.steady_manifold_pressure(self.throttle, w[pl.P]) if P_m0 is None else P_m0
+        self.x = w + [finite("initial shaft torque", T_S0), finite("initial wheel speed", w_V0),
+                      nonnegative("manifold pressure", P), 0.0] + [0.0] * (len(ELEMENTS) + 3)
+        self.pressures = {n: 0.0 for n in ELEMENTS}
+        self.mode = (Mode(), False)
+        self.events = []
+
+    def set_inputs(self, pressures=None, **kw):
+        if pressures is not None:
+            merged = dict(self.pressures)
+            merged.update(pressures)
+            self.pressures = check_pressures(merged)
+        self._set_engine_inputs(**kw)
+
+    def initialize(self):
+        self.x[IX_LAG] = self.torque_request
+        self._record(self.t, self.x[IX_PM], self.x[pl.P])
+        self.mode = self.select_mode(self.t, self.x, self.mode)
+
+    def engine_torque(self, t, x) -> float:
+        return self._delivered(t, x[IX_PM], x[pl.P], x[IX_LAG])
+
+    def derivatives(self, t, x, mode):
+        tm, stuck = mode
+        w = x[:6]
+        T_E = self.engine_torque(t, x)
+        T_S, w_V = x[IX_TS], x[IX_WV]
+        acc, info = self.trans.evaluate(w, tm, T_E, T_S, self.pressures)
+        dT_S, dw_V, T_L = self.drive.derivatives(
+            T_S, w_V, self.params.planetary.R_D * w[pl.CR], stuck)
+        dP = self.eng.dP_m(max(x[IX_PM], 0.0), self.throttle, w[pl.P])
+        slip, frc = info["slip"], info["friction"]
+        heat = [frc.get(n, 0.0) * slip[n] for n in ELEMENTS]
+        conv = info["T_P"] * w[pl.P] - info["T_T"] * w[pl.T]
+        return acc + [dT_S, dw_V, dP, self._lag_rate(x[IX_LAG])] + heat + [
+            conv, T_E * w[pl.P], T_L * w_V]
+
+    def select_mode(self, t, x, mode):
+        tm = self.trans.select_mode(x[:6], mode[0], self.engine_torque(t, x), x[IX_TS],
+                                    self.pressures)
+        return (tm, self.drive.is_stuck(x[IX_WV], x[IX_TS]))
+
+    def guards(self, t, x, mode):
+        g = self.trans.guards(x[:6], mode[0], self.pressures)
+        if not mode[1]:
+            w = x[IX_WV]
+            if abs(w) <= self.drive.eps:
+                w = math.copysign(self.drive.eps, x[IX_TS])
+            g["w_V"] = w
+        return g
+
+    def guard_values(self, t, x, mode, keys):
+        g = self.trans.guard_values(x[:6], [k for k in keys if k != "w_V"])
+        if "w_V" in keys:
+            g["w_V"] = x[IX_WV]
+        return g
+
+    def on_event(self, t, x, mode, keys):
+        x = list(x)
+        tm, stuck = mode
+        if "w_V" in keys:
+            x[IX_WV] = 0.0
+            stuck = self.drive.is_stuck(0.0, x[IX_TS])
+        tkeys = [k for k in keys if k != "w_V"]
+        if tkeys:
+            w, tm, losses = self.trans.lock_up(x[:6], tm, self.engine_torque(t, x),
+                                               x[IX_TS], self.pressures, tkeys)
+            x[:6] = w
+            for n, e in losses.items():
+                x[IX_E + ELEMENTS.index(n)] += e
+        return x, (tm, stuck)
+
+    def after_step(self, t, x, mode):
+        self._record(t, x[IX_PM], x[pl.P])
+
+    # -- outputs -------------------------------------------------------------
+    def outputs(self) -> dict:
+        x, (tm, stuck) = self.x, self.mode
+        w = x[:6]
+        T_E = self.engine_torque(self.t, x)
+        T_S, w_V = x[IX_TS], x[IX_WV]
+        _, info = self.trans.evaluate(w, tm, T_E, T_S, self.pressures)
+        dT_S, dw_V, T_L = self.drive.derivatives(
+            T_S, w_V, self.params.planetary.R_D * w[pl.CR], stuck)
+        torque = self.trans.element_torque_outputs(info)
+        r = self.params.driveline.tire_radius
+        out = {
+            "engine_torque": T_E, "manifold_pressure": x[IX_PM],
+            "engine_speed": w[pl.P], "turbine_speed": w[pl.T], "w_SI": w[pl.SI],
+            "w_RR": w[pl.RR], "w_SR": w[pl.SR], "w_CR": w[pl.CR],
+            "output_speed": self.params.planetary.R_D * w[pl.CR],
+            "pump_torque": info["T_P"], "turbine_torque": info["T_T"],
+            "gear": self.trans.gear(tm), "tc_mode": info["tc_mode"],
+            "shaft_torque": T_S, "shaft_torque_rate": dT_S, "wheel_speed": w_V,
+            "vehicle_speed": w_V * r, "vehicle_speed_mph": w_V * r / 0.44704,
+            "vehicle_acceleration": dw_V * r, "load_torque": T_L,
+            "converter_loss": x[IX_CONV], "engine_work": x[IX_WE], "load_work": x[IX_WL],
+        }
+        for i, n in enumerate(ELEMENTS):
+            out[f"T_{n}"] = torque[n]
+            out[f"slip_{n}"] = info["slip"][n]
+            out[f"locked_{n}"] = n in tm.locked
+            out[f"E_{n}"] = x[IX_E + i]
+        return out
+
+    def stored_energy(self) -> float:
+        """Kinetic energy of all inertias plus the shaft's spring energy, J."""
+        x = self.x
+        ke = self.trans.solver.kinetic_energy(x[:6])
+        return ke + 0.5 * self.drive.I_V * x[IX_WV] ** 2 + 0.5 * x[IX_TS] ** 2 / self.params.driveline.k
+
+    def get_state(self) -> dict:
+        tm, stuck = self.mode
+        return copy.deepcopy({
+            "t": self.t, "x": self.x, "locked": sorted(tm.locked),
+            "signs": [list(s) for s in tm.signs], "stuck": stuck,
+            "hist_t": self.hist_t, "hist_m": self.hist_m, "pressures": self.pressures,
+            "inputs": [self.throttle, self.spark, self.afr, self.torque_request,
+                       self.request_active]})
+
+    def set_state(self, s: dict):
+        s = copy.deepcopy(s)
+        self.t, self.x = s["t"], s["x"]
+        self.mode = (Mode(frozenset(s["locked"]), tuple(tuple(v) for v in s["signs"])),
+                     s["stuck"])
+        self.hist_t, self.hist_m, self.pressures = s["hist_t"], s["hist_m"], s["pressures"]
+        (self.throttle, self.spark, self.afr, self.torque_request,
+         self.request_active) = s["inputs"]

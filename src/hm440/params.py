@@ -1,0 +1,222 @@
+"""Every parameter of the HM440 model, in one place (SI units).
+
+Appendix I of the thesis (inertias, planetary moduli, clutch and band geometry,
+vehicle), the converter coefficients of eqs. 2.2.4.1-3, the driveline of section
+2.3, the friction law of section 2.2.3, and the values the thesis does not give
+(lock-up clutch geometry, engine air path): those are ours and are documented in
+``docs/modelling.md``.
+
+Names follow the thesis symbols (I_SI, R_RR, ...).  The module is standard
+library only: the FMUs carry a copy of it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+import math
+
+RPM = 2.0 * math.pi / 60.0  #: rad/s per rpm
+MPH = 0.44704  #: m/s per mph
+KPH = 1.0 / 3.6  #: m/s per km/h
+
+
+@dataclass(frozen=True)
+class Inertias:
+    """Lumped inertias of Appendix I, kg.m^2."""
+
+    I_E: float = 0.087  #: engine
+    I_P: float = 0.058  #: converter pump
+    I_T: float = 0.05623  #: turbine, chain, input and third clutch housings
+    I_SI: float = 0.00102  #: input sun, two sprags, fourth clutch plate
+    I_RR: float = 0.00902  #: reaction ring, input carrier, reverse drum
+    I_SR: float = 0.00452  #: reaction sun
+    I_CR: float = 0.005806  #: reaction carrier, input ring, final drive gear
+
+
+@dataclass(frozen=True)
+class Planetary:
+    """Transformer moduli of the compound planetary (eqs. 2.2.1.4-5, Appendix I)."""
+
+    R_SI: float = 0.2955
+    R_RI: float = 0.7045
+    R_SR: float = 0.3621
+    R_RR: float = 0.6379
+    R_D: float = 0.3521  #: final drive, w_o = R_D w_CR (eq. 2.2.3.8)
+
+
+@dataclass(frozen=True)
+class PlateClutch:
+    """Plate clutch of Appendix I: T = N P mu A R Sgn(w) (eq. 2.2.3.1 with M1)."""
+
+    N: int  #: number of friction surfaces
+    R: float  #: effective plate radius, m
+    A: float  #: piston area, m^2
+
+
+@dataclass(frozen=True)
+class Band:
+    """Band of Appendix I: T = P A R (exp(mu theta) - 1) Sgn(w) (eq. 2.2.3.2)."""
+
+    theta: float  #: wrap angle, rad
+    R: float  #: drum radius, m
+    A: float  #: piston area, m^2
+
+
+@dataclass(frozen=True)
+class Friction:
+    """Friction coefficient of section 2.2.3: mu(0) = 0.1545, else
+    mu = 0.0631 + 0.0504 exp(-0.033 |w|), w the slip in rad/s."""
+
+    mu_static: float = 0.1545
+    mu_0: float = 0.0631
+    mu_1: float = 0.0504
+    mu_decay: float = 0.033  #: s/rad
+    #: slip below which an element counts as not slipping (rad/s); numerical
+    #: zero for the drift of a locked constraint, far below any physical slip
+    slip_zero: float = 1e-9
+
+
+@dataclass(frozen=True)
+class Clutches:
+    """The friction elements: four plate clutches, two bands, the lock-up clutch.
+
+    Lock-up clutch geometry is not in the thesis (M5).  Ours: one friction
+    disc with two surfaces on a 0.125 m effective radius and a 0.030 m^2
+    piston, giving 580 N.m static capacity at 0.5 MPa, about twice the peak
+    engine torque.
+    """
+
+    C1: PlateClutch = PlateClutch(N=8, R=0.052, A=0.0070)  #: input
+    C2: PlateClutch = PlateClutch(N=10, R=0.055, A=0.0075)  #: second
+    C3: PlateClutch = PlateClutch(N=8, R=0.050, A=0.0059)  #: third
+    C4: PlateClutch = PlateClutch(N=2, R=0.055, A=0.0078)  #: fourth
+    B12: Band = Band(theta=12.0, R=0.069, A=0.0043)  #: 1-2 band
+    BR: Band = Band(theta=6.0, R=0.075, A=0.0044)  #: reverse band
+    LU: PlateClutch = PlateClutch(N=2, R=0.125, A=0.030)  #: lock-up (ours)
+
+
+@dataclass(frozen=True)
+class Converter:
+    """Torque converter of section 2.2.5, torques in N.m, speeds in rad/s.
+
+    Converter mode (eqs. 2.2.4.1-2) T = a w_P^2 + b w_P w_T + c w_T^2;
+    coupling mode (eq. 2.2.4.3) T_P = T_T with the coupling coefficients.
+    """
+
+    pump: tuple = (3.4325e-3, 2.2210e-3, -4.6041e-3)  #: eq. 2.2.4.1
+    turbine: tuple = (5.7656e-3, 3.107e-4, -5.4323e-3)  #: eq. 2.2.4.2
+    coupling: tuple = (-6.7644e-3, 3.20084e-2, -2.52441e-2)  #: eq. 2.2.4.3
+
+
+@dataclass(frozen=True)
+class Driveline:
+    """Output shaft and vehicle of section 2.3 (Appendix I for m and r)."""
+
+    k: float = 7625.0  #: shaft spring rate, N.m/rad
+    mass: float = 1644.0  #: vehicle mass, kg
+    tire_radius: float = 0.3214  #: m
+    load_c0: float = 158.2  #: rolling resistance, N (eq. 2.3.2)
+    load_c2: float = 4.479e-2  #: aerodynamic term, N/(km/h)^2 (eq. 2.3.2)
+
+    @property
+    def I_V(self) -> float:
+        """Equivalent vehicle inertia I_V = m r^2 (eq. 2.3.1)."""
+        return self.mass * self.tire_radius ** 2
+
+
+@dataclass(frozen=True)
+class Engine:
+    """Mean-value 3.8 L V6 (M8): throttle flow, manifold filling,
+    speed-density breathing, 180 deg induction-to-power delay, and the torque
+    regression of Crossley & Cook (1991) / Moskwa & Hedrick.
+
+    The throttle characteristic is that of the same published model; the
+    volumetric-efficiency curve eta_v(N) is our calibration, chosen so that
+    the full-throttle steady-state torque peaks at 262 N.m at 2000 rpm and
+    falls to 227 N.m (87 %) at 4400 rpm, the shape of a 3.8 L V6 (fitted by
+    ``benchmarks/engine_calibration.py``).
+    """
+
+    V_d: float = 3.8e-3  #: displacement, m^3
+    n_cyl: int = 6
+    V_m: float = 3.0e-3  #: intake manifold volume, m^3 (ours)
+    P_amb: float = 101325.0  #: Pa
+    T_m: float = 298.15  #: manifold air temperature, K
+    R_air: float = 287.05  #: J/(kg.K)
+    #: throttle flow f(theta) = sum c_i theta^i, g/s, theta in deg
+    throttle_flow: tuple = (2.821, -0.05231, 0.10299, -0.00063)
+    #: volumetric efficiency eta_v(N) = eta_peak - eta_curv (N/N_peak - 1)^2
+    eta_peak: float = 0.9936
+    eta_curv: float = 0.0916
+    N_eta_peak: float = 2447.0 * RPM
+    eta_min: float = 0.30  #: floor of the eta_v parabola
+    #: induction-to-power delay as a crank angle, rad (180 deg)
+    delay_angle: float = math.pi
+    #: speed below which the delay angle is converted at this speed (rad/s)
+    delay_min_speed: float = 30.0
+    #: torque regression coefficients (N.m; m_a in g, N in rad/s, sigma deg)
+    c0: float = -181.3
+    c_ma: float = 379.36
+    c_af: float = 21.91
+    c_af2: float = -0.85
+    c_sa: float = 0.26
+    c_sa2: float = -0.0028
+    c_n: float = 0.027
+    c_n2: float = -0.000107
+    c_nsa: float = 0.00048
+    c_sama: float = 2.55
+    c_sa2ma: float = -0.05
+    spark_advance: float = 15.0  #: nominal, deg BTDC
+    air_fuel_ratio: float = 14.6  #: nominal
+    throttle_max: float = 90.0  #: deg
+    #: ideal torque actuator (torque_request_active): first-order lag and limits,
+    #: off by default (lag 0, limits infinite)
+    request_lag: float = 0.0
+    request_min: float = -math.inf
+    request_max: float = math.inf
+
+
+@dataclass(frozen=True)
+class HM440:
+    """The whole parameter set."""
+
+    inertias: Inertias = field(default_factory=Inertias)
+    planetary: Planetary = field(default_factory=Planetary)
+    clutches: Clutches = field(default_factory=Clutches)
+    friction: Friction = field(default_factory=Friction)
+    converter: Converter = field(default_factory=Converter)
+    driveline: Driveline = field(default_factory=Driveline)
+    engine: Engine = field(default_factory=Engine)
+
+
+DEFAULT = HM440()
+
+
+def flatten(obj, prefix: str = "") -> dict:
+    """Flat {dotted.name: value} view of a parameter dataclass (for FMU
+    parameter tables and reports)."""
+    out = {}
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        name = f"{prefix}{f.name}"
+        if hasattr(value, "__dataclass_fields__"):
+            out.update(flatten(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def with_values(obj, values: dict):
+    """A copy of a parameter dataclass with dotted names replaced."""
+    nested: dict = {}
+    direct = {}
+    for key, value in values.items():
+        head, _, rest = key.partition(".")
+        if head not in obj.__dataclass_fields__:
+            raise KeyError(f"unknown parameter {key!r}")
+        if rest:
+            nested.setdefault(head, {})[rest] = value
+        else:
+            direct[head] = value
+    for head, sub in nested.items():
+        direct[head] = with_values(getattr(obj, head), sub)
+    return replace(obj, **direct)

@@ -1,0 +1,1 @@
+"""Physics of the HM440 powertrain (thesis chapter 2). Standard library only."""

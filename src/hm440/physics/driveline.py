@@ -1,0 +1,50 @@
+"""Driveline of thesis 2.3 (eqs. 2.3.1-4, decision M6): output shaft spring,
+vehicle inertia I_V = m r^2, road load.
+
+Road load (eq. 2.3.2) T_L = (158.2 + 4.479e-2 V_kph^2) r opposes the motion.
+At rest it is static friction: it balances any shaft torque up to
+158.2 r (= 50.8 N.m) and so never drives a car at rest backwards; the
+vehicle stays at rest ("stuck") until |T_S| exceeds that.
+"""
+from __future__ import annotations
+
+import math
+
+from ..params import Driveline
+from .checks import finite
+
+
+class DrivelinePhysics:
+    def __init__(self, dl: Driveline):
+        self.dl = dl
+        self.I_V = dl.I_V  # eq. 2.3.1
+        self.T_L0 = dl.load_c0 * dl.tire_radius
+        self.eps = 1e-12  # rad/s: numerical rest
+
+    def load_magnitude(self, w_V: float) -> float:
+        """|T_L| of eq. 2.3.2 at wheel speed w_V (rad/s), N.m."""
+        v_kph = abs(w_V) * self.dl.tire_radius * 3.6
+        return (self.dl.load_c0 + self.dl.load_c2 * v_kph * v_kph) * self.dl.tire_radius
+
+    def is_stuck(self, w_V: float, T_S: float) -> bool:
+        """At rest and the shaft torque within the static road load."""
+        return abs(w_V) <= self.eps and abs(T_S) <= self.T_L0
+
+    def load_torque(self, w_V: float, T_S: float, stuck: bool) -> float:
+        """T_L acting against the vehicle, N.m (signed like the motion)."""
+        if stuck:
+            return T_S  # static: balances the shaft exactly
+        if abs(w_V) <= self.eps:
+            return math.copysign(self.T_L0, T_S)  # breakaway from rest
+        return math.copysign(self.load_magnitude(w_V), w_V)
+
+    def derivatives(self, T_S: float, w_V: float, w_o: float, stuck: bool):
+        """(dT_S/dt, dw_V/dt, T_L): eqs. 2.3.3 (as dT_S/dt = k (w_o - w_V))
+        and 2.3.4."""
+        finite("shaft torque T_S", T_S)
+        finite("vehicle wheel speed w_V", w_V)
+        finite("transmission output speed w_o", w_o)
+        dT_S = self.dl.k * (w_o - w_V)  # eq. 2.3.3
+        T_L = self.load_torque(w_V, T_S, stuck)
+        dw_V = 0.0 if stuck else (T_S - T_L) / self.I_V  # eq. 2.3.4
+        return dT_S, dw_V, T_L

@@ -1,0 +1,253 @@
+"""Converter + gearbox with the locked/slipping logic of thesis 2.2.4 (M4).
+
+:class:`TransmissionPhysics` evaluates the speed derivatives for a mode (the
+set of locked elements plus the breakaway signs of elements that slip from
+rest), decides the mode at a step start, and performs a lock-up at a slip
+zero crossing (momentum-preserving projection, M7).  It holds no state of
+its own: the hybrid systems of :mod:`hm440.systems` carry the state.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from ..params import HM440
+from . import friction as fr
+from . import planetary as pl
+from . import torque_converter as tc
+from .checks import finite, nonnegative
+from .gearbox import ELEMENTS, JOINT, SLIP_ROWS, GearboxSolver, gear_of
+
+PRESSURES = tuple(f"p_{n}" for n in ELEMENTS)
+
+
+class Mode(NamedTuple):
+    """Discrete state of the transmission, decided at each step start."""
+
+    locked: frozenset = frozenset()
+    #: (element, sign) for every slipping element: the direction of its
+    #: friction torque over the step, the sign of its slip, or at zero slip
+    #: the sign of the reaction torque at breakaway (section 2.2.4).  Freezing
+    #: it over the step keeps the RK4 stages smooth; a slip that crosses zero
+    #: inside the step is an event (M7).
+    signs: tuple = ()
+
+    def sign(self, name: str) -> float:
+        for n, s in self.signs:
+            if n == name:
+                return s
+        return 0.0
+
+
+def check_pressures(pressures: dict) -> dict:
+    """Validated {element: pressure in Pa} for the seven elements."""
+    out = {}
+    for n in ELEMENTS:
+        out[n] = nonnegative(f"p_{n} (clutch pressure)", pressures.get(n, 0.0))
+    for n in pressures:
+        if n not in ELEMENTS:
+            raise ValueError(f"unknown friction element {n!r} in pressures")
+    return out
+
+
+class TransmissionPhysics:
+    """Torque converter + HM440 gearbox + engine/pump inertia (2.2.3-2.2.5)."""
+
+    def __init__(self, params: HM440):
+        self.params = params
+        self.solver = GearboxSolver(params)
+        cl = params.clutches
+        self.geometry = {n: getattr(cl, n) for n in ELEMENTS}
+        self.friction = params.friction
+        self.eps = params.friction.slip_zero
+
+    # -- element torques -------------------------------------------------
+    def capacity(self, name: str, pressure: float) -> float:
+        """Static capacity of element ``name`` at ``pressure``, N.m."""
+        return fr.static_capacity(self.geometry[name], pressure, self.friction)
+
+    def friction_torques(self, slip: dict, pressures: dict, mode: Mode) -> dict:
+        """Torques of the slipping elements (sprags applied), N.m."""
+        locked_j = {JOINT.get(n, n) for n in mode.locked}
+        out = {}
+        for n in ELEMENTS:
+            if JOINT.get(n, n) in locked_j:
+                continue
+            t = fr.element_torque(self.geometry[n], pressures[n], slip[n],
+                                  self.friction, mode.sign(n))
+            out[n] = fr.apply_sprag(n, t)
+        return out
+
+    # -- continuous part ---------------------------------------------------
+    def evaluate(self, w, mode: Mode, T_E: float, T_S: float, pressures: dict):
+        """Speed derivatives and every torque for speeds ``w`` in ``mode``.
+
+        Returns (dw/dt, info) with info = dict(slip, friction, reactions,
+        T_P, T_T, tc_mode)."""
+        slip = {n: sum(a * b for a, b in zip(SLIP_ROWS[n], w)) for n in ELEMENTS}
+        T_P, T_T, tc_mode = tc.torques(self.params.converter, w[pl.P], w[pl.T])
+        if "LU" in mode.locked:
+            tc_mode = tc.LOCKED
+        frc = self.friction_torques(slip, pressures, mode)
+        Q = self.solver.generalized_forces(T_E, T_P, T_T, T_S, frc)
+        acc, rt = self.solver.solve(mode.locked, Q)
+        return acc, {"slip": slip, "friction": frc, "reactions": rt,
+                     "T_P": T_P, "T_T": T_T, "tc_mode": tc_mode}
+
+    def element_torque_outputs(self, info: dict) -> dict:
+        """T_X for every element: friction torque when slipping, reaction
+        torque when locked (the interface contract's T_X)."""
+        out = {n: info["friction"].get(n, 0.0) for n in ELEMENTS}
+        out.update(info["reactions"])
+        return out
+
+    # -- mode logic (2.2.4, M4) -------------------------------------------
+    def _joint_label(self, rt: float) -> str:
+        return "C1" if rt >= 0.0 else "C3"
+
+    def _violation(self, name: str, rt: float, pressures: dict) -> float:
+        """|RT| / static capacity (> 1: the element breaks away)."""
+        if JOINT.get(name) == "C13":
+            name = self._joint_label(rt)  # the sprag that can carry this sign
+        cap = self.capacity(name, pressures[name])
+        mag = abs(rt)
+        if mag <= 1e-9 + 1e-12 * cap:
+            return 0.0
+        return math.inf if cap == 0.0 else mag / cap
+
+    def select_mode(self, w, mode: Mode, T_E: float, T_S: float, pressures: dict,
+                    pending=()) -> Mode:
+        """The consistent locked set at a step start.
+
+        A locked element stays locked while |RT| <= static capacity; a
+        slipping element at zero slip (or named in ``pending``: its slip just
+        crossed zero) is tried locked.  Elements whose test fails are
+        released one at a time, worst first, recomputing the reactions each
+        time (several elements may change at once); a released element
+        slips with the sign of its reaction torque.
+        """
+        eps = self.eps
+        slip = {n: sum(a * b for a, b in zip(SLIP_ROWS[n], w)) for n in ELEMENTS}
+        signs = {n: s for n, s in mode.signs if abs(slip[n]) <= eps}
+        trial: list = []
+        joint_in = False
+        for n in sorted(mode.locked):
+            key = JOINT.get(n, n)
+            if key == "C13":
+                if joint_in:
+                    continue
+                joint_in = True
+                trial.append("C1")
+            else:
+                trial.append(n)
+        for n in ELEMENTS:
+            key = JOINT.get(n, n)
+            if key == "C13":
+                if joint_in:
+                    continue
+                can = pressures["C1"] > 0.0 or pressures["C3"] > 0.0
+            else:
+                if n in trial:
+                    continue
+                can = pressures[n] > 0.0
+            near_zero = abs(slip[n]) <= eps
+            if can and (near_zero or n in pending or key in pending):
+                cand = trial + ["C1" if key == "C13" else n]
+                if self.solver.is_admissible(cand):
+                    trial = cand
+                    if key == "C13":
+                        joint_in = True
+        while True:
+            trial_mode = Mode(frozenset(trial), self._directions(slip, trial, signs))
+            frc = self.friction_torques(slip, pressures, trial_mode)
+            T_P, T_T, _ = tc.torques(self.params.converter, w[pl.P], w[pl.T])
+            Q = self.solver.generalized_forces(T_E, T_P, T_T, T_S, frc)
+            _, rt = self.solver.solve(trial, Q)
+            worst, worst_v = None, 1.0 + 1e-12
+            for n, r in rt.items():
+                v = self._violation(n, r, pressures)
+                if v > worst_v:
+                    worst, worst_v = n, v
+            if worst is None:
+                break
+            trial.remove(worst)
+            s = 1.0 if rt[worst] >= 0.0 else -1.0
+            if JOINT.get(worst) == "C13":
+                signs["C1"] = signs["C3"] = s
+            else:
+                signs[worst] = s
+        locked = frozenset(self._joint_label(rt[n]) if JOINT.get(n) == "C13" else n
+                           for n in trial)
+        return Mode(locked, self._directions(slip, locked, signs))
+
+    def _directions(self, slip, locked, breakaway) -> tuple:
+        """Friction direction of every slipping element: the sign of its slip,
+        or at zero slip its breakaway sign (0: no torque until it slips)."""
+        locked_j = {JOINT.get(n, n) for n in locked}
+        out = []
+        for n in ELEMENTS:
+            if JOINT.get(n, n) in locked_j:
+                continue
+            s = slip[n]
+            if abs(s) > self.eps:
+                out.append((n, 1.0 if s > 0.0 else -1.0))
+            elif breakaway.get(n, 0.0):
+                out.append((n, breakaway[n]))
+        return tuple(out)
+
+    def guards(self, w, mode: Mode, pressures: dict) -> dict:
+        """Slip of every element that could lock (pressurized, not locked),
+        keyed by element (C13 for the C1/C3 pair).  A slip within numerical
+        zero takes its breakaway sign so a crossing back is still seen."""
+        locked_j = {JOINT.get(n, n) for n in mode.locked}
+        out = {}
+        for n in ELEMENTS:
+            key = JOINT.get(n, n)
+            if key in locked_j or key in out:
+                continue
+            if key == "C13":
+                if pressures["C1"] <= 0.0 and pressures["C3"] <= 0.0:
+                    continue
+            elif pressures[n] <= 0.0:
+                continue
+            s = sum(a * b for a, b in zip(SLIP_ROWS[n], w))
+            if abs(s) <= self.eps:
+                hint = mode.sign(n)
+                if hint == 0.0:
+                    continue
+                s = hint * self.eps
+            out[key] = s
+        return out
+
+    def guard_values(self, w, keys) -> dict:
+        out = {}
+        for key in keys:
+            n = "C1" if key == "C13" else key
+            out[key] = sum(a * b for a, b in zip(SLIP_ROWS[n], w))
+        return out
+
+    def lock_up(self, w, mode: Mode, T_E, T_S, pressures, keys):
+        """Lock-up at a slip zero crossing (M7): try the elements ``keys``
+        locked; those that pass the capacity test are locked and the speeds
+        are projected onto the new constraints preserving generalized
+        momentum.  Returns (w, mode, {element: energy lost in the projection})."""
+        new = self.select_mode(w, mode, T_E, T_S, pressures, pending=tuple(keys))
+        old_j = {JOINT.get(n, n) for n in mode.locked}
+        gained = [n for n in new.locked if JOINT.get(n, n) not in old_j]
+        losses = {}
+        if gained:
+            P = self.solver.projector(new.locked)
+            ke0 = self.solver.kinetic_energy(w)
+            w = [sum(P[i][j] * w[j] for j in range(6)) for i in range(6)]
+            loss = ke0 - self.solver.kinetic_energy(w)
+            for n in gained:
+                losses[n] = loss / len(gained)
+        return w, new, losses
+
+    @staticmethod
+    def gear(mode: Mode) -> int:
+        return gear_of(mode.locked)
+
+
+def check_torque(name: str, value) -> float:
+    return finite(name, value)
