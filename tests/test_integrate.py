@@ -1,0 +1,89 @@
+"""The hybrid RK4 stepper (M7) and the standard-library-only rule for the
+code the FMUs carry."""
+import ast
+import math
+import pathlib
+import sys
+
+import pytest
+
+from hm440.integrate import hybrid_step, rk4
+
+SRC = pathlib.Path(__file__).resolve().parents[1] / "src" / "hm440"
+
+
+class Oscillator:
+    """x'' = -x, with an event when x crosses zero (x reset to exactly 0)."""
+
+    def __init__(self):
+        self.crossings = []
+
+    def derivatives(self, t, x, mode):
+        return [x[1], -x[0]]
+
+    def select_mode(self, t, x, mode):
+        return mode
+
+    def guards(self, t, x, mode):
+        return {"x": x[0]} if x[0] != 0.0 else {}
+
+    def guard_values(self, t, x, mode, keys):
+        return {"x": x[0]}
+
+    def on_event(self, t, x, mode, keys):
+        self.crossings.append(t)
+        return [0.0, x[1]], mode
+
+    def after_step(self, t, x, mode):
+        pass
+
+
+def test_rk4_is_fourth_order():
+    errs = []
+    for h in (0.1, 0.05):
+        s, x, t = Oscillator(), [1.0, 0.0], 0.0
+        for _ in range(int(round(1.0 / h))):
+            x = rk4(s, t, x, None, h)
+            t += h
+        errs.append(abs(x[0] - math.cos(1.0)))
+    assert 14.0 < errs[0] / errs[1] < 18.0
+
+
+def test_events_are_located_inside_the_step():
+    s, x, t = Oscillator(), [1.0, 0.0], 0.0
+    h = 1e-3
+    for _ in range(2000):
+        x, _, _ = hybrid_step(s, t, x, None, h)
+        t += h
+    assert len(s.crossings) == 1
+    assert s.crossings[0] == pytest.approx(math.pi / 2, abs=1e-9)
+
+
+RUNTIME = ["params.py", "integrate.py", "models.py", "physics", "control"]
+
+
+def _imports(path):
+    tree = ast.parse(path.read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                yield a.name.split(".")[0], 0
+        elif isinstance(node, ast.ImportFrom):
+            yield (node.module or "").split(".")[0], node.level
+
+
+def test_runtime_code_is_standard_library_only():
+    """What the FMUs carry imports only the standard library (DESIGN 5) and
+    only relative imports within the package (so a renamed copy works)."""
+    stdlib = sys.stdlib_module_names
+    files = []
+    for item in RUNTIME:
+        p = SRC / item
+        files += sorted(p.rglob("*.py")) if p.is_dir() else [p]
+    assert files
+    for f in files:
+        for mod, level in _imports(f):
+            if level:
+                continue
+            assert mod in stdlib or mod == "__future__", f"{f.name} imports {mod}"
+            assert mod != "hm440", f"{f.name}: absolute import of hm440"

@@ -1,0 +1,129 @@
+"""Locked/slipping logic of 2.2.4 (M4) and lock-up at a slip zero crossing
+(M7), on a power-on 1-2 shift of the monolithic powertrain."""
+import pytest
+
+from conftest import first_gear_powertrain
+from hm440.models import IX_CONV, IX_E, IX_WE, IX_WL
+from hm440.physics.gearbox import ELEMENTS
+from hm440.physics.transmission import Mode, TransmissionPhysics
+
+
+def c2_ramp(m, t0, rate=4.0e6, p0=2.0e5, p_max=1.5e6):
+    return min(p_max, p0 + rate * (m.t - t0))
+
+
+def run_shift(params, seconds=1.5):
+    m = first_gear_powertrain(params)
+    t0 = m.t
+    history = []
+    for _ in range(int(round(seconds / 1e-3))):
+        m.set_inputs(pressures={"C2": c2_ramp(m, t0)})
+        m.advance(1e-3)
+        history.append((m.t, frozenset(m.mode[0].locked)))
+    return m, history
+
+
+@pytest.fixture(scope="module")
+def shift(params):
+    return run_shift(params)
+
+
+def test_sprag_overruns_then_second_clutch_locks_once(shift):
+    m, history = shift
+    assert history[0][1] == {"C1", "B12"}
+    # C1's reaction falls to zero in the torque phase and its sprag overruns
+    t_release = next(t for t, L in history if "C1" not in L)
+    t_lock = next(t for t, L in history if "C2" in L)
+    assert t_release < t_lock
+    # C2 locks by a located zero crossing of its slip, exactly once
+    c2_events = [ev for ev in m.events if "C2" in ev[1]]
+    assert len(c2_events) == 1
+    # and stays locked: no lock/unlock chatter with 1 ms steps
+    after = [L for t, L in history if t >= t_lock]
+    assert all("C2" in L and "B12" in L for L in after)
+    assert history[-1][1] == {"C2", "B12"}  # 2nd gear
+    assert m.outputs()["gear"] == 2
+
+
+def test_locked_clutch_breaks_away_when_its_reaction_exceeds_capacity(shift, params):
+    m, _ = shift
+    out = m.outputs()
+    rt = out["T_C2"]
+    assert rt > 0
+    # pressure whose static capacity is 80 % of the reaction torque
+    tp = TransmissionPhysics(params)
+    p_low = 0.8 * rt / tp.capacity("C2", 1.0)
+    assert tp.capacity("C2", p_low) < rt
+    m.set_inputs(pressures={"C2": p_low})
+    m.advance(1e-3)
+    assert "C2" not in m.mode[0].locked
+    # it slips the way its reaction torque pushed: turbine ahead of the ring
+    assert m.outputs()["slip_C2"] > 0.0
+
+
+def test_several_elements_change_in_one_step(params):
+    """1st gear with B12 far below its reaction and C1 slightly below: a
+    simultaneous test would release both; releasing the worst first (B12)
+    removes the load on C1, which then holds.  The consistent set is {C1}."""
+    m = first_gear_powertrain(params)
+    tp = m.trans
+    w = m.x[:6]
+    T_E = m.engine_torque(m.t, m.x)
+    mode = m.mode[0]
+    _, info = tp.evaluate(w, mode, T_E, m.x[6], m.pressures)
+    rt = info["reactions"]
+    p = dict(m.pressures)
+    p["C1"] = 0.95 * abs(rt["C1"]) / tp.capacity("C1", 1.0)
+    p["B12"] = 0.05 * abs(rt["B12"]) / tp.capacity("B12", 1.0)
+    new = tp.select_mode(w, mode, T_E, m.x[6], p)
+    assert new.locked == {"C1"}
+    assert new.sign("B12") == (1.0 if rt["B12"] > 0 else -1.0)
+    # both released when both are far below
+    p["C1"] = 0.05 * abs(rt["C1"]) / tp.capacity("C1", 1.0)
+    new = tp.select_mode(w, mode, T_E, m.x[6], p)
+    assert new.locked == frozenset()
+
+
+def test_initial_mode_from_zero_slip(params):
+    """At rest, the pressurized elements lock; unpressurized ones do not."""
+    tp = TransmissionPhysics(params)
+    p = {n: 0.0 for n in ELEMENTS}
+    p.update(C1=1e6, B12=1e6)
+    mode = tp.select_mode([80.0, 0, 0, 0, 0, 0], Mode(), 100.0, 0.0, p)
+    assert mode.locked == {"C1", "B12"}
+
+
+def test_energy_balance_over_a_power_on_1_2_shift(shift, params):
+    """Engine work = change of kinetic (and shaft spring) energy + clutch heat
+    + converter loss + road-load work, within 0.5 % (ours: ~1e-7)."""
+    m0 = first_gear_powertrain(params)
+    x0, E0 = list(m0.x), m0.stored_energy()
+    m, _ = shift
+    x = m.x
+    W_E = x[IX_WE] - x0[IX_WE]
+    heat = sum(x[IX_E + i] - x0[IX_E + i] for i in range(len(ELEMENTS)))
+    conv = x[IX_CONV] - x0[IX_CONV]
+    load = x[IX_WL] - x0[IX_WL]
+    dE = m.stored_energy() - E0
+    assert heat > 5e3 and conv > 0 and load > 0 and W_E > 0
+    residual = W_E - (dE + heat + conv + load)
+    assert abs(residual) < 0.005 * W_E
+    # the balance is exact up to integration error: far tighter than 0.5 %
+    assert abs(residual) < 1e-5 * W_E
+
+
+def test_shift_converges_with_the_step(params):
+    """h = 1 ms and 0.5 ms give the same lock time and clutch energy."""
+    import hm440.models as M
+
+    m1, _ = run_shift(params, 1.0)
+    old = M.PowertrainModel.h_max
+    try:
+        M.PowertrainModel.h_max = 0.5e-3
+        m2, _ = run_shift(params, 1.0)
+    finally:
+        M.PowertrainModel.h_max = old
+    t1 = next(t for t, k in m1.events if "C2" in k)
+    t2 = next(t for t, k in m2.events if "C2" in k)
+    assert abs(t1 - t2) < 2e-4
+    assert m1.outputs()["E_C2"] == pytest.approx(m2.outputs()["E_C2"], rel=2e-3)
