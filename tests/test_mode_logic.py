@@ -127,3 +127,51 @@ def test_shift_converges_with_the_step(params):
     t2 = next(t for t, k in m2.events if "C2" in k)
     assert abs(t1 - t2) < 2e-4
     assert m1.outputs()["E_C2"] == pytest.approx(m2.outputs()["E_C2"], rel=2e-3)
+
+
+def test_lockup_clutch_locks_the_converter(params):
+    """p_LU ramped in 1st gear: the pump-turbine slip crosses zero, the
+    lock-up clutch locks, the converter reports tc_mode 2 and engine, pump and
+    turbine turn together from then on."""
+    m = first_gear_powertrain(params, w_T=300.0, w_P=330.0, T_S=1500.0)
+    t0 = m.t
+    locked_at = None
+    for _ in range(1500):
+        m.set_inputs(pressures={"LU": min(8e5, 2e6 * (m.t - t0))})
+        m.advance(1e-3)
+        if locked_at is None and "LU" in m.mode[0].locked:
+            locked_at = m.t
+        if locked_at is not None:
+            assert "LU" in m.mode[0].locked
+            o = m.outputs()
+            assert o["tc_mode"] == 2
+            assert abs(o["engine_speed"] - o["turbine_speed"]) < 1e-8
+    assert locked_at is not None
+    assert any("LU" in keys for _, keys in m.events)
+    assert m.outputs()["E_LU"] > 0.0
+
+
+def test_lockup_projection_preserves_generalized_momentum(params):
+    """w+ = P w satisfies the new constraint, and for every speed vector v
+    admissible under it, v' M w+ = v' M w (an inelastic lock-up)."""
+    import numpy as np
+
+    from hm440.physics.gearbox import SLIP_ROWS, GearboxSolver
+    from hm440.physics.planetary import constraint_rows
+
+    s = GearboxSolver(params)
+    locked = {"C2", "B12"}
+    P = np.array(s.projector(locked))
+    M = np.diag(s.M)
+    G = np.array([SLIP_ROWS["C2"], SLIP_ROWS["B12"]] + constraint_rows(params.planetary))
+    rng = np.random.default_rng(3)
+    # a state satisfying only the planetary constraints and B12, C2 slipping
+    w = np.array(s.kinematic_speeds({"C1", "B12"}, 300.0))
+    w[0] = 350.0
+    w_plus = P @ w
+    assert np.allclose(G @ w_plus, 0.0, atol=1e-9)
+    null = np.linalg.svd(G)[2][G.shape[0]:]
+    for _ in range(5):
+        v = null.T @ rng.normal(size=null.shape[0])
+        assert v @ M @ w_plus == pytest.approx(v @ M @ w, rel=1e-12)
+    assert s.kinetic_energy(list(w_plus)) < s.kinetic_energy(list(w))
