@@ -129,11 +129,15 @@ class Engine:
     speed-density breathing, 180 deg induction-to-power delay, and the torque
     regression of Crossley & Cook (1991) / Moskwa & Hedrick.
 
-    The throttle characteristic is that of the same published model; the
-    volumetric-efficiency curve eta_v(N) is our calibration, chosen so that
-    the full-throttle steady-state torque peaks at 262 N.m at 2000 rpm and
-    falls to 227 N.m (87 %) at 4400 rpm, the shape of a 3.8 L V6 (fitted by
-    ``benchmarks/engine_calibration.py``).
+    The throttle is Cho & Hedrick's 3.8 L V6 characteristic with MAX = 0.20
+    kg/s (ours); the volumetric-efficiency curve eta_v(N) is our calibration:
+    the full-throttle steady-state torque peaks at 262 N.m at 2000 rpm (thesis)
+    and is 214 N.m at 3800 rpm (114 hp; GM's carbureted 3.8 L V6 of the period
+    was rated 110 hp at 3800 rpm), the value at which the open-loop run
+    reaches the 1-2 shift point with the shaft torque of Table 4.2.1; fitted
+    by ``benchmarks/engine_calibration.py``.  The peak
+    eta_v of 1.04 reflects intake tuning and the regression's origin (a
+    different engine), not a literal breathing efficiency.
     """
 
     V_d: float = 3.8e-3  #: displacement, m^3
@@ -142,12 +146,18 @@ class Engine:
     P_amb: float = 101325.0  #: Pa
     T_m: float = 298.15  #: manifold air temperature, K
     R_air: float = 287.05  #: J/(kg.K)
-    #: throttle flow f(theta) = sum c_i theta^i, g/s, theta in deg
+    #: throttle characteristic: "cho_hedrick" (3.8 L V6 of Cho & Hedrick:
+    #: m_ai = MAX TC(theta) PRI(P_m), TC = 1 - cos(1.14459 theta - 1.06) deg up to
+    #: 79.46 deg, PRI = 1 - exp(9 (P_m/P_amb - 1))) or "crossley_cook" (the
+    #: four-cylinder f(theta) g(P_m) of the MSL example)
+    throttle_model: str = "cho_hedrick"
+    throttle_max_flow: float = 0.20  #: MAX, kg/s (cho_hedrick; ours)
+    #: crossley_cook: f(theta) = sum c_i theta^i, g/s, theta in deg
     throttle_flow: tuple = (2.821, -0.05231, 0.10299, -0.00063)
     #: volumetric efficiency eta_v(N) = eta_peak - eta_curv (N/N_peak - 1)^2
-    eta_peak: float = 0.9936
-    eta_curv: float = 0.0916
-    N_eta_peak: float = 2447.0 * RPM
+    eta_peak: float = 1.0410
+    eta_curv: float = 0.2915
+    N_eta_peak: float = 2383.0 * RPM
     eta_min: float = 0.30  #: floor of the eta_v parabola
     #: induction-to-power delay as a crank angle, rad (180 deg)
     delay_angle: float = math.pi
@@ -176,6 +186,41 @@ class Engine:
 
 
 @dataclass(frozen=True)
+class OncomingProfile:
+    """On-coming pressure of an open-loop upshift (M9; Figure 3.1 is missing):
+    at the shift command the element is filled to ``p_fill``, then the
+    pressure ramps at ``rate`` up to ``p_max``; once the element locks it is
+    held at line pressure."""
+
+    p_fill: float  #: Pa
+    rate: float  #: Pa/s
+    p_max: float  #: Pa
+
+    def pressure(self, tau: float) -> float:
+        """Pressure ``tau`` seconds after the shift command, Pa."""
+        if tau < 0.0:
+            return 0.0
+        return min(self.p_max, self.p_fill + self.rate * tau)
+
+
+@dataclass(frozen=True)
+class OpenLoop:
+    """Open-loop shift control of chapter 3 (M9)."""
+
+    throttle_warmup: float = 12.0  #: deg, first t_warmup seconds
+    t_warmup: float = 3.0  #: s
+    throttle: float = 70.0  #: deg afterwards
+    upshift_mph: tuple = (32.3, 52.8, 70.5)  #: 1-2, 2-3, 3-4 shift points
+    p_line: float = 1.2e6  #: Pa, applied elements
+    #: Pa, the fourth clutch: with Appendix I's geometry (2 surfaces) it holds
+    #: 4th gear at 70 deg throttle only above about 1.6 MPa
+    p_line_C4: float = 2.0e6
+    profile_12: OncomingProfile = OncomingProfile(p_fill=1.5e5, rate=1.7e6, p_max=1.2e6)
+    profile_23: OncomingProfile = OncomingProfile(p_fill=1.0e5, rate=3.8e6, p_max=1.2e6)
+    profile_34: OncomingProfile = OncomingProfile(p_fill=1.0e5, rate=3.8e6, p_max=2.0e6)
+
+
+@dataclass(frozen=True)
 class HM440:
     """The whole parameter set."""
 
@@ -186,6 +231,7 @@ class HM440:
     converter: Converter = field(default_factory=Converter)
     driveline: Driveline = field(default_factory=Driveline)
     engine: Engine = field(default_factory=Engine)
+    open_loop: OpenLoop = field(default_factory=OpenLoop)
 
 
 DEFAULT = HM440()

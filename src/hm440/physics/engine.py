@@ -30,18 +30,26 @@ class EnginePhysics:
         self.k_m = en.R_air * en.T_m / en.V_m  # Pa per kg
 
     def throttle_flow(self, theta: float) -> float:
-        """f(theta), kg/s, theta in deg (0-90)."""
+        """Throttle characteristic at ambient-to-vacuum flow, kg/s (theta in
+        deg, 0-90): MAX TC(theta) (Cho-Hedrick) or f(theta) (Crossley-Cook)."""
         th = in_range("throttle angle", theta, 0.0, self.en.throttle_max)
+        if self.en.throttle_model == "cho_hedrick":
+            if th >= 79.46:
+                return self.en.throttle_max_flow
+            return self.en.throttle_max_flow * (1.0 - math.cos(math.radians(1.14459 * th - 1.06)))
         c = self.en.throttle_flow
         return 1e-3 * (c[0] + th * (c[1] + th * (c[2] + th * c[3])))
 
     def pressure_factor(self, P_m: float) -> float:
-        """g(P_m): choked below P_amb/2, subsonic up to P_amb, none above."""
+        """Pressure-ratio factor: PRI = 1 - exp(9 (P_m/P_amb - 1)) (Cho-Hedrick),
+        or g(P_m), choked below P_amb/2 (Crossley-Cook); none above P_amb."""
         Pa = self.en.P_amb
-        if P_m <= 0.5 * Pa:
-            return 1.0
         if P_m >= Pa:
             return 0.0
+        if self.en.throttle_model == "cho_hedrick":
+            return -math.expm1(9.0 * (P_m / Pa - 1.0))
+        if P_m <= 0.5 * Pa:
+            return 1.0
         return 2.0 / Pa * math.sqrt(P_m * Pa - P_m * P_m)
 
     def eta_v(self, N: float) -> float:

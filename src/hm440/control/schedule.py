@@ -1,0 +1,101 @@
+"""Open-loop shift control of thesis chapter 3 (decision M9).
+
+Throttle 12 deg for the first 3 s, then 70 deg; upshifts when the vehicle
+passes 32.3, 52.8 and 70.5 mph.  Each upshift has a torque phase (the
+on-coming element takes torque while the off-going one still holds) and an
+inertia phase (the off-going element has let go; the turbine falls to its new
+synchronous speed); it ends when the on-coming element locks.
+
+* on-coming element: the parametric profile of :class:`hm440.params.OncomingProfile`
+  (fill, ramp, line pressure), then line pressure once locked;
+* off-going element: C1 (1-2) and C3 (3-4) stay pressurized, their sprags
+  overrun; the 1-2 band (2-3) is released when its reaction torque reaches
+  zero (the text after Figure 3.1).  C1 is released at the 2-3 command (it is
+  not applied in 3rd, Table 2.2.1).
+
+The controller is sampled: :meth:`OpenLoopController.step` takes the
+measurements at a communication point and returns the commands held over the
+next step.  Standard library only.
+"""
+from __future__ import annotations
+
+from ..params import HM440
+from ..physics.checks import finite
+
+NONE, TORQUE_PHASE, INERTIA_PHASE = 0, 1, 2
+
+#: (on-coming, off-going) per upshift from gear g
+UPSHIFTS = {1: ("C2", "C1"), 2: ("C3", "B12"), 3: ("C4", "C3")}
+#: elements applied in each gear (Table 2.2.1, sprag-overrunning ones included)
+APPLIED = {1: ("C1", "B12"), 2: ("C1", "C2", "B12"), 3: ("C2", "C3"), 4: ("C2", "C3", "C4")}
+ELEMENTS = ("C1", "C2", "C3", "C4", "B12", "BR", "LU")
+
+
+class OpenLoopController:
+    """State machine of the open-loop 1-2-3-4 upshifts."""
+
+    def __init__(self, params: HM440, gear: int = 1):
+        self.ol = params.open_loop
+        self.gear = gear
+        self.phase = NONE
+        self.shift_start = None
+        self.released = set()  # off-going elements already vented in this shift
+        self.offgoing_sign = 0.0
+        self.log = []  # (time, event, gear)
+
+    def _profile(self, g):
+        return {1: self.ol.profile_12, 2: self.ol.profile_23, 3: self.ol.profile_34}[g]
+
+    def throttle(self, t: float) -> float:
+        return self.ol.throttle_warmup if t < self.ol.t_warmup else self.ol.throttle
+
+    def step(self, t: float, meas: dict) -> dict:
+        """Commands for the step starting at ``t`` from measurements
+        ``meas`` (vehicle_speed_mph, locked_X, T_X)."""
+        t = finite("time", t)
+        v = finite("vehicle_speed_mph", meas["vehicle_speed_mph"])
+        g = self.gear
+        if self.phase == NONE and g in UPSHIFTS and v >= self.ol.upshift_mph[g - 1]:
+            self.phase, self.shift_start = TORQUE_PHASE, t
+            self.released = {"C1"} if g == 2 else set()
+            on, off = UPSHIFTS[g]
+            self.offgoing_sign = 1.0 if finite(f"T_{off}", meas[f"T_{off}"]) >= 0 else -1.0
+            self.log.append((t, "command", g))
+        if self.phase != NONE:
+            on, off = UPSHIFTS[g]
+            if self.phase == TORQUE_PHASE:
+                if off in ("C1", "C3"):
+                    done = not meas[f"locked_{off}"]  # its sprag overruns
+                else:
+                    T_off = finite(f"T_{off}", meas[f"T_{off}"])
+                    done = T_off * self.offgoing_sign <= 0.0 or not meas[f"locked_{off}"]
+                    if done:
+                        self.released.add(off)
+                if done:
+                    self.phase = INERTIA_PHASE
+                    self.log.append((t, "torque_phase_end", g))
+            if self.phase == INERTIA_PHASE and meas[f"locked_{on}"]:
+                self.log.append((t, "end", g))
+                self.gear = g = g + 1
+                self.phase, self.shift_start = NONE, None
+                self.released = set()
+        p = {n: 0.0 for n in ELEMENTS}
+        for n in APPLIED[g]:
+            p[n] = self.ol.p_line_C4 if n == "C4" else self.ol.p_line
+        if self.phase != NONE:
+            on, _ = UPSHIFTS[g]
+            p[on] = self._profile(g).pressure(t - self.shift_start)
+            for n in self.released:
+                p[n] = 0.0
+        return {"throttle": self.throttle(t), "pressures": p, "shift_phase": self.phase,
+                "gear_command": g}
+
+    def get_state(self) -> dict:
+        return {"gear": self.gear, "phase": self.phase, "shift_start": self.shift_start,
+                "released": sorted(self.released), "offgoing_sign": self.offgoing_sign,
+                "log": [list(e) for e in self.log]}
+
+    def set_state(self, s: dict):
+        self.gear, self.phase, self.shift_start = s["gear"], s["phase"], s["shift_start"]
+        self.released, self.offgoing_sign = set(s["released"]), s["offgoing_sign"]
+        self.log = [tuple(e) for e in s["log"]]
