@@ -1,51 +1,115 @@
-"""Command line: ``hm440 <command>``.
+"""Command line: ``hm440 <command>`` (DESIGN.md 4).
 
-Commands available now: ``tables`` (print the physics-core comparison) and
-``reproduce --out DIR`` (write what is reproduced so far into DIR/report.md).
-The build/simulate/reference/report commands of DESIGN.md 4 come with the
-issues that add the FMUs, the master and the reference runs.
+* ``hm440 reference open-loop --output F.csv``: the chapter-3 run without FMI;
+* ``hm440 report F.csv --output metrics.json``: shift metrics of a result;
+* ``hm440 reproduce --out DIR``: everything reproduced so far, with
+  DIR/report.md, DIR/figures/, DIR/metrics.json and the result CSVs;
+* ``hm440 tables``: the physics-core comparison with the thesis.
+
+``build``, ``simulate`` and ``reference closed-loop`` come with the FMU, SSP
+and closed-loop work and say so when called.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import pathlib
 import sys
+import time
 
 from . import __version__
-from .core_tables import markdown
 from .params import DEFAULT
 
 
-def _reproduce(args) -> int:
-    out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    print(f"[1/1] physics core: gear ratios, inertias, coefficients, engine curve", flush=True)
-    text = ("# HM440 reproduction report\n\n"
-            f"hm440 {__version__}.  Stage: physics core (thesis chapter 2).  The open-loop\n"
-            "and closed-loop runs are not part of this build yet.\n\n"
-            "## Physics core against the thesis\n\n" + markdown(DEFAULT))
-    (out / "report.md").write_text(text)
-    print(text)
-    print(f"wrote {out / 'report.md'}")
+def _progress(t, gear):
+    print(f"  t = {t:5.1f} s, gear {gear}", file=sys.stderr, flush=True)
+
+
+def _reference(args) -> int:
+    from .reference import open_loop, write_csv
+
+    if args.scenario != "open-loop":
+        print("hm440: the closed-loop reference is not implemented yet (thesis chapter 4)",
+              file=sys.stderr)
+        return 2
+    if args.step_size <= 0:
+        print("hm440: --step-size must be positive", file=sys.stderr)
+        return 2
+    import hm440.models as models
+
+    models.PowertrainModel.h_max = min(models.H_MAX, args.step_size)
+    cols, rows, _ = open_loop(DEFAULT, h=args.step_size, stop_time=args.stop_time,
+                              progress=_progress)
+    write_csv(args.output, cols, rows)
+    print(f"wrote {args.output} ({len(rows)} rows)")
     return 0
+
+
+def _report(args) -> int:
+    from .analysis import Run, metrics
+    from .reference import read_csv
+
+    try:
+        cols, rows = read_csv(args.result)
+        m = metrics(Run(cols, rows))
+    except (OSError, KeyError, ValueError) as e:
+        print(f"hm440 report: {e}", file=sys.stderr)
+        return 2
+    pathlib.Path(args.output).write_text(json.dumps(m, indent=2))
+    print(f"wrote {args.output}")
+    return 0
+
+
+def _reproduce(args) -> int:
+    from .report import reproduce
+
+    return reproduce(pathlib.Path(args.out), short=args.short)
 
 
 def _tables(args) -> int:
+    from .core_tables import markdown
+
     print(markdown(DEFAULT))
     return 0
+
+
+def _not_yet(args) -> int:
+    print(f"hm440 {args.cmd}: not implemented yet (the FMU/SSP issues add it)", file=sys.stderr)
+    return 2
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="hm440", description=__doc__.splitlines()[0])
     ap.add_argument("--version", action="version", version=f"hm440 {__version__}")
     sub = ap.add_subparsers(dest="cmd", required=True)
-    p = sub.add_parser("reproduce", help="write the reproduction report into a folder")
+    p = sub.add_parser("reference", help="monolithic reference run (no FMI)")
+    p.add_argument("scenario", choices=["open-loop", "closed-loop"])
+    p.add_argument("--output", required=True, help="result CSV")
+    p.add_argument("--stop-time", type=float, default=None,
+                   help="stop time, s (default: 3 s after the 3-4 shift)")
+    p.add_argument("--step-size", type=float, default=1e-3, help="step, s (default 0.001)")
+    p.set_defaults(func=_reference)
+    p = sub.add_parser("report", help="metrics.json from a result CSV")
+    p.add_argument("result")
+    p.add_argument("--output", required=True)
+    p.set_defaults(func=_report)
+    p = sub.add_parser("reproduce", help="reproduce the thesis into a folder")
     p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--short", action="store_true",
+                   help="shortened scenario (up to 1 s after the 1-2 shift), for tests")
     p.set_defaults(func=_reproduce)
     p = sub.add_parser("tables", help="print the physics-core comparison with the thesis")
     p.set_defaults(func=_tables)
+    for name in ("build", "simulate"):
+        p = sub.add_parser(name, help="not implemented yet")
+        p.add_argument("rest", nargs="*")
+        p.set_defaults(func=_not_yet)
     args = ap.parse_args(argv)
-    return args.func(args)
+    t0 = time.time()
+    rc = args.func(args)
+    if args.cmd == "reproduce":
+        print(f"done in {time.time() - t0:.1f} s")
+    return rc
 
 
 if __name__ == "__main__":

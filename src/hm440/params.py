@@ -211,13 +211,16 @@ class OpenLoop:
     t_warmup: float = 3.0  #: s
     throttle: float = 70.0  #: deg afterwards
     upshift_mph: tuple = (32.3, 52.8, 70.5)  #: 1-2, 2-3, 3-4 shift points
-    p_line: float = 1.2e6  #: Pa, applied elements
+    #: Pa, applied elements.  At 1.2 MPa the second clutch (765 N.m static)
+    #: is loaded to 754 N.m at the end of the 2-3 shift and slips at the lock
+    #: of C3 in some step sizes; 1.5 MPa gives it a margin
+    p_line: float = 1.5e6
     #: Pa, the fourth clutch: with Appendix I's geometry (2 surfaces) it holds
     #: 4th gear at 70 deg throttle only above about 1.6 MPa
     p_line_C4: float = 2.0e6
-    profile_12: OncomingProfile = OncomingProfile(p_fill=1.5e5, rate=1.7e6, p_max=1.2e6)
-    profile_23: OncomingProfile = OncomingProfile(p_fill=1.0e5, rate=3.8e6, p_max=1.2e6)
-    profile_34: OncomingProfile = OncomingProfile(p_fill=1.0e5, rate=3.8e6, p_max=2.0e6)
+    profile_12: OncomingProfile = OncomingProfile(p_fill=2.0e5, rate=2.05e6, p_max=1.2e6)
+    profile_23: OncomingProfile = OncomingProfile(p_fill=1.0e5, rate=2.7e6, p_max=1.2e6)
+    profile_34: OncomingProfile = OncomingProfile(p_fill=1.0e5, rate=6.0e6, p_max=2.0e6)
 
 
 @dataclass(frozen=True)

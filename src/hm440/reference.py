@@ -83,8 +83,7 @@ def write_csv(path, columns, rows):
         w = csv.writer(f)
         w.writerow(columns)
         for r in rows:
-            w.writerow([repr(v) if not float(v).is_integer() else int(v) if abs(v) < 1e15 else v
-                        for v in r])
+            w.writerow([repr(float(v)) for v in r])
 
 
 def read_csv(path):

@@ -1,0 +1,179 @@
+"""Shift metrics of a run (DESIGN.md 4, metrics.json): shift times, clutch
+energy (eq. 3.1), speeds and torques at the shift points, the shaft
+resonance frequencies measured from the simulated T_S, jerk."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+ONCOMING = {1: "C2", 2: "C3", 3: "C4"}
+SHIFT_NAMES = {1: "1-2", 2: "2-3", 3: "3-4"}
+
+
+class Run:
+    """A result table: ``time`` and ``<component>.<variable>`` columns."""
+
+    def __init__(self, columns, rows):
+        self.columns = list(columns)
+        self.data = np.asarray(rows, dtype=float)
+        if self.data.ndim != 2 or self.data.shape[1] != len(self.columns):
+            raise ValueError("result rows do not match the columns")
+        self.index = {c: i for i, c in enumerate(self.columns)}
+        if "time" not in self.index:
+            raise ValueError("result has no 'time' column")
+        if not np.all(np.isfinite(self.data)):
+            bad = [c for c, i in self.index.items() if not np.all(np.isfinite(self.data[:, i]))]
+            raise ValueError(f"result has non-finite values in {bad[:5]}")
+
+    def __getitem__(self, name) -> np.ndarray:
+        try:
+            return self.data[:, self.index[name]]
+        except KeyError:
+            raise KeyError(f"result has no column {name!r}") from None
+
+    @property
+    def t(self) -> np.ndarray:
+        return self["time"]
+
+    def at(self, name, time) -> float:
+        return float(np.interp(time, self.t, self[name]))
+
+
+def shift_events(run: Run) -> list[dict]:
+    """Command, torque-phase end and end of each upshift from the
+    controller's shift_phase (0 none, 1 torque phase, 2 inertia phase)."""
+    ph = run["controller.shift_phase"]
+    t = run.t
+    events = []
+    cur = None
+    for i in range(1, len(ph)):
+        a, b = ph[i - 1], ph[i]
+        if a == 0 and b == 1:
+            cur = {"command_time": float(t[i])}
+        elif cur is not None and a == 1 and b == 2:
+            cur["torque_phase_end_time"] = float(t[i])
+        elif cur is not None and a == 2 and b == 0:
+            cur["end_time"] = float(t[i])
+            events.append(cur)
+            cur = None
+    return events
+
+
+def _crossing(t, y, i):
+    """Time in (t[i-1], t[i]] where y, extrapolated linearly from rows i-2
+    and i-1, reaches zero (the event between two samples)."""
+    if i < 2:
+        return float(t[i])
+    y1, y2 = y[i - 2], y[i - 1]
+    if y1 == y2:
+        return float(t[i])
+    tc = t[i - 1] + y2 * (t[i - 1] - t[i - 2]) / (y1 - y2)
+    return float(min(max(tc, t[i - 1]), t[i]))
+
+
+def oscillation_frequency(t, y) -> float:
+    """Angular frequency (rad/s) of the oscillation in y: least-squares fit
+    of a linear trend plus an exponentially growing or decaying sinusoid,
+    started from the mean spacing of the zero crossings about the trend."""
+    from scipy.optimize import curve_fit
+
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    if len(t) < 12:
+        return math.nan
+    tt = t - t[0]
+    r = y - np.polyval(np.polyfit(tt, y, 1), tt)
+    s = np.signbit(r)
+    idx = np.nonzero(s[1:] != s[:-1])[0]
+    if len(idx) < 3:
+        return math.nan
+    w0 = math.pi / float(np.mean(np.diff(tt[idx])))
+    amp = 0.5 * (r.max() - r.min())
+
+    def model(x, c0, c1, a, sig, w, ph):
+        return c0 + c1 * x + a * np.exp(-sig * x) * np.cos(w * x + ph)
+
+    best = None
+    for ph in np.linspace(0, 2 * math.pi, 8, endpoint=False):
+        try:
+            p, _ = curve_fit(model, tt, y, p0=[y.mean(), 0.0, amp, 0.0, w0, ph], maxfev=4000)
+        except RuntimeError:
+            continue
+        res = float(np.sum((model(tt, *p) - y) ** 2))
+        if best is None or res < best[0]:
+            best = (res, abs(p[4]))
+    return math.nan if best is None else best[1]
+
+
+#: the thesis's 2nd-gear window (7.625-7.975 s) relative to its shift end
+#: (7.575 s, the end of its inertia-phase window)
+SECOND_GEAR_WINDOW = (0.05, 0.40)
+
+
+def resonance(run: Run, shifts: list[dict], second_gear_window=SECOND_GEAR_WINDOW) -> dict:
+    """Shaft resonances measured from T_S in the thesis's two windows: the
+    1-2 inertia phase (its 7.225-7.575 s) and 2nd gear (0.05-0.40 s after the
+    shift end).  The 2nd-gear oscillation is damped by the converter
+    (zeta about 0.2), so the measured frequency depends on the window: 64.5
+    rad/s over 0-0.3 s, 71.3 rad/s over the thesis's window."""
+    out = {"inertia_phase_1_2_rad_s": math.nan, "second_gear_rad_s": math.nan}
+    if not shifts:
+        return out
+    s = shifts[0]
+    t, T_S = run.t, run["driveline.shaft_torque"]
+    m = (t >= s["torque_phase_end_time"]) & (t <= s["end_time"])
+    out["inertia_phase_1_2_rad_s"] = oscillation_frequency(t[m], T_S[m])
+    a, b = s["end_time"] + second_gear_window[0], s["end_time"] + second_gear_window[1]
+    if len(shifts) > 1:
+        b = min(b, shifts[1]["command_time"])
+    m = (t >= a) & (t <= b)
+    out["second_gear_rad_s"] = oscillation_frequency(t[m], T_S[m])
+    return out
+
+
+OFFGOING = {1: "C1", 2: "B12", 3: "C3"}
+
+
+def shift_metrics(run: Run) -> list[dict]:
+    """The metrics.json ``shifts`` list.  The command time is the controller's
+    sample; the torque-phase end (the off-going reaction reaching zero) and
+    the end (the on-coming slip reaching zero) are located between samples."""
+    out = []
+    t = run.t
+    for k, ev in enumerate(shift_events(run), start=1):
+        on, off = ONCOMING[k], OFFGOING[k]
+        t0 = ev["command_time"]
+        i0 = int(np.searchsorted(t, t0))
+        lk = run[f"transmission.locked_{on}"]
+        i_end = i0 + int(np.argmax(lk[i0:] > 0.5))
+        t1 = _crossing(t, run[f"transmission.slip_{on}"], i_end)
+        lo = run[f"transmission.locked_{off}"]
+        T_off = run[f"transmission.T_{off}"]
+        sign0 = 1.0 if T_off[i0] >= 0 else -1.0
+        released = (lo[i0:] < 0.5) | (T_off[i0:] * sign0 <= 0.0)
+        i_tp = i0 + int(np.argmax(released))
+        t_tp = _crossing(t, T_off, i_tp)
+        after = (t >= t1) & (t <= t1 + 1.0)
+        out.append({
+            "shift": SHIFT_NAMES[k], "oncoming": on,
+            "command_time": t0,
+            "torque_phase_end_time": t_tp,
+            "end_time": t1,
+            "clutch_energy_J": run.at(f"transmission.E_{on}", t1) - run.at(f"transmission.E_{on}", t0),
+            "vehicle_speed_mph_at_command": run.at("driveline.vehicle_speed_mph", t0),
+            "turbine_speed_rpm_at_end": run.at("transmission.turbine_speed", t1) * 60 / (2 * math.pi),
+            "shaft_torque_at_end_Nm": run.at("driveline.shaft_torque", t1),
+            "shaft_torque_peak_Nm": float(np.max(run["driveline.shaft_torque"][after])),
+        })
+    return out
+
+
+def jerk(run: Run) -> np.ndarray:
+    """Vehicle jerk, m/s^3 (derivative of the vehicle acceleration)."""
+    return np.gradient(run["driveline.vehicle_acceleration"], run.t)
+
+
+def metrics(run: Run) -> dict:
+    shifts = shift_metrics(run)
+    return {"shifts": shifts, "resonance": resonance(run, shifts)}

@@ -1,0 +1,128 @@
+"""PNG figures of what the thesis plots (its figures are missing from the
+text; these show our runs with the same quantities and units)."""
+from __future__ import annotations
+
+import math
+import pathlib
+
+import numpy as np
+
+from .analysis import Run, jerk
+
+RPM_PER_RADS = 60.0 / (2.0 * math.pi)
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _fig(plt, title, ylabel, xlabel="time (s)"):
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    ax.set_title(title)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.4)
+    return fig, ax
+
+
+def _save(fig, path):
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return path
+
+
+def open_loop_figures(run: Run, shifts: list[dict], out_dir) -> list[pathlib.Path]:
+    """Figures 3.2-3.6 (the 1-4 run) and 3.1.1-3.1.8 (the 1-2 shift)."""
+    plt = _plt()
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t = run.t
+    files = []
+
+    def marks(ax, window=None):
+        for s in shifts:
+            for key, style in (("command_time", ":"), ("end_time", "--")):
+                x = s[key]
+                if window is None or window[0] <= x <= window[1]:
+                    ax.axvline(x, color="grey", ls=style, lw=0.8)
+
+    fig, ax = _fig(plt, "Figure 3.2: engine and turbine speed", "speed (rpm)")
+    ax.plot(t, run["transmission.engine_speed"] * RPM_PER_RADS, label="engine (pump)")
+    ax.plot(t, run["transmission.turbine_speed"] * RPM_PER_RADS, label="turbine")
+    marks(ax)
+    ax.legend()
+    files.append(_save(fig, out / "fig_3_2_speeds.png"))
+
+    fig, ax = _fig(plt, "Figure 3.3: engine and pump torque", "torque (N.m)")
+    ax.plot(t, run["engine.engine_torque"], label="engine")
+    ax.plot(t, run["transmission.pump_torque"], label="pump")
+    marks(ax)
+    ax.legend()
+    files.append(_save(fig, out / "fig_3_3_engine_pump_torque.png"))
+
+    fig, ax = _fig(plt, "Figure 3.4: pump and turbine torque", "torque (N.m)")
+    ax.plot(t, run["transmission.pump_torque"], label="pump")
+    ax.plot(t, run["transmission.turbine_torque"], label="turbine")
+    marks(ax)
+    ax.legend()
+    files.append(_save(fig, out / "fig_3_4_pump_turbine_torque.png"))
+
+    fig, ax = _fig(plt, "Figure 3.5: output shaft torque", "T_S (N.m)")
+    ax.plot(t, run["driveline.shaft_torque"])
+    marks(ax)
+    files.append(_save(fig, out / "fig_3_5_shaft_torque.png"))
+
+    fig, ax = _fig(plt, "Figure 3.6: vehicle acceleration", "acceleration (m/s^2)")
+    ax.plot(t, run["driveline.vehicle_acceleration"])
+    marks(ax)
+    files.append(_save(fig, out / "fig_3_6_vehicle_acceleration.png"))
+
+    if not shifts:
+        return files
+    s = shifts[0]
+    w = (s["command_time"] - 0.2, s["end_time"] + 1.0)
+    m = (t >= w[0]) & (t <= w[1])
+    tt = t[m]
+
+    def detail(num, title, ylabel, series, name):
+        fig, ax = _fig(plt, f"Figure 3.1.{num}: {title} (1-2 shift)", ylabel)
+        for label, y in series:
+            ax.plot(tt, y[m], label=label)
+        marks(ax, w)
+        if len(series) > 1:
+            ax.legend()
+        files.append(_save(fig, out / f"fig_3_1_{num}_{name}.png"))
+
+    detail(1, "engine and turbine speed", "speed (rpm)",
+           [("engine", run["transmission.engine_speed"] * RPM_PER_RADS),
+            ("turbine", run["transmission.turbine_speed"] * RPM_PER_RADS)], "speeds")
+    detail(2, "engine and pump torque", "torque (N.m)",
+           [("engine", run["engine.engine_torque"]), ("pump", run["transmission.pump_torque"]),
+            ("turbine", run["transmission.turbine_torque"])], "torques")
+    detail(3, "clutch torques", "torque (N.m)",
+           [("T_C1 (input, off-going)", run["transmission.T_C1"]),
+            ("T_C2 (second, on-coming)", run["transmission.T_C2"])], "clutch_torques")
+    detail(4, "output shaft torque", "T_S (N.m)", [("T_S", run["driveline.shaft_torque"])],
+           "shaft_torque")
+    detail(5, "vehicle acceleration", "acceleration (m/s^2)",
+           [("a", run["driveline.vehicle_acceleration"])], "acceleration")
+    detail(6, "turbine speed and w_RR = 1.57 w_CR", "speed (rad/s)",
+           [("w_T", run["transmission.turbine_speed"]), ("w_RR", run["transmission.w_RR"])],
+           "slip_c2")
+    detail(7, "shaft torque rate", "dT_S/dt (N.m/s)",
+           [("dT_S/dt", run["driveline.shaft_torque_rate"])], "shaft_torque_rate")
+    detail(8, "shaft torque", "T_S (N.m)", [("T_S", run["driveline.shaft_torque"])],
+           "shaft_torque_b")
+    fig, ax = _fig(plt, "1-2 shift: vehicle jerk", "jerk (m/s^3)")
+    ax.plot(tt, jerk(run)[m])
+    marks(ax, w)
+    files.append(_save(fig, out / "fig_1_2_jerk.png"))
+    return files

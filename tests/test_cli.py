@@ -1,0 +1,53 @@
+"""The command line of DESIGN.md 4, end to end on a shortened scenario."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from hm440.cli import main
+from hm440.reference import COLUMNS, read_csv
+
+
+def test_reference_and_report(tmp_path):
+    csv = tmp_path / "ol.csv"
+    assert main(["reference", "open-loop", "--stop-time", "7.6", "--output", str(csv)]) == 0
+    cols, rows = read_csv(csv)
+    assert cols == list(COLUMNS)
+    assert cols[0] == "time" and "driveline.shaft_torque" in cols
+    assert "transmission.locked_C2" in cols and "controller.p_C2" in cols
+    assert rows[-1][0] == pytest.approx(7.6)
+    out = tmp_path / "metrics.json"
+    assert main(["report", str(csv), "--output", str(out)]) == 0
+    m = json.loads(out.read_text())
+    s = m["shifts"][0]
+    assert s["shift"] == "1-2" and s["oncoming"] == "C2"
+    for key in ("command_time", "torque_phase_end_time", "end_time", "clutch_energy_J",
+                "vehicle_speed_mph_at_command", "turbine_speed_rpm_at_end",
+                "shaft_torque_at_end_Nm", "shaft_torque_peak_Nm"):
+        assert isinstance(s[key], float)
+    assert set(m["resonance"]) == {"inertia_phase_1_2_rad_s", "second_gear_rad_s"}
+
+
+def test_report_of_a_bad_file_is_a_clear_error(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,foo\n0,1\n")
+    assert main(["report", str(bad), "--output", str(tmp_path / "m.json")]) == 2
+    assert "no column" in capsys.readouterr().err
+
+
+def test_unimplemented_commands_say_so():
+    r = subprocess.run([sys.executable, "-m", "hm440.cli", "reference", "closed-loop",
+                        "--output", "x.csv"], capture_output=True, text=True)
+    assert r.returncode == 2 and "not implemented yet" in r.stderr
+
+
+def test_reproduce_short(tmp_path):
+    out = tmp_path / "out"
+    assert main(["reproduce", "--out", str(out), "--short"]) == 0
+    text = (out / "report.md").read_text()
+    assert "Table 2.2.1" in text and "Table 3.1 clutch energy 1-2" in text
+    assert (out / "metrics.json").exists() and (out / "open_loop_reference.csv").exists()
+    figs = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert "fig_3_1_4_shaft_torque.png" in figs and "fig_3_2_speeds.png" in figs
+    assert len(figs) >= 13
