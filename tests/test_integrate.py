@@ -59,7 +59,7 @@ def test_events_are_located_inside_the_step():
     assert s.crossings[0] == pytest.approx(math.pi / 2, abs=1e-9)
 
 
-RUNTIME = ["params.py", "integrate.py", "models.py", "physics", "control"]
+RUNTIME = ["params.py", "integrate.py", "models.py", "physics", "control", "fmu/interfaces.py"]
 
 
 def _imports(path):
@@ -87,3 +87,21 @@ def test_runtime_code_is_standard_library_only():
                 continue
             assert mod in stdlib or mod == "__future__", f"{f.name} imports {mod}"
             assert mod != "hm440", f"{f.name}: absolute import of hm440"
+
+
+def test_fmu_slave_imports_only_stdlib_and_pythonfmu():
+    """fmu/slave.py runs inside the FMU next to the pythonfmu copy it ships."""
+    for mod, level in _imports(SRC / "fmu" / "slave.py"):
+        if not level:
+            assert mod in sys.stdlib_module_names or mod in ("__future__", "pythonfmu"), mod
+
+
+def test_the_build_ships_exactly_the_checked_runtime():
+    from hm440.fmu.build import runtime_files
+
+    shipped = {str(f.relative_to(SRC)) for f in runtime_files()}
+    checked = set()
+    for item in RUNTIME + ["fmu/slave.py", "__init__.py", "fmu/__init__.py"]:
+        p = SRC / item
+        checked |= {str(f.relative_to(SRC)) for f in (p.rglob("*.py") if p.is_dir() else [p])}
+    assert shipped <= checked

@@ -6,8 +6,10 @@
   DIR/report.md, DIR/figures/, DIR/metrics.json and the result CSVs;
 * ``hm440 tables``: the physics-core comparison with the thesis.
 
-``build``, ``simulate`` and ``reference closed-loop`` come with the FMU, SSP
-and closed-loop work and say so when called.
+* ``hm440 build``: the four FMUs into build/fmus/.
+
+``simulate`` and ``reference closed-loop`` come with the SSP and closed-loop
+work and say so when called.
 """
 from __future__ import annotations
 
@@ -73,6 +75,19 @@ def _tables(args) -> int:
     return 0
 
 
+def _build(args) -> int:
+    from .fmu.build import BuildError, build_all
+
+    try:
+        built = build_all(pathlib.Path(args.out) / "fmus")
+    except BuildError as e:
+        print(f"hm440 build: {e}", file=sys.stderr)
+        return 2
+    for f in built:
+        print(f"wrote {f}")
+    return 0
+
+
 def _not_yet(args) -> int:
     print(f"hm440 {args.cmd}: not implemented yet (the FMU/SSP issues add it)", file=sys.stderr)
     return 2
@@ -100,7 +115,10 @@ def main(argv=None) -> int:
     p.set_defaults(func=_reproduce)
     p = sub.add_parser("tables", help="print the physics-core comparison with the thesis")
     p.set_defaults(func=_tables)
-    for name in ("build", "simulate"):
+    p = sub.add_parser("build", help="build the four FMUs into OUT/fmus (default build/)")
+    p.add_argument("--out", default="build", help="output folder (default build)")
+    p.set_defaults(func=_build)
+    for name in ("simulate",):
         p = sub.add_parser(name, help="not implemented yet")
         p.add_argument("rest", nargs="*")
         p.set_defaults(func=_not_yet)

@@ -90,6 +90,15 @@ class OpenLoopController:
         return {"throttle": self.throttle(t), "pressures": p, "shift_phase": self.phase,
                 "gear_command": g}
 
+    def peek(self, t: float, meas: dict) -> dict:
+        """The commands :meth:`step` would give, without changing the state
+        (the outputs of the Controller FMU at a communication point)."""
+        saved = self.get_state()
+        try:
+            return self.step(t, meas)
+        finally:
+            self.set_state(saved)
+
     def get_state(self) -> dict:
         return {"gear": self.gear, "phase": self.phase, "shift_start": self.shift_start,
                 "released": sorted(self.released), "offgoing_sign": self.offgoing_sign,

@@ -1,0 +1,25 @@
+"""Engine FMU: 3.8 L mean-value engine (M8); throttle -> torque."""
+import importlib
+
+_RT = "hm440"  # the build replaces this with the FMU's private copy of the runtime
+_slave = importlib.import_module(_RT + ".fmu.slave")
+_models = importlib.import_module(_RT + ".models")
+
+
+class Engine(_slave.Hm440Slave):
+    """HM440 engine: 3.8 L V6 mean-value model, throttle and speed in, torque out."""
+
+    fmu_name = "Engine"
+
+    def make_model(self, params, p):
+        return _models.EngineModel(params, speed0=p["initial_engine_speed"],
+                                   throttle0=p["initial_throttle"])
+
+    def apply_inputs(self, m, u):
+        m.set_inputs(speed=u["engine_speed"], throttle=u["throttle"],
+                     spark=u["spark_advance"], afr=u["air_fuel_ratio"],
+                     torque_request=u["torque_request"],
+                     request_active=u["torque_request_active"])
+
+    def read_outputs(self, m, u):
+        return m.outputs()

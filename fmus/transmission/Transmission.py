@@ -1,0 +1,24 @@
+"""Transmission FMU: torque converter with lock-up + HM440 gearbox + engine inertia."""
+import importlib
+
+_RT = "hm440"  # the build replaces this with the FMU's private copy of the runtime
+_slave = importlib.import_module(_RT + ".fmu.slave")
+_models = importlib.import_module(_RT + ".models")
+ELEMENTS = ("C1", "C2", "C3", "C4", "B12", "BR", "LU")
+
+
+class Transmission(_slave.Hm440Slave):
+    """HM440 transmission: converter, lock-up clutch, compound planetary, C1-C4, B12, BR."""
+
+    fmu_name = "Transmission"
+
+    def make_model(self, params, p):
+        w0 = [p[f"initial_{c}"] for c in ("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR")]
+        return _models.TransmissionModel(params, w0=w0)
+
+    def apply_inputs(self, m, u):
+        m.set_inputs(T_E=u["engine_torque"], T_S=u["shaft_torque"],
+                     pressures={n: u[f"p_{n}"] for n in ELEMENTS})
+
+    def read_outputs(self, m, u):
+        return m.outputs()

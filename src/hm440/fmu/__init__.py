@@ -1,0 +1,1 @@
+"""The FMU layer: interface tables (stdlib), the pythonfmu slave base, the build."""

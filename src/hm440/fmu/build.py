@@ -1,0 +1,180 @@
+"""``hm440 build``: the four FMUs into build/fmus/ (pythonfmu), each with a
+private copy of the runtime, and modelDescription.xml completed (units,
+dependencies, InitialUnknowns) so that ``fmpy validate`` passes.
+
+Each FMU carries the standard-library-only part of hm440 (params, physics,
+integrate, models, control, fmu.interfaces, fmu.slave) as a package named
+``hm440_rt_<version>_<content hash>_<fmu>``: unique per FMU and build, so it
+never collides in sys.modules with another FMU, another build or an
+installed hm440 (all pythonfmu FMUs of a process share one interpreter).
+The wrapper imports all of it when the FMU loads.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+
+from lxml import etree
+
+from .. import __version__
+from . import interfaces
+
+SRC = pathlib.Path(__file__).resolve().parents[1]  # src/hm440
+ROOT = SRC.parents[1]
+FMU_SCRIPTS = {"Engine": "engine/Engine.py", "Transmission": "transmission/Transmission.py",
+               "Driveline": "driveline/Driveline.py", "Controller": "controller/Controller.py"}
+RUNTIME_FILES = ["__init__.py", "params.py", "integrate.py", "models.py", "physics/*.py",
+                 "control/*.py", "fmu/__init__.py", "fmu/interfaces.py", "fmu/slave.py"]
+
+
+class BuildError(RuntimeError):
+    pass
+
+
+def fmu_sources() -> pathlib.Path:
+    """The folder of the FMU wrapper scripts (fmus/ in the source tree)."""
+    d = ROOT / "fmus"
+    if not d.is_dir():
+        raise BuildError(f"FMU wrapper scripts not found at {d} (run from a source checkout)")
+    return d
+
+
+def runtime_files() -> list[pathlib.Path]:
+    files = []
+    for pat in RUNTIME_FILES:
+        found = sorted(SRC.glob(pat))
+        if not found:
+            raise BuildError(f"runtime file {pat} missing under {SRC}")
+        files += found
+    return files
+
+
+def runtime_name(fmu: str) -> str:
+    """The private runtime package of one FMU: unique per FMU and per content,
+    so that no FMU ever imports from another FMU's (possibly deleted) unzip
+    folder through a shared sys.modules entry."""
+    h = hashlib.sha256()
+    for f in runtime_files():
+        h.update(str(f.relative_to(SRC)).encode())
+        h.update(f.read_bytes())
+    return f"hm440_rt_{__version__.replace('.', '_')}_{h.hexdigest()[:10]}_{fmu.lower()}"
+
+
+def _stage_runtime(dest: pathlib.Path, name: str) -> pathlib.Path:
+    pkg = dest / name
+    for f in runtime_files():
+        target = pkg / f.relative_to(SRC)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(f, target)
+    return pkg
+
+
+def build_fmu(name: str, out_dir: pathlib.Path) -> pathlib.Path:
+    rt = runtime_name(name)
+    with tempfile.TemporaryDirectory(prefix=f"hm440-{name}-") as tmp:
+        stage = pathlib.Path(tmp)
+        pkg = _stage_runtime(stage, rt)
+        src = (fmu_sources() / FMU_SCRIPTS[name]).read_text()
+        marker = '_RT = "hm440"'
+        if marker not in src:
+            raise BuildError(f"{FMU_SCRIPTS[name]}: runtime marker {marker!r} missing")
+        script = stage / f"{name}.py"
+        script.write_text(src.replace(marker, f'_RT = "{rt}"'))
+        dest = stage / "dist"
+        env = dict(os.environ, PYTHONPATH=str(stage))
+        cmd = [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(dest),
+               "--no-external-tool", "--handle-state", "--serialize-state", str(pkg)]
+        r = subprocess.run(cmd, cwd=stage, env=env, capture_output=True, text=True)
+        if r.returncode != 0 or not (dest / f"{name}.fmu").exists():
+            raise BuildError(f"pythonfmu build of {name} failed:\n{r.stdout}\n{r.stderr}")
+        out_dir.mkdir(parents=True, exist_ok=True)
+        target = out_dir / f"{name}.fmu"
+        _postprocess(dest / f"{name}.fmu", target, name)
+    return target
+
+
+def _unit_definitions(units) -> etree._Element:
+    ud = etree.Element("UnitDefinitions")
+    for u in sorted(units):
+        e = etree.SubElement(ud, "Unit", name=u)
+        spec = dict(interfaces.UNITS[u])
+        factor = spec.pop("factor", None)
+        attrs = {k: str(v) for k, v in spec.items()}
+        if factor is not None:
+            attrs["factor"] = repr(factor)
+        etree.SubElement(e, "BaseUnit", **attrs)
+    return ud
+
+
+def complete_model_description(xml: bytes, name: str) -> bytes:
+    """Units, output dependencies and InitialUnknowns from the interface table."""
+    table = {v.name: v for v in interfaces.ALL[name]}
+    root = etree.fromstring(xml)
+    root.set("description", root.get("description") or f"HM440 {name}")
+    mv = root.find("ModelVariables")
+    index = {}
+    units = set()
+    for i, sv in enumerate(mv.findall("ScalarVariable"), start=1):
+        n = sv.get("name")
+        v = table.get(n)
+        if v is None:
+            raise BuildError(f"{name}: variable {n} is not in the interface table")
+        index[n] = i
+        if v.description:
+            sv.set("description", v.description)
+        child = sv[0]
+        st = child.get("start")
+        if st in ("inf", "-inf"):  # xs:double spells infinity INF
+            child.set("start", st.upper())
+        if v.type == "Real":
+            child.set("unit", v.unit)
+            units.add(v.unit)
+    missing = set(table) - set(index)
+    if missing:
+        raise BuildError(f"{name}: not registered: {sorted(missing)}")
+    cs = root.find("CoSimulation")
+    old = root.find("UnitDefinitions")
+    if old is not None:
+        root.remove(old)
+    cs.addnext(_unit_definitions(units))
+    ms = root.find("ModelStructure")
+    for child in list(ms):
+        ms.remove(child)
+    outputs = [v for v in interfaces.ALL[name] if v.causality == "output"]
+    params = [index[v.name] for v in interfaces.ALL[name] if v.causality == "parameter"]
+    o = etree.SubElement(ms, "Outputs")
+    for v in outputs:
+        etree.SubElement(o, "Unknown", index=str(index[v.name]),
+                         dependencies=" ".join(str(index[d]) for d in v.depends))
+    iu = etree.SubElement(ms, "InitialUnknowns")
+    for v in outputs:
+        deps = sorted([index[d] for d in v.depends] + params)
+        etree.SubElement(iu, "Unknown", index=str(index[v.name]),
+                         dependencies=" ".join(map(str, deps)))
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def _postprocess(src: pathlib.Path, dst: pathlib.Path, name: str):
+    tmp = dst.with_suffix(".fmu.tmp")
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = complete_model_description(data, name)
+            zout.writestr(item.filename.replace("\\", "/"), data)
+    tmp.replace(dst)
+
+
+def build_all(out_dir="build/fmus", names=None, progress=print) -> list[pathlib.Path]:
+    out = pathlib.Path(out_dir)
+    built = []
+    for n in names or FMU_SCRIPTS:
+        progress(f"  building {n}.fmu")
+        built.append(build_fmu(n, out))
+    return built

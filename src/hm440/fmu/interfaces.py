@@ -1,0 +1,263 @@
+"""Interface tables of the four FMUs (DESIGN.md 4): one source for the
+wrappers (which register these variables), the build's modelDescription
+post-processing (units, dependencies) and the generated docs.
+
+Standard library only: the FMUs carry a copy.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+from ..params import DEFAULT, RPM
+from ..physics.gearbox import ELEMENTS
+
+
+@dataclass(frozen=True)
+class Var:
+    name: str
+    type: str  # Real, Integer, Boolean, String
+    causality: str  # input, output, parameter
+    unit: str = ""  # Real only
+    description: str = ""
+    start: object = None  # inputs and parameters
+    #: outputs: the inputs it depends on directly (feedthrough); () = states only
+    depends: tuple = ()
+    variability: str = ""  # default: continuous Real, discrete others, fixed parameters
+
+
+#: unit name -> SI base-unit exponents (kg, m, s, rad) and factor
+UNITS = {
+    "rad/s": dict(s=-1, rad=1), "N.m": dict(kg=1, m=2, s=-2), "Pa": dict(kg=1, m=-1, s=-2),
+    "kg.m2": dict(kg=1, m=2), "s": dict(s=1), "J": dict(kg=1, m=2, s=-2),
+    "deg": dict(rad=1, factor=0.017453292519943295), "1": {}, "m/s": dict(m=1, s=-1),
+    "mph": dict(m=1, s=-1, factor=0.44704), "m/s2": dict(m=1, s=-2),
+    "N.m/s": dict(kg=1, m=2, s=-3), "N.m/rad": dict(kg=1, m=2, s=-2, rad=-1),
+    "kg": dict(kg=1), "m": dict(m=1), "m2": dict(m=2), "m3": dict(m=3), "rad": dict(rad=1),
+    "K": dict(K=1), "J/(kg.K)": dict(m=2, s=-2, K=-1), "kg/s": dict(kg=1, s=-1),
+    "Pa/s": dict(kg=1, m=-1, s=-3), "s/rad": dict(s=1, rad=-1), "N": dict(kg=1, m=1, s=-2),
+    "N.h2/km2": dict(kg=1, m=-1, factor=12960.0), "rad/s2": dict(s=-2, rad=1),
+}
+
+#: units of the core parameters by dotted name (flatten(params)); tuples are
+#: expanded to name[1], name[2], ...
+PARAM_UNITS = {
+    "inertias.": "kg.m2", "planetary.": "1", ".N": "1", ".R": "m", ".A": "m2", ".theta": "rad",
+    "friction.mu_decay": "s/rad", "friction.slip_zero": "rad/s", "friction.": "1",
+    "converter.": "N.m/(rad/s)2", "driveline.k": "N.m/rad", "driveline.mass": "kg",
+    "driveline.tire_radius": "m", "driveline.load_c0": "N", "driveline.load_c2": "N.h2/km2",
+    "engine.V_d": "m3", "engine.V_m": "m3", "engine.P_amb": "Pa", "engine.T_m": "K",
+    "engine.R_air": "J/(kg.K)", "engine.throttle_max_flow": "kg/s", "engine.N_eta_peak": "rad/s",
+    "engine.delay_angle": "rad", "engine.delay_min_speed": "rad/s", "engine.spark_advance": "deg",
+    "engine.throttle_max": "deg", "engine.request_lag": "s", "engine.request_min": "N.m",
+    "engine.request_max": "N.m", "engine.": "1",
+    "open_loop.throttle": "deg", "open_loop.t_warmup": "s", "open_loop.upshift_mph": "mph",
+    "open_loop.p_": "Pa", "open_loop.profile": "", 
+}
+UNITS["N.m/(rad/s)2"] = dict(kg=1, m=2, rad=-2)
+
+
+def _param_unit(name: str) -> str:
+    if name.startswith("open_loop.profile"):
+        return "Pa/s" if name.endswith(".rate") else "Pa"
+    best = ""
+    for key, unit in PARAM_UNITS.items():
+        if (key.endswith(".") and name.startswith(key)) or (not key.endswith(".") and (
+                name.startswith(key) or name.endswith(key))):
+            if len(key) > len(best):
+                best, u = key, unit
+    if not best:
+        raise KeyError(f"no unit for parameter {name}")
+    return u
+
+
+def _flat(obj, prefix=""):
+    for f in fields(obj):
+        v = getattr(obj, f.name)
+        name = f"{prefix}{f.name}"
+        if hasattr(v, "__dataclass_fields__"):
+            yield from _flat(v, name + ".")
+        elif isinstance(v, tuple):
+            for i, x in enumerate(v, start=1):
+                yield f"{name}[{i}]", x
+        else:
+            yield name, v
+
+
+def parameter_vars(groups) -> list:
+    """FMU parameters for every core parameter of the given groups
+    (attributes of params.HM440)."""
+    out = []
+    for g in groups:
+        for name, value in _flat(getattr(DEFAULT, g), g + "."):
+            if isinstance(value, bool):
+                out.append(Var(name, "Boolean", "parameter", start=value,
+                               description=f"core parameter {name}"))
+            elif isinstance(value, int):
+                out.append(Var(name, "Integer", "parameter", start=value,
+                               description=f"core parameter {name}"))
+            elif isinstance(value, str):
+                out.append(Var(name, "String", "parameter", start=value,
+                               description=f"core parameter {name}"))
+            else:
+                out.append(Var(name, "Real", "parameter", unit=_param_unit(name),
+                               start=float(value), description=f"core parameter {name}"))
+    return out
+
+
+P = [f"p_{n}" for n in ELEMENTS]
+ELEMENT_DESC = {"C1": "input clutch", "C2": "second clutch", "C3": "third clutch",
+                "C4": "fourth clutch", "B12": "1-2 band", "BR": "reverse band",
+                "LU": "converter lock-up clutch"}
+
+ENGINE = [
+    Var("throttle", "Real", "input", "deg", "throttle angle, 0-90 deg", 12.0),
+    Var("engine_speed", "Real", "input", "rad/s", "engine (crank) speed", 800 * RPM),
+    Var("torque_request", "Real", "input", "N.m", "requested engine torque (ideal actuator)", 0.0),
+    Var("torque_request_active", "Boolean", "input", "", "deliver torque_request instead of the air-path torque", False),
+    Var("spark_advance", "Real", "input", "deg", "spark advance, deg BTDC", 15.0),
+    Var("air_fuel_ratio", "Real", "input", "1", "air-fuel ratio", 14.6),
+    Var("engine_torque", "Real", "output", "N.m", "engine brake torque",
+        depends=("engine_speed", "torque_request", "torque_request_active", "spark_advance",
+                 "air_fuel_ratio")),
+    Var("manifold_pressure", "Real", "output", "Pa", "intake manifold pressure"),
+    Var("air_charge", "Real", "output", "1", "cylinder air charge per intake event, g",
+        depends=("engine_speed",)),
+    Var("initial_engine_speed", "Real", "parameter", "rad/s",
+        "engine speed for the initial steady-state manifold pressure", 800 * RPM),
+    Var("initial_throttle", "Real", "parameter", "deg",
+        "throttle for the initial steady-state manifold pressure", 12.0),
+] + parameter_vars(["engine"])
+
+_T_OUT = [
+    Var("engine_speed", "Real", "output", "rad/s", "engine and pump speed w_P"),
+    Var("turbine_speed", "Real", "output", "rad/s", "turbine speed w_T"),
+    Var("w_SI", "Real", "output", "rad/s", "input sun speed"),
+    Var("w_RR", "Real", "output", "rad/s", "reaction ring (= input carrier) speed"),
+    Var("w_SR", "Real", "output", "rad/s", "reaction sun speed"),
+    Var("w_CR", "Real", "output", "rad/s", "reaction carrier (= input ring) speed"),
+    Var("output_speed", "Real", "output", "rad/s", "transmission output speed R_D w_CR"),
+    Var("pump_torque", "Real", "output", "N.m", "converter pump torque T_P"),
+    Var("turbine_torque", "Real", "output", "N.m", "converter turbine torque T_T"),
+]
+_T_IN = ["engine_torque", "shaft_torque"] + P
+for _n in ELEMENTS:
+    _T_OUT += [
+        Var(f"T_{_n}", "Real", "output", "N.m",
+            f"{ELEMENT_DESC[_n]}: friction torque when slipping, reaction torque when locked",
+            depends=tuple(_T_IN)),
+        Var(f"slip_{_n}", "Real", "output", "rad/s", f"{ELEMENT_DESC[_n]}: slip speed"),
+        Var(f"locked_{_n}", "Boolean", "output", "", f"{ELEMENT_DESC[_n]}: locked"),
+        Var(f"E_{_n}", "Real", "output", "J", f"{ELEMENT_DESC[_n]}: heat since start (eq. 3.1)"),
+    ]
+_T_OUT += [
+    Var("gear", "Integer", "output", "", "gear: 1-4, -1 reverse, 0 between gears"),
+    Var("tc_mode", "Integer", "output", "", "converter: 0 converter, 1 coupling, 2 locked"),
+    Var("converter_loss", "Real", "output", "J", "energy dissipated in the converter since start"),
+]
+TRANSMISSION = [
+    Var("engine_torque", "Real", "input", "N.m", "engine torque T_E", 0.0),
+    Var("shaft_torque", "Real", "input", "N.m", "output shaft torque T_S", 0.0),
+] + [Var(p, "Real", "input", "Pa", f"{ELEMENT_DESC[p[2:]]} pressure", 0.0) for p in P] + _T_OUT + [
+    Var(f"initial_{c}", "Real", "parameter", "rad/s", f"initial {c}", s)
+    for c, s in zip(("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR"), (800 * RPM, 0, 0, 0, 0, 0))
+] + parameter_vars(["inertias", "planetary", "clutches", "friction", "converter"])
+
+DRIVELINE = [
+    Var("output_speed", "Real", "input", "rad/s", "transmission output speed w_o", 0.0),
+    Var("shaft_torque", "Real", "output", "N.m", "output shaft torque T_S (a state)"),
+    Var("shaft_torque_rate", "Real", "output", "N.m/s", "dT_S/dt = k (w_o - w_V)",
+        depends=("output_speed",)),
+    Var("wheel_speed", "Real", "output", "rad/s", "vehicle (wheel) speed w_V"),
+    Var("vehicle_speed", "Real", "output", "m/s", "vehicle speed"),
+    Var("vehicle_speed_mph", "Real", "output", "mph", "vehicle speed in mph"),
+    Var("vehicle_acceleration", "Real", "output", "m/s2", "vehicle acceleration"),
+    Var("load_torque", "Real", "output", "N.m", "road load torque T_L (eq. 2.3.2)"),
+    Var("initial_shaft_torque", "Real", "parameter", "N.m", "initial T_S", 0.0),
+    Var("initial_wheel_speed", "Real", "parameter", "rad/s", "initial w_V", 0.0),
+] + parameter_vars(["driveline"])
+
+_C_IN = (["vehicle_speed_mph", "turbine_speed", "w_CR", "wheel_speed", "shaft_torque",
+          "shaft_torque_rate", "vehicle_acceleration"]
+         + [f"T_{n}" for n in ELEMENTS] + [f"locked_{n}" for n in ELEMENTS]
+         + [f"slip_{n}" for n in ELEMENTS])
+_C_UNITS = {"vehicle_speed_mph": "mph", "turbine_speed": "rad/s", "w_CR": "rad/s",
+            "wheel_speed": "rad/s", "shaft_torque": "N.m", "shaft_torque_rate": "N.m/s",
+            "vehicle_acceleration": "m/s2"}
+CONTROLLER = [
+    Var(n, "Boolean", "input", "", f"measured: {ELEMENT_DESC[n[7:]]} locked", False)
+    if n.startswith("locked_") else
+    Var(n, "Real", "input", "rad/s" if n.startswith("slip_") else
+        "N.m" if n.startswith("T_") else _C_UNITS[n], f"measured {n}", 0.0)
+    for n in _C_IN
+] + [
+    Var("throttle", "Real", "output", "deg", "driver throttle", depends=tuple(_C_IN)),
+] + [Var(p, "Real", "output", "Pa", f"{ELEMENT_DESC[p[2:]]} pressure command",
+         depends=tuple(_C_IN)) for p in P] + [
+    Var("torque_request", "Real", "output", "N.m", "engine torque request (closed loop)",
+        depends=tuple(_C_IN)),
+    Var("torque_request_active", "Boolean", "output", "", "engine torque request active",
+        depends=tuple(_C_IN)),
+    Var("shift_phase", "Integer", "output", "", "0 none, 1 torque phase, 2 inertia phase",
+        depends=tuple(_C_IN)),
+    Var("gear_command", "Integer", "output", "", "gear the controller is in or shifting from",
+        depends=tuple(_C_IN)),
+    Var("T_SD", "Real", "output", "N.m", "desired shaft torque (closed loop)", depends=tuple(_C_IN)),
+    Var("dw_tD", "Real", "output", "rad/s", "desired turbine speed change (closed loop)",
+        depends=tuple(_C_IN)),
+    Var("eps1", "Real", "output", "N.m", "shaft torque tracking error (closed loop)",
+        depends=tuple(_C_IN)),
+    Var("eps2", "Real", "output", "rad/s", "turbine speed tracking error (closed loop)",
+        depends=tuple(_C_IN)),
+    Var("control_mode", "Integer", "parameter", "", "0 open loop, 1 closed-loop 1-2 (not yet)", 0),
+    Var("initial_gear", "Integer", "parameter", "", "gear at start", 1),
+] + parameter_vars(["open_loop"])
+
+ALL = {"Engine": ENGINE, "Transmission": TRANSMISSION, "Driveline": DRIVELINE,
+       "Controller": CONTROLLER}
+
+
+def check_tables():
+    for fmu, table in ALL.items():
+        names = [v.name for v in table]
+        assert len(names) == len(set(names)), f"{fmu}: duplicate variable names"
+        inputs = {v.name for v in table if v.causality == "input"}
+        for v in table:
+            assert v.type != "Real" or v.unit in UNITS, f"{fmu}.{v.name}: unit {v.unit!r}"
+            for d in v.depends:
+                assert d in inputs, f"{fmu}.{v.name} depends on {d}, not an input"
+
+
+def params_from(values: dict):
+    """An HM440 parameter set from FMU parameter values {dotted name: value}
+    (tuple entries as name[i]); names not of the core are ignored."""
+    from ..params import with_values
+
+    flat = dict(_flat(DEFAULT))
+    tuples: dict = {}
+    direct = {}
+    for name, v in values.items():
+        if name not in flat:
+            continue
+        if name.endswith("]"):
+            base, _, idx = name[:-1].rpartition("[")
+            tuples.setdefault(base, {})[int(idx)] = v
+        else:
+            direct[name] = v
+    for base, items in tuples.items():
+        cur = DEFAULT
+        for part in base.split("."):
+            cur = getattr(cur, part)
+        lst = list(cur)
+        for i, v in items.items():
+            lst[i - 1] = v
+        direct[base] = tuple(lst)
+    return with_values(DEFAULT, direct)
+
+
+def checker(var: Var):
+    """The validation rule of an input or parameter: (kind, lo, hi)."""
+    if var.name in ("throttle", "initial_throttle"):
+        return ("range", 0.0, 90.0)
+    if var.unit == "Pa" or var.name.startswith("p_"):
+        return ("nonnegative", 0.0, None)
+    return ("finite", None, None)

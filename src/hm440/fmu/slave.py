@@ -1,0 +1,222 @@
+"""pythonfmu base class of the four HM440 FMUs: registers the variables of
+:mod:`.interfaces`, validates every input, follows the FMI call order, and
+saves the whole internal state.  The wrappers in ``fmus/`` only say which
+model to build and how inputs and outputs map onto it.
+
+Bad input never raises out of a setter (pythonfmu turns an exception into
+fmi2Fatal): the value is refused, an error naming the variable is logged,
+the previous value is kept, and the next fmi2DoStep returns fmi2Discard.
+"""
+from __future__ import annotations
+
+import copy
+import math
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+
+from .. import __version__
+from . import interfaces
+
+_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+_CAUS = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
+         "parameter": Fmi2Causality.parameter}
+
+
+class Hm440Slave(Fmi2Slave):
+    """Subclasses set ``fmu_name`` and implement make_model, apply_inputs,
+    read_outputs (and optionally commit_step)."""
+
+    fmu_name = ""
+    author = "HM440 FMU set"
+    license = "see the project README"
+    version = __version__
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.001)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.description = self.__doc__.strip().splitlines()[0] if self.__doc__ else None
+        table = interfaces.ALL[self.fmu_name]
+        self._vars = {v.name: v for v in table}
+        self._u = {v.name: v.start for v in table if v.causality == "input"}
+        self._p = {v.name: v.start for v in table if v.causality == "parameter"}
+        self._bad = {}
+        self._phase = "instantiated"
+        self._model = None
+        self._model_params = None
+        self._t = 0.0
+        self._out = None
+        for v in table:
+            self._register(v)
+
+    # -- variables ---------------------------------------------------------
+    def _register(self, v):
+        cls = _TYPES[v.type]
+        kw = dict(causality=_CAUS[v.causality], description=v.description)
+        if v.causality == "parameter":
+            kw["variability"] = Fmi2Variability.fixed
+            kw["initial"] = Fmi2Initial.exact
+            kw["start"] = v.start
+            getter = lambda n=v.name: self._p[n]
+            setter = lambda x, n=v.name: self._set_param(n, x)
+        elif v.causality == "input":
+            kw["variability"] = (Fmi2Variability.continuous if v.type == "Real"
+                                 else Fmi2Variability.discrete)
+            kw["start"] = v.start
+            getter = lambda n=v.name: self._u[n]
+            setter = lambda x, n=v.name: self._set_input(n, x)
+        else:
+            kw["variability"] = (Fmi2Variability.continuous if v.type == "Real"
+                                 else Fmi2Variability.discrete)
+            kw["initial"] = Fmi2Initial.calculated
+            getter = lambda n=v.name: self._output(n)
+            setter = None
+        self.register_variable(cls(v.name, getter=getter, setter=setter, **kw))
+
+    def _valid(self, name, x):
+        """(ok, value or message)."""
+        v = self._vars[name]
+        if v.type == "Boolean":
+            return True, bool(x)
+        if v.type == "String":
+            return True, str(x)
+        try:
+            x = float(x) if v.type == "Real" else int(x)
+        except (TypeError, ValueError):
+            return False, f"{name}: not a number ({x!r})"
+        if v.type == "Real" and not math.isfinite(x):
+            return False, f"{name}: must be finite, got {x!r}"
+        kind, lo, hi = interfaces.checker(v)
+        if kind == "nonnegative" and x < 0.0:
+            return False, f"{name}: must not be negative, got {x!r} {v.unit}"
+        if kind == "range" and not lo <= x <= hi:
+            return False, f"{name}: must lie in [{lo:g}, {hi:g}] {v.unit}, got {x!r}"
+        return True, x
+
+    def _set_input(self, name, x):
+        ok, val = self._valid(name, x)
+        if not ok:
+            self._bad[name] = val
+            self.log(f"refused {val}; keeping {self._u[name]!r}", Fmi2Status.error)
+            return
+        self._bad.pop(name, None)
+        self._u[name] = val
+        self._out = None
+
+    def _set_param(self, name, x):
+        if self._phase == "run":
+            self._bad[name] = f"{name}: a fixed parameter cannot change after initialization"
+            self.log(self._bad[name], Fmi2Status.error)
+            return
+        ok, val = self._valid(name, x)
+        if not ok:
+            self._bad[name] = val
+            self.log(f"refused {val}; keeping {self._p[name]!r}", Fmi2Status.error)
+            return
+        self._bad.pop(name, None)
+        self._p[name] = val
+        self._model = None
+        self._out = None
+
+    # -- model -------------------------------------------------------------
+    def _ensure_model(self):
+        if self._model is None:
+            params = interfaces.params_from(self._p)
+            self._model = self.make_model(params, self._p)
+            self._model_params = params
+            self._out = None
+        return self._model
+
+    def _output(self, name):
+        if self._out is None:
+            try:
+                m = self._ensure_model()
+                self.apply_inputs(m, self._u)
+                self._out = self.read_outputs(m, self._u)
+            except (ValueError, ArithmeticError) as e:
+                self.log(f"cannot evaluate the outputs: {e}", Fmi2Status.error)
+                return math.nan if self._vars[name].type == "Real" else 0
+        return self._out[name]
+
+    # -- FMI calls ---------------------------------------------------------
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._t = float(start_time)
+
+    def enter_initialization_mode(self):
+        self._phase = "init"
+
+    def exit_initialization_mode(self):
+        try:
+            m = self._ensure_model()
+            self.apply_inputs(m, self._u)
+            self.initialize_model(m)
+            self._out = None
+        except (ValueError, ArithmeticError) as e:
+            self._bad["initialization"] = f"initialization failed: {e}"
+            self.log(self._bad["initialization"], Fmi2Status.error)
+        self._phase = "run"
+
+    def do_step(self, current_time, step_size):
+        if self._phase != "run":
+            self.log(f"fmi2DoStep called before initialization was completed (state "
+                     f"{self._phase}); call fmi2EnterInitializationMode and "
+                     f"fmi2ExitInitializationMode first", Fmi2Status.error)
+            return False
+        if self._bad:
+            for msg in self._bad.values():
+                self.log(f"step refused: {msg}", Fmi2Status.error)
+            return False
+        h = float(step_size)
+        if not (math.isfinite(h) and h > 0.0):
+            self.log(f"communication step size must be positive and finite, got {h!r}",
+                     Fmi2Status.error)
+            return False
+        t = float(current_time)
+        if abs(t - self._t) > 1e-9 * max(1.0, abs(t)):
+            self.log(f"fmi2DoStep at t = {t!r} but the FMU is at t = {self._t!r} "
+                     "(use fmi2SetFMUstate to go back)", Fmi2Status.error)
+            return False
+        m = self._ensure_model()
+        try:
+            self.apply_inputs(m, self._u)
+            self.commit_step(m, t, h)
+        except (ValueError, ArithmeticError, RuntimeError) as e:
+            self.log(f"step from t = {t!r} failed: {e}", Fmi2Status.error)
+            return False
+        self._t = t + h
+        self._out = None
+        return True
+
+    # -- state ---------------------------------------------------------------
+    def _get_fmu_state(self):
+        m = self._model
+        return copy.deepcopy({"u": self._u, "p": self._p, "bad": self._bad,
+                              "phase": self._phase, "t": self._t,
+                              "model": None if m is None else m.get_state()})
+
+    def _set_fmu_state(self, state):
+        s = copy.deepcopy(state)
+        self._u, self._p, self._bad = s["u"], s["p"], s["bad"]
+        self._phase, self._t = s["phase"], s["t"]
+        self._model = None
+        self._out = None
+        if s["model"] is not None:
+            m = self._ensure_model()
+            m.set_state(s["model"])
+
+    # -- hooks -----------------------------------------------------------------
+    def make_model(self, params, p):
+        raise NotImplementedError
+
+    def apply_inputs(self, model, u):
+        raise NotImplementedError
+
+    def initialize_model(self, model):
+        model.initialize()
+
+    def read_outputs(self, model, u):
+        raise NotImplementedError
+
+    def commit_step(self, model, t, h):
+        model.advance(h)

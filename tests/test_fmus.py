@@ -1,0 +1,406 @@
+"""The four FMUs: validation, standalone runs, step-for-step equality with
+the physics core, several instances, reset, state, bad input."""
+import json
+import math
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+from fmpy.validation import validate_fmu
+
+from hm440.control.schedule import OpenLoopController
+from hm440.fmu import interfaces
+from hm440.fmu.build import build_all, runtime_name
+from hm440.models import DrivelineModel, EngineModel, TransmissionModel
+from hm440.params import DEFAULT, RPM
+from hm440.physics.gearbox import ELEMENTS, GEARS, GearboxSolver
+
+NAMES = ("Engine", "Transmission", "Driveline", "Controller")
+HERE = pathlib.Path(__file__).resolve().parent
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fmus")
+    files = build_all(out, progress=lambda *a: None)
+    return {f.stem: str(f) for f in files}
+
+
+class Fmu:
+    """An instantiated FMU with name-based access (fmpy's FMU2Slave)."""
+
+    _unzipped = {}
+
+    def __init__(self, path, instance="a"):
+        self.md = read_model_description(path)
+        if path not in Fmu._unzipped:
+            Fmu._unzipped[path] = extract(path)
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.f = FMU2Slave(guid=self.md.guid, unzipDirectory=Fmu._unzipped[path],
+                           modelIdentifier=self.md.coSimulation.modelIdentifier,
+                           instanceName=instance)
+        # fmpy's default logger prints the FMU's messages to stdout (capfd reads them)
+        self.f.instantiate(loggingOn=True)
+
+    def set(self, **values):
+        for name, v in values.items():
+            var = self.vars[name]
+            if var.type == "Real":
+                self.f.setReal([var.valueReference], [float(v)])
+            elif var.type == "Integer":
+                self.f.setInteger([var.valueReference], [int(v)])
+            elif var.type == "Boolean":
+                self.f.setBoolean([var.valueReference], [bool(v)])
+
+    def get(self, *names):
+        out = []
+        for name in names:
+            var = self.vars[name]
+            if var.type == "Real":
+                out.append(self.f.getReal([var.valueReference])[0])
+            elif var.type == "Integer":
+                out.append(self.f.getInteger([var.valueReference])[0])
+            else:
+                out.append(self.f.getBoolean([var.valueReference])[0])
+        return out if len(out) > 1 else out[0]
+
+    def init(self, **start):
+        self.f.setupExperiment(startTime=0.0)
+        self.f.enterInitializationMode()
+        self.set(**start)
+        self.f.exitInitializationMode()
+        return self
+
+    def outputs(self):
+        return {n: self.get(n) for n, v in self.vars.items() if v.causality == "output"}
+
+
+def test_all_four_validate(fmus):
+    for n in NAMES:
+        assert validate_fmu(fmus[n]) == [], n
+
+
+def test_interface_contract(fmus):
+    """Every variable has causality, variability, a description and (Real) a
+    unit; the contract's names are there; DefaultExperiment step 1 ms; state
+    capabilities declared."""
+    contract = {
+        "Engine": ["throttle", "engine_speed", "torque_request", "torque_request_active",
+                   "spark_advance", "air_fuel_ratio", "engine_torque", "manifold_pressure"],
+        "Transmission": ["engine_torque", "shaft_torque"] + [f"p_{n}" for n in ELEMENTS] + [
+            "engine_speed", "turbine_speed", "w_SI", "w_RR", "w_SR", "w_CR", "output_speed",
+            "pump_torque", "turbine_torque", "gear", "tc_mode"] + [
+            f"{q}_{n}" for n in ELEMENTS for q in ("T", "slip", "locked", "E")],
+        "Driveline": ["output_speed", "shaft_torque", "shaft_torque_rate", "wheel_speed",
+                      "vehicle_speed", "vehicle_speed_mph", "vehicle_acceleration",
+                      "load_torque", "driveline.k", "driveline.mass", "driveline.tire_radius"],
+        "Controller": ["throttle"] + [f"p_{n}" for n in ELEMENTS] + [
+            "torque_request", "torque_request_active", "shift_phase", "T_SD", "dw_tD", "eps1",
+            "eps2", "control_mode"],
+    }
+    for n in NAMES:
+        md = read_model_description(fmus[n])
+        assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+        assert md.defaultExperiment.stepSize == "0.001" or float(md.defaultExperiment.stepSize) == 0.001
+        names = {v.name for v in md.modelVariables}
+        assert set(contract[n]) <= names, (n, set(contract[n]) - names)
+        for v in md.modelVariables:
+            assert v.causality and v.variability and v.description, (n, v.name)
+            if v.type == "Real":
+                assert v.unit, (n, v.name)
+
+
+def test_every_core_parameter_is_an_fmu_parameter(fmus):
+    md = read_model_description(fmus["Transmission"])
+    params = {v.name for v in md.modelVariables if v.causality == "parameter"}
+    for name in ("inertias.I_T", "planetary.R_D", "clutches.C2.N", "clutches.LU.A",
+                 "friction.mu_static", "converter.coupling[1]"):
+        assert name in params
+    md = read_model_description(fmus["Engine"])
+    assert {"engine.eta_peak", "engine.throttle_max_flow", "engine.c_ma"} <= {
+        v.name for v in md.modelVariables}
+
+
+# -- standalone runs with fmpy simulate ---------------------------------------
+def test_transmission_alone_keeps_the_first_gear_ratio(fmus):
+    """1st gear locked, constant engine torque, zero shaft torque: the speeds
+    keep the 2.921 ratio while the turbine accelerates."""
+    s = GearboxSolver(DEFAULT)
+    w = s.kinematic_speeds(GEARS[1], 100.0)
+    start = {f"initial_{c}": v for c, v in zip(("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR"), w)}
+    start["initial_w_P"] = 150.0
+    start.update(p_C1=1e6, p_B12=1e6, engine_torque=100.0, shaft_torque=0.0)
+    r = simulate_fmu(fmus["Transmission"], stop_time=0.5, output_interval=0.001,
+                     start_values=start, output=["turbine_speed", "w_CR", "gear"])
+    assert len(r) == 501
+    assert np.all(r["gear"] == 1)
+    ratio = r["turbine_speed"] / r["w_CR"]
+    assert np.allclose(ratio, 2.920960512, rtol=1e-9)
+    assert r["turbine_speed"][-1] > r["turbine_speed"][0] + 50
+
+
+def test_engine_alone_settles_to_its_steady_torque(fmus):
+    from hm440.physics.engine import EnginePhysics
+    N = 2000 * RPM
+    r = simulate_fmu(fmus["Engine"], stop_time=1.0, output_interval=0.001,
+                     start_values={"throttle": 70.0, "engine_speed": N, "initial_engine_speed": N},
+                     output=["engine_torque", "manifold_pressure"])
+    assert r["engine_torque"][-1] == pytest.approx(EnginePhysics(DEFAULT.engine).steady_torque(70.0, N), rel=1e-3)
+
+
+def test_driveline_alone_follows_a_turning_output(fmus):
+    """Output shaft turned at 10 rad/s from rest: the undamped shaft (2.3)
+    swings the car about 10 rad/s at sqrt(k / I_V) = 6.70 rad/s, up to about
+    twice the output speed, never backwards."""
+    r = simulate_fmu(fmus["Driveline"], stop_time=3.0, output_interval=0.001,
+                     start_values={"output_speed": 10.0},
+                     output=["wheel_speed", "shaft_torque"])
+    w = r["wheel_speed"]
+    assert w.min() >= 0.0
+    assert 17.0 < w.max() < 20.5
+    x = w - 10.0
+    idx = np.nonzero(np.signbit(x[1:]) != np.signbit(x[:-1]))[0]
+    half = np.diff(r["time"][idx]).mean()
+    assert math.pi / half == pytest.approx(math.sqrt(7625 / DEFAULT.driveline.I_V), rel=0.05)
+
+
+def test_controller_alone_schedules_the_throttle(fmus):
+    r = simulate_fmu(fmus["Controller"], stop_time=4.0, output_interval=0.001,
+                     output=["throttle", "p_C1", "p_B12", "p_C2", "shift_phase"])
+    t = r["time"]
+    assert np.all(r["throttle"][t < 2.999] == 12.0) and np.all(r["throttle"][t > 3.001] == 70.0)
+    assert np.all(r["p_C1"] == DEFAULT.open_loop.p_line) and np.all(r["p_C2"] == 0.0)
+    assert np.all(r["shift_phase"] == 0)  # the car stands still: no shift
+
+
+# -- step-for-step equality with the core --------------------------------------
+def _compare(a, b, what):
+    for k, v in b.items():
+        x = a[k]
+        if isinstance(v, bool) or isinstance(v, int):
+            assert bool(x) == bool(v) if isinstance(v, bool) else int(x) == v, (what, k, x, v)
+        else:
+            assert abs(x - v) <= 1e-12 * max(1.0, abs(v)), (what, k, x, v)
+
+
+def test_transmission_reproduces_the_core_step_for_step(fmus):
+    rng = np.random.default_rng(7)
+    s = GearboxSolver(DEFAULT)
+    w = s.kinematic_speeds(GEARS[1], 300.0)
+    w[0] = 330.0
+    start = {f"initial_{c}": v for c, v in zip(("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR"), w)}
+    fmu = Fmu(fmus["Transmission"]).init(**start)
+    core = TransmissionModel(DEFAULT, w0=w)
+    core.initialize()
+    for k in range(400):
+        u = dict(engine_torque=150 + 50 * rng.random(), shaft_torque=1500 + 200 * rng.random(),
+                 p_C1=1e6, p_B12=1e6, p_C2=min(1.2e6, 4e6 * k * 1e-3))
+        fmu.set(**u)
+        core.set_inputs(T_E=u["engine_torque"], T_S=u["shaft_torque"],
+                        pressures={n: u.get(f"p_{n}", 0.0) for n in ELEMENTS})
+        fmu.f.doStep(k * 1e-3, 1e-3)
+        core.advance(1e-3)
+        _compare(fmu.outputs(), core.outputs(), f"step {k}")
+    assert core.mode.locked != {"C1", "B12"}  # the run went through a shift
+
+
+def test_engine_driveline_controller_reproduce_the_core(fmus):
+    rng = np.random.default_rng(8)
+    e = Fmu(fmus["Engine"]).init()
+    ce = EngineModel(DEFAULT)
+    ce.initialize()
+    d = Fmu(fmus["Driveline"]).init()
+    cd = DrivelineModel(DEFAULT)
+    cd.initialize()
+    c = Fmu(fmus["Controller"]).init()
+    cc = OpenLoopController(DEFAULT)
+    for k in range(300):
+        th, N, wo = 70 * rng.random(), 100 + 300 * rng.random(), 20 * rng.random()
+        e.set(throttle=th, engine_speed=N)
+        ce.set_inputs(throttle=th, speed=N)
+        d.set(output_speed=wo)
+        cd.set_inputs(w_o=wo)
+        meas = {"vehicle_speed_mph": 30 + 5 * k / 100, **{f"T_{n}": 100.0 for n in ELEMENTS},
+                **{f"locked_{n}": n in ("C1", "B12") for n in ELEMENTS}}
+        c.set(**meas)
+        cmd = cc.step(k * 1e-3, meas)
+        _compare(c.outputs(), {"throttle": cmd["throttle"], "shift_phase": cmd["shift_phase"],
+                               **{f"p_{n}": cmd["pressures"][n] for n in ELEMENTS}}, f"ctl {k}")
+        for f in (e, d, c):
+            f.f.doStep(k * 1e-3, 1e-3)
+        ce.advance(1e-3)
+        cd.advance(1e-3)
+        _compare(e.outputs(), ce.outputs(), f"engine {k}")
+        _compare(d.outputs(), {k2: v for k2, v in cd.outputs().items() if k2 != "load_work"},
+                 f"driveline {k}")
+
+
+# -- instances, reset, state -----------------------------------------------------
+def test_two_instances_and_all_four_in_one_process(fmus):
+    a = Fmu(fmus["Engine"], "a").init(throttle=20.0)
+    b = Fmu(fmus["Engine"], "b").init(throttle=80.0)
+    others = [Fmu(fmus[n], n).init() for n in ("Transmission", "Driveline", "Controller")]
+    for k in range(100):
+        for f in [a, b] + others:
+            f.f.doStep(k * 1e-3, 1e-3)
+    assert a.get("manifold_pressure") < b.get("manifold_pressure")
+    for f in [a, b] + others:
+        f.f.terminate()
+        f.f.freeInstance()
+
+
+def test_reset_and_reinstantiate(fmus):
+    f = Fmu(fmus["Driveline"]).init(output_speed=5.0)
+    for k in range(200):
+        f.f.doStep(k * 1e-3, 1e-3)
+    assert f.get("shaft_torque") != 0.0
+    f.f.reset()
+    f.f.setupExperiment(startTime=0.0)
+    f.f.enterInitializationMode()
+    f.f.exitInitializationMode()
+    assert f.get("shaft_torque") == 0.0 and f.get("wheel_speed") == 0.0
+    f.f.terminate()
+    f.f.freeInstance()
+    g = Fmu(fmus["Driveline"], "again").init(output_speed=5.0)
+    g.f.doStep(0.0, 1e-3)
+    assert g.get("shaft_torque") > 0.0
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_state_get_serialize_set_continue_exactly(fmus, name):
+    start = {"Transmission": dict(p_C1=1e6, p_B12=1e6, engine_torque=150.0, shaft_torque=300.0),
+             "Engine": dict(throttle=70.0, engine_speed=300.0),
+             "Driveline": dict(output_speed=12.0),
+             "Controller": dict(vehicle_speed_mph=33.0, locked_C1=True, locked_B12=True,
+                                T_C1=150.0)}[name]
+    f = Fmu(fmus[name]).init(**start)
+    for k in range(50):
+        f.f.doStep(k * 1e-3, 1e-3)
+    st = f.f.getFMUstate()
+    blob = f.f.serializeFMUstate(st)
+    f.f.freeFMUstate(st)
+    ref = []
+    for k in range(50, 150):
+        f.f.doStep(k * 1e-3, 1e-3)
+        ref.append(f.outputs())
+    st2 = f.f.deSerializeFMUstate(blob)
+    f.f.setFMUstate(st2)
+    for i, k in enumerate(range(50, 150)):
+        f.f.doStep(k * 1e-3, 1e-3)
+        assert f.outputs() == ref[i], (name, k)
+    f.f.freeFMUstate(st2)
+
+
+# -- bad input ---------------------------------------------------------------
+BAD = [
+    ("Transmission", "engine_torque", math.nan), ("Transmission", "shaft_torque", math.inf),
+    ("Transmission", "p_C2", -1e5), ("Engine", "throttle", 95.0), ("Engine", "throttle", -1.0),
+    ("Engine", "engine_speed", math.nan), ("Driveline", "output_speed", -math.inf),
+    ("Controller", "vehicle_speed_mph", math.nan),
+]
+
+
+@pytest.mark.parametrize("name,var,value", BAD)
+def test_bad_input_is_refused_with_a_message_and_a_discard(fmus, name, var, value, capfd):
+    f = Fmu(fmus[name]).init()
+    other = Fmu(fmus[name], "other").init()
+    f.set(**{var: value})  # pythonfmu cannot fail a setter without fmi2Fatal: refused, logged
+    with pytest.raises(FMICallException) as e:
+        f.f.doStep(0.0, 1e-3)
+    assert e.value.status in (2, 3)  # fmi2Discard or fmi2Error
+    logged = capfd.readouterr()
+    assert var in logged.out + logged.err
+    other.f.doStep(0.0, 1e-3)  # the other instance keeps working
+    # a good value again: the instance recovers
+    good = {"throttle": 30.0, "p_C2": 0.0}.get(var, 1.0)
+    f.set(**{var: good})
+    f.f.doStep(0.0, 1e-3)
+
+
+@pytest.mark.parametrize("h", [0.0, -1e-3])
+def test_zero_or_negative_step_is_refused(fmus, h, capfd):
+    f = Fmu(fmus["Transmission"]).init()
+    with pytest.raises(FMICallException) as e:
+        f.f.doStep(0.0, h)
+    assert e.value.status in (2, 3)
+    assert "step size" in capfd.readouterr().out
+    f.f.doStep(0.0, 1e-3)
+
+
+def test_do_step_before_initialization_is_refused(fmus, capfd):
+    f = Fmu(fmus["Engine"])
+    with pytest.raises(FMICallException):
+        f.f.doStep(0.0, 1e-3)
+    assert "before initialization" in capfd.readouterr().out
+
+
+# -- self-contained ------------------------------------------------------------
+def test_fmus_carry_a_private_runtime(fmus):
+    import zipfile
+    for n in NAMES:
+        rt = runtime_name(n)
+        names = zipfile.ZipFile(fmus[n]).namelist()
+        assert f"resources/{rt}/models.py" in names
+        assert f"resources/{n}.py" in names
+        script = zipfile.ZipFile(fmus[n]).read(f"resources/{n}.py").decode()
+        assert f'_RT = "{rt}"' in script
+
+
+@pytest.fixture(scope="session")
+def bare_python(tmp_path_factory):
+    """A fresh virtual environment with nothing installed (no numpy, no
+    hm440, no fmpy)."""
+    d = tmp_path_factory.mktemp("bare") / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(d)], check=True)
+    py = d / "bin" / "python"
+    r = subprocess.run([str(py), "-c", "import numpy"], capture_output=True)
+    assert r.returncode != 0  # numpy is really not there
+    return py
+
+
+@pytest.mark.parametrize("name,stop,start", [
+    ("Engine", 0.5, ["throttle=70"]), ("Transmission", 0.5, ["engine_torque=100", "p_C1=1e6"]),
+    ("Driveline", 0.5, ["output_speed=5"]), ("Controller", 3.5, [])])
+def test_fmus_run_where_only_python_is_installed(fmus, bare_python, name, stop, start):
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    r = subprocess.run([str(bare_python), str(HERE / "fmi_host.py"), fmus[name], str(stop)] + start,
+                       capture_output=True, text=True, env=env, cwd=str(HERE.parent.parent))
+    assert r.returncode == 0, r.stderr + r.stdout
+    out = json.loads(r.stdout)
+    assert "numpy" not in out["__modules__"] and "hm440" not in out["__modules__"]
+    assert all(math.isfinite(v) for k, v in out.items() if k != "__modules__")
+
+
+@pytest.fixture(scope="session")
+def fmpy_only_venv(tmp_path_factory):
+    """A fresh virtual environment with fmpy (and what fmpy itself requires)
+    from PyPI, and not hm440."""
+    d = tmp_path_factory.mktemp("fmpyenv") / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(d)], check=True)
+    r = subprocess.run([str(d / "bin" / "pip"), "install", "-q", "fmpy==0.3.32"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run([str(d / "bin" / "python"), "-c", "import hm440"], capture_output=True)
+    assert r.returncode != 0  # hm440 is really not there
+    return d
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fmpy_simulate_in_a_venv_without_hm440(fmus, fmpy_only_venv, name, tmp_path):
+    out = tmp_path / f"{name}.csv"
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    r = subprocess.run([str(fmpy_only_venv / "bin" / "fmpy"), "simulate", fmus[name],
+                        "--output-interval", "0.001", "--stop-time", "1", "--output-file",
+                        str(out)], capture_output=True, text=True, env=env, cwd=str(tmp_path))
+    assert r.returncode == 0, r.stderr + r.stdout
+    rows = out.read_text().strip().splitlines()
+    assert len(rows) == 1002  # header + 1001 points at 1 ms
+    assert all(math.isfinite(float(x)) for x in rows[-1].split(",")
+               if x not in ("True", "False"))
