@@ -358,9 +358,11 @@ def bare_python(tmp_path_factory):
     """A fresh virtual environment with nothing installed (no numpy, no
     hm440, no fmpy)."""
     d = tmp_path_factory.mktemp("bare") / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(d)], check=True)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(d)], check=True, env=env)
     py = d / "bin" / "python"
-    r = subprocess.run([str(py), "-c", "import numpy"], capture_output=True)
+    r = subprocess.run([str(py), "-c", "import numpy"], capture_output=True, env=env,
+                       cwd=str(d))
     assert r.returncode != 0  # numpy is really not there
     return py
 
@@ -383,11 +385,13 @@ def fmpy_only_venv(tmp_path_factory):
     """A fresh virtual environment with fmpy (and what fmpy itself requires)
     from PyPI, and not hm440."""
     d = tmp_path_factory.mktemp("fmpyenv") / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(d)], check=True)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    subprocess.run([sys.executable, "-m", "venv", str(d)], check=True, env=env)
     r = subprocess.run([str(d / "bin" / "pip"), "install", "-q", "fmpy==0.3.32"],
-                       capture_output=True, text=True)
+                       capture_output=True, text=True, env=env)
     assert r.returncode == 0, r.stderr
-    r = subprocess.run([str(d / "bin" / "python"), "-c", "import hm440"], capture_output=True)
+    r = subprocess.run([str(d / "bin" / "python"), "-c", "import hm440"], capture_output=True,
+                       env=env, cwd=str(d))
     assert r.returncode != 0  # hm440 is really not there
     return d
 
