@@ -48,6 +48,21 @@ def test_reproduce_short(tmp_path):
     text = (out / "report.md").read_text()
     assert "Table 2.2.1" in text and "Table 3.1 clutch energy 1-2" in text
     assert (out / "metrics.json").exists() and (out / "open_loop_reference.csv").exists()
+    assert sorted(p.name for p in (out / "fmus").glob("*.fmu")) == [
+        "Controller.fmu", "Driveline.fmu", "Engine.fmu", "Transmission.fmu"]
+    assert text.count("no problem") == 4
     figs = sorted(p.name for p in (out / "figures").glob("*.png"))
     assert "fig_3_1_4_shaft_torque.png" in figs and "fig_3_2_speeds.png" in figs
     assert len(figs) >= 13
+
+
+def test_fmu_docs_are_current():
+    """docs/fmus.md's interface tables are the generated ones (run
+    `hm440 docs` after changing an interface)."""
+    import pathlib
+
+    from hm440.fmu.docs import render
+
+    p = pathlib.Path(__file__).resolve().parents[1] / "docs" / "fmus.md"
+    text = p.read_text()
+    assert render(text) == text

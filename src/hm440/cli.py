@@ -88,6 +88,15 @@ def _build(args) -> int:
     return 0
 
 
+def _docs(args) -> int:
+    from .fmu.docs import render
+
+    p = pathlib.Path(args.file)
+    p.write_text(render(p.read_text()))
+    print(f"wrote {p}")
+    return 0
+
+
 def _not_yet(args) -> int:
     print(f"hm440 {args.cmd}: not implemented yet (the FMU/SSP issues add it)", file=sys.stderr)
     return 2
@@ -118,6 +127,9 @@ def main(argv=None) -> int:
     p = sub.add_parser("build", help="build the four FMUs into OUT/fmus (default build/)")
     p.add_argument("--out", default="build", help="output folder (default build)")
     p.set_defaults(func=_build)
+    p = sub.add_parser("docs", help="regenerate the FMU interface tables in docs/fmus.md")
+    p.add_argument("--file", default="docs/fmus.md")
+    p.set_defaults(func=_docs)
     for name in ("simulate",):
         p = sub.add_parser(name, help="not implemented yet")
         p.add_argument("rest", nargs="*")

@@ -125,10 +125,22 @@ def rows_markdown(rows) -> str:
 def reproduce(out: pathlib.Path, short: bool = False) -> int:
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.time()
-    steps = 4
-    print(f"[1/{steps}] physics core tables", flush=True)
+    steps = 5
+    print(f"[1/{steps}] building and validating the FMUs", flush=True)
+    from fmpy.validation import validate_fmu
+
+    from .fmu.build import build_all
+
+    fmus = build_all(out / "fmus", progress=lambda m: print("   " + m, flush=True))
+    fmu_lines = []
+    for f in fmus:
+        problems = validate_fmu(str(f))
+        fmu_lines.append(f"| `{f.name}` | {f.stat().st_size // 1024} KiB | "
+                         + ("no problem" if not problems else "; ".join(problems)) + " |")
+    fmu_table = ("| FMU | size | fmpy validate |\n|---|---:|---|\n" + "\n".join(fmu_lines) + "\n")
+    print(f"[2/{steps}] physics core tables", flush=True)
     core = core_markdown(DEFAULT)
-    print(f"[2/{steps}] open-loop reference run (chapter 3)"
+    print(f"[3/{steps}] open-loop reference run (chapter 3)"
           + (", shortened to 8 s" if short else ""), flush=True)
     cols, rows, log = open_loop(DEFAULT, stop_time=8.0 if short else None,
                                 progress=lambda t, g: print(f"      t = {t:4.1f} s, gear {g}",
@@ -138,9 +150,9 @@ def reproduce(out: pathlib.Path, short: bool = False) -> int:
     run = Run(cols, rows)
     m = metrics(run)
     (out / "metrics.json").write_text(json.dumps(m, indent=2))
-    print(f"[3/{steps}] figures", flush=True)
+    print(f"[4/{steps}] figures", flush=True)
     figs = open_loop_figures(run, m["shifts"], out / "figures")
-    print(f"[4/{steps}] report", flush=True)
+    print(f"[5/{steps}] report", flush=True)
     ol_rows = open_loop_rows(run, m)
     fig_list = "\n".join(f"* [{f.name}](figures/{f.name})" for f in figs)
     text = (
@@ -148,7 +160,9 @@ def reproduce(out: pathlib.Path, short: bool = False) -> int:
         f"hm440 {__version__}; generated in {time.time() - t_start:.0f} s.  Thesis: *Modelling "
         "and Control of an Automatic Transmission* (Hydramatic 440).  This build reproduces "
         "chapter 2 (physics) and chapter 3 (open-loop upshifts, monolithic reference run, no "
-        "FMI).  The FMU co-simulation and chapter 4 (closed loop) are not in this build yet.\n\n"
+        "FMI), and builds the four FMUs.  The SSP co-simulation and chapter 4 (closed loop) "
+        "are not in this build yet.\n\n"
+        "## FMUs (`fmus/`)\n\n" + fmu_table + "\n"
         "## Physics core (chapter 2, section 3.1, section 4.1 coefficients)\n\n" + core +
         "\n## Open-loop 1-4 upshifts (chapter 3), reference run\n\n"
         f"Scenario: rest, 800 rpm, C1+B12, 12 deg for 3 s then 70 deg, upshifts at 32.3, "
