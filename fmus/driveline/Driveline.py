@@ -13,10 +13,11 @@ class Driveline(_slave.Hm440Slave):
 
     def make_model(self, params, p):
         return _models.DrivelineModel(params, T_S0=p["initial_shaft_torque"],
-                                      w_V0=p["initial_wheel_speed"])
+                                      w_V0=p["initial_wheel_speed"],
+                                      angle_coupling=p["angle_coupling"])
 
     def apply_inputs(self, m, u):
-        m.set_inputs(w_o=u["output_speed"])
+        m.set_inputs(w_o=u["output_speed"], theta_o=u["output_angle"])
 
     def read_outputs(self, m, u):
         return m.outputs()

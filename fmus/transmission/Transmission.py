@@ -11,13 +11,14 @@ class Transmission(_slave.Hm440Slave):
     """HM440 transmission: converter, lock-up clutch, compound planetary, C1-C4, B12, BR."""
 
     fmu_name = "Transmission"
+    feedthrough = False  # T_X: evaluated with the inputs of the last step (no algebraic loop)
 
     def make_model(self, params, p):
         w0 = [p[f"initial_{c}"] for c in ("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR")]
-        return _models.TransmissionModel(params, w0=w0)
+        return _models.TransmissionModel(params, w0=w0, shaft_model=p["shaft_model"])
 
     def apply_inputs(self, m, u):
-        m.set_inputs(T_E=u["engine_torque"], T_S=u["shaft_torque"],
+        m.set_inputs(T_E=u["engine_torque"], T_S=u["shaft_torque"], w_V=u["wheel_speed"],
                      pressures={n: u[f"p_{n}"] for n in ELEMENTS})
 
     def read_outputs(self, m, u):

@@ -6,10 +6,10 @@
   DIR/report.md, DIR/figures/, DIR/metrics.json and the result CSVs;
 * ``hm440 tables``: the physics-core comparison with the thesis.
 
-* ``hm440 build``: the four FMUs into build/fmus/.
+* ``hm440 build``: the four FMUs into build/fmus/ and build/HM440.ssp;
+* ``hm440 simulate SSP [--ssd NAME] [--stop-time T] [--step-size H] --output F.csv``.
 
-``simulate`` and ``reference closed-loop`` come with the SSP and closed-loop
-work and say so when called.
+``reference closed-loop`` comes with the closed-loop work and says so.
 """
 from __future__ import annotations
 
@@ -76,15 +76,54 @@ def _tables(args) -> int:
 
 
 def _build(args) -> int:
-    from .fmu.build import BuildError, build_all
+    from .cosim import ssp
+    from .fmu.build import ROOT, BuildError, build_all
 
+    out = pathlib.Path(args.out)
     try:
-        built = build_all(pathlib.Path(args.out) / "fmus")
+        built = build_all(out / "fmus")
     except BuildError as e:
         print(f"hm440 build: {e}", file=sys.stderr)
         return 2
     for f in built:
         print(f"wrote {f}")
+    src = ROOT / "ssp"
+    stale = [rel for rel, data in ssp.source_files().items()
+             if not (src / rel).exists() or (src / rel).read_bytes() != data]
+    if stale:
+        print(f"hm440 build: ssp/ sources are not current ({', '.join(stale)}); "
+              "run `hm440 ssp-sources`", file=sys.stderr)
+        return 2
+    p = ssp.package(out / "HM440.ssp", src, out / "fmus")
+    print(f"wrote {p}")
+    return 0
+
+
+def _ssp_sources(args) -> int:
+    from .cosim import ssp
+    from .fmu.build import ROOT
+
+    for p in ssp.write_sources(ROOT / "ssp"):
+        print(f"wrote {p}")
+    return 0
+
+
+def _simulate(args) -> int:
+    from .cosim.master import MasterError, simulate
+    from .reference import write_csv
+
+    def progress(t, n, k):
+        print(f"  t = {t:6.2f} s ({100.0 * k / n:3.0f} %)", file=sys.stderr, flush=True)
+
+    try:
+        cols, rows = simulate(args.ssp, ssd=args.ssd, stop_time=args.stop_time,
+                              step_size=args.step_size, schedule=args.schedule,
+                              progress=progress, logging=args.debug_logging)
+    except MasterError as e:
+        print(f"hm440 simulate: {e}", file=sys.stderr)
+        return 2
+    write_csv(args.output, cols, rows)
+    print(f"wrote {args.output} ({len(rows)} rows)")
     return 0
 
 
@@ -130,10 +169,17 @@ def main(argv=None) -> int:
     p = sub.add_parser("docs", help="regenerate the FMU interface tables in docs/fmus.md")
     p.add_argument("--file", default="docs/fmus.md")
     p.set_defaults(func=_docs)
-    for name in ("simulate",):
-        p = sub.add_parser(name, help="not implemented yet")
-        p.add_argument("rest", nargs="*")
-        p.set_defaults(func=_not_yet)
+    p = sub.add_parser("ssp-sources", help="regenerate the ssp/ sources (.ssd, .ssv)")
+    p.set_defaults(func=_ssp_sources)
+    p = sub.add_parser("simulate", help="co-simulate an SSP with the fmpy master")
+    p.add_argument("ssp", help=".ssp file or unpacked folder")
+    p.add_argument("--ssd", default=None, help="SSD in the package (default SystemStructure)")
+    p.add_argument("--stop-time", type=float, default=None)
+    p.add_argument("--step-size", type=float, default=None, help="default: the SSD's (1 ms)")
+    p.add_argument("--schedule", choices=["gauss-seidel", "jacobi"], default="gauss-seidel")
+    p.add_argument("--debug-logging", action="store_true", help="FMU logging on")
+    p.add_argument("--output", required=True, help="result CSV")
+    p.set_defaults(func=_simulate)
     args = ap.parse_args(argv)
     t0 = time.time()
     rc = args.func(args)

@@ -68,48 +68,78 @@ class _Hybrid:
 
 
 class TransmissionModel(_Hybrid):
-    """Converter + HM440 gearbox; state: the six speeds, clutch heats E_X and
-    the converter loss."""
+    """Converter + HM440 gearbox; state: the six speeds, clutch heats E_X, the
+    converter loss, the output shaft angle and (with ``shaft_model``) a local
+    copy of the shaft torque.
 
-    N_X = 6 + len(ELEMENTS) + 1
+    The shaft torque T_S is an input held over a step.  With ``shaft_model``
+    the transmission instead integrates it over the step from the value given
+    at the step start, dT_S/dt = k (R_D w_CR - w_V) with the wheel speed w_V
+    held (eq. 2.3.3): the fast shaft dynamics then stay inside the FMU and only
+    the slow vehicle speed is sampled (a co-simulation coupling, DESIGN M6 is
+    unchanged: the Driveline still owns T_S).
+    """
 
-    def __init__(self, params: HM440 = DEFAULT, w0=None, t0: float = 0.0):
+    N_X = 6 + len(ELEMENTS) + 3
+    IX_ANGLE = 6 + len(ELEMENTS) + 1
+    IX_TS = IX_ANGLE + 1
+
+    def __init__(self, params: HM440 = DEFAULT, w0=None, t0: float = 0.0,
+                 shaft_model: bool = False):
         self.params = params
         self.phys = TransmissionPhysics(params)
         self.t = finite("start time", t0)
-        self.x = _speeds(w0 or [0.0] * 6) + [0.0] * (len(ELEMENTS) + 1)
+        self.x = _speeds(w0 or [0.0] * 6) + [0.0] * (len(ELEMENTS) + 3)
         self.T_E = 0.0
         self.T_S = 0.0
+        self.w_V = 0.0
+        self.shaft_model = bool(shaft_model)
+        self.k = params.driveline.k
+        self.R_D = params.planetary.R_D
         self.pressures = {n: 0.0 for n in ELEMENTS}
         self.mode = Mode()
         self.events = []
 
     # -- inputs --------------------------------------------------------------
-    def set_inputs(self, T_E=None, T_S=None, pressures=None):
+    def set_inputs(self, T_E=None, T_S=None, pressures=None, w_V=None):
         if T_E is not None:
             self.T_E = finite("engine torque", T_E)
         if T_S is not None:
             self.T_S = finite("shaft torque", T_S)
+            self.x[self.IX_TS] = self.T_S
+        if w_V is not None:
+            self.w_V = finite("wheel speed", w_V)
         if pressures is not None:
             merged = dict(self.pressures)
             merged.update(pressures)
             self.pressures = check_pressures(merged)
 
+    def _ts(self, x):
+        return x[self.IX_TS] if self.shaft_model else self.T_S
+
     def initialize(self):
         """Decide the initial mode (elements at zero slip with pressure lock)."""
+        self.x[self.IX_TS] = self.T_S
         self.mode = self.phys.select_mode(self.x[:6], self.mode, self.T_E, self.T_S,
                                           self.pressures)
 
+    def advance(self, h: float):
+        if self.shaft_model:
+            self.x[self.IX_TS] = self.T_S  # the driveline's T_S at the step start
+        super().advance(h)
+
     # -- hybrid system protocol ---------------------------------------------
     def derivatives(self, t, x, mode):
-        acc, info = self.phys.evaluate(x[:6], mode, self.T_E, self.T_S, self.pressures)
+        acc, info = self.phys.evaluate(x[:6], mode, self.T_E, self._ts(x), self.pressures)
         slip, frc = info["slip"], info["friction"]
         heat = [frc.get(n, 0.0) * slip[n] for n in ELEMENTS]
         conv = info["T_P"] * x[pl.P] - info["T_T"] * x[pl.T]
-        return acc + heat + [conv]
+        w_o = self.R_D * x[pl.CR]
+        dT = self.k * (w_o - self.w_V) if self.shaft_model else 0.0
+        return acc + heat + [conv, w_o, dT]
 
     def select_mode(self, t, x, mode):
-        return self.phys.select_mode(x[:6], mode, self.T_E, self.T_S, self.pressures)
+        return self.phys.select_mode(x[:6], mode, self.T_E, self._ts(x), self.pressures)
 
     def guards(self, t, x, mode):
         return self.phys.guards(x[:6], mode, self.pressures)
@@ -118,7 +148,7 @@ class TransmissionModel(_Hybrid):
         return self.phys.guard_values(x[:6], keys)
 
     def on_event(self, t, x, mode, keys):
-        w, new, losses = self.phys.lock_up(x[:6], mode, self.T_E, self.T_S,
+        w, new, losses = self.phys.lock_up(x[:6], mode, self.T_E, self._ts(x),
                                            self.pressures, keys)
         x = w + x[6:]
         for n, e in losses.items():
@@ -128,15 +158,16 @@ class TransmissionModel(_Hybrid):
     # -- outputs -----------------------------------------------------------
     def outputs(self) -> dict:
         w = self.x[:6]
-        _, info = self.phys.evaluate(w, self.mode, self.T_E, self.T_S, self.pressures)
+        _, info = self.phys.evaluate(w, self.mode, self.T_E, self._ts(self.x), self.pressures)
         torque = self.phys.element_torque_outputs(info)
         out = {
             "engine_speed": w[pl.P], "turbine_speed": w[pl.T], "w_SI": w[pl.SI],
             "w_RR": w[pl.RR], "w_SR": w[pl.SR], "w_CR": w[pl.CR],
-            "output_speed": self.params.planetary.R_D * w[pl.CR],
+            "output_speed": self.R_D * w[pl.CR],
             "pump_torque": info["T_P"], "turbine_torque": info["T_T"],
             "gear": self.phys.gear(self.mode), "tc_mode": info["tc_mode"],
             "converter_loss": self.x[6 + len(ELEMENTS)],
+            "output_angle": self.x[self.IX_ANGLE],
         }
         for i, n in enumerate(ELEMENTS):
             out[f"T_{n}"] = torque[n]
@@ -149,50 +180,76 @@ class TransmissionModel(_Hybrid):
     def get_state(self) -> dict:
         return {"t": self.t, "x": list(self.x), "locked": sorted(self.mode.locked),
                 "signs": [list(s) for s in self.mode.signs],
-                "inputs": [self.T_E, self.T_S, dict(self.pressures)]}
+                "inputs": [self.T_E, self.T_S, self.w_V, dict(self.pressures)]}
 
     def set_state(self, s: dict):
         self.t = s["t"]
         self.x = list(s["x"])
         self.mode = Mode(frozenset(s["locked"]), tuple(tuple(v) for v in s["signs"]))
-        self.T_E, self.T_S, p = s["inputs"]
+        self.T_E, self.T_S, self.w_V, p = s["inputs"]
         self.pressures = dict(p)
 
 
 class DrivelineModel(_Hybrid):
     """Output shaft spring + vehicle + road load; state T_S, w_V and the
-    road-load work W_L."""
+    road-load work W_L.
+
+    With ``angle_coupling`` the shaft torque follows from the angles instead,
+    T_S = k (theta_o - theta_V), theta_o the transmission's output angle (an
+    input) and theta_V the wheel angle (the state in place of T_S): the same
+    equation 2.3.3 integrated once, so that sampling the transmission's output
+    at communication points leaves no drift in T_S.  Over a step, theta_o is
+    extrapolated with the output speed given with it, theta_o + w_o (t - t_in):
+    holding it instead would delay it by half a step, a bias of k w_o h / 2 in
+    T_S (150 N.m at 40 rad/s and 1 ms).
+    """
 
     def __init__(self, params: HM440 = DEFAULT, T_S0: float = 0.0, w_V0: float = 0.0,
-                 t0: float = 0.0):
+                 t0: float = 0.0, angle_coupling: bool = False):
         self.params = params
         self.phys = DrivelinePhysics(params.driveline)
+        self.k = params.driveline.k
         self.t = finite("start time", t0)
-        self.x = [finite("initial shaft torque", T_S0), finite("initial wheel speed", w_V0), 0.0]
+        self.angle_coupling = bool(angle_coupling)
+        T_S0 = finite("initial shaft torque", T_S0)
+        # angle coupling: theta_o starts at 0, so theta_V = -T_S0 / k
+        self.x = [-T_S0 / self.k if self.angle_coupling else T_S0,
+                  finite("initial wheel speed", w_V0), 0.0]
         self.w_o = 0.0
+        self.theta_o = 0.0
+        self.t_in = self.t  # time the output angle was given
         self.mode = False  # stuck at rest
         self.events = []
 
-    def set_inputs(self, w_o=None):
+    def set_inputs(self, w_o=None, theta_o=None):
         if w_o is not None:
             self.w_o = finite("output speed", w_o)
+        if theta_o is not None:
+            self.theta_o = finite("output angle", theta_o)
+        self.t_in = self.t
+
+    def _ts(self, x, t=None):
+        if not self.angle_coupling:
+            return x[0]
+        dt = 0.0 if t is None else t - self.t_in
+        return self.k * (self.theta_o + self.w_o * dt - x[0])
 
     def initialize(self):
         self.mode = self.select_mode(self.t, self.x, self.mode)
 
     def derivatives(self, t, x, mode):
-        dT, dw, T_L = self.phys.derivatives(x[0], x[1], self.w_o, mode)
-        return [dT, dw, T_L * x[1]]
+        dT, dw, T_L = self.phys.derivatives(self._ts(x, t), x[1], self.w_o, mode)
+        return [x[1] if self.angle_coupling else dT, dw, T_L * x[1]]
 
     def select_mode(self, t, x, mode):
-        return self.phys.is_stuck(x[1], x[0])
+        return self.phys.is_stuck(x[1], self._ts(x, t))
 
     def guards(self, t, x, mode):
         if mode:
             return {}
         w = x[1]
         if abs(w) <= self.phys.eps:
-            w = math.copysign(self.phys.eps, x[0])
+            w = math.copysign(self.phys.eps, self._ts(x, t))
         return {"w_V": w}
 
     def guard_values(self, t, x, mode, keys):
@@ -201,10 +258,10 @@ class DrivelineModel(_Hybrid):
     def on_event(self, t, x, mode, keys):
         x = list(x)
         x[1] = 0.0  # the car comes to rest; static road load from here on
-        return x, self.phys.is_stuck(0.0, x[0])
+        return x, self.phys.is_stuck(0.0, self._ts(x, t))
 
     def outputs(self) -> dict:
-        T_S, w_V = self.x[0], self.x[1]
+        T_S, w_V = self._ts(self.x, self.t), self.x[1]
         dT, dw, T_L = self.phys.derivatives(T_S, w_V, self.w_o, self.mode)
         r = self.params.driveline.tire_radius
         return {"shaft_torque": T_S, "shaft_torque_rate": dT, "wheel_speed": w_V,
@@ -213,10 +270,12 @@ class DrivelineModel(_Hybrid):
                 "load_work": self.x[2]}
 
     def get_state(self) -> dict:
-        return {"t": self.t, "x": list(self.x), "stuck": self.mode, "w_o": self.w_o}
+        return {"t": self.t, "x": list(self.x), "stuck": self.mode, "w_o": self.w_o,
+                "theta_o": self.theta_o, "t_in": self.t_in}
 
     def set_state(self, s: dict):
-        self.t, self.x, self.mode, self.w_o = s["t"], list(s["x"]), s["stuck"], s["w_o"]
+        self.t, self.x, self.mode = s["t"], list(s["x"]), s["stuck"]
+        self.w_o, self.theta_o, self.t_in = s["w_o"], s["theta_o"], s["t_in"]
 
 
 class _EngineCore:

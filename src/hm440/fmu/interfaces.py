@@ -139,12 +139,11 @@ _T_OUT = [
     Var("pump_torque", "Real", "output", "N.m", "converter pump torque T_P"),
     Var("turbine_torque", "Real", "output", "N.m", "converter turbine torque T_T"),
 ]
-_T_IN = ["engine_torque", "shaft_torque"] + P
 for _n in ELEMENTS:
     _T_OUT += [
         Var(f"T_{_n}", "Real", "output", "N.m",
-            f"{ELEMENT_DESC[_n]}: friction torque when slipping, reaction torque when locked",
-            depends=tuple(_T_IN)),
+            f"{ELEMENT_DESC[_n]}: friction torque when slipping, reaction torque when locked "
+            "(evaluated with the inputs held over the last step)"),
         Var(f"slip_{_n}", "Real", "output", "rad/s", f"{ELEMENT_DESC[_n]}: slip speed"),
         Var(f"locked_{_n}", "Boolean", "output", "", f"{ELEMENT_DESC[_n]}: locked"),
         Var(f"E_{_n}", "Real", "output", "J", f"{ELEMENT_DESC[_n]}: heat since start (eq. 3.1)"),
@@ -153,18 +152,31 @@ _T_OUT += [
     Var("gear", "Integer", "output", "", "gear: 1-4, -1 reverse, 0 between gears"),
     Var("tc_mode", "Integer", "output", "", "converter: 0 converter, 1 coupling, 2 locked"),
     Var("converter_loss", "Real", "output", "J", "energy dissipated in the converter since start"),
+    Var("output_angle", "Real", "output", "rad", "output shaft angle, integral of output_speed"),
 ]
 TRANSMISSION = [
     Var("engine_torque", "Real", "input", "N.m", "engine torque T_E", 0.0),
     Var("shaft_torque", "Real", "input", "N.m", "output shaft torque T_S", 0.0),
+    Var("wheel_speed", "Real", "input", "rad/s",
+        "vehicle wheel speed w_V (used with shaft_model)", 0.0),
 ] + [Var(p, "Real", "input", "Pa", f"{ELEMENT_DESC[p[2:]]} pressure", 0.0) for p in P] + _T_OUT + [
+    Var("shaft_model", "Boolean", "parameter", "",
+        "integrate T_S over each step from the input value, dT_S/dt = k (R_D w_CR - w_V), "
+        "w_V held (co-simulation coupling); false: T_S input held", False),
+    Var("driveline.k", "Real", "parameter", "N.m/rad",
+        "shaft spring rate for shaft_model (the Driveline's k)", DEFAULT.driveline.k),
+] + [
     Var(f"initial_{c}", "Real", "parameter", "rad/s", f"initial {c}", s)
     for c, s in zip(("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR"), (800 * RPM, 0, 0, 0, 0, 0))
 ] + parameter_vars(["inertias", "planetary", "clutches", "friction", "converter"])
 
 DRIVELINE = [
     Var("output_speed", "Real", "input", "rad/s", "transmission output speed w_o", 0.0),
-    Var("shaft_torque", "Real", "output", "N.m", "output shaft torque T_S (a state)"),
+    Var("output_angle", "Real", "input", "rad",
+        "transmission output angle (used with angle_coupling)", 0.0),
+    Var("shaft_torque", "Real", "output", "N.m",
+        "output shaft torque T_S (a state; with angle_coupling k (output_angle - wheel angle))",
+        depends=("output_angle",)),
     Var("shaft_torque_rate", "Real", "output", "N.m/s", "dT_S/dt = k (w_o - w_V)",
         depends=("output_speed",)),
     Var("wheel_speed", "Real", "output", "rad/s", "vehicle (wheel) speed w_V"),
@@ -174,6 +186,9 @@ DRIVELINE = [
     Var("load_torque", "Real", "output", "N.m", "road load torque T_L (eq. 2.3.2)"),
     Var("initial_shaft_torque", "Real", "parameter", "N.m", "initial T_S", 0.0),
     Var("initial_wheel_speed", "Real", "parameter", "rad/s", "initial w_V", 0.0),
+    Var("angle_coupling", "Boolean", "parameter", "",
+        "T_S = k (output_angle - wheel angle) instead of integrating k (w_o - w_V) with w_o "
+        "held (co-simulation coupling)", False),
 ] + parameter_vars(["driveline"])
 
 _C_IN = (["vehicle_speed_mph", "turbine_speed", "w_CR", "wheel_speed", "shaft_torque",

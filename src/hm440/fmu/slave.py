@@ -29,6 +29,10 @@ class Hm440Slave(Fmi2Slave):
     read_outputs (and optionally commit_step)."""
 
     fmu_name = ""
+    #: outputs see inputs set since the last step (declared dependencies);
+    #: False: outputs are those of the end of the last step, with the inputs
+    #: held over it (no direct feedthrough at all)
+    feedthrough = True
     author = "HM440 FMU set"
     license = "see the project README"
     version = __version__
@@ -102,7 +106,8 @@ class Hm440Slave(Fmi2Slave):
             return
         self._bad.pop(name, None)
         self._u[name] = val
-        self._out = None
+        if self.feedthrough or self._phase != "run":
+            self._out = None
 
     def _set_param(self, name, x):
         if self._phase == "run":
@@ -132,7 +137,8 @@ class Hm440Slave(Fmi2Slave):
         if self._out is None:
             try:
                 m = self._ensure_model()
-                self.apply_inputs(m, self._u)
+                if self.feedthrough or self._phase != "run":
+                    self.apply_inputs(m, self._u)
                 self._out = self.read_outputs(m, self._u)
             except (ValueError, ArithmeticError) as e:
                 self.log(f"cannot evaluate the outputs: {e}", Fmi2Status.error)

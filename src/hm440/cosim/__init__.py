@@ -1,0 +1,1 @@
+"""SSP system description and the fmpy co-simulation master."""

@@ -1,0 +1,383 @@
+"""Co-simulation master on fmpy's FMU2Slave (DESIGN.md 5).
+
+* reads an SSD from an .ssp package or folder (lxml, validated against the
+  SSP 1.0 XSD), its components, connectors, connections, parameter bindings
+  (.ssv, component- and system-level, SSP precedence) and DefaultExperiment;
+  the step size from the OSP or OpenModelica annotation unless given;
+* checks every connection: known components and connectors, output to input,
+  matching types and units; refuses an algebraic loop among direct-feedthrough
+  outputs (from the FMUs' declared dependencies);
+* applies parameters before initialization, exchanges values in
+  initialization mode in dependency order, then at every communication point
+  propagates outputs to inputs along the feedthrough order ("gauss-seidel")
+  or with all outputs read before any input is set ("jacobi", the plain
+  one-step-delay schedule, for comparison);
+* counts steps as integers, records ``time`` and ``<component>.<variable>``
+  for every output at every communication point, shows progress.
+"""
+from __future__ import annotations
+
+import math
+import pathlib
+import shutil
+import sys
+import tempfile
+import zipfile
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+from lxml import etree
+
+from . import ssp as sspmod
+
+Q = sspmod._q
+
+
+class MasterError(RuntimeError):
+    """A problem with the system: missing FMU, bad connection, loop, failed step."""
+
+
+def _float(x):
+    return float(x) if x is not None else None
+
+
+class System:
+    """An SSD read from an .ssp file or an unpacked folder."""
+
+    def __init__(self, path, ssd_name: str | None = None):
+        self.path = pathlib.Path(path)
+        if not self.path.exists():
+            raise MasterError(f"no such SSP: {self.path}")
+        self._tmp = None
+        if self.path.is_dir():
+            self.root = self.path
+        else:
+            self._tmp = tempfile.mkdtemp(prefix="hm440-ssp-")
+            with zipfile.ZipFile(self.path) as z:
+                z.extractall(self._tmp)
+            self.root = pathlib.Path(self._tmp)
+        name = (ssd_name or "SystemStructure")
+        if not name.endswith(".ssd"):
+            name += ".ssd"
+        ssd = self.root / name
+        if not ssd.exists():
+            have = sorted(p.name for p in self.root.glob("*.ssd"))
+            raise MasterError(f"{name} not in {self.path} (it has {', '.join(have)})")
+        data = ssd.read_bytes()
+        problems = sspmod.validate(data, "ssd")
+        if problems:
+            raise MasterError(f"{name} is not valid SSP 1.0: " + "; ".join(problems[:5]))
+        self.ssd = etree.fromstring(data)
+        self.name = name
+        self._parse()
+
+    def close(self):
+        if self._tmp:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+
+    def _parse(self):
+        sysel = self.ssd.find(Q("ssd", "System"))
+        self.components = {}
+        for c in sysel.find(Q("ssd", "Elements")).findall(Q("ssd", "Component")):
+            name = c.get("name")
+            conns = {}
+            ce = c.find(Q("ssd", "Connectors"))
+            for con in (ce if ce is not None else []):
+                typ = con[0] if len(con) else None
+                conns[con.get("name")] = {
+                    "kind": con.get("kind"),
+                    "type": etree.QName(typ).localname if typ is not None else None,
+                    "unit": typ.get("unit") if typ is not None else None}
+            self.components[name] = {"source": c.get("source"), "connectors": conns,
+                                     "bindings": self._bindings(c)}
+        self.system_bindings = self._bindings(sysel)
+        self.connections = []
+        for c in sysel.find(Q("ssd", "Connections")).findall(Q("ssd", "Connection")):
+            self.connections.append((c.get("startElement"), c.get("startConnector"),
+                                     c.get("endElement"), c.get("endConnector")))
+        de = self.ssd.find(Q("ssd", "DefaultExperiment"))
+        self.start_time = _float(de.get("startTime")) if de is not None else 0.0
+        self.stop_time = _float(de.get("stopTime")) if de is not None else None
+        self.step_size = None
+        for fs in self.ssd.iter(Q("osp", "FixedStepAlgorithm")):
+            self.step_size = float(fs.get("baseStepSize"))
+        if self.step_size is None:
+            for fs in self.ssd.iter(Q("oms", "FixedStepMaster")):
+                self.step_size = float(fs.get("stepSize"))
+
+    def _bindings(self, el) -> list[dict]:
+        """[{name: value}] in document order (a later binding wins)."""
+        out = []
+        pbs = el.find(Q("ssd", "ParameterBindings"))
+        if pbs is None:
+            return out
+        for pb in pbs.findall(Q("ssd", "ParameterBinding")):
+            prefix = pb.get("prefix") or ""
+            src = pb.get("source")
+            if src:
+                f = self.root / src
+                if not f.exists():
+                    raise MasterError(f"parameter set {src} not found in {self.path}")
+                data = f.read_bytes()
+                problems = sspmod.validate(data, "ssv")
+                if problems:
+                    raise MasterError(f"{src} is not valid SSP 1.0: " + "; ".join(problems[:5]))
+                ps = etree.fromstring(data)
+            else:
+                pv = pb.find(Q("ssd", "ParameterValues"))
+                ps = pv.find(Q("ssv", "ParameterSet")) if pv is not None else None
+                if ps is None:
+                    continue
+            values = {}
+            for p in ps.iter(Q("ssv", "Parameter")):
+                name = p.get("name")
+                if prefix:
+                    if not name.startswith(prefix):
+                        continue
+                    name = name[len(prefix):]
+                v = p[0]
+                kind = etree.QName(v).localname
+                raw = v.get("value")
+                val = {"Real": float, "Integer": int, "Boolean": lambda s: s == "true",
+                       "String": str}.get(kind, str)(raw)
+                values[name] = (kind, val, v.get("unit"))
+            out.append(values)
+        return out
+
+    def fmu_path(self, comp) -> pathlib.Path:
+        src = self.components[comp]["source"]
+        p = self.root / src
+        if not p.exists():
+            raise MasterError(f"component {comp}: FMU {src} not found in {self.path}")
+        return p
+
+
+class Master:
+    def __init__(self, system: System, step_size: float | None = None,
+                 schedule: str = "gauss-seidel", logging: bool = False):
+        if schedule not in ("gauss-seidel", "jacobi"):
+            raise MasterError(f"unknown schedule {schedule!r}")
+        self.sys = system
+        self.schedule = schedule
+        h = step_size if step_size is not None else system.step_size
+        if h is None or not (h > 0 and math.isfinite(h)):
+            raise MasterError(f"step size must be positive (SSD gives {system.step_size!r})")
+        self.h = float(h)
+        self.logging = logging
+        self.fmus = {}
+        self.md = {}
+        self.vars = {}
+        self._dirs = []
+        self._load()
+        self._check_connections()
+        self.order = self._order()
+
+    # -- loading and checks ----------------------------------------------
+    def _load(self):
+        for comp in self.sys.components:
+            path = self.sys.fmu_path(comp)
+            md = read_model_description(str(path))
+            d = extract(str(path))
+            self._dirs.append(d)
+            f = FMU2Slave(guid=md.guid, unzipDirectory=d,
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp)
+            f.instantiate(loggingOn=self.logging)
+            self.fmus[comp] = f
+            self.md[comp] = md
+            self.vars[comp] = {v.name: v for v in md.modelVariables}
+
+    def _var(self, comp, name, kind):
+        if comp not in self.vars:
+            raise MasterError(f"connection names unknown component {comp!r}")
+        v = self.vars[comp].get(name)
+        if v is None:
+            raise MasterError(f"{comp}.{name}: no such variable in {comp}'s FMU")
+        con = self.sys.components[comp]["connectors"].get(name)
+        if con is None:
+            raise MasterError(f"{comp}.{name}: no such connector in the SSD")
+        if con["kind"] != kind or v.causality != kind:
+            raise MasterError(f"{comp}.{name} is a {v.causality}, used as an {kind}")
+        if con["type"] and con["type"] != v.type:
+            raise MasterError(f"{comp}.{name}: connector type {con['type']} but the FMU "
+                              f"variable is {v.type}")
+        if v.type == "Real" and con["unit"] and v.unit and con["unit"] != v.unit:
+            raise MasterError(f"{comp}.{name}: connector unit {con['unit']} but the FMU "
+                              f"variable has {v.unit}")
+        return v
+
+    def _check_connections(self):
+        seen = {}
+        self.links = []
+        for a, b, c, d in self.sys.connections:
+            va = self._var(a, b, "output")
+            vc = self._var(c, d, "input")
+            if va.type != vc.type:
+                raise MasterError(f"{a}.{b} ({va.type}) -> {c}.{d} ({vc.type}): type mismatch")
+            if va.type == "Real" and (va.unit or "") != (vc.unit or ""):
+                raise MasterError(f"{a}.{b} ({va.unit}) -> {c}.{d} ({vc.unit}): unit mismatch")
+            if (c, d) in seen:
+                raise MasterError(f"{c}.{d} has two inbound connections")
+            seen[(c, d)] = (a, b)
+            self.links.append(((a, va), (c, vc)))
+        self.source_of = {(c, vc.name): (a, va) for (a, va), (c, vc) in self.links}
+        self.connected_outputs = {(a, va.name) for (a, va), _ in self.links}
+
+    def _order(self):
+        """Evaluation order of (component, output) and (component, input) nodes
+        along direct-feedthrough dependencies; an algebraic loop is an error."""
+        deps = {}
+        for comp, md in self.md.items():
+            for u in md.outputs:
+                v = u.variable
+                ins = [d for d in (u.dependencies or []) if d.causality == "input"] \
+                    if u.dependencies is not None else [
+                        x for x in md.modelVariables if x.causality == "input"]
+                deps[("out", comp, v.name)] = [("in", comp, d.name) for d in ins]
+        for (c, name), (a, va) in self.source_of.items():
+            deps[("in", c, name)] = [("out", a, va.name)]
+        order, state = [], {}
+
+        def visit(n, path):
+            s = state.get(n)
+            if s == 1:
+                return
+            if s == 0:
+                loop = path[path.index(n):] + [n]
+                raise MasterError("algebraic loop among feedthrough outputs: " + " -> ".join(
+                    f"{x[1]}.{x[2]}" for x in loop))
+            state[n] = 0
+            for m in deps.get(n, []):
+                visit(m, path + [n])
+            state[n] = 1
+            order.append(n)
+
+        for n in sorted(deps):
+            visit(n, [])
+        return order
+
+    # -- values -------------------------------------------------------------
+    def get(self, comp, v):
+        f = self.fmus[comp]
+        if v.type == "Real":
+            return f.getReal([v.valueReference])[0]
+        if v.type == "Integer":
+            return f.getInteger([v.valueReference])[0]
+        if v.type == "Boolean":
+            return f.getBoolean([v.valueReference])[0]
+        return f.getString([v.valueReference])[0]
+
+    def set(self, comp, v, value):
+        f = self.fmus[comp]
+        if v.type == "Real":
+            f.setReal([v.valueReference], [float(value)])
+        elif v.type == "Integer":
+            f.setInteger([v.valueReference], [int(value)])
+        elif v.type == "Boolean":
+            f.setBoolean([v.valueReference], [bool(value)])
+        else:
+            f.setString([v.valueReference], [str(value).encode()])
+
+    def propagate(self):
+        if self.schedule == "jacobi":
+            values = {(a, va.name): self.get(a, va) for (a, va), _ in self.links}
+            for (a, va), (c, vc) in self.links:
+                self.set(c, vc, values[(a, va.name)])
+            return
+        values = {}
+        for kind, comp, name in self.order:
+            if kind == "out":
+                if (comp, name) in self.connected_outputs:
+                    values[(comp, name)] = self.get(comp, self.vars[comp][name])
+            elif (comp, name) in self.source_of:
+                a, va = self.source_of[(comp, name)]
+                self.set(comp, self.vars[comp][name], values[(a, va.name)])
+
+    def apply_parameters(self):
+        """Component-level bindings, then system-level ones ("comp.name"), which
+        win (SSP: a higher level wins; a later binding at one level wins)."""
+        values = {}
+        for comp, c in self.sys.components.items():
+            for b in c["bindings"]:
+                for name, val in b.items():
+                    values[(comp, name)] = val
+        for b in self.sys.system_bindings:
+            for name, val in b.items():
+                comp, _, var = name.partition(".")
+                if comp in self.sys.components:
+                    values[(comp, var)] = val
+        for (comp, name), (kind, val, unit) in values.items():
+            v = self.vars[comp].get(name)
+            if v is None or v.variability == "constant" or v.initial not in (None, "exact", "approx"):
+                continue  # unmatched names are ignored (SSP)
+            if v.causality not in ("parameter", "input"):
+                continue
+            if v.type == "Real" and unit and v.unit and unit != v.unit:
+                raise MasterError(f"parameter {comp}.{name}: unit {unit} but the FMU has {v.unit}")
+            self.set(comp, v, val)
+
+    # -- run ---------------------------------------------------------------
+    def run(self, stop_time: float | None = None, progress=None, record=True):
+        t0 = self.sys.start_time or 0.0
+        t_stop = stop_time if stop_time is not None else self.sys.stop_time
+        if t_stop is None or t_stop <= t0:
+            raise MasterError(f"stop time must exceed the start time {t0}")
+        n = int(round((t_stop - t0) / self.h))
+        outputs = [(comp, v) for comp, md in self.md.items() for v in md.modelVariables
+                   if v.causality == "output"]
+        columns = ["time"] + [f"{c}.{v.name}" for c, v in outputs]
+        rows = []
+        try:
+            for comp, f in self.fmus.items():
+                f.setupExperiment(startTime=t0, stopTime=t_stop)
+            self.apply_parameters()
+            for f in self.fmus.values():
+                f.enterInitializationMode()
+            self.propagate()
+            for f in self.fmus.values():
+                f.exitInitializationMode()
+            next_report = 1.0
+            for k in range(n + 1):
+                t = t0 + k * self.h
+                self.propagate()
+                if record:
+                    rows.append([t] + [float(self.get(c, v)) for c, v in outputs])
+                if k == n:
+                    break
+                for comp, f in self.fmus.items():
+                    try:
+                        f.doStep(currentCommunicationPoint=t, communicationStepSize=self.h)
+                    except FMICallException as e:
+                        raise MasterError(f"{comp}: fmi2DoStep at t = {t:.6f} s returned status "
+                                          f"{e.status}") from None
+                if progress and t - t0 >= next_report:
+                    progress(t, n, k)
+                    next_report += 1.0
+        finally:
+            self.close()
+        return columns, rows
+
+    def close(self):
+        for f in self.fmus.values():
+            try:
+                f.terminate()
+            except Exception:
+                pass
+            try:
+                f.freeInstance()
+            except Exception:
+                pass
+        self.fmus = {}
+        for d in self._dirs:
+            shutil.rmtree(d, ignore_errors=True)
+        self._dirs = []
+
+
+def simulate(ssp_path, ssd: str | None = None, stop_time=None, step_size=None,
+             schedule="gauss-seidel", progress=None, logging=False):
+    system = System(ssp_path, ssd)
+    try:
+        m = Master(system, step_size=step_size, schedule=schedule, logging=logging)
+        return m.run(stop_time=stop_time, progress=progress)
+    finally:
+        system.close()

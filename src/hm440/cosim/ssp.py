@@ -1,0 +1,241 @@
+"""SSP 1.0 files of the HM440 system: the SSDs (open loop of chapter 3, the
+closed-loop 1-2 start of section 4.2), the parameter sets (.ssv) and the
+.ssp package; reading and XSD validation with lxml.
+
+Layout: ``SystemStructure.ssd`` (open loop) and ``ClosedLoop12.ssd`` at the
+root; ``resources/`` holds the four FMUs and one .ssv per component and
+scenario, bound at component level (libcosim applies only those).
+"""
+from __future__ import annotations
+
+import pathlib
+import zipfile
+
+from lxml import etree
+
+from ..fmu import interfaces
+from ..params import RPM
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "ssm": "http://ssp-standard.org/SSP1/SystemStructureParameterMapping",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
+}
+COMPONENTS = {"engine": "Engine", "transmission": "Transmission", "driveline": "Driveline",
+              "controller": "Controller"}
+STEP = 0.001
+
+
+def _q(prefix, tag):
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+def connections() -> list[tuple[str, str, str, str]]:
+    """(start component, start connector, end component, end connector):
+    every controller output to its consumer, every plant signal to its user."""
+    E = [f"p_{n}" for n in interfaces.ELEMENTS]
+    c = [("controller", "throttle", "engine", "throttle"),
+         ("controller", "torque_request", "engine", "torque_request"),
+         ("controller", "torque_request_active", "engine", "torque_request_active"),
+         ("transmission", "engine_speed", "engine", "engine_speed"),
+         ("engine", "engine_torque", "transmission", "engine_torque"),
+         ("driveline", "shaft_torque", "transmission", "shaft_torque"),
+         ("transmission", "output_speed", "driveline", "output_speed"),
+         ("transmission", "output_angle", "driveline", "output_angle"),
+         ("driveline", "wheel_speed", "transmission", "wheel_speed")]
+    c += [("controller", p, "transmission", p) for p in E]
+    c += [("driveline", "vehicle_speed_mph", "controller", "vehicle_speed_mph"),
+          ("transmission", "turbine_speed", "controller", "turbine_speed"),
+          ("transmission", "w_CR", "controller", "w_CR"),
+          ("driveline", "wheel_speed", "controller", "wheel_speed"),
+          ("driveline", "shaft_torque", "controller", "shaft_torque"),
+          ("driveline", "shaft_torque_rate", "controller", "shaft_torque_rate"),
+          ("driveline", "vehicle_acceleration", "controller", "vehicle_acceleration")]
+    for n in interfaces.ELEMENTS:
+        for q in ("T", "locked", "slip"):
+            c.append(("transmission", f"{q}_{n}", "controller", f"{q}_{n}"))
+    return c
+
+
+#: scenario parameter sets {ssd: {component: {parameter: value}}}
+def scenarios() -> dict:
+    from ..physics.gearbox import GEARS, GearboxSolver
+    from ..params import DEFAULT
+
+    s = GearboxSolver(DEFAULT)
+    # Table 4.2.1: w_CR, T_S, w_V honoured; w_T from the 1st-gear kinematics; converter locked
+    w = s.kinematic_speeds(GEARS[1], 126.61 * s.gear_ratio(GEARS[1]))
+    w[0] = w[1]
+    coupling = {"transmission": {"shaft_model": True}, "driveline": {"angle_coupling": True}}
+    closed = {
+        "transmission": {f"initial_{c}": v for c, v in
+                         zip(("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR"), w)},
+        "driveline": {"initial_shaft_torque": 1569.8, "initial_wheel_speed": 44.596},
+        "controller": {"control_mode": 1},
+        "engine": {"initial_engine_speed": w[0], "initial_throttle": 70.0},
+    }
+    open_ = {
+        "transmission": {"initial_w_P": 800 * RPM},
+        "engine": {"initial_engine_speed": 800 * RPM, "initial_throttle": 12.0},
+        "controller": {"control_mode": 0, "initial_gear": 1},
+        "driveline": {"initial_shaft_torque": 0.0, "initial_wheel_speed": 0.0},
+    }
+    for sc in (open_, closed):
+        for comp, vals in coupling.items():
+            sc[comp].update(vals)
+    return {
+        "SystemStructure": {"name": "HM440_OpenLoop", "start": 0.0, "stop": 25.0,
+                            "params": open_,
+                            "description": "Open-loop 1-4 upshifts of thesis chapter 3"},
+        "ClosedLoop12": {"name": "HM440_ClosedLoop12", "start": 6.9, "stop": 8.5,
+                         "params": closed,
+                         "description": "Closed-loop 1-2 shift of thesis section 4.2, from "
+                                        "Table 4.2.1"},
+    }
+
+
+def _connector_type(var) -> tuple[str, dict]:
+    if var.type == "Real":
+        return "Real", {"unit": var.unit}
+    return var.type, {}
+
+
+def ssv_document(name: str, values: dict, table) -> bytes:
+    vars_ = {v.name: v for v in table}
+    root = etree.Element(_q("ssv", "ParameterSet"), nsmap={"ssv": NS["ssv"], "ssc": NS["ssc"]},
+                         version="1.0", name=name)
+    ps = etree.SubElement(root, _q("ssv", "Parameters"))
+    for pname, value in values.items():
+        v = vars_[pname]
+        p = etree.SubElement(ps, _q("ssv", "Parameter"), name=pname)
+        if v.type == "Real":
+            etree.SubElement(p, _q("ssv", "Real"), value=repr(float(value)), unit=v.unit)
+        elif v.type == "Integer":
+            etree.SubElement(p, _q("ssv", "Integer"), value=str(int(value)))
+        elif v.type == "Boolean":
+            etree.SubElement(p, _q("ssv", "Boolean"), value="true" if value else "false")
+        else:
+            etree.SubElement(p, _q("ssv", "String"), value=str(value))
+    units = sorted({vars_[n].unit for n in values if vars_[n].type == "Real"})
+    if units:
+        _units(root, units, "ssv")
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def _units(parent, units, prefix):
+    u = etree.SubElement(parent, _q(prefix, "Units"))
+    for name in units:
+        e = etree.SubElement(u, _q("ssc", "Unit"), name=name)
+        spec = dict(interfaces.UNITS[name])
+        factor = spec.pop("factor", None)
+        attrs = {k: str(v) for k, v in spec.items()}
+        if factor is not None:
+            attrs["factor"] = repr(factor)
+        etree.SubElement(e, _q("ssc", "BaseUnit"), **attrs)
+
+
+def ssd_document(ssd: str) -> bytes:
+    sc = scenarios()[ssd]
+    root = etree.Element(_q("ssd", "SystemStructureDescription"),
+                         nsmap={k: NS[k] for k in ("ssd", "ssc", "ssv", "osp", "oms")},
+                         version="1.0", name=sc["name"])
+    system = etree.SubElement(root, _q("ssd", "System"), name="HM440",
+                              description=sc["description"])
+    elements = etree.SubElement(system, _q("ssd", "Elements"))
+    units = set()
+    for comp, fmu in COMPONENTS.items():
+        table = interfaces.ALL[fmu]
+        e = etree.SubElement(elements, _q("ssd", "Component"), name=comp,
+                             type="application/x-fmu-sharedlibrary",
+                             source=f"resources/{fmu}.fmu")
+        cons = etree.SubElement(e, _q("ssd", "Connectors"))
+        used = {c[1] for c in connections() if c[0] == comp} | {
+            c[3] for c in connections() if c[2] == comp}
+        for v in table:
+            if v.causality not in ("input", "output") or v.name not in used:
+                continue
+            con = etree.SubElement(cons, _q("ssd", "Connector"), name=v.name, kind=v.causality)
+            typ, attrs = _connector_type(v)
+            etree.SubElement(con, _q("ssc", typ), **attrs)
+            if v.type == "Real":
+                units.add(v.unit)
+        params = sc["params"].get(comp)
+        if params:
+            pb = etree.SubElement(e, _q("ssd", "ParameterBindings"))
+            etree.SubElement(pb, _q("ssd", "ParameterBinding"),
+                             source=f"resources/{ssd}_{comp}.ssv")
+    conns = etree.SubElement(system, _q("ssd", "Connections"))
+    for a, b, c, d in connections():
+        etree.SubElement(conns, _q("ssd", "Connection"), startElement=a, startConnector=b,
+                         endElement=c, endConnector=d)
+    ann = etree.SubElement(system, _q("ssd", "Annotations"))
+    a = etree.SubElement(ann, _q("ssc", "Annotation"), type="org.openmodelica")
+    oa = etree.SubElement(a, _q("oms", "Annotations"))
+    si = etree.SubElement(oa, _q("oms", "SimulationInformation"))
+    etree.SubElement(si, _q("oms", "FixedStepMaster"), description="oms-ma",
+                     stepSize=repr(STEP), absoluteTolerance="1e-6", relativeTolerance="1e-6")
+    _units(root, sorted(units), "ssd")
+    de = etree.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=repr(sc["start"]),
+                          stopTime=repr(sc["stop"]))
+    dann = etree.SubElement(de, _q("ssd", "Annotations"))
+    a = etree.SubElement(dann, _q("ssc", "Annotation"), type="com.opensimulationplatform")
+    alg = etree.SubElement(a, _q("osp", "Algorithm"))
+    etree.SubElement(alg, _q("osp", "FixedStepAlgorithm"), baseStepSize=repr(STEP))
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def source_files() -> dict[str, bytes]:
+    """{relative path: content} of the ssp/ sources (the .ssd and .ssv files)."""
+    out = {}
+    for ssd, sc in scenarios().items():
+        out[f"{ssd}.ssd"] = ssd_document(ssd)
+        for comp, values in sc["params"].items():
+            out[f"resources/{ssd}_{comp}.ssv"] = ssv_document(
+                f"{ssd}_{comp}", values, interfaces.ALL[COMPONENTS[comp]])
+    return out
+
+
+def write_sources(folder) -> list[pathlib.Path]:
+    folder = pathlib.Path(folder)
+    written = []
+    for rel, data in source_files().items():
+        p = folder / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_bytes(data)
+        written.append(p)
+    return written
+
+
+def package(ssp_path, sources_dir, fmu_dir) -> pathlib.Path:
+    """build/HM440.ssp: the SSDs at the root, FMUs and .ssv in resources/."""
+    ssp_path = pathlib.Path(ssp_path)
+    ssp_path.parent.mkdir(parents=True, exist_ok=True)
+    src = pathlib.Path(sources_dir)
+    with zipfile.ZipFile(ssp_path, "w", zipfile.ZIP_DEFLATED) as z:
+        for p in sorted(src.rglob("*")):
+            if p.is_file() and p.suffix in (".ssd", ".ssv"):
+                z.write(p, p.relative_to(src).as_posix())
+        for fmu in COMPONENTS.values():
+            z.write(pathlib.Path(fmu_dir) / f"{fmu}.fmu", f"resources/{fmu}.fmu")
+    return ssp_path
+
+
+# -- validation --------------------------------------------------------------
+def _schema(name):
+    import fmpy
+
+    d = pathlib.Path(fmpy.__file__).parent / "ssp" / "schema"
+    return etree.XMLSchema(etree.parse(str(d / name)))
+
+
+def validate(data: bytes, kind: str) -> list[str]:
+    """Problems of an .ssd or .ssv document against the SSP 1.0 XSD."""
+    schema = _schema({"ssd": "SystemStructureDescription.xsd",
+                      "ssv": "SystemStructureParameterValues.xsd"}[kind])
+    doc = etree.fromstring(data)
+    if schema.validate(doc):
+        return []
+    return [f"line {e.line}: {e.message}" for e in schema.error_log]
