@@ -1,0 +1,228 @@
+"""SSP package, the fmpy co-simulation master and libcosim on the same SSP."""
+import pathlib
+import shutil
+import zipfile
+
+import numpy as np
+import pytest
+from lxml import etree
+
+from hm440.analysis import Run, metrics
+from hm440.cosim import ssp
+from hm440.cosim.master import Master, MasterError, System, simulate
+from hm440.fmu import interfaces
+from hm440.fmu.build import ROOT, build_all
+from hm440.reference import open_loop
+
+SSD_NS = ssp.NS["ssd"]
+
+
+@pytest.fixture(scope="module")
+def package(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ssp")
+    build_all(out / "fmus", progress=lambda *a: None)
+    return ssp.package(out / "HM440.ssp", ROOT / "ssp", out / "fmus")
+
+
+@pytest.fixture(scope="module")
+def unpacked(package, tmp_path_factory):
+    d = tmp_path_factory.mktemp("unpacked")
+    with zipfile.ZipFile(package) as z:
+        z.extractall(d)
+    return d
+
+
+def test_ssp_sources_are_current():
+    """ssp/ holds the generated .ssd and .ssv (run `hm440 ssp-sources`)."""
+    for rel, data in ssp.source_files().items():
+        assert (ROOT / "ssp" / rel).read_bytes() == data, rel
+
+
+def test_package_layout_and_xsd_validity(package):
+    z = zipfile.ZipFile(package)
+    names = z.namelist()
+    assert "SystemStructure.ssd" in names and "ClosedLoop12.ssd" in names
+    for fmu in ("Engine", "Transmission", "Driveline", "Controller"):
+        assert f"resources/{fmu}.fmu" in names
+    for n in names:
+        assert "\\" not in n
+        assert z.getinfo(n).compress_type in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED)
+        if n.endswith(".ssd"):
+            assert ssp.validate(z.read(n), "ssd") == [], n
+        if n.endswith(".ssv"):
+            assert ssp.validate(z.read(n), "ssv") == [], n
+
+
+def test_every_connector_typed_and_united(unpacked):
+    for ssd in ("SystemStructure.ssd", "ClosedLoop12.ssd"):
+        root = etree.parse(str(unpacked / ssd)).getroot()
+        units = {u.get("name") for u in root.iter(f"{{{ssp.NS['ssc']}}}Unit")}
+        for comp in root.iter(f"{{{SSD_NS}}}Component"):
+            table = {v.name: v for v in interfaces.ALL[ssp.COMPONENTS[comp.get("name")]]}
+            for con in comp.iter(f"{{{SSD_NS}}}Connector"):
+                assert len(con) == 1, con.get("name")
+                typ = etree.QName(con[0]).localname
+                v = table[con.get("name")]
+                assert typ == v.type
+                if typ == "Real":
+                    assert con[0].get("unit") == v.unit and v.unit in units
+        ann = etree.tostring(root).decode()
+        assert 'baseStepSize="0.001"' in ann and 'stepSize="0.001"' in ann
+
+
+def test_fmpy_reads_the_ssd(package):
+    from fmpy.ssp.ssd import read_ssd
+
+    ssd = read_ssd(str(package), validate=True)
+    assert {c.name for c in ssd.system.elements} == set(ssp.COMPONENTS)
+    assert len(ssd.system.connections) == len(ssp.connections())
+
+
+@pytest.fixture(scope="module")
+def reference():
+    cols, rows, _ = open_loop()
+    run = Run(cols, rows)
+    return run, metrics(run)
+
+
+@pytest.fixture(scope="module")
+def cosim(package):
+    cols, rows = simulate(package)
+    run = Run(cols, rows)
+    return run, metrics(run)
+
+
+def test_cosimulation_matches_the_reference(cosim, reference):
+    """Shift times within 2 ms, clutch energies and post-shift T_S peaks within
+    1 %, RMS T_S difference over the run below 2 % of its peak."""
+    (cs, mc), (ref, mr) = cosim, reference
+    assert [s["shift"] for s in mc["shifts"]] == ["1-2", "2-3", "3-4"]
+    for a, b in zip(mc["shifts"], mr["shifts"]):
+        for key in ("command_time", "torque_phase_end_time", "end_time"):
+            assert abs(a[key] - b[key]) <= 2e-3, (a["shift"], key, a[key], b[key])
+        for key in ("clutch_energy_J", "shaft_torque_peak_Nm"):
+            assert abs(a[key] - b[key]) <= 0.01 * abs(b[key]), (a["shift"], key, a[key], b[key])
+    n = min(len(cs.t), len(ref.t))
+    assert np.allclose(cs.t[:n], ref.t[:n])
+    d = cs["driveline.shaft_torque"][:n] - ref["driveline.shaft_torque"][:n]
+    rms = float(np.sqrt(np.mean(d * d)))
+    peak = float(np.max(np.abs(ref["driveline.shaft_torque"][:n])))
+    print(f"\nco-simulation vs reference: RMS T_S difference {rms:.2f} N.m = "
+          f"{100 * rms / peak:.3f} % of the {peak:.0f} N.m peak")
+    assert rms < 0.02 * peak
+
+
+def test_jacobi_schedule_for_comparison(package, reference):
+    """The plain one-step-delay schedule on the same SSP (to 8 s): every
+    feedthrough path delayed by a step.  Reported, and far outside the
+    tolerances the propagation meets."""
+    cols, rows = simulate(package, stop_time=8.0, schedule="jacobi")
+    mj = metrics(Run(cols, rows))
+    ref = reference[1]["shifts"][0]
+    j = mj["shifts"][0]
+    dt = j["command_time"] - ref["command_time"]
+    dE = (j["clutch_energy_J"] - ref["clutch_energy_J"]) / ref["clutch_energy_J"]
+    dP = (j["shaft_torque_peak_Nm"] - ref["shaft_torque_peak_Nm"]) / ref["shaft_torque_peak_Nm"]
+    print(f"\nJacobi 1-2: command {1e3 * dt:+.0f} ms, clutch energy {100 * dE:+.1f} %, "
+          f"T_S peak {100 * dP:+.1f} %")
+    assert abs(dt) > 0.05 and abs(dE) > 0.05
+
+
+# -- master errors -------------------------------------------------------------
+def _variant(unpacked, tmp_path, edit, ssd="SystemStructure.ssd"):
+    d = tmp_path / "variant"
+    shutil.copytree(unpacked, d)
+    tree = etree.parse(str(d / ssd))
+    edit(tree.getroot(), d)
+    tree.write(str(d / ssd), xml_declaration=True, encoding="UTF-8")
+    return d
+
+
+def _connection(root, end, connector):
+    for c in root.iter(f"{{{SSD_NS}}}Connection"):
+        if c.get("endElement") == end and c.get("endConnector") == connector:
+            return c
+    raise KeyError(connector)
+
+
+def _open(d):
+    s = System(d)
+    try:
+        Master(s)
+    finally:
+        s.close()
+
+
+def test_missing_fmu(unpacked, tmp_path):
+    d = _variant(unpacked, tmp_path, lambda r, d: (d / "resources" / "Engine.fmu").unlink())
+    with pytest.raises(MasterError, match="Engine.fmu not found"):
+        _open(d)
+
+
+def test_unknown_connector(unpacked, tmp_path):
+    d = _variant(unpacked, tmp_path, lambda r, d: _connection(r, "engine", "throttle").set(
+        "startConnector", "throttle_typo"))
+    with pytest.raises(MasterError, match="throttle_typo"):
+        _open(d)
+
+
+def test_type_mismatch(unpacked, tmp_path):
+    def edit(r, d):
+        c = _connection(r, "engine", "torque_request_active")
+        c.set("startConnector", "throttle")
+    d = _variant(unpacked, tmp_path, edit)
+    with pytest.raises(MasterError, match="type mismatch"):
+        _open(d)
+
+
+def test_unit_mismatch(unpacked, tmp_path):
+    def edit(r, d):
+        c = _connection(r, "transmission", "engine_torque")
+        c.set("startElement", "transmission")
+        c.set("startConnector", "engine_speed")
+    d = _variant(unpacked, tmp_path, edit)
+    with pytest.raises(MasterError, match="unit mismatch"):
+        _open(d)
+
+
+def test_algebraic_loop(unpacked, tmp_path):
+    """engine.engine_torque -> controller.T_C1 -> controller.torque_request ->
+    engine.torque_request -> engine.engine_torque: all direct feedthrough."""
+    def edit(r, d):
+        c = _connection(r, "controller", "T_C1")
+        c.set("startElement", "engine")
+        c.set("startConnector", "engine_torque")
+    d = _variant(unpacked, tmp_path, edit)
+    with pytest.raises(MasterError, match="algebraic loop"):
+        _open(d)
+
+
+def test_simulate_cli(package, tmp_path):
+    from hm440.cli import main
+    from hm440.reference import read_csv
+
+    out = tmp_path / "cs.csv"
+    assert main(["simulate", str(package), "--stop-time", "0.5", "--output", str(out)]) == 0
+    cols, rows = read_csv(out)
+    assert cols[0] == "time" and "driveline.shaft_torque" in cols and len(rows) == 501
+    assert main(["simulate", str(package), "--ssd", "Nope", "--output", str(out)]) == 2
+
+
+# -- libcosim ------------------------------------------------------------------
+def test_libcosim_runs_the_same_ssp(package, cosim, reference):
+    """libcosim (libcosimpy) loads the same .ssp and runs the open-loop
+    scenario.  Its schedule delays every connection by one step (Jacobi):
+    its metrics equal our master's Jacobi run, not the propagated one."""
+    from hm440.cosim.libcosim import simulate as lc_simulate
+
+    cols, rows = lc_simulate(package, stop_time=8.0)
+    ml = metrics(Run(cols, rows))
+    cj, rj = simulate(package, stop_time=8.0, schedule="jacobi")
+    mj = metrics(Run(cj, rj))
+    a, j, g = ml["shifts"][0], mj["shifts"][0], cosim[1]["shifts"][0]
+    print(f"\nlibcosim 1-2: command {a['command_time']:.3f} s (ours {g['command_time']:.3f}, "
+          f"ours Jacobi {j['command_time']:.3f}); clutch energy {a['clutch_energy_J']:.0f} J "
+          f"(ours {g['clutch_energy_J']:.0f}, Jacobi {j['clutch_energy_J']:.0f})")
+    assert abs(a["command_time"] - j["command_time"]) <= 2e-3
+    assert abs(a["clutch_energy_J"] - j["clutch_energy_J"]) <= 0.01 * j["clutch_energy_J"]
+    assert abs(a["command_time"] - g["command_time"]) > 0.05
