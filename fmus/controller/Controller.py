@@ -4,6 +4,7 @@ import importlib
 _RT = "hm440"  # the build replaces this with the FMU's private copy of the runtime
 _slave = importlib.import_module(_RT + ".fmu.slave")
 _schedule = importlib.import_module(_RT + ".control.schedule")
+_sliding = importlib.import_module(_RT + ".control.sliding_mode")
 ELEMENTS = ("C1", "C2", "C3", "C4", "B12", "BR", "LU")
 
 
@@ -13,8 +14,10 @@ class Controller(_slave.Hm440Slave):
     fmu_name = "Controller"
 
     def make_model(self, params, p):
+        if p["control_mode"] == 1:
+            return _sliding.ClosedLoop12Controller(params)
         if p["control_mode"] != 0:
-            raise ValueError("control_mode 1 (closed-loop 1-2) is not implemented yet")
+            raise ValueError(f"control_mode must be 0 or 1, got {p['control_mode']}")
         return _schedule.OpenLoopController(params, gear=p["initial_gear"])
 
     def apply_inputs(self, m, u):
@@ -31,9 +34,10 @@ class Controller(_slave.Hm440Slave):
     def read_outputs(self, m, u):
         cmd = self._decide(m, u, commit=False)
         out = {"throttle": cmd["throttle"], "shift_phase": cmd["shift_phase"],
-               "gear_command": cmd["gear_command"], "torque_request": 0.0,
-               "torque_request_active": False, "T_SD": 0.0, "dw_tD": 0.0, "eps1": 0.0,
-               "eps2": 0.0}
+               "gear_command": cmd["gear_command"]}
+        for k in ("torque_request", "T_SD", "dw_tD", "eps1", "eps2"):
+            out[k] = cmd.get(k, 0.0)
+        out["torque_request_active"] = cmd.get("torque_request_active", False)
         out.update({f"p_{n}": cmd["pressures"][n] for n in ELEMENTS})
         return out
 

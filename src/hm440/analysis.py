@@ -177,3 +177,45 @@ def jerk(run: Run) -> np.ndarray:
 def metrics(run: Run) -> dict:
     shifts = shift_metrics(run)
     return {"shifts": shifts, "resonance": resonance(run, shifts)}
+
+
+def closed_loop_metrics(run: Run, ctl_state: dict | None = None) -> dict:
+    """metrics.json ``closed_loop``: t0, t1, t_end (the controller's shift end,
+    from which the engine torque is held; the thesis's 7.548 s), t_lock_C2,
+    phi, Delta,
+    the state at t1, the largest tracking errors, and the post-shift T_S
+    flatness (peak-to-peak over 0.5 s after the end, relative to its mean)."""
+    t = run.t
+    ph = run["controller.shift_phase"]
+    i0 = int(np.argmax(ph > 0))
+    t0 = float(t[i0])
+    i1 = i0 + int(np.argmax(ph[i0:] == 2))
+    t1 = float(t[i1])
+    i_end = i1 + int(np.argmax(ph[i1:] == 0))
+    t_end = float(t[i_end])  # the controller's shift end: engine torque held from here
+    lk = run["transmission.locked_C2"]
+    i_lk = i1 + int(np.argmax(lk[i1:] > 0.5))
+    t_lock = _crossing(t, run["transmission.slip_C2"], i_lk)
+    after = (t >= t_end) & (t <= t_end + 0.5)
+    T_after = run["driveline.shaft_torque"][after]
+    active = (t >= t0) & (t <= t_end)
+    out = {
+        "t0": t0, "t1": t1, "t_end": t_end, "t_lock_C2": t_lock,
+        "state_t1": {"w_T": run.at("transmission.turbine_speed", t1),
+                     "w_CR": run.at("transmission.w_CR", t1),
+                     "T_S": run.at("driveline.shaft_torque", t1),
+                     "dT_S": run.at("driveline.shaft_torque_rate", t1),
+                     "w_V": run.at("driveline.wheel_speed", t1)},
+        "max_abs_eps1_Nm": float(np.max(np.abs(run["controller.eps1"][active]))),
+        "max_abs_eps2_rad_s": float(np.max(np.abs(run["controller.eps2"][active]))),
+        "max_abs_eps1_rel": float(np.max(np.abs(run["controller.eps1"][active])
+                                         / np.abs(run["driveline.shaft_torque"][active]))),
+        "T_S_peak_to_peak_after_Nm": float(np.ptp(T_after)) if len(T_after) else math.nan,
+        "T_S_mean_after_Nm": float(np.mean(T_after)) if len(T_after) else math.nan,
+        "max_engine_torque_step_Nm": float(np.max(np.abs(np.diff(
+            run["controller.torque_request"][active])))),
+    }
+    if ctl_state:
+        out["phi_rad"] = ctl_state.get("phi")
+        out["Delta_s"] = ctl_state.get("delta")
+    return out

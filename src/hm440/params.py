@@ -224,6 +224,28 @@ class OpenLoop:
 
 
 @dataclass(frozen=True)
+class ClosedLoop:
+    """Sliding-mode 1-2 shift of chapter 4 (section 4.2 design values)."""
+
+    T_C2_rate: float = 1000.0  #: N.m/s, on-coming torque ramp in the torque phase
+    ddT_SD: float = 278.5  #: N.m/s^2, desired T_S second derivative (Table 4.2.1)
+    shift_time: float = 0.3  #: s, inertia phase duration (t_f - t1)
+    lambda1: float = 0.0  #: 1/s, eq. 4.1.1.1 (0 in the thesis)
+    eta1: float = 0.0  #: N.m/s^2, eq. 4.1.1.7
+    phi1: float = 1.0  #: N.m/s, boundary layer of S1
+    lambda2: float = 0.0  #: 1/s, eq. 4.1.2.7
+    eta2: float = 0.0  #: rad/s^2, eq. 4.1.2.10
+    phi2: float = 1.0  #: rad/s, boundary layer of S2
+    p_LU: float = 1.5e6  #: Pa, lock-up clutch (converter locked, section 4.1)
+    #: s, the controller's sample period: p_C2 is chosen so that the mean C2
+    #: torque over the coming sample equals T_C2 (the slip, and with it mu,
+    #: changes within the sample)
+    sample_time: float = 1e-3
+    #: 0-1, filter gain of the on-line friction estimate (0: off, the thesis)
+    mu_adaptation: float = 0.0
+
+
+@dataclass(frozen=True)
 class HM440:
     """The whole parameter set."""
 
@@ -235,6 +257,7 @@ class HM440:
     driveline: Driveline = field(default_factory=Driveline)
     engine: Engine = field(default_factory=Engine)
     open_loop: OpenLoop = field(default_factory=OpenLoop)
+    closed_loop: ClosedLoop = field(default_factory=ClosedLoop)
 
 
 DEFAULT = HM440()

@@ -18,6 +18,7 @@ import sys
 from .control.schedule import OpenLoopController
 from .models import PowertrainModel
 from .params import DEFAULT, HM440, RPM
+from .physics import planetary as pl
 from .physics.gearbox import ELEMENTS
 
 ENGINE_OUT = ("engine_torque", "manifold_pressure")
@@ -29,6 +30,7 @@ TRANSMISSION_OUT = (
 DRIVELINE_OUT = ("shaft_torque", "shaft_torque_rate", "wheel_speed", "vehicle_speed",
                  "vehicle_speed_mph", "vehicle_acceleration", "load_torque")
 CONTROLLER_OUT = ("throttle",) + tuple(f"p_{n}" for n in ELEMENTS) + ("shift_phase",)
+CLOSED_LOOP_OUT = ("torque_request", "T_SD", "dw_tD", "eps1", "eps2")
 
 COLUMNS = (["time"] + [f"engine.{v}" for v in ENGINE_OUT]
            + [f"transmission.{v}" for v in TRANSMISSION_OUT]
@@ -76,6 +78,109 @@ def open_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None 
             progress(t, ctl.gear)
             next_report += 1.0
     return list(COLUMNS), rows, ctl.log
+
+
+TABLE_4_2_1 = {"t0": 6.900, "w_T": 369.71, "w_CR": 126.61, "T_S": 1569.8, "dT_S": -121.4,
+               "ddT_S": 278.5, "w_V": 44.596}
+
+
+def closed_loop_start(params: HM440 = DEFAULT):
+    """The start of section 4.2 from Table 4.2.1.  The table over-determines
+    it (w_T and w_CR are tied by the 1st-gear ratio; dT_S = k (R_D w_CR - w_V)):
+    we honour w_CR, T_S and dT_S, so that w_V = R_D w_CR - dT_S/k = 44.5953
+    (table 44.596, 0.001 % off) and w_T = G_1 w_CR = 369.82 (table 369.71,
+    0.03 % off); the converter is locked, w_P = w_T."""
+    from .physics.gearbox import GEARS, GearboxSolver
+
+    s = GearboxSolver(params)
+    tb = TABLE_4_2_1
+    w = s.kinematic_speeds(GEARS[1], tb["w_CR"] * s.gear_ratio(GEARS[1]))
+    w[0] = w[1]
+    w_V = params.planetary.R_D * tb["w_CR"] - tb["dT_S"] / params.driveline.k
+    return {"t0": tb["t0"], "w": w, "T_S": tb["T_S"], "w_V": w_V}
+
+
+class _ContinuousControl(PowertrainModel):
+    """The powertrain with the closed-loop law evaluated at every derivative
+    evaluation (no sample-and-hold of engine torque and p_C2)."""
+
+    def __init__(self, *a, ctl=None, **kw):
+        super().__init__(*a, **kw)
+        self.ctl = ctl
+
+    def _meas(self, t, x, mode):
+        from .models import IX_TS, IX_WV
+
+        w = x[:6]
+        T_S, w_V = x[IX_TS], x[IX_WV]
+        dT, dw, _ = self.drive.derivatives(T_S, w_V, self.params.planetary.R_D * w[pl.CR],
+                                           mode[1])
+        return {"shaft_torque": T_S, "shaft_torque_rate": dT,
+                "vehicle_acceleration": dw * self.params.driveline.tire_radius,
+                "turbine_speed": w[pl.T], "w_CR": w[pl.CR], "slip_C2": w[pl.T] - w[pl.RR]}
+
+    def _apply(self, t, x, mode):
+        T_eng, p_C2 = self.ctl.law(t, self._meas(t, x, mode))
+        self.torque_request = T_eng
+        self.pressures["C2"] = p_C2
+
+    def derivatives(self, t, x, mode):
+        self._apply(t, x, mode)
+        return super().derivatives(t, x, mode)
+
+    def select_mode(self, t, x, mode):
+        self._apply(t, x, mode)
+        return super().select_mode(t, x, mode)
+
+
+def closed_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float = 8.5,
+                model_params: HM440 | None = None, continuous: bool = True, progress=None):
+    """Section 4.2: the sliding-mode 1-2 shift from Table 4.2.1 to stop_time.
+
+    ``continuous``: the control law is evaluated at every RK4 stage, as in the
+    thesis (its errors "attributed to the finite machine precision"); the
+    controller's decisions (t1, the shift end) are taken at the 1 ms steps.
+    False: sampled every h and held, as the Controller FMU in a co-simulation.
+    ``model_params``: the controller's model when it differs from the plant
+    (robustness studies).  Returns (columns, rows, controller state)."""
+    from dataclasses import replace
+
+    from .control.sliding_mode import ClosedLoop12Controller
+
+    st = closed_loop_start(params)
+    if continuous:
+        params = replace(params, closed_loop=replace(params.closed_loop, sample_time=0.0))
+    ctl = ClosedLoop12Controller(params, model_params)
+    cls = _ContinuousControl if continuous else PowertrainModel
+    kw = {"ctl": ctl} if continuous else {}
+    m = cls(params, w0=st["w"], T_S0=st["T_S"], w_V0=st["w_V"], throttle0=70.0,
+            t0=st["t0"], **kw)
+    t0 = st["t0"]
+    out = m.outputs()
+    out.update(locked_C1=True, locked_B12=True, locked_LU=True)  # 1st gear, converter locked
+    cmd = ctl.step(t0, out)  # the shift starts at t0
+    m.set_inputs(pressures=cmd["pressures"], throttle=70.0, torque_request=cmd["torque_request"],
+                 request_active=True)
+    m.initialize()
+    rows = []
+    n = int(round((stop_time - t0) / h))
+    for k in range(n + 1):
+        t = t0 + k * h
+        out = m.outputs()
+        if k > 0:
+            cmd = ctl.step(t, out)
+        elif continuous:
+            cmd = dict(cmd, torque_request=out["engine_torque"])
+        rows.append(_row(t, out, cmd) + [float(cmd[v]) for v in CLOSED_LOOP_OUT])
+        if k == n:
+            break
+        m.set_inputs(pressures=cmd["pressures"], torque_request=cmd["torque_request"],
+                     request_active=True)
+        m.advance(h)
+        if progress and k % 1000 == 0:
+            progress(t, 0)
+    cols = list(COLUMNS) + [f"controller.{v}" for v in CLOSED_LOOP_OUT]
+    return cols, rows, ctl.get_state()
 
 
 def write_csv(path, columns, rows):

@@ -27,6 +27,10 @@ NS = {
 COMPONENTS = {"engine": "Engine", "transmission": "Transmission", "driveline": "Driveline",
               "controller": "Controller"}
 STEP = 0.001
+#: the closed-loop controller's robustness terms when sampled at 1 ms (the
+#: thesis's continuous controller had lambda = eta = 0); see docs/modelling.md
+SAMPLED_GAINS = {"lambda1": 300.0, "eta1": 6.0e6, "phi1": 2.0e4, "lambda2": 100.0,
+                 "eta2": 400.0, "phi2": 4.0, "mu_adaptation": 0.3}
 
 
 def _q(prefix, tag):
@@ -74,7 +78,9 @@ def scenarios() -> dict:
         "transmission": {f"initial_{c}": v for c, v in
                          zip(("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR"), w)},
         "driveline": {"initial_shaft_torque": 1569.8, "initial_wheel_speed": 44.596},
-        "controller": {"control_mode": 1},
+        # sampled at 1 ms: the robustness terms the thesis could leave at zero
+        "controller": {"control_mode": 1, **{f"closed_loop.{k}": v
+                                             for k, v in SAMPLED_GAINS.items()}},
         "engine": {"initial_engine_speed": w[0], "initial_throttle": 70.0},
     }
     open_ = {

@@ -51,9 +51,15 @@ PARAM_UNITS = {
     "engine.throttle_max": "deg", "engine.request_lag": "s", "engine.request_min": "N.m",
     "engine.request_max": "N.m", "engine.": "1",
     "open_loop.throttle": "deg", "open_loop.t_warmup": "s", "open_loop.upshift_mph": "mph",
-    "open_loop.p_": "Pa", "open_loop.profile": "", 
+    "open_loop.p_": "Pa", "open_loop.profile": "",
+    "closed_loop.T_C2_rate": "N.m/s", "closed_loop.ddT_SD": "N.m/s2", "closed_loop.shift_time": "s",
+    "closed_loop.lambda": "1/s", "closed_loop.eta1": "N.m/s2", "closed_loop.phi1": "N.m/s",
+    "closed_loop.eta2": "rad/s2", "closed_loop.phi2": "rad/s", "closed_loop.p_LU": "Pa",
+    "closed_loop.sample_time": "s", "closed_loop.mu_adaptation": "1",
 }
 UNITS["N.m/(rad/s)2"] = dict(kg=1, m=2, rad=-2)
+UNITS["1/s"] = dict(s=-1)
+UNITS["N.m/s2"] = dict(kg=1, m=2, s=-4)
 
 
 def _param_unit(name: str) -> str:
@@ -223,9 +229,11 @@ CONTROLLER = [
         depends=tuple(_C_IN)),
     Var("eps2", "Real", "output", "rad/s", "turbine speed tracking error (closed loop)",
         depends=tuple(_C_IN)),
-    Var("control_mode", "Integer", "parameter", "", "0 open loop, 1 closed-loop 1-2 (not yet)", 0),
+    Var("control_mode", "Integer", "parameter", "",
+        "0 open loop (chapter 3), 1 sliding-mode 1-2 shift from the start time (chapter 4)", 0),
     Var("initial_gear", "Integer", "parameter", "", "gear at start", 1),
-] + parameter_vars(["open_loop"])
+] + parameter_vars(["open_loop", "closed_loop", "inertias", "planetary", "clutches", "friction",
+                    "driveline"])
 
 ALL = {"Engine": ENGINE, "Transmission": TRANSMISSION, "Driveline": DRIVELINE,
        "Controller": CONTROLLER}

@@ -1,0 +1,292 @@
+"""Sliding-mode control of the 1-2 upshift (thesis chapter 4).
+
+The converter is locked through the shift (section 4.1): engine, pump and
+turbine are one inertia and the engine torque is a control input (the
+engine delivers ``torque_request``).  The model coefficients are those of
+:func:`hm440.control.plant_model.shift_model_12`, i.e. of the plant's own
+gearbox solver.
+
+Torque phase (4.1.1): T_C2 ramps at 1000 N.m/s; the engine torque of eq.
+4.1.1.14 makes T_S follow T_SD with d2T_SD/dt2 = 278.5 and T_SD, dT_SD/dt
+continuous at t0 (4.2.1-3).  It ends when the C1 sprag's reaction torque,
+predicted by the solver for the commands about to be applied, reaches zero.
+
+Inertia phase (4.1.2): T_C2 from eq. 4.1.2.3 keeps T_S on T_SD of 4.2.5-7;
+the engine torque of eq. 4.1.2.12 makes dw_t = w_T - G2 w_CR follow dw_tD of
+4.2.4, whose phase phi and period Delta are solved at t1 from 4.1.2.13-19
+and the 0.3 s shift time.  At t_f = t1 + 0.3 s the engine torque is held and
+C2 goes to line pressure (it locks); the shift is over.
+
+Garbled equations, as implemented (derivations in docs/modelling.md):
+* 4.1.1.8: Sat(S) = S/phi for |S| < phi, else Sgn(S) (|S| missing in print);
+* 4.2.4: the amplitude A with (A/2)(1 + cos phi) = dw_t(t1) (4.1.2.13; the
+  print shows dw_t(t1)/2, which satisfies 4.1.2.13 only for phi = 0);
+* 4.2.5: T = -2 dT_S(t1) / d2T_S(t1), the time in which d2T_SD falls
+  linearly to zero and brings dT_SD to zero (the print's 2 dT_S/T_S has the
+  dimension 1/s and the wrong sign).
+
+Standard library only.
+"""
+from __future__ import annotations
+
+import copy
+import math
+
+from ..params import HM440
+from ..physics import friction as fr
+from ..physics.checks import finite
+from ..physics.gearbox import GearboxSolver
+from .plant_model import FIRST_LOCKED, shift_model_12
+
+NONE, TORQUE_PHASE, INERTIA_PHASE = 0, 1, 2
+ELEMENTS = ("C1", "C2", "C3", "C4", "B12", "BR", "LU")
+
+
+def sat(s: float, phi: float) -> float:
+    """Sat of eq. 4.1.1.8 with the boundary layer phi."""
+    return s / phi if abs(s) < phi else math.copysign(1.0, s)
+
+
+def solve_phase(dw_t1: float, ddw_t1: float, shift_time: float):
+    """phi, Delta and the amplitude A of eq. 4.2.4 such that
+    dw_tD(t1) = dw_t1 (4.1.2.13), d(dw_tD)/dt(t1) = ddw_t1 (4.1.2.18) and
+    dw_tD reaches zero with zero slope after shift_time (4.1.2.14, 4.1.2.19).
+
+    With theta = pi (t - t1)/Delta + phi: zero at theta = pi gives
+    Delta = shift_time / (1 - phi/pi); A = 2 dw_t1 / (1 + cos phi); the slope
+    at t1 is -(A/2) sin(phi) pi/Delta = -dw_t1 (pi - phi) tan(phi/2) / shift_time.
+    """
+    if dw_t1 <= 0.0:
+        raise ValueError(f"turbine speed above its 2nd-gear value must be positive at t1, "
+                         f"got {dw_t1!r}")
+
+    def slope(phi):
+        return -dw_t1 * (math.pi - phi) * math.tan(0.5 * phi) / shift_time
+
+    lo, hi = -math.pi + 1e-9, math.pi / 2
+    f_lo, f_hi = slope(lo) - ddw_t1, slope(hi) - ddw_t1
+    if f_lo * f_hi > 0:
+        raise ValueError(f"no phase phi meets the turbine deceleration {ddw_t1!r} at t1")
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        f = slope(mid) - ddw_t1
+        if (f > 0) == (f_lo > 0):
+            lo, f_lo = mid, f
+        else:
+            hi = mid
+    phi = 0.5 * (lo + hi)
+    delta = shift_time / (1.0 - phi / math.pi)
+    A = 2.0 * dw_t1 / (1.0 + math.cos(phi))
+    return phi, delta, A
+
+
+class ClosedLoop12Controller:
+    """The chapter-4 controller, sampled: :meth:`step` takes the measurements
+    at t and returns the commands held over the next step."""
+
+    def __init__(self, params: HM440, model_params: HM440 | None = None):
+        mp = model_params or params
+        self.cl = params.closed_loop
+        self.p_line = params.open_loop.p_line
+        self.solver = GearboxSolver(mp)
+        self.model = shift_model_12(mp, self.solver)
+        self.R_D = mp.planetary.R_D
+        self.k = mp.driveline.k
+        self.r = mp.driveline.tire_radius
+        self.C2 = mp.clutches.C2
+        self.friction = mp.friction
+        self.s = {"phase": NONE, "t0": None, "T_S0": 0.0, "dT_S0": 0.0, "t1": None,
+                  "T_S1": 0.0, "dT_S1": 0.0, "dd1": 0.0, "T": 0.0, "phi": 0.0, "delta": 0.0,
+                  "A": 0.0, "int_e2": 0.0, "t_last": None, "T_eng": 0.0, "T_C2": 0.0,
+                  "t_f": None, "done": False, "T_hold": 0.0, "log": [],
+                  "mu_ratio": 1.0, "p_prev": 0.0}
+
+    # -- desired trajectories ---------------------------------------------
+    def desired_T_S(self, t):
+        """(T_SD, dT_SD, d2T_SD) of 4.2.1-3 (torque phase) and 4.2.5-7."""
+        s = self.s
+        if s["t1"] is None or t < s["t1"]:
+            tau = t - s["t0"]
+            dd = self.cl.ddT_SD
+            return (s["T_S0"] + s["dT_S0"] * tau + 0.5 * dd * tau * tau,
+                    s["dT_S0"] + dd * tau, dd)
+        tau = min(t - s["t1"], s["T"])
+        dd1, T = s["dd1"], s["T"]
+        if T <= 0.0:
+            return s["T_S1"] + s["dT_S1"] * (t - s["t1"]), s["dT_S1"], 0.0
+        T_SD = s["T_S1"] + s["dT_S1"] * tau + dd1 * (tau * tau / 2 - tau ** 3 / (6 * T))
+        dT_SD = s["dT_S1"] + dd1 * (tau - tau * tau / (2 * T))
+        d2 = dd1 * (1 - tau / T) if t - s["t1"] < T else 0.0
+        return T_SD, dT_SD, d2
+
+    def desired_dw_t(self, t):
+        """(dw_tD, d/dt, d2/dt2) of eq. 4.2.4."""
+        s = self.s
+        theta = math.pi * (t - s["t1"]) / s["delta"] + s["phi"]
+        if theta >= math.pi:
+            return 0.0, 0.0, 0.0
+        w = math.pi / s["delta"]
+        return (0.5 * s["A"] * (1 + math.cos(theta)), -0.5 * s["A"] * math.sin(theta) * w,
+                -0.5 * s["A"] * math.cos(theta) * w * w)
+
+    # -- control laws -----------------------------------------------------
+    def _torque_loop(self, t, m):
+        """The T_S tracking term of 4.1.1.12: w_V' + (1/k)(d2T_SD - l1 e1' - n1 Sat(S1))."""
+        T_SD, dT_SD, d2 = self.desired_T_S(t)
+        e1 = m["T_S"] - T_SD
+        de1 = m["dT_S"] - dT_SD
+        S1 = de1 + self.cl.lambda1 * e1
+        v = m["dw_V"] + (d2 - self.cl.lambda1 * de1 - self.cl.eta1 * sat(S1, self.cl.phi1)) / self.k
+        return v, T_SD, e1
+
+    def _first_gear(self, t, m):
+        md = self.model
+        T_C2 = self.cl.T_C2_rate * (t - self.s["t0"])
+        v, T_SD, e1 = self._torque_loop(t, m)
+        # eq. 4.1.1.14
+        T_eng = (md.a_C2 * T_C2 + md.a_S * self.R_D * m["T_S"] + md.G_1 / self.R_D * v) / md.a_E
+        return T_eng, T_C2, T_SD, e1
+
+    def _rt_C1(self, T_eng, T_C2, T_S):
+        """C1's reaction in 1st gear (converter locked) for these torques."""
+        Q = self.solver.generalized_forces(T_eng, 0.0, 0.0, T_S, {"C2": T_C2})
+        _, rt = self.solver.solve(FIRST_LOCKED, Q)
+        return rt["C1"]
+
+    def _inertia(self, t, m):
+        md, s = self.model, self.s
+        v, T_SD, e1 = self._torque_loop(t, m)
+        # eq. 4.1.2.3
+        T_C2 = (md.c_S * self.R_D * m["T_S"] + v / self.R_D) / md.c_C2
+        dw_tD, ddw_tD, _ = self.desired_dw_t(t)
+        dw_t = m["w_T"] - md.G_2 * m["w_CR"]  # eq. 4.1.2.6
+        e2 = dw_t - dw_tD  # eq. 4.1.2.8
+        S2 = e2 + self.cl.lambda2 * s["int_e2"]  # eq. 4.1.2.7
+        dw_CR = md.c_C2 * T_C2 - md.c_S * self.R_D * m["T_S"]  # eq. 4.1.2.2
+        # eq. 4.1.2.12
+        T_eng = T_C2 + (md.G_2 * dw_CR + ddw_tD - self.cl.lambda2 * e2
+                        - self.cl.eta2 * sat(S2, self.cl.phi2)) / md.b_E
+        return T_eng, T_C2, T_SD, e1, dw_tD, e2
+
+    def _pressure(self, T_C2, slip, slip_rate=0.0, slip_acc=0.0):
+        """p_C2 for T_C2 (eq. 2.2.3.1 with M1): mu(slip) averaged over the
+        coming sample along slip + slip_rate tau (Simpson, 4 intervals).  Near
+        the end of the inertia phase the slip falls by 1 rad/s per sample while
+        mu rises by 1e-3 per rad/s, and the small carrier inertia turns each
+        N.m of T_C2 error into 160 kN.m/s^2 of d2T_S/dt2: holding mu(slip(t))
+        over the sample is a bias the thesis's continuous controller did not
+        have."""
+        h = self.cl.sample_time
+        w = (1, 4, 2, 4, 1)
+        g = 0.0
+        for i, wi in enumerate(w):
+            tau = h * i / 4
+            s_tau = slip + slip_rate * tau + 0.5 * slip_acc * tau * tau
+            g += wi * fr.geometry_factor(self.C2, fr.mu(s_tau, self.friction))
+        g *= self.s["mu_ratio"] / 12.0
+        return max(T_C2, 0.0) / g
+
+    def _update_friction_estimate(self, meas, slip):
+        """mu_plant / mu_model from the measured C2 torque under the pressure of
+        the last sample (beyond the thesis: with lambda and eta alone a 10 %
+        friction error on the small carrier inertia needs gains the 1 ms
+        sampling cannot carry).  Filtered; only while C2 slips."""
+        T_meas = meas.get("T_C2")
+        p_prev = self.s["p_prev"]
+        if (T_meas is None or p_prev <= 1e4 or abs(slip) < 1.0
+                or meas.get("locked_C2", False) or self.cl.mu_adaptation <= 0.0):
+            return
+        T_model = p_prev * fr.geometry_factor(self.C2, fr.mu(slip, self.friction))
+        if T_model > 1.0 and T_meas > 0.0:
+            r = min(max(T_meas / T_model, 0.5), 2.0)
+            a = self.cl.mu_adaptation
+            self.s["mu_ratio"] += a * (r - self.s["mu_ratio"])
+
+    # -- the sampled controller ---------------------------------------------
+    def step(self, t: float, meas: dict) -> dict:
+        t = finite("time", t)
+        m = {"T_S": finite("shaft_torque", meas["shaft_torque"]),
+             "dT_S": finite("shaft_torque_rate", meas["shaft_torque_rate"]),
+             "dw_V": finite("vehicle_acceleration", meas["vehicle_acceleration"]) / self.r,
+             "w_T": finite("turbine_speed", meas["turbine_speed"]),
+             "w_CR": finite("w_CR", meas["w_CR"]),
+             "slip_C2": finite("slip_C2", meas["slip_C2"])}
+        s = self.s
+        if s["t_last"] is not None and s["phase"] == INERTIA_PHASE:
+            s["int_e2"] += s["e2_last"] * (t - s["t_last"])
+        self._update_friction_estimate(meas, m["slip_C2"])
+        if s["phase"] == NONE and not s["done"]:
+            s.update(phase=TORQUE_PHASE, t0=t, T_S0=m["T_S"], dT_S0=m["dT_S"])
+            s["log"].append((t, "command"))
+        dw_tD = e2 = 0.0
+        if s["phase"] == TORQUE_PHASE:
+            T_eng, T_C2, T_SD, e1 = self._first_gear(t, m)
+            measured_release = t > s["t0"] and not meas.get("locked_C1", True)
+            if self._rt_C1(T_eng, T_C2, m["T_S"]) <= 0.0 or measured_release:
+                # t1: the C1 sprag lets go; solve the inertia-phase trajectory
+                md = self.model
+                T_SDm, dT_SDm, d2m = self.desired_T_S(t)
+                dw_T1 = md.a_E * s["T_eng"] - md.a_C2 * s["T_C2"] - md.a_S * self.R_D * m["T_S"]
+                dw_t1 = m["w_T"] - md.G_2 * m["w_CR"]
+                phi, delta, A = solve_phase(dw_t1, (1 - md.G_2 / md.G_1) * dw_T1,
+                                            self.cl.shift_time)
+                T = -2.0 * m["dT_S"] / d2m if d2m != 0.0 else 0.0
+                s.update(phase=INERTIA_PHASE, t1=t, T_S1=m["T_S"], dT_S1=m["dT_S"], dd1=d2m,
+                         T=T, phi=phi, delta=delta, A=A, int_e2=0.0,
+                         state_t1={"w_T": m["w_T"], "w_CR": m["w_CR"], "T_S": m["T_S"],
+                                   "dT_S": m["dT_S"], "w_V": meas.get("wheel_speed", math.nan)})
+                s["log"].append((t, "torque_phase_end"))
+        if s["phase"] == INERTIA_PHASE:
+            theta = math.pi * (t - s["t1"]) / s["delta"] + s["phi"]
+            if theta >= math.pi:
+                s.update(phase=NONE, done=True, t_f=t, T_hold=s["T_eng"])
+                s["log"].append((t, "end"))
+            else:
+                T_eng, T_C2, T_SD, e1, dw_tD, e2 = self._inertia(t, m)
+        if s["phase"] == NONE:  # after the shift: engine torque held, C2 at line pressure
+            T_eng, T_C2 = s["T_hold"], None
+            T_SD, e1 = m["T_S"], 0.0
+        s["T_eng"], s["T_C2"] = T_eng, (T_C2 if T_C2 is not None else s["T_C2"])
+        s["t_last"], s["e2_last"] = t, e2
+        p = {n: 0.0 for n in ELEMENTS}
+        p.update(C1=self.p_line, B12=self.p_line, LU=self.cl.p_LU)
+        _, rate, acc = self.desired_dw_t(t) if s["phase"] == INERTIA_PHASE else (0, 0, 0)
+        p["C2"] = self.p_line if T_C2 is None else min(
+            self._pressure(T_C2, m["slip_C2"], rate, acc), 4.0 * self.p_line)
+        s["p_prev"] = p["C2"]
+        return {"throttle": 70.0, "pressures": p, "shift_phase": s["phase"],
+                "gear_command": 2 if s["done"] else 1, "torque_request": T_eng,
+                "torque_request_active": True, "T_SD": T_SD, "dw_tD": dw_tD,
+                "eps1": e1, "eps2": e2}
+
+    def law(self, t: float, meas: dict):
+        """(T_eng, p_C2) of the current phase for measurements ``meas`` at t,
+        without any decision or state change: the control law evaluated
+        continuously (the reference run evaluates it at every RK4 stage, as
+        the thesis's simulation did)."""
+        s = self.s
+        m = {"T_S": meas["shaft_torque"], "dT_S": meas["shaft_torque_rate"],
+             "dw_V": meas["vehicle_acceleration"] / self.r, "w_T": meas["turbine_speed"],
+             "w_CR": meas["w_CR"], "slip_C2": meas["slip_C2"]}
+        if s["phase"] == TORQUE_PHASE:
+            T_eng, T_C2, _, _ = self._first_gear(t, m)
+        elif s["phase"] == INERTIA_PHASE:
+            T_eng, T_C2 = self._inertia(t, m)[:2]
+        else:
+            return s["T_hold"], self.p_line
+        g = fr.geometry_factor(self.C2, fr.mu(m["slip_C2"], self.friction))
+        return T_eng, min(max(T_C2, 0.0) / g, 4.0 * self.p_line)
+
+    def peek(self, t, meas):
+        saved = self.get_state()
+        try:
+            return self.step(t, meas)
+        finally:
+            self.set_state(saved)
+
+    def get_state(self) -> dict:
+        return copy.deepcopy(self.s)
+
+    def set_state(self, st: dict):
+        self.s = copy.deepcopy(st)
+        self.s["log"] = [tuple(e) for e in self.s["log"]]

@@ -1,0 +1,149 @@
+"""Chapter 4: the sliding-mode 1-2 shift against Tables 4.2.1-4.2.2, in the
+reference run (continuous control law, lambda = eta = 0 as in the thesis)
+and co-simulated (sampled at 1 ms, with robustness terms), and a robustness
+sweep beyond the thesis."""
+import itertools
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from hm440.analysis import Run, closed_loop_metrics
+from hm440.control.plant_model import shift_model_12
+from hm440.control.sliding_mode import ClosedLoop12Controller, sat, solve_phase
+from hm440.cosim import ssp
+from hm440.cosim.master import simulate
+from hm440.fmu.build import ROOT, build_all
+from hm440.params import DEFAULT, with_values
+from hm440.reference import closed_loop, closed_loop_start, open_loop
+
+TABLE_4_2_2 = {"w_T": 394.72, "w_CR": 135.18, "T_S": 1544.4, "dT_S": -24.5, "w_V": 47.600}
+
+
+@pytest.fixture(scope="module")
+def reference():
+    cols, rows, st = closed_loop()
+    run = Run(cols, rows)
+    return run, closed_loop_metrics(run, st)
+
+
+@pytest.fixture(scope="module")
+def cosim(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cl")
+    build_all(out / "fmus", progress=lambda *a: None)
+    pkg = ssp.package(out / "HM440.ssp", ROOT / "ssp", out / "fmus")
+    cols, rows = simulate(pkg, ssd="ClosedLoop12")
+    run = Run(cols, rows)
+    return run, closed_loop_metrics(run)
+
+
+def test_start_state_honours_table_4_2_1():
+    """w_CR, T_S and dT_S as in the table; w_V = R_D w_CR - dT_S/k = 44.5953
+    (table 44.596); w_T from the 1st-gear kinematics (0.03 % above 369.71)."""
+    st = closed_loop_start(DEFAULT)
+    assert st["T_S"] == 1569.8
+    k, R_D = DEFAULT.driveline.k, DEFAULT.planetary.R_D
+    assert k * (R_D * st["w"][5] - st["w_V"]) == pytest.approx(-121.4, abs=1e-9)
+    assert st["w_V"] == pytest.approx(44.596, rel=2e-5)
+    assert st["w"][1] == pytest.approx(369.71, rel=4e-4)
+    assert st["w"][0] == st["w"][1]  # converter locked
+
+
+def _check_shift(m, with_dT_S=True):
+    assert abs(m["t1"] - 7.248) <= 0.003
+    for key, thesis in TABLE_4_2_2.items():
+        if key == "dT_S" and not with_dT_S:
+            continue
+        assert abs(m["state_t1"][key] - thesis) <= 0.005 * abs(thesis), (key, m["state_t1"][key])
+    assert abs(m["t_end"] - 7.548) <= 0.003
+    assert m["max_abs_eps1_rel"] <= 0.005
+    assert m["max_abs_eps2_rad_s"] <= 1.0
+    # engine torque continuous: no step above 1 % of its ~300 N.m in one ms
+    assert m["max_engine_torque_step_Nm"] < 3.0
+    # after the shift T_S is flat: peak-to-peak over 0.5 s at most 2 % of its mean
+    assert m["T_S_peak_to_peak_after_Nm"] <= 0.02 * m["T_S_mean_after_Nm"]
+
+
+def test_reference_reproduces_tables_4_2_1_and_4_2_2(reference):
+    """Thesis: t1 = 7.248 s, Table 4.2.2 (w_T 394.72, w_CR 135.18, T_S
+    1544.4, dT_S -24.5, w_V 47.600) within 0.5 %, phi = -0.0341 rad,
+    Delta = 0.2968 s, shift end 7.548 s; |eps1| <= 0.5 % of T_S, |eps2| <= 1
+    rad/s with lambda = eta = 0."""
+    _, m = reference
+    _check_shift(m)
+    assert abs(m["phi_rad"] - (-0.0341)) <= 0.002
+    assert abs(m["Delta_s"] - 0.2968) <= 0.001
+
+
+def test_cosimulation_reproduces_the_shift(cosim):
+    """The same through the four FMUs and our master (ClosedLoop12.ssd),
+    sampled at 1 ms with the robustness terms of ssp.SAMPLED_GAINS.  dT_S at
+    t1 is not held to 0.5 % here: dT_S = k (R_D w_CR - w_V) is a small
+    difference (0.1 N.m/s is 1.6e-5 rad/s of output speed), and sampling moves
+    it by a few N.m/s; the four states it derives from are within 0.5 %."""
+    run, m = cosim
+    _check_shift(m, with_dT_S=False)
+    assert run["transmission.locked_LU"].min() == 1.0  # converter locked throughout
+    assert run["transmission.gear"][-1] == 2
+
+
+def test_open_loop_swings_where_the_closed_loop_is_flat(reference):
+    """The open-loop 1-2 shift's T_S swings by more than 1000 N.m after its
+    end; the closed loop's by 2 % of T_S at most (test above)."""
+    cols, rows, _ = open_loop(stop_time=8.0)
+    run = Run(cols, rows)
+    from hm440.analysis import shift_metrics
+
+    s = shift_metrics(run)[0]
+    t = run.t
+    after = (t >= s["end_time"]) & (t <= s["end_time"] + 0.5)
+    assert np.ptp(run["driveline.shaft_torque"][after]) > 1000.0
+    assert reference[1]["T_S_peak_to_peak_after_Nm"] < 50.0
+
+
+def test_controller_coefficients_come_from_the_solver():
+    """The controller's model is the solver's: a 5 % heavier turbine in the
+    controller's model changes its coefficients accordingly."""
+    heavy = with_values(DEFAULT, {"inertias.I_T": DEFAULT.inertias.I_T * 1.05})
+    c = ClosedLoop12Controller(DEFAULT, model_params=heavy)
+    assert c.model == shift_model_12(heavy)
+    assert c.model.b_E < shift_model_12(DEFAULT).b_E
+
+
+def test_phase_and_period_solve_the_boundary_conditions():
+    """phi and Delta of 4.2.4 from 4.1.2.13-19 (thesis values at its t1: phi =
+    -0.0341, Delta = 0.2968 for dw_t = 182.5 rad/s)."""
+    phi, delta, A = solve_phase(182.5, 32.94, 0.3)
+    assert phi == pytest.approx(-0.0341, abs=5e-4)
+    assert delta == pytest.approx(0.2968, abs=2e-4)
+    assert 0.5 * A * (1 + np.cos(phi)) == pytest.approx(182.5)
+    assert sat(0.5, 1.0) == 0.5 and sat(-3.0, 1.0) == -1.0 and sat(-0.2, 1.0) == -0.2
+
+
+CORNERS = list(itertools.product((0.95, 1.05), (0.9, 1.1), (0.9, 1.1)))
+
+
+def _plant(nominal, fi, ff, fc):
+    inr, fr, cv = DEFAULT.inertias, DEFAULT.friction, DEFAULT.converter
+    vals = {f"inertias.{n}": getattr(inr, n) * fi
+            for n in ("I_E", "I_P", "I_T", "I_SI", "I_RR", "I_SR", "I_CR")}
+    vals.update({"friction.mu_static": fr.mu_static * ff, "friction.mu_0": fr.mu_0 * ff,
+                 "friction.mu_1": fr.mu_1 * ff})
+    vals.update({f"converter.{k}": tuple(x * fc for x in getattr(cv, k))
+                 for k in ("pump", "turbine", "coupling")})
+    return with_values(nominal, vals)
+
+
+@pytest.mark.parametrize("fi,ff,fc", CORNERS)
+def test_robust_to_plant_model_mismatch(fi, ff, fc):
+    """Beyond the thesis: the plant's inertias off by +-5 % and its friction
+    and converter coefficients by +-10 % from the controller's model; sampled
+    at 1 ms with lambda, eta > 0 (and the friction estimate): the tracking
+    error stays within 3 % of T_S."""
+    nominal = replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop,
+                                                   **ssp.SAMPLED_GAINS))
+    cols, rows, st = closed_loop(_plant(nominal, fi, ff, fc), continuous=False,
+                                 model_params=nominal)
+    m = closed_loop_metrics(Run(cols, rows), st)
+    assert m["max_abs_eps1_rel"] <= 0.03
+    assert m["t_end"] > m["t1"] > m["t0"]
