@@ -36,10 +36,15 @@ def test_report_of_a_bad_file_is_a_clear_error(tmp_path, capsys):
     assert "no column" in capsys.readouterr().err
 
 
-def test_unimplemented_commands_say_so():
-    r = subprocess.run([sys.executable, "-m", "hm440.cli", "reference", "closed-loop",
-                        "--output", "x.csv"], capture_output=True, text=True)
-    assert r.returncode == 2 and "not implemented yet" in r.stderr
+def test_reference_closed_loop_and_its_report(tmp_path):
+    csv = tmp_path / "cl.csv"
+    assert main(["reference", "closed-loop", "--output", str(csv)]) == 0
+    out = tmp_path / "m.json"
+    assert main(["report", str(csv), "--output", str(out)]) == 0
+    cl = json.loads(out.read_text())["closed_loop"]
+    assert set(cl["state_t1"]) == {"w_T", "w_CR", "T_S", "dT_S", "w_V"}
+    for key in ("t0", "t1", "t_end", "max_abs_eps1_Nm", "max_abs_eps2_rad_s"):
+        assert isinstance(cl[key], float)
 
 
 def test_reproduce_short(tmp_path):
@@ -51,6 +56,12 @@ def test_reproduce_short(tmp_path):
     assert sorted(p.name for p in (out / "fmus").glob("*.fmu")) == [
         "Controller.fmu", "Driveline.fmu", "Engine.fmu", "Transmission.fmu"]
     assert text.count("no problem") == 4
+    assert "## Closed-loop 1-2 shift (chapter 4)" in text and "Open versus closed loop" in text
+    assert "reference: t1 (torque phase end) | 7.248 | 7.248" in text
+    assert (out / "figures" / "fig_4_2_2_shaft_torque.png").exists()
+    assert (out / "figures" / "fig_compare_jerk.png").exists()
+    m = json.loads((out / "metrics.json").read_text())
+    assert {"shifts", "resonance", "closed_loop", "closed_loop_cosim", "open_loop_cosim"} <= set(m)
     figs = sorted(p.name for p in (out / "figures").glob("*.png"))
     assert "fig_3_1_4_shaft_torque.png" in figs and "fig_3_2_speeds.png" in figs
     assert len(figs) >= 13

@@ -9,7 +9,7 @@
 * ``hm440 build``: the four FMUs into build/fmus/ and build/HM440.ssp;
 * ``hm440 simulate SSP [--ssd NAME] [--stop-time T] [--step-size H] --output F.csv``.
 
-``reference closed-loop`` comes with the closed-loop work and says so.
+* ``hm440 reference closed-loop --output F.csv``: section 4.2 without FMI.
 """
 from __future__ import annotations
 
@@ -28,32 +28,38 @@ def _progress(t, gear):
 
 
 def _reference(args) -> int:
-    from .reference import open_loop, write_csv
+    from .reference import closed_loop, open_loop, write_csv
 
-    if args.scenario != "open-loop":
-        print("hm440: the closed-loop reference is not implemented yet (thesis chapter 4)",
-              file=sys.stderr)
-        return 2
     if args.step_size <= 0:
         print("hm440: --step-size must be positive", file=sys.stderr)
         return 2
     import hm440.models as models
 
     models.PowertrainModel.h_max = min(models.H_MAX, args.step_size)
-    cols, rows, _ = open_loop(DEFAULT, h=args.step_size, stop_time=args.stop_time,
-                              progress=_progress)
+    if args.scenario == "closed-loop":
+        cols, rows, _ = closed_loop(DEFAULT, h=args.step_size,
+                                    stop_time=args.stop_time or 8.5)
+    else:
+        cols, rows, _ = open_loop(DEFAULT, h=args.step_size, stop_time=args.stop_time,
+                                  progress=_progress)
     write_csv(args.output, cols, rows)
     print(f"wrote {args.output} ({len(rows)} rows)")
     return 0
 
 
 def _report(args) -> int:
-    from .analysis import Run, metrics
+    from .analysis import Run, closed_loop_metrics, metrics
     from .reference import read_csv
 
     try:
         cols, rows = read_csv(args.result)
-        m = metrics(Run(cols, rows))
+        run = Run(cols, rows)
+        if "controller.torque_request_active" in cols:  # a co-simulation: all outputs
+            closed = run["controller.torque_request_active"].max() > 0.5
+        else:  # a reference run: the closed loop has the tracking errors
+            closed = "controller.eps1" in cols
+        m = ({"shifts": [], "resonance": {}, "closed_loop": closed_loop_metrics(run)}
+             if closed else metrics(run))
     except (OSError, KeyError, ValueError) as e:
         print(f"hm440 report: {e}", file=sys.stderr)
         return 2

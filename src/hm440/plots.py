@@ -126,3 +126,56 @@ def open_loop_figures(run: Run, shifts: list[dict], out_dir) -> list[pathlib.Pat
     marks(ax, w)
     files.append(_save(fig, out / "fig_1_2_jerk.png"))
     return files
+
+
+def closed_loop_figures(cl: Run, ol: Run, ol_shift: dict, out_dir,
+                        cl_cosim: Run | None = None) -> list[pathlib.Path]:
+    """Figures 4.2.1-4.2.6 and the open- versus closed-loop comparison."""
+    plt = _plt()
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = []
+    t = cl.t
+
+    def fig(name, title, ylabel, series):
+        f, ax = _fig(plt, title, ylabel)
+        for label, tt, y in series:
+            ax.plot(tt, y, label=label)
+        if len(series) > 1:
+            ax.legend()
+        files.append(_save(f, out / name))
+
+    co = [] if cl_cosim is None else [cl_cosim]
+    fig("fig_4_2_1_turbine_speed.png", "Figure 4.2.1: turbine speed, closed loop", "w_T (rad/s)",
+        [("reference", t, cl["transmission.turbine_speed"])]
+        + [("co-simulation", c.t, c["transmission.turbine_speed"]) for c in co])
+    fig("fig_4_2_2_shaft_torque.png", "Figure 4.2.2: output shaft torque, closed loop",
+        "T_S (N.m)", [("T_S", t, cl["driveline.shaft_torque"]),
+                      ("T_SD (desired)", t, cl["controller.T_SD"])]
+        + [("T_S co-simulation", c.t, c["driveline.shaft_torque"]) for c in co])
+    fig("fig_4_2_3_eps1.png", "Figure 4.2.3: shaft torque error eps1", "eps1 (N.m)",
+        [("reference", t, cl["controller.eps1"])]
+        + [("co-simulation", c.t, c["controller.eps1"]) for c in co])
+    fig("fig_4_2_4_eps2.png", "Figure 4.2.4: turbine speed error eps2", "eps2 (rad/s)",
+        [("reference", t, cl["controller.eps2"])]
+        + [("co-simulation", c.t, c["controller.eps2"]) for c in co])
+    fig("fig_4_2_5_engine_torque.png", "Figure 4.2.5: engine torque (control input)",
+        "T_eng (N.m)", [("reference", t, cl["controller.torque_request"])]
+        + [("co-simulation", c.t, c["controller.torque_request"]) for c in co])
+    fig("fig_4_2_6_clutch_torque.png", "Figure 4.2.6: second clutch torque (control input)",
+        "T_C2 (N.m)", [("reference", t, cl["transmission.T_C2"])]
+        + [("co-simulation", c.t, c["transmission.T_C2"]) for c in co])
+    # open versus closed loop, aligned at the 1-2 command
+    ot = ol.t - ol_shift["command_time"]
+    m = (ot >= -0.1) & (ot <= 1.5)
+    ct = t - t[0]
+    for name, title, ylabel, col, f_ol in (
+            ("fig_compare_shaft_torque.png", "1-2 shift: output shaft torque", "T_S (N.m)",
+             "driveline.shaft_torque", None),
+            ("fig_compare_acceleration.png", "1-2 shift: vehicle acceleration", "a (m/s^2)",
+             "driveline.vehicle_acceleration", None)):
+        fig(name, title + " (time from the shift command)", ylabel,
+            [("open loop", ot[m], ol[col][m]), ("closed loop", ct, cl[col])])
+    fig("fig_compare_jerk.png", "1-2 shift: vehicle jerk (time from the shift command)",
+        "jerk (m/s^3)", [("open loop", ot[m], jerk(ol)[m]), ("closed loop", ct, jerk(cl))])
+    return files

@@ -122,63 +122,179 @@ def rows_markdown(rows) -> str:
     return "\n".join(lines) + ("\n\n" + "\n".join(notes) if notes else "") + "\n"
 
 
+TABLE_4_2_2 = {"w_T": 394.72, "w_CR": 135.18, "T_S": 1544.4, "dT_S": -24.5, "w_V": 47.600}
+
+
+def closed_loop_rows(m: dict, label: str) -> list[dict]:
+    rows = [dict(quantity=f"{label}: t1 (torque phase end)", thesis=7.248, ours=m["t1"], unit="s",
+                 tol="+-3 ms", ok=abs(m["t1"] - 7.248) <= 0.003, reason="")]
+    for k, unit in (("w_T", "rad/s"), ("w_CR", "rad/s"), ("T_S", "N.m"), ("dT_S", "N.m/s"),
+                    ("w_V", "rad/s")):
+        ok = abs(_pct(m["state_t1"][k], TABLE_4_2_2[k])) <= 0.5
+        reason = ""
+        if k == "dT_S" and not ok:
+            reason = ("dT_S = k (R_D w_CR - w_V) is a small difference: 0.1 N.m/s is 1.6e-5 "
+                      "rad/s of output speed; sampling the controller at 1 ms moves it by a "
+                      "few N.m/s while the states it derives from stay within 0.05 %")
+        rows.append(dict(quantity=f"{label}: Table 4.2.2 {k} at t1", thesis=TABLE_4_2_2[k],
+                         ours=m["state_t1"][k], unit=unit, tol="0.5 %", ok=ok, reason=reason))
+    if m.get("phi_rad") is not None:
+        rows.append(dict(quantity=f"{label}: phase phi", thesis=-0.0341, ours=m["phi_rad"],
+                         unit="rad", tol="+-0.002", ok=abs(m["phi_rad"] + 0.0341) <= 0.002,
+                         reason=""))
+        rows.append(dict(quantity=f"{label}: Delta", thesis=0.2968, ours=m["Delta_s"], unit="s",
+                         tol="+-0.001", ok=abs(m["Delta_s"] - 0.2968) <= 0.001, reason=""))
+    rows.append(dict(quantity=f"{label}: shift end", thesis=7.548, ours=m["t_end"], unit="s",
+                     tol="+-3 ms", ok=abs(m["t_end"] - 7.548) <= 0.003, reason=""))
+    return rows
+
+
+def _cosim_table(ref_m, cs_m, label) -> str:
+    lines = [f"| shift | quantity | reference | {label} | difference |", "|---|---|---:|---:|---:|"]
+    for a, b in zip(ref_m["shifts"], cs_m["shifts"]):
+        for k, unit in (("command_time", "s"), ("torque_phase_end_time", "s"), ("end_time", "s"),
+                        ("clutch_energy_J", "J"), ("shaft_torque_peak_Nm", "N.m")):
+            d = b[k] - a[k]
+            ds = f"{1e3 * d:+.2f} ms" if unit == "s" else f"{_pct(b[k], a[k]):+.2f} %"
+            lines.append(f"| {a['shift']} | {k} | {a[k]:.4f} | {b[k]:.4f} | {ds} |")
+    return "\n".join(lines) + "\n"
+
+
 def reproduce(out: pathlib.Path, short: bool = False) -> int:
-    out.mkdir(parents=True, exist_ok=True)
-    t_start = time.time()
-    steps = 5
-    print(f"[1/{steps}] building and validating the FMUs", flush=True)
+    import numpy as np
     from fmpy.validation import validate_fmu
 
-    from .fmu.build import build_all
+    from .analysis import closed_loop_metrics, jerk
+    from .cosim import ssp
+    from .cosim.master import simulate
+    from .fmu.build import ROOT, build_all
+    from .plots import closed_loop_figures
+    from .reference import closed_loop
 
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.time()
+    steps = 7
+    stop = 8.0 if short else None
+
+    def step(i, msg):
+        print(f"[{i}/{steps}] {msg} ({time.time() - t_start:.0f} s)", flush=True)
+
+    step(1, "building and validating the FMUs and the SSP")
     fmus = build_all(out / "fmus", progress=lambda m: print("   " + m, flush=True))
     fmu_lines = []
     for f in fmus:
         problems = validate_fmu(str(f))
         fmu_lines.append(f"| `{f.name}` | {f.stat().st_size // 1024} KiB | "
                          + ("no problem" if not problems else "; ".join(problems)) + " |")
-    fmu_table = ("| FMU | size | fmpy validate |\n|---|---:|---|\n" + "\n".join(fmu_lines) + "\n")
-    print(f"[2/{steps}] physics core tables", flush=True)
+    pkg = ssp.package(out / "HM440.ssp", ROOT / "ssp", out / "fmus")
+    ssd_lines = [f"| `{rel}` | " + ("valid" if not ssp.validate(data, rel[-3:]) else "INVALID")
+                 + " |" for rel, data in ssp.source_files().items()]
+    fmu_table = ("| FMU | size | fmpy validate |\n|---|---:|---|\n" + "\n".join(fmu_lines)
+                 + "\n\n| SSP file | SSP 1.0 XSD |\n|---|---|\n" + "\n".join(ssd_lines) + "\n")
+    step(2, "physics core tables")
     core = core_markdown(DEFAULT)
-    print(f"[3/{steps}] open-loop reference run (chapter 3)"
-          + (", shortened to 8 s" if short else ""), flush=True)
-    cols, rows, log = open_loop(DEFAULT, stop_time=8.0 if short else None,
-                                progress=lambda t, g: print(f"      t = {t:4.1f} s, gear {g}",
-                                                            flush=True))
-    csv_path = out / "open_loop_reference.csv"
-    write_csv(csv_path, cols, rows)
+    step(3, "open-loop reference run (chapter 3)" + (", to 8 s" if short else ""))
+    cols, rows, log = open_loop(DEFAULT, stop_time=stop)
+    write_csv(out / "open_loop_reference.csv", cols, rows)
     run = Run(cols, rows)
     m = metrics(run)
-    (out / "metrics.json").write_text(json.dumps(m, indent=2))
-    print(f"[4/{steps}] figures", flush=True)
+    step(4, "open-loop co-simulation (SystemStructure.ssd, our master)")
+    cc, cr = simulate(pkg, stop_time=run.t[-1],
+                      progress=lambda t, n, k: print(f"      t = {t:5.1f} s", flush=True)
+                      if k % 5000 == 0 else None)
+    write_csv(out / "open_loop_cosim.csv", cc, cr)
+    cs = Run(cc, cr)
+    mcs = metrics(cs)
+    n = min(len(cs.t), len(run.t))
+    d = cs["driveline.shaft_torque"][:n] - run["driveline.shaft_torque"][:n]
+    rms = float(np.sqrt(np.mean(d * d)))
+    peak = float(np.max(np.abs(run["driveline.shaft_torque"][:n])))
+    cosim_text = (_cosim_table(m, mcs, "co-simulation")
+                  + f"\nRMS T_S difference over the run: {rms:.2f} N.m, {100 * rms / peak:.3f} % "
+                  f"of its {peak:.0f} N.m peak.\n")
+    if not short:
+        jc, jr = simulate(pkg, stop_time=8.0, schedule="jacobi")
+        mj = metrics(Run(jc, jr))
+        cosim_text += ("\nThe same with a plain one-step-delay (Jacobi) schedule, to 8 s:\n\n"
+                       + _cosim_table({"shifts": m["shifts"][:1]}, mj, "Jacobi"))
+    step(5, "closed-loop 1-2 shift (chapter 4): reference and co-simulation")
+    clc, clr, clst = closed_loop(DEFAULT)
+    write_csv(out / "closed_loop_reference.csv", clc, clr)
+    cl = Run(clc, clr)
+    mcl = closed_loop_metrics(cl, clst)
+    kc, kr = simulate(pkg, ssd="ClosedLoop12")
+    write_csv(out / "closed_loop_cosim.csv", kc, kr)
+    kcs = Run(kc, kr)
+    mkc = closed_loop_metrics(kcs)
+    step(6, "figures")
     figs = open_loop_figures(run, m["shifts"], out / "figures")
-    print(f"[5/{steps}] report", flush=True)
+    figs += closed_loop_figures(cl, run, m["shifts"][0], out / "figures", kcs)
+    step(7, "report")
+    m["closed_loop"] = mcl
+    m["closed_loop_cosim"] = mkc
+    m["open_loop_cosim"] = {"shifts": mcs["shifts"], "resonance": mcs["resonance"],
+                            "rms_shaft_torque_difference_Nm": rms}
+    (out / "metrics.json").write_text(json.dumps(m, indent=2))
     ol_rows = open_loop_rows(run, m)
+    s12 = m["shifts"][0]
+    ot = run.t
+    after = (ot >= s12["end_time"]) & (ot <= s12["end_time"] + 0.5)
+    win_ol = (ot >= s12["command_time"]) & (ot <= s12["end_time"] + 1.0)
+    comp = (
+        "| | open loop (reference) | closed loop (reference) | closed loop (co-simulation) |\n"
+        "|---|---:|---:|---:|\n"
+        f"| shift time, command to end (s) | {s12['end_time'] - s12['command_time']:.3f} | "
+        f"{mcl['t_end'] - mcl['t0']:.3f} | {mkc['t_end'] - mkc['t0']:.3f} |\n"
+        f"| C2 clutch energy over the shift (kJ) | {s12['clutch_energy_J'] / 1e3:.2f} | "
+        f"{(cl.at('transmission.E_C2', mcl['t_lock_C2']) - cl.at('transmission.E_C2', mcl['t0'])) / 1e3:.2f} | "
+        f"{(kcs.at('transmission.E_C2', mkc['t_lock_C2']) - kcs.at('transmission.E_C2', mkc['t0'])) / 1e3:.2f} |\n"
+        f"| T_S peak-to-peak, 0.5 s after the end (N.m) | "
+        f"{np.ptp(run['driveline.shaft_torque'][after]):.0f} | "
+        f"{mcl['T_S_peak_to_peak_after_Nm']:.1f} | {mkc['T_S_peak_to_peak_after_Nm']:.1f} |\n"
+        f"| largest T_S in the shift and 1 s after (N.m) | "
+        f"{run['driveline.shaft_torque'][win_ol].max():.0f} | "
+        f"{cl['driveline.shaft_torque'].max():.0f} | {kcs['driveline.shaft_torque'].max():.0f} |\n"
+        f"| largest jerk magnitude (m/s^3) | {np.abs(jerk(run)[win_ol]).max():.1f} | "
+        f"{np.abs(jerk(cl)).max():.1f} | {np.abs(jerk(kcs)).max():.1f} |\n")
     fig_list = "\n".join(f"* [{f.name}](figures/{f.name})" for f in figs)
     text = (
         "# HM440 reproduction report\n\n"
-        f"hm440 {__version__}; generated in {time.time() - t_start:.0f} s.  Thesis: *Modelling "
-        "and Control of an Automatic Transmission* (Hydramatic 440).  This build reproduces "
-        "chapter 2 (physics) and chapter 3 (open-loop upshifts, monolithic reference run, no "
-        "FMI), and builds the four FMUs.  The SSP co-simulation and chapter 4 (closed loop) "
-        "are not in this build yet.\n\n"
-        "## FMUs (`fmus/`)\n\n" + fmu_table + "\n"
-        "## Physics core (chapter 2, section 3.1, section 4.1 coefficients)\n\n" + core +
+        f"hm440 {__version__}; generated in {time.time() - t_start:.0f} s"
+        + (" (shortened scenario)" if short else "") + ".  Thesis: *Modelling and Control of "
+        "an Automatic Transmission* (Hydramatic 440).  Rows marked **no** miss the thesis "
+        "value by more than the test tolerance; the reason follows the table.\n\n"
+        "## FMUs and SSP (`fmus/`, `HM440.ssp`)\n\n" + fmu_table +
+        "\n## Physics core (chapter 2, section 3.1, section 4.1 coefficients)\n\n" + core +
         "\n## Open-loop 1-4 upshifts (chapter 3), reference run\n\n"
         f"Scenario: rest, 800 rpm, C1+B12, 12 deg for 3 s then 70 deg, upshifts at 32.3, "
-        f"52.8, 70.5 mph; h = 1 ms; {len(rows)} rows in `{csv_path.name}`.\n\n"
+        f"52.8, 70.5 mph; h = 1 ms; {len(rows)} rows in `open_loop_reference.csv`.\n\n"
         + rows_markdown(ol_rows) +
         "\n### Shift metrics (metrics.json)\n\n"
         "| shift | command (s) | torque phase end (s) | end (s) | E (kJ) | v at command (mph) |"
         " w_T at end (rpm) | T_S at end (N.m) | T_S peak (N.m) |\n"
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|\n"
-        + "".join(f"| {s['shift']} | {s['command_time']:.3f} | {s['torque_phase_end_time']:.3f} | "
-                  f"{s['end_time']:.3f} | {s['clutch_energy_J'] / 1e3:.2f} | "
-                  f"{s['vehicle_speed_mph_at_command']:.2f} | {s['turbine_speed_rpm_at_end']:.0f} | "
-                  f"{s['shaft_torque_at_end_Nm']:.0f} | {s['shaft_torque_peak_Nm']:.0f} |\n"
-                  for s in m["shifts"])
-        + "\n## Figures\n\n" + fig_list + "\n")
+        + "".join(f"| {x['shift']} | {x['command_time']:.3f} | {x['torque_phase_end_time']:.3f} | "
+                  f"{x['end_time']:.3f} | {x['clutch_energy_J'] / 1e3:.2f} | "
+                  f"{x['vehicle_speed_mph_at_command']:.2f} | {x['turbine_speed_rpm_at_end']:.0f} | "
+                  f"{x['shaft_torque_at_end_Nm']:.0f} | {x['shaft_torque_peak_Nm']:.0f} |\n"
+                  for x in m["shifts"])
+        + "\n### Co-simulation (four FMUs, `SystemStructure.ssd`, our master) against the "
+          "reference\n\n" + cosim_text +
+        "\n## Closed-loop 1-2 shift (chapter 4)\n\n"
+        "Start from Table 4.2.1 (w_CR, T_S, dT_S honoured; w_V and w_T derived), converter "
+        "locked.  Reference: the control law evaluated continuously, lambda = eta = 0 as in "
+        "the thesis.  Co-simulation: `ClosedLoop12.ssd`, the Controller FMU sampled at 1 ms "
+        "with robustness terms (docs/modelling.md).\n\n"
+        + rows_markdown(closed_loop_rows(mcl, "reference") + closed_loop_rows(mkc, "co-simulation"))
+        + f"\nLargest tracking errors: reference |eps1| {mcl['max_abs_eps1_Nm']:.3f} N.m "
+          f"({100 * mcl['max_abs_eps1_rel']:.3f} % of T_S), |eps2| {mcl['max_abs_eps2_rad_s']:.4f} "
+          f"rad/s; co-simulation {mkc['max_abs_eps1_Nm']:.3f} N.m "
+          f"({100 * mkc['max_abs_eps1_rel']:.3f} %), {mkc['max_abs_eps2_rad_s']:.4f} rad/s "
+          "(limits 0.5 % and 1 rad/s).\n\n"
+        "### Open versus closed loop\n\n" + comp +
+        "\n## Figures\n\n" + fig_list + "\n")
     (out / "report.md").write_text(text)
     print(text)
-    print(f"wrote {out / 'report.md'}, {out / 'metrics.json'}, {len(figs)} figures")
+    print(f"wrote {out / 'report.md'}, {out / 'metrics.json'}, {len(figs)} figures "
+          f"in {time.time() - t_start:.0f} s")
     return 0
