@@ -31,7 +31,20 @@ APPLIED = {1: ("C1", "B12"), 2: ("C1", "C2", "B12"), 3: ("C2", "C3"), 4: ("C2", 
 ELEMENTS = ("C1", "C2", "C3", "C4", "B12", "BR", "LU")
 
 
-class OpenLoopController:
+class SampledController:
+    """A controller sampled at communication points: ``step`` decides and
+    commits, ``peek`` gives the same commands without changing the state (the
+    Controller FMU's outputs at a communication point)."""
+
+    def peek(self, t: float, meas: dict) -> dict:
+        saved = self.get_state()
+        try:
+            return self.step(t, meas)
+        finally:
+            self.set_state(saved)
+
+
+class OpenLoopController(SampledController):
     """State machine of the open-loop 1-2-3-4 upshifts."""
 
     def __init__(self, params: HM440, gear: int = 1):
@@ -89,15 +102,6 @@ class OpenLoopController:
                 p[n] = 0.0
         return {"throttle": self.throttle(t), "pressures": p, "shift_phase": self.phase,
                 "gear_command": g}
-
-    def peek(self, t: float, meas: dict) -> dict:
-        """The commands :meth:`step` would give, without changing the state
-        (the outputs of the Controller FMU at a communication point)."""
-        saved = self.get_state()
-        try:
-            return self.step(t, meas)
-        finally:
-            self.set_state(saved)
 
     def get_state(self) -> dict:
         return {"gear": self.gear, "phase": self.phase, "shift_start": self.shift_start,

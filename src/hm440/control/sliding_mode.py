@@ -37,6 +37,7 @@ from ..physics import friction as fr
 from ..physics.checks import finite
 from ..physics.gearbox import GearboxSolver
 from .plant_model import FIRST_LOCKED, shift_model_12
+from .schedule import SampledController
 
 NONE, TORQUE_PHASE, INERTIA_PHASE = 0, 1, 2
 ELEMENTS = ("C1", "C2", "C3", "C4", "B12", "BR", "LU")
@@ -80,7 +81,7 @@ def solve_phase(dw_t1: float, ddw_t1: float, shift_time: float):
     return phi, delta, A
 
 
-class ClosedLoop12Controller:
+class ClosedLoop12Controller(SampledController):
     """The chapter-4 controller, sampled: :meth:`step` takes the measurements
     at t and returns the commands held over the next step."""
 
@@ -276,13 +277,6 @@ class ClosedLoop12Controller:
             return s["T_hold"], self.p_line
         g = fr.geometry_factor(self.C2, fr.mu(m["slip_C2"], self.friction))
         return T_eng, min(max(T_C2, 0.0) / g, 4.0 * self.p_line)
-
-    def peek(self, t, meas):
-        saved = self.get_state()
-        try:
-            return self.step(t, meas)
-        finally:
-            self.set_state(saved)
 
     def get_state(self) -> dict:
         return copy.deepcopy(self.s)

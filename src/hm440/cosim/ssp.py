@@ -135,12 +135,7 @@ def _units(parent, units, prefix):
     u = etree.SubElement(parent, _q(prefix, "Units"))
     for name in units:
         e = etree.SubElement(u, _q("ssc", "Unit"), name=name)
-        spec = dict(interfaces.UNITS[name])
-        factor = spec.pop("factor", None)
-        attrs = {k: str(v) for k, v in spec.items()}
-        if factor is not None:
-            attrs["factor"] = repr(factor)
-        etree.SubElement(e, _q("ssc", "BaseUnit"), **attrs)
+        etree.SubElement(e, _q("ssc", "BaseUnit"), **interfaces.unit_attributes(name))
 
 
 def ssd_document(ssd: str) -> bytes:

@@ -103,12 +103,7 @@ def _unit_definitions(units) -> etree._Element:
     ud = etree.Element("UnitDefinitions")
     for u in sorted(units):
         e = etree.SubElement(ud, "Unit", name=u)
-        spec = dict(interfaces.UNITS[u])
-        factor = spec.pop("factor", None)
-        attrs = {k: str(v) for k, v in spec.items()}
-        if factor is not None:
-            attrs["factor"] = repr(factor)
-        etree.SubElement(e, "BaseUnit", **attrs)
+        etree.SubElement(e, "BaseUnit", **interfaces.unit_attributes(u))
     return ud
 
 

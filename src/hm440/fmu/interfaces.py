@@ -62,6 +62,17 @@ UNITS["1/s"] = dict(s=-1)
 UNITS["N.m/s2"] = dict(kg=1, m=2, s=-4)
 
 
+def unit_attributes(unit: str) -> dict:
+    """BaseUnit attributes (exponents and factor, as strings) of a unit name:
+    the same in FMI's UnitDefinitions and SSP's ssc:Unit."""
+    spec = dict(UNITS[unit])
+    factor = spec.pop("factor", None)
+    attrs = {k: str(v) for k, v in spec.items()}
+    if factor is not None:
+        attrs["factor"] = repr(factor)
+    return attrs
+
+
 def _param_unit(name: str) -> str:
     if name.startswith("open_loop.profile"):
         return "Pa/s" if name.endswith(".rate") else "Pa"

@@ -15,7 +15,7 @@ from ..params import HM440
 from . import friction as fr
 from . import planetary as pl
 from . import torque_converter as tc
-from .checks import finite, nonnegative
+from .checks import nonnegative
 from .gearbox import ELEMENTS, JOINT, SLIP_ROWS, GearboxSolver, gear_of
 
 PRESSURES = tuple(f"p_{n}" for n in ELEMENTS)
@@ -247,7 +247,3 @@ class TransmissionPhysics:
     @staticmethod
     def gear(mode: Mode) -> int:
         return gear_of(mode.locked)
-
-
-def check_torque(name: str, value) -> float:
-    return finite(name, value)
