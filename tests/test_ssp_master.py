@@ -226,3 +226,32 @@ def test_libcosim_runs_the_same_ssp(package, cosim, reference):
     assert abs(a["command_time"] - j["command_time"]) <= 2e-3
     assert abs(a["clutch_energy_J"] - j["clutch_energy_J"]) <= 0.01 * j["clutch_energy_J"]
     assert abs(a["command_time"] - g["command_time"]) > 0.05
+
+
+def test_parameter_binding_precedence(unpacked, tmp_path):
+    """A system-level binding ("engine.initial_throttle") wins over the
+    component-level .ssv; names that match nothing are ignored."""
+    def edit(r, d):
+        system = r.find(f"{{{SSD_NS}}}System")
+        pbs = etree.Element(f"{{{SSD_NS}}}ParameterBindings")
+        pb = etree.SubElement(pbs, f"{{{SSD_NS}}}ParameterBinding")
+        pv = etree.SubElement(pb, f"{{{SSD_NS}}}ParameterValues")
+        ps = etree.SubElement(pv, f"{{{ssp.NS['ssv']}}}ParameterSet", version="1.0", name="over")
+        params = etree.SubElement(ps, f"{{{ssp.NS['ssv']}}}Parameters")
+        for name, value in (("engine.initial_throttle", "30.0"), ("engine.no_such", "1.0")):
+            p = etree.SubElement(params, f"{{{ssp.NS['ssv']}}}Parameter", name=name)
+            etree.SubElement(p, f"{{{ssp.NS['ssv']}}}Real", value=value, unit="deg")
+        # SSD order: Connectors?, ParameterBindings?, Elements? ... inside a System
+        system.insert(0, pbs)
+    d = _variant(unpacked, tmp_path, edit)
+    s = System(d)
+    try:
+        m = Master(s)
+        m.apply_parameters()
+        v = m.vars["engine"]["initial_throttle"]
+        assert m.get("engine", v) == 30.0  # the component-level .ssv says 12
+        v = m.vars["transmission"]["shaft_model"]
+        assert bool(m.get("transmission", v)) is True  # component level still applied
+        m.close()
+    finally:
+        s.close()
