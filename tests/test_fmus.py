@@ -443,3 +443,51 @@ def test_engine_fmu_in_a_c_host(fmus, tmp_path):
     assert torque == pytest.approx(m.outputs()["engine_torque"], rel=1e-12)
     r = subprocess.run(args, capture_output=True, text=True, env=base)
     assert "undefined symbol" in r.stdout + r.stderr
+
+
+def test_closed_loop_controller_fmu_equals_the_core_and_restores_state(fmus):
+    """control_mode 1: the FMU's commands equal ClosedLoop12Controller's step
+    for step, and a restored state continues exactly."""
+    from hm440.control.sliding_mode import ClosedLoop12Controller
+
+    f = Fmu(fmus["Controller"])
+    f.f.setupExperiment(startTime=6.9)
+    f.f.enterInitializationMode()
+    f.set(control_mode=1)
+    f.f.exitInitializationMode()
+    core = ClosedLoop12Controller(DEFAULT)
+    rng = np.random.default_rng(5)
+    outs = []
+    for k in range(400):
+        t = 6.9 + k * 1e-3
+        meas = {"shaft_torque": 1569.8 - 20 * k * 1e-3, "shaft_torque_rate": -121.4 + rng.random(),
+                "vehicle_acceleration": 2.8, "turbine_speed": 369.8 + 0.07 * k,
+                "w_CR": 126.61 + 0.025 * k, "slip_C2": 171.0 + 0.03 * k, "locked_C1": True,
+                "T_C2": 0.0, "wheel_speed": 44.6}
+        f.set(**meas)
+        cmd = core.step(t, meas)
+        got = f.outputs()
+        for key in ("torque_request", "T_SD", "eps1", "eps2", "shift_phase"):
+            assert got[key] == pytest.approx(cmd[key], rel=1e-12, abs=1e-12), (k, key)
+        assert got["p_C2"] == pytest.approx(cmd["pressures"]["C2"], rel=1e-12, abs=1e-9)
+        if k == 200:
+            blob = f.f.serializeFMUstate(f.f.getFMUstate())
+        f.f.doStep(t, 1e-3)
+        if k >= 200:
+            outs.append(f.outputs())
+    assert core.s["phase"] == 2  # the run reached the inertia phase
+    st = f.f.deSerializeFMUstate(blob)
+    f.f.setFMUstate(st)
+    rng = np.random.default_rng(5)
+    # replay from k = 200 with the same measurements
+    for k in range(400):
+        t = 6.9 + k * 1e-3
+        meas = {"shaft_torque": 1569.8 - 20 * k * 1e-3, "shaft_torque_rate": -121.4 + rng.random(),
+                "vehicle_acceleration": 2.8, "turbine_speed": 369.8 + 0.07 * k,
+                "w_CR": 126.61 + 0.025 * k, "slip_C2": 171.0 + 0.03 * k, "locked_C1": True,
+                "T_C2": 0.0, "wheel_speed": 44.6}
+        if k < 200:
+            continue
+        f.set(**meas)
+        f.f.doStep(t, 1e-3)
+        assert f.outputs() == outs[k - 200], k
