@@ -49,11 +49,9 @@ def test_start_state_honours_table_4_2_1():
     assert st["w"][0] == st["w"][1]  # converter locked
 
 
-def _check_shift(m, with_dT_S=True):
+def _check_shift(m):
     assert abs(m["t1"] - 7.248) <= 0.003
     for key, thesis in TABLE_4_2_2.items():
-        if key == "dT_S" and not with_dT_S:
-            continue
         assert abs(m["state_t1"][key] - thesis) <= 0.005 * abs(thesis), (key, m["state_t1"][key])
     assert abs(m["t_end"] - 7.548) <= 0.003
     assert m["max_abs_eps1_rel"] <= 0.005
@@ -77,12 +75,11 @@ def test_reference_reproduces_tables_4_2_1_and_4_2_2(reference):
 
 def test_cosimulation_reproduces_the_shift(cosim):
     """The same through the four FMUs and our master (ClosedLoop12.ssd),
-    sampled at 1 ms with the robustness terms of ssp.SAMPLED_GAINS.  dT_S at
-    t1 is not held to 0.5 % here: dT_S = k (R_D w_CR - w_V) is a small
-    difference (0.1 N.m/s is 1.6e-5 rad/s of output speed), and sampling moves
-    it by a few N.m/s; the four states it derives from are within 0.5 %."""
+    sampled at 1 ms with the robustness terms of ssp.SAMPLED_GAINS, from the
+    same start as the reference (ClosedLoop12's .ssv files come from
+    closed_loop_start)."""
     run, m = cosim
-    _check_shift(m, with_dT_S=False)
+    _check_shift(m)
     assert run["transmission.locked_LU"].min() == 1.0  # converter locked throughout
     assert run["transmission.gear"][-1] == 2
 

@@ -131,13 +131,8 @@ def closed_loop_rows(m: dict, label: str) -> list[dict]:
     for k, unit in (("w_T", "rad/s"), ("w_CR", "rad/s"), ("T_S", "N.m"), ("dT_S", "N.m/s"),
                     ("w_V", "rad/s")):
         ok = abs(_pct(m["state_t1"][k], TABLE_4_2_2[k])) <= 0.5
-        reason = ""
-        if k == "dT_S" and not ok:
-            reason = ("dT_S = k (R_D w_CR - w_V) is a small difference: 0.1 N.m/s is 1.6e-5 "
-                      "rad/s of output speed; sampling the controller at 1 ms moves it by a "
-                      "few N.m/s while the states it derives from stay within 0.05 %")
         rows.append(dict(quantity=f"{label}: Table 4.2.2 {k} at t1", thesis=TABLE_4_2_2[k],
-                         ours=m["state_t1"][k], unit=unit, tol="0.5 %", ok=ok, reason=reason))
+                         ours=m["state_t1"][k], unit=unit, tol="0.5 %", ok=ok, reason=""))
     if m.get("phi_rad") is not None:
         rows.append(dict(quantity=f"{label}: phase phi", thesis=-0.0341, ours=m["phi_rad"],
                          unit="rad", tol="+-0.002", ok=abs(m["phi_rad"] + 0.0341) <= 0.002,

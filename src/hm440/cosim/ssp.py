@@ -66,18 +66,16 @@ def connections() -> list[tuple[str, str, str, str]]:
 
 #: scenario parameter sets {ssd: {component: {parameter: value}}}
 def scenarios() -> dict:
-    from ..physics.gearbox import GEARS, GearboxSolver
     from ..params import DEFAULT
+    from ..reference import closed_loop_start
 
-    s = GearboxSolver(DEFAULT)
-    # Table 4.2.1: w_CR, T_S, w_V honoured; w_T from the 1st-gear kinematics; converter locked
-    w = s.kinematic_speeds(GEARS[1], 126.61 * s.gear_ratio(GEARS[1]))
-    w[0] = w[1]
+    st = closed_loop_start(DEFAULT)  # Table 4.2.1 as the reference run honours it
+    w = st["w"]
     coupling = {"transmission": {"shaft_model": True}, "driveline": {"angle_coupling": True}}
     closed = {
         "transmission": {f"initial_{c}": v for c, v in
                          zip(("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR"), w)},
-        "driveline": {"initial_shaft_torque": 1569.8, "initial_wheel_speed": 44.596},
+        "driveline": {"initial_shaft_torque": st["T_S"], "initial_wheel_speed": st["w_V"]},
         # sampled at 1 ms: the robustness terms the thesis could leave at zero
         "controller": {"control_mode": 1, **{f"closed_loop.{k}": v
                                              for k, v in SAMPLED_GAINS.items()}},
