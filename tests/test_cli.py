@@ -68,12 +68,13 @@ def test_reproduce_short(tmp_path):
 
 
 def test_fmu_docs_are_current():
-    """docs/fmus.md's interface tables are the generated ones (run
-    `hm440 docs` after changing an interface)."""
+    """docs/fmus.md's and README.md's interface tables are the generated ones
+    (run `hm440 docs` after changing an interface)."""
     import pathlib
 
     from hm440.fmu.docs import render
 
-    p = pathlib.Path(__file__).resolve().parents[1] / "docs" / "fmus.md"
-    text = p.read_text()
-    assert render(text) == text
+    root = pathlib.Path(__file__).resolve().parents[1]
+    for p in (root / "docs" / "fmus.md", root / "README.md"):
+        text = p.read_text()
+        assert render(text) == text, p

@@ -136,9 +136,10 @@ def _simulate(args) -> int:
 def _docs(args) -> int:
     from .fmu.docs import render
 
-    p = pathlib.Path(args.file)
-    p.write_text(render(p.read_text()))
-    print(f"wrote {p}")
+    for f in args.file or ["docs/fmus.md", "README.md"]:
+        p = pathlib.Path(f)
+        p.write_text(render(p.read_text()))
+        print(f"wrote {p}")
     return 0
 
 
@@ -172,8 +173,9 @@ def main(argv=None) -> int:
     p = sub.add_parser("build", help="build the four FMUs into OUT/fmus (default build/)")
     p.add_argument("--out", default="build", help="output folder (default build)")
     p.set_defaults(func=_build)
-    p = sub.add_parser("docs", help="regenerate the FMU interface tables in docs/fmus.md")
-    p.add_argument("--file", default="docs/fmus.md")
+    p = sub.add_parser("docs", help="regenerate the FMU interface tables in docs/fmus.md and "
+                                     "README.md")
+    p.add_argument("--file", action="append", help="file to update (default both)")
     p.set_defaults(func=_docs)
     p = sub.add_parser("ssp-sources", help="regenerate the ssp/ sources (.ssd, .ssv)")
     p.set_defaults(func=_ssp_sources)
