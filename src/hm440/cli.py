@@ -143,11 +143,6 @@ def _docs(args) -> int:
     return 0
 
 
-def _not_yet(args) -> int:
-    print(f"hm440 {args.cmd}: not implemented yet (the FMU/SSP issues add it)", file=sys.stderr)
-    return 2
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="hm440", description=__doc__.splitlines()[0])
     ap.add_argument("--version", action="version", version=f"hm440 {__version__}")
