@@ -78,3 +78,14 @@ def test_fmu_docs_are_current():
     for p in (root / "docs" / "fmus.md", root / "README.md"):
         text = p.read_text()
         assert render(text) == text, p
+
+
+def test_build_command(tmp_path):
+    """`hm440 build --out DIR`: the four FMUs into DIR/fmus and DIR/HM440.ssp."""
+    import zipfile
+
+    assert main(["build", "--out", str(tmp_path)]) == 0
+    assert sorted(p.name for p in (tmp_path / "fmus").glob("*.fmu")) == [
+        "Controller.fmu", "Driveline.fmu", "Engine.fmu", "Transmission.fmu"]
+    names = zipfile.ZipFile(tmp_path / "HM440.ssp").namelist()
+    assert "SystemStructure.ssd" in names and "resources/Engine.fmu" in names
