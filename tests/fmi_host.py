@@ -6,7 +6,6 @@ prints a JSON object {output name: final value, "__modules__": [...]}.
 """
 import ctypes
 import json
-import os
 import pathlib
 import sys
 import tempfile

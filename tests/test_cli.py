@@ -1,7 +1,5 @@
 """The command line of DESIGN.md 4, end to end on a shortened scenario."""
 import json
-import subprocess
-import sys
 
 import pytest
 

@@ -16,7 +16,6 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
 from hm440.control.schedule import OpenLoopController
-from hm440.fmu import interfaces
 from hm440.fmu.build import build_all, runtime_name
 from hm440.models import DrivelineModel, EngineModel, TransmissionModel
 from hm440.params import DEFAULT, RPM

@@ -1,5 +1,4 @@
 """SSP package, the fmpy co-simulation master and libcosim on the same SSP."""
-import pathlib
 import shutil
 import zipfile
 

@@ -80,7 +80,6 @@ class TransmissionModel(_Hybrid):
     unchanged: the Driveline still owns T_S).
     """
 
-    N_X = 6 + len(ELEMENTS) + 3
     IX_ANGLE = 6 + len(ELEMENTS) + 1
     IX_TS = IX_ANGLE + 1
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import pathlib
 
-import numpy as np
 
 from .analysis import Run, jerk
 

@@ -12,8 +12,6 @@ Results have the columns of a co-simulation: ``time`` and
 from __future__ import annotations
 
 import csv
-import math
-import sys
 
 from .control.schedule import OpenLoopController
 from .models import PowertrainModel
@@ -198,7 +196,3 @@ def read_csv(path):
         cols = next(rd)
         rows = [[float(v) for v in r] for r in rd]
     return cols, rows
-
-
-def _progress(t, gear):
-    print(f"  t = {t:5.1f} s, gear {gear}", file=sys.stderr, flush=True)

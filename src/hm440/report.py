@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import math
 import pathlib
-import sys
 import time
 
 from . import __version__

@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 import pathlib
 import shutil
-import sys
 import tempfile
 import zipfile
 
