@@ -42,6 +42,41 @@ def _speeds(w0) -> list:
     return w
 
 
+def _dissipation(info: dict, w) -> list:
+    """Heat rates T_X slip_X of the seven elements and the converter's power
+    loss T_P w_P - T_T w_T (the quadrature states E_X and E_conv)."""
+    slip, frc = info["slip"], info["friction"]
+    return [frc.get(n, 0.0) * slip[n] for n in ELEMENTS] + [
+        info["T_P"] * w[pl.P] - info["T_T"] * w[pl.T]]
+
+
+def _gearbox_outputs(phys: TransmissionPhysics, R_D: float, w, mode: Mode, info: dict,
+                     energies) -> dict:
+    """The Transmission's contract outputs for speeds w in mode (``info`` from
+    TransmissionPhysics.evaluate, ``energies`` the seven E_X)."""
+    torque = phys.element_torque_outputs(info)
+    out = {
+        "engine_speed": w[pl.P], "turbine_speed": w[pl.T], "w_SI": w[pl.SI],
+        "w_RR": w[pl.RR], "w_SR": w[pl.SR], "w_CR": w[pl.CR],
+        "output_speed": R_D * w[pl.CR],
+        "pump_torque": info["T_P"], "turbine_torque": info["T_T"],
+        "gear": phys.gear(mode), "tc_mode": info["tc_mode"],
+    }
+    for i, n in enumerate(ELEMENTS):
+        out[f"T_{n}"] = torque[n]
+        out[f"slip_{n}"] = info["slip"][n]
+        out[f"locked_{n}"] = n in mode.locked
+        out[f"E_{n}"] = energies[i]
+    return out
+
+
+def _driveline_outputs(T_S, w_V, dT_S, dw_V, T_L, r) -> dict:
+    """The Driveline's contract outputs."""
+    return {"shaft_torque": T_S, "shaft_torque_rate": dT_S, "wheel_speed": w_V,
+            "vehicle_speed": w_V * r, "vehicle_speed_mph": w_V * r / 0.44704,
+            "vehicle_acceleration": dw_V * r, "load_torque": T_L}
+
+
 class _Hybrid:
     """Shared driver: time, state vector, mode and the fixed-step loop."""
 
@@ -130,12 +165,9 @@ class TransmissionModel(_Hybrid):
     # -- hybrid system protocol ---------------------------------------------
     def derivatives(self, t, x, mode):
         acc, info = self.phys.evaluate(x[:6], mode, self.T_E, self._ts(x), self.pressures)
-        slip, frc = info["slip"], info["friction"]
-        heat = [frc.get(n, 0.0) * slip[n] for n in ELEMENTS]
-        conv = info["T_P"] * x[pl.P] - info["T_T"] * x[pl.T]
         w_o = self.R_D * x[pl.CR]
         dT = self.k * (w_o - self.w_V) if self.shaft_model else 0.0
-        return acc + heat + [conv, w_o, dT]
+        return acc + _dissipation(info, x) + [w_o, dT]
 
     def select_mode(self, t, x, mode):
         return self.phys.select_mode(x[:6], mode, self.T_E, self._ts(x), self.pressures)
@@ -158,21 +190,10 @@ class TransmissionModel(_Hybrid):
     def outputs(self) -> dict:
         w = self.x[:6]
         _, info = self.phys.evaluate(w, self.mode, self.T_E, self._ts(self.x), self.pressures)
-        torque = self.phys.element_torque_outputs(info)
-        out = {
-            "engine_speed": w[pl.P], "turbine_speed": w[pl.T], "w_SI": w[pl.SI],
-            "w_RR": w[pl.RR], "w_SR": w[pl.SR], "w_CR": w[pl.CR],
-            "output_speed": self.R_D * w[pl.CR],
-            "pump_torque": info["T_P"], "turbine_torque": info["T_T"],
-            "gear": self.phys.gear(self.mode), "tc_mode": info["tc_mode"],
-            "converter_loss": self.x[6 + len(ELEMENTS)],
-            "output_angle": self.x[self.IX_ANGLE],
-        }
-        for i, n in enumerate(ELEMENTS):
-            out[f"T_{n}"] = torque[n]
-            out[f"slip_{n}"] = info["slip"][n]
-            out[f"locked_{n}"] = n in self.mode.locked
-            out[f"E_{n}"] = self.x[6 + i]
+        out = _gearbox_outputs(self.phys, self.R_D, w, self.mode, info,
+                               self.x[6:6 + len(ELEMENTS)])
+        out["converter_loss"] = self.x[6 + len(ELEMENTS)]
+        out["output_angle"] = self.x[self.IX_ANGLE]
         return out
 
     # -- state ---------------------------------------------------------------
@@ -262,11 +283,9 @@ class DrivelineModel(_Hybrid):
     def outputs(self) -> dict:
         T_S, w_V = self._ts(self.x, self.t), self.x[1]
         dT, dw, T_L = self.phys.derivatives(T_S, w_V, self.w_o, self.mode)
-        r = self.params.driveline.tire_radius
-        return {"shaft_torque": T_S, "shaft_torque_rate": dT, "wheel_speed": w_V,
-                "vehicle_speed": w_V * r, "vehicle_speed_mph": w_V * r / 0.44704,
-                "vehicle_acceleration": dw * r, "load_torque": T_L,
-                "load_work": self.x[2]}
+        out = _driveline_outputs(T_S, w_V, dT, dw, T_L, self.params.driveline.tire_radius)
+        out["load_work"] = self.x[2]
+        return out
 
     def get_state(self) -> dict:
         return {"t": self.t, "x": list(self.x), "stuck": self.mode, "w_o": self.w_o,
@@ -467,11 +486,8 @@ class PowertrainModel(_Hybrid, _EngineCore):
         dT_S, dw_V, T_L = self.drive.derivatives(
             T_S, w_V, self.params.planetary.R_D * w[pl.CR], stuck)
         dP = self.eng.dP_m(max(x[IX_PM], 0.0), self.throttle, w[pl.P])
-        slip, frc = info["slip"], info["friction"]
-        heat = [frc.get(n, 0.0) * slip[n] for n in ELEMENTS]
-        conv = info["T_P"] * w[pl.P] - info["T_T"] * w[pl.T]
-        return acc + [dT_S, dw_V, dP, self._lag_rate(x[IX_LAG])] + heat + [
-            conv, T_E * w[pl.P], T_L * w_V]
+        return (acc + [dT_S, dw_V, dP, self._lag_rate(x[IX_LAG])] + _dissipation(info, w)
+                + [T_E * w[pl.P], T_L * w_V])
 
     def select_mode(self, t, x, mode):
         tm = self.trans.select_mode(x[:6], mode[0], self.engine_torque(t, x), x[IX_TS],
@@ -520,25 +536,12 @@ class PowertrainModel(_Hybrid, _EngineCore):
         _, info = self.trans.evaluate(w, tm, T_E, T_S, self.pressures)
         dT_S, dw_V, T_L = self.drive.derivatives(
             T_S, w_V, self.params.planetary.R_D * w[pl.CR], stuck)
-        torque = self.trans.element_torque_outputs(info)
-        r = self.params.driveline.tire_radius
-        out = {
-            "engine_torque": T_E, "manifold_pressure": x[IX_PM],
-            "engine_speed": w[pl.P], "turbine_speed": w[pl.T], "w_SI": w[pl.SI],
-            "w_RR": w[pl.RR], "w_SR": w[pl.SR], "w_CR": w[pl.CR],
-            "output_speed": self.params.planetary.R_D * w[pl.CR],
-            "pump_torque": info["T_P"], "turbine_torque": info["T_T"],
-            "gear": self.trans.gear(tm), "tc_mode": info["tc_mode"],
-            "shaft_torque": T_S, "shaft_torque_rate": dT_S, "wheel_speed": w_V,
-            "vehicle_speed": w_V * r, "vehicle_speed_mph": w_V * r / 0.44704,
-            "vehicle_acceleration": dw_V * r, "load_torque": T_L,
-            "converter_loss": x[IX_CONV], "engine_work": x[IX_WE], "load_work": x[IX_WL],
-        }
-        for i, n in enumerate(ELEMENTS):
-            out[f"T_{n}"] = torque[n]
-            out[f"slip_{n}"] = info["slip"][n]
-            out[f"locked_{n}"] = n in tm.locked
-            out[f"E_{n}"] = x[IX_E + i]
+        out = _gearbox_outputs(self.trans, self.params.planetary.R_D, w, tm, info,
+                               x[IX_E:IX_E + len(ELEMENTS)])
+        out.update(_driveline_outputs(T_S, w_V, dT_S, dw_V, T_L,
+                                      self.params.driveline.tire_radius))
+        out.update(engine_torque=T_E, manifold_pressure=x[IX_PM], converter_loss=x[IX_CONV],
+                   engine_work=x[IX_WE], load_work=x[IX_WL])
         return out
 
     def stored_energy(self) -> float:
