@@ -444,6 +444,14 @@ def test_engine_fmu_in_a_c_host(fmus, tmp_path):
     assert "undefined symbol" in r.stdout + r.stderr
 
 
+def _closed_loop_meas(k, rng):
+    """Measurements for the closed-loop controller near Table 4.2.1, step k."""
+    return {"shaft_torque": 1569.8 - 20 * k * 1e-3, "shaft_torque_rate": -121.4 + rng.random(),
+            "vehicle_acceleration": 2.8, "turbine_speed": 369.8 + 0.07 * k,
+            "w_CR": 126.61 + 0.025 * k, "slip_C2": 171.0 + 0.03 * k, "locked_C1": True,
+            "T_C2": 0.0, "wheel_speed": 44.6}
+
+
 def test_closed_loop_controller_fmu_equals_the_core_and_restores_state(fmus):
     """control_mode 1: the FMU's commands equal ClosedLoop12Controller's step
     for step, and a restored state continues exactly."""
@@ -459,10 +467,7 @@ def test_closed_loop_controller_fmu_equals_the_core_and_restores_state(fmus):
     outs = []
     for k in range(400):
         t = 6.9 + k * 1e-3
-        meas = {"shaft_torque": 1569.8 - 20 * k * 1e-3, "shaft_torque_rate": -121.4 + rng.random(),
-                "vehicle_acceleration": 2.8, "turbine_speed": 369.8 + 0.07 * k,
-                "w_CR": 126.61 + 0.025 * k, "slip_C2": 171.0 + 0.03 * k, "locked_C1": True,
-                "T_C2": 0.0, "wheel_speed": 44.6}
+        meas = _closed_loop_meas(k, rng)
         f.set(**meas)
         cmd = core.step(t, meas)
         got = f.outputs()
@@ -481,10 +486,7 @@ def test_closed_loop_controller_fmu_equals_the_core_and_restores_state(fmus):
     # replay from k = 200 with the same measurements
     for k in range(400):
         t = 6.9 + k * 1e-3
-        meas = {"shaft_torque": 1569.8 - 20 * k * 1e-3, "shaft_torque_rate": -121.4 + rng.random(),
-                "vehicle_acceleration": 2.8, "turbine_speed": 369.8 + 0.07 * k,
-                "w_CR": 126.61 + 0.025 * k, "slip_C2": 171.0 + 0.03 * k, "locked_C1": True,
-                "T_C2": 0.0, "wheel_speed": 44.6}
+        meas = _closed_loop_meas(k, rng)
         if k < 200:
             continue
         f.set(**meas)
