@@ -12,7 +12,7 @@ def test_reference_and_report(tmp_path):
     assert main(["reference", "open-loop", "--stop-time", "7.6", "--output", str(csv)]) == 0
     cols, rows = read_csv(csv)
     assert cols == list(COLUMNS)
-    assert cols[0] == "time" and "driveline.shaft_torque" in cols
+    assert cols[0] == "time" and "transmission.shaft_torque" in cols
     assert "transmission.locked_C2" in cols and "controller.p_C2" in cols
     assert rows[-1][0] == pytest.approx(7.6)
     out = tmp_path / "metrics.json"

@@ -94,7 +94,7 @@ def test_open_loop_swings_where_the_closed_loop_is_flat(reference):
     s = shift_metrics(run)[0]
     t = run.t
     after = (t >= s["end_time"]) & (t <= s["end_time"] + 0.5)
-    assert np.ptp(run["driveline.shaft_torque"][after]) > 1000.0
+    assert np.ptp(run["transmission.shaft_torque"][after]) > 1000.0
     assert reference[1]["T_S_peak_to_peak_after_Nm"] < 50.0
 
 

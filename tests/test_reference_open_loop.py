@@ -58,7 +58,7 @@ def test_state_at_the_1_2_command_matches_table_4_2_1(ref):
     t0 = shift(m, "1-2")["command_time"]
     ours = {"w_T": run.at("transmission.turbine_speed", t0),
             "w_CR": run.at("transmission.w_CR", t0),
-            "T_S": run.at("driveline.shaft_torque", t0),
+            "T_S": run.at("transmission.shaft_torque", t0),
             "w_V": run.at("driveline.wheel_speed", t0)}
     for k, v in TABLE_4_2_1.items():
         assert abs(ours[k] - v) / v < 0.03, (k, ours[k], v)
@@ -101,9 +101,9 @@ def test_character_of_the_1_2_shift(ref):
     run, m, _ = ref
     s = shift(m, "1-2")
     t = run.t
-    T_S = run["driveline.shaft_torque"]
+    T_S = run["transmission.shaft_torque"]
     tp = (t >= s["command_time"]) & (t <= s["torque_phase_end_time"])
-    T0 = run.at("driveline.shaft_torque", s["command_time"])
+    T0 = run.at("transmission.shaft_torque", s["command_time"])
     assert T_S[tp].min() < T0 - 300.0  # the droop
     assert s["shaft_torque_at_end_Nm"] < 1500.0
     assert abs(s["shaft_torque_peak_Nm"] - 2700.0) / 2700.0 < 0.10

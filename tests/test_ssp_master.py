@@ -103,9 +103,9 @@ def test_cosimulation_matches_the_reference(cosim, reference):
             assert abs(a[key] - b[key]) <= 0.01 * abs(b[key]), (a["shift"], key, a[key], b[key])
     n = min(len(cs.t), len(ref.t))
     assert np.allclose(cs.t[:n], ref.t[:n])
-    d = cs["driveline.shaft_torque"][:n] - ref["driveline.shaft_torque"][:n]
+    d = cs["transmission.shaft_torque"][:n] - ref["transmission.shaft_torque"][:n]
     rms = float(np.sqrt(np.mean(d * d)))
-    peak = float(np.max(np.abs(ref["driveline.shaft_torque"][:n])))
+    peak = float(np.max(np.abs(ref["transmission.shaft_torque"][:n])))
     print(f"\nco-simulation vs reference: RMS T_S difference {rms:.2f} N.m = "
           f"{100 * rms / peak:.3f} % of the {peak:.0f} N.m peak")
     assert rms < 0.02 * peak
@@ -203,7 +203,7 @@ def test_simulate_cli(package, tmp_path):
     out = tmp_path / "cs.csv"
     assert main(["simulate", str(package), "--stop-time", "0.5", "--output", str(out)]) == 0
     cols, rows = read_csv(out)
-    assert cols[0] == "time" and "driveline.shaft_torque" in cols and len(rows) == 501
+    assert cols[0] == "time" and "transmission.shaft_torque" in cols and len(rows) == 501
     assert main(["simulate", str(package), "--ssd", "Nope", "--output", str(out)]) == 2
 
 

@@ -1,4 +1,5 @@
-"""Driveline FMU: output shaft spring, vehicle inertia, road load (thesis 2.3)."""
+"""Driveline FMU: the vehicle side of the output shaft, vehicle inertia and
+road load (thesis 2.3), driven by the shaft torque."""
 import importlib
 
 _RT = "hm440"  # the build replaces this with the FMU's private copy of the runtime
@@ -7,17 +8,15 @@ _models = importlib.import_module(_RT + ".models")
 
 
 class Driveline(_slave.Hm440Slave):
-    """HM440 driveline: shaft spring k, vehicle inertia m r^2, road load."""
+    """HM440 driveline: vehicle inertia m r^2 and road load, driven by the shaft torque."""
 
     fmu_name = "Driveline"
 
     def make_model(self, params, p):
-        return _models.DrivelineModel(params, T_S0=p["initial_shaft_torque"],
-                                      w_V0=p["initial_wheel_speed"],
-                                      angle_coupling=p["angle_coupling"])
+        return _models.DrivelineModel(params, w_V0=p["initial_wheel_speed"])
 
     def apply_inputs(self, m, u):
-        m.set_inputs(w_o=u["output_speed"], theta_o=u["output_angle"])
+        m.set_inputs(T_S=u["shaft_torque"])
 
     def read_outputs(self, m, u):
         return m.outputs()

@@ -1,4 +1,6 @@
-"""Transmission FMU: torque converter with lock-up + HM440 gearbox + engine inertia."""
+"""Transmission FMU: torque converter with lock-up + HM440 gearbox + engine
+inertia + output shaft spring (T_S a state; the cut to the Driveline is at
+the vehicle)."""
 import importlib
 
 _RT = "hm440"  # the build replaces this with the FMU's private copy of the runtime
@@ -8,18 +10,21 @@ ELEMENTS = ("C1", "C2", "C3", "C4", "B12", "BR", "LU")
 
 
 class Transmission(_slave.Hm440Slave):
-    """HM440 transmission: converter, lock-up clutch, compound planetary, C1-C4, B12, BR."""
+    """HM440 transmission: converter, lock-up clutch, compound planetary, C1-C4, B12, BR, output shaft."""
 
     fmu_name = "Transmission"
     feedthrough = False  # T_X: evaluated with the inputs of the last step (no algebraic loop)
 
     def make_model(self, params, p):
         w0 = [p[f"initial_{c}"] for c in ("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR")]
-        return _models.TransmissionModel(params, w0=w0, shaft_model=p["shaft_model"])
+        return _models.TransmissionModel(params, w0=w0, T_S0=p["initial_shaft_torque"])
 
     def apply_inputs(self, m, u):
-        m.set_inputs(T_E=u["engine_torque"], T_S=u["shaft_torque"], w_V=u["wheel_speed"],
+        m.set_inputs(T_E=u["engine_torque"], dT_E=u["engine_torque_rate"], w_V=u["wheel_speed"],
                      pressures={n: u[f"p_{n}"] for n in ELEMENTS})
 
     def read_outputs(self, m, u):
         return m.outputs()
+
+    def live_output(self, m, name, u):
+        return m.shaft_torque_rate(u["wheel_speed"])  # the one output with feedthrough

@@ -121,7 +121,7 @@ def resonance(run: Run, shifts: list[dict], second_gear_window=SECOND_GEAR_WINDO
     if not shifts:
         return out
     s = shifts[0]
-    t, T_S = run.t, run["driveline.shaft_torque"]
+    t, T_S = run.t, run["transmission.shaft_torque"]
     m = (t >= s["torque_phase_end_time"]) & (t <= s["end_time"])
     out["inertia_phase_1_2_rad_s"] = oscillation_frequency(t[m], T_S[m])
     a, b = s["end_time"] + second_gear_window[0], s["end_time"] + second_gear_window[1]
@@ -163,8 +163,8 @@ def shift_metrics(run: Run) -> list[dict]:
             "clutch_energy_J": run.at(f"transmission.E_{on}", t1) - run.at(f"transmission.E_{on}", t0),
             "vehicle_speed_mph_at_command": run.at("driveline.vehicle_speed_mph", t0),
             "turbine_speed_rpm_at_end": run.at("transmission.turbine_speed", t1) * 60 / (2 * math.pi),
-            "shaft_torque_at_end_Nm": run.at("driveline.shaft_torque", t1),
-            "shaft_torque_peak_Nm": float(np.max(run["driveline.shaft_torque"][after])),
+            "shaft_torque_at_end_Nm": run.at("transmission.shaft_torque", t1),
+            "shaft_torque_peak_Nm": float(np.max(run["transmission.shaft_torque"][after])),
         })
     return out
 
@@ -197,19 +197,19 @@ def closed_loop_metrics(run: Run, ctl_state: dict | None = None) -> dict:
     i_lk = i1 + int(np.argmax(lk[i1:] > 0.5))
     t_lock = _crossing(t, run["transmission.slip_C2"], i_lk)
     after = (t >= t_end) & (t <= t_end + 0.5)
-    T_after = run["driveline.shaft_torque"][after]
+    T_after = run["transmission.shaft_torque"][after]
     active = (t >= t0) & (t <= t_end)
     out = {
         "t0": t0, "t1": t1, "t_end": t_end, "t_lock_C2": t_lock,
         "state_t1": {"w_T": run.at("transmission.turbine_speed", t1),
                      "w_CR": run.at("transmission.w_CR", t1),
-                     "T_S": run.at("driveline.shaft_torque", t1),
-                     "dT_S": run.at("driveline.shaft_torque_rate", t1),
+                     "T_S": run.at("transmission.shaft_torque", t1),
+                     "dT_S": run.at("transmission.shaft_torque_rate", t1),
                      "w_V": run.at("driveline.wheel_speed", t1)},
         "max_abs_eps1_Nm": float(np.max(np.abs(run["controller.eps1"][active]))),
         "max_abs_eps2_rad_s": float(np.max(np.abs(run["controller.eps2"][active]))),
         "max_abs_eps1_rel": float(np.max(np.abs(run["controller.eps1"][active])
-                                         / np.abs(run["driveline.shaft_torque"][active]))),
+                                         / np.abs(run["transmission.shaft_torque"][active]))),
         "T_S_peak_to_peak_after_Nm": float(np.ptp(T_after)) if len(T_after) else math.nan,
         "T_S_mean_after_Nm": float(np.mean(T_after)) if len(T_after) else math.nan,
         "max_engine_torque_step_Nm": float(np.max(np.abs(np.diff(

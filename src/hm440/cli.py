@@ -100,8 +100,8 @@ def _build(args) -> int:
         print(f"hm440 build: ssp/ sources are not current ({', '.join(stale)}); "
               "run `hm440 ssp-sources`", file=sys.stderr)
         return 2
-    p = ssp.package(out / "HM440.ssp", src, out / "fmus")
-    print(f"wrote {p}")
+    for p in ssp.package_all(out, src, out / "fmus"):
+        print(f"wrote {p}")
     return 0
 
 

@@ -1,11 +1,10 @@
 """Stateful models with a fixed-step ``advance(h)``: the units the FMUs wrap
 and the monolithic powertrain the reference runs on.
 
-* :class:`TransmissionModel`: converter + gearbox + engine/pump inertia;
-  inputs engine torque, shaft torque and the seven pressures (held over a
-  step).
-* :class:`DrivelineModel`: shaft spring, vehicle and road load; input the
-  transmission output speed.
+* :class:`TransmissionModel`: converter + gearbox + engine/pump inertia +
+  output shaft spring (T_S a state); inputs engine torque, wheel speed and
+  the seven pressures (held over a step).
+* :class:`DrivelineModel`: vehicle and road load; input the shaft torque.
 * :class:`EngineModel`: the mean-value engine; inputs throttle and speed.
 * :class:`PowertrainModel`: all three coupled in one state vector (no
   sample-and-hold between them): the accuracy yardstick.
@@ -20,7 +19,7 @@ import copy
 import math
 
 from .integrate import IntegrationError, hybrid_step, substeps
-from .params import DEFAULT, HM440
+from .params import DEFAULT, HM440, MPH
 from .physics import planetary as pl
 from .physics.checks import finite, in_range, nonnegative
 from .physics.driveline import DrivelinePhysics
@@ -70,10 +69,9 @@ def _gearbox_outputs(phys: TransmissionPhysics, R_D: float, w, mode: Mode, info:
     return out
 
 
-def _driveline_outputs(T_S, w_V, dT_S, dw_V, T_L, r) -> dict:
-    """The Driveline's contract outputs."""
-    return {"shaft_torque": T_S, "shaft_torque_rate": dT_S, "wheel_speed": w_V,
-            "vehicle_speed": w_V * r, "vehicle_speed_mph": w_V * r / 0.44704,
+def _vehicle_outputs(w_V, dw_V, T_L, r) -> dict:
+    """The Driveline's contract outputs (the vehicle side of the shaft)."""
+    return {"wheel_speed": w_V, "vehicle_speed": w_V * r, "vehicle_speed_mph": w_V * r / MPH,
             "vehicle_acceleration": dw_V * r, "load_torque": T_L}
 
 
@@ -103,31 +101,38 @@ class _Hybrid:
 
 
 class TransmissionModel(_Hybrid):
-    """Converter + HM440 gearbox; state: the six speeds, clutch heats E_X, the
-    converter loss, the output shaft angle and (with ``shaft_model``) a local
-    copy of the shaft torque.
+    """Converter + HM440 gearbox + engine/pump inertia + output shaft spring.
 
-    The shaft torque T_S is an input held over a step.  With ``shaft_model``
-    the transmission instead integrates it over the step from the value given
-    at the step start, dT_S/dt = k (R_D w_CR - w_V) with the wheel speed w_V
-    held (eq. 2.3.3): the fast shaft dynamics then stay inside the FMU and only
-    the slow vehicle speed is sampled (a co-simulation coupling, DESIGN M6 is
-    unchanged: the Driveline still owns T_S).
+    State: the six speeds, the clutch heats E_X, the converter loss, the shaft
+    torque T_S (eq. 2.3.3 as dT_S/dt = k (R_D w_CR - w_V)), and the work
+    received from the engine (int T_E w_P dt) and delivered to the vehicle
+    (int T_S w_V dt) through the FMU's two ports.
+
+    Inputs held over a step: engine torque T_E (ramped with its rate dT_E
+    when one is given: the engine's torque rises at up to 5 kN.m/s at a
+    tip-in, and holding it over a step lags it by h/2), the wheel speed w_V
+    (the vehicle side of the shaft) and the seven pressures.  The cut at the
+    vehicle puts the stiff shaft mode (160 rad/s) inside this model; only the
+    slow 170 kg.m2 vehicle is sampled (DESIGN.md 4, docs/cosim.md).
     """
 
-    IX_ANGLE = 6 + len(ELEMENTS) + 1
-    IX_TS = IX_ANGLE + 1
+    N_E = len(ELEMENTS)
+    IX_CONV = 6 + N_E
+    IX_TS = IX_CONV + 1
+    IX_WE = IX_CONV + 2
+    IX_WS = IX_CONV + 3
 
     def __init__(self, params: HM440 = DEFAULT, w0=None, t0: float = 0.0,
-                 shaft_model: bool = False):
+                 T_S0: float = 0.0):
         self.params = params
         self.phys = TransmissionPhysics(params)
         self.t = finite("start time", t0)
-        self.x = _speeds(w0 or [0.0] * 6) + [0.0] * (len(ELEMENTS) + 3)
+        self.x = (_speeds(w0 or [0.0] * 6) + [0.0] * (self.N_E + 1)
+                  + [finite("initial shaft torque", T_S0), 0.0, 0.0])
         self.T_E = 0.0
-        self.T_S = 0.0
+        self.dT_E = 0.0
+        self.t_in = self.t  # time the held inputs apply from
         self.w_V = 0.0
-        self.shaft_model = bool(shaft_model)
         self.k = params.driveline.k
         self.R_D = params.planetary.R_D
         self.pressures = {n: 0.0 for n in ELEMENTS}
@@ -135,12 +140,11 @@ class TransmissionModel(_Hybrid):
         self.events = []
 
     # -- inputs --------------------------------------------------------------
-    def set_inputs(self, T_E=None, T_S=None, pressures=None, w_V=None):
+    def set_inputs(self, T_E=None, w_V=None, pressures=None, dT_E=None):
         if T_E is not None:
             self.T_E = finite("engine torque", T_E)
-        if T_S is not None:
-            self.T_S = finite("shaft torque", T_S)
-            self.x[self.IX_TS] = self.T_S
+        if dT_E is not None:
+            self.dT_E = finite("engine torque rate", dT_E)
         if w_V is not None:
             self.w_V = finite("wheel speed", w_V)
         if pressures is not None:
@@ -148,29 +152,31 @@ class TransmissionModel(_Hybrid):
             merged.update(pressures)
             self.pressures = check_pressures(merged)
 
-    def _ts(self, x):
-        return x[self.IX_TS] if self.shaft_model else self.T_S
-
     def initialize(self):
         """Decide the initial mode (elements at zero slip with pressure lock)."""
-        self.x[self.IX_TS] = self.T_S
-        self.mode = self.phys.select_mode(self.x[:6], self.mode, self.T_E, self.T_S,
+        self.t_in = self.t
+        self.mode = self.phys.select_mode(self.x[:6], self.mode, self.T_E, self.x[self.IX_TS],
                                           self.pressures)
 
+    def engine_torque(self, t) -> float:
+        """T_E over the step: the input ramped with its rate from the step
+        start (rate 0: held)."""
+        return self.T_E + self.dT_E * (t - self.t_in)
+
     def advance(self, h: float):
-        if self.shaft_model:
-            self.x[self.IX_TS] = self.T_S  # the driveline's T_S at the step start
+        self.t_in = self.t
         super().advance(h)
 
     # -- hybrid system protocol ---------------------------------------------
     def derivatives(self, t, x, mode):
-        acc, info = self.phys.evaluate(x[:6], mode, self.T_E, self._ts(x), self.pressures)
-        w_o = self.R_D * x[pl.CR]
-        dT = self.k * (w_o - self.w_V) if self.shaft_model else 0.0
-        return acc + _dissipation(info, x) + [w_o, dT]
+        T_S, T_E = x[self.IX_TS], self.engine_torque(t)
+        acc, info = self.phys.evaluate(x[:6], mode, T_E, T_S, self.pressures)
+        dT_S = self.k * (self.R_D * x[pl.CR] - self.w_V)  # eq. 2.3.3
+        return acc + _dissipation(info, x) + [dT_S, T_E * x[pl.P], T_S * self.w_V]
 
     def select_mode(self, t, x, mode):
-        return self.phys.select_mode(x[:6], mode, self.T_E, self._ts(x), self.pressures)
+        return self.phys.select_mode(x[:6], mode, self.engine_torque(t), x[self.IX_TS],
+                                     self.pressures)
 
     def guards(self, t, x, mode):
         return self.phys.guards(x[:6], mode, self.pressures)
@@ -179,7 +185,7 @@ class TransmissionModel(_Hybrid):
         return self.phys.guard_values(x[:6], keys)
 
     def on_event(self, t, x, mode, keys):
-        w, new, losses = self.phys.lock_up(x[:6], mode, self.T_E, self._ts(x),
+        w, new, losses = self.phys.lock_up(x[:6], mode, self.engine_torque(t), x[self.IX_TS],
                                            self.pressures, keys)
         x = w + x[6:]
         for n, e in losses.items():
@@ -187,113 +193,101 @@ class TransmissionModel(_Hybrid):
         return x, new
 
     # -- outputs -----------------------------------------------------------
+    def shaft_torque_rate(self, w_V: float) -> float:
+        """dT_S/dt = k (R_D w_CR - w_V) for the wheel speed w_V given now
+        (eq. 2.3.3; the only output that sees an input set since the step)."""
+        return self.k * (self.R_D * self.x[pl.CR] - finite("wheel speed", w_V))
+
     def outputs(self) -> dict:
-        w = self.x[:6]
-        _, info = self.phys.evaluate(w, self.mode, self.T_E, self._ts(self.x), self.pressures)
-        out = _gearbox_outputs(self.phys, self.R_D, w, self.mode, info,
-                               self.x[6:6 + len(ELEMENTS)])
-        out["converter_loss"] = self.x[6 + len(ELEMENTS)]
-        out["output_angle"] = self.x[self.IX_ANGLE]
+        """Outputs at the end of the last step, with the inputs held over it."""
+        w, x = self.x[:6], self.x
+        _, info = self.phys.evaluate(w, self.mode, self.engine_torque(self.t), x[self.IX_TS],
+                                     self.pressures)
+        out = _gearbox_outputs(self.phys, self.R_D, w, self.mode, info, x[6:self.IX_CONV])
+        out.update(converter_loss=x[self.IX_CONV], shaft_torque=x[self.IX_TS],
+                   shaft_torque_rate=self.shaft_torque_rate(self.w_V),
+                   engine_work=x[self.IX_WE], shaft_work=x[self.IX_WS])
         return out
+
+    def stored_energy(self) -> float:
+        """Kinetic energy of the six inertias plus the shaft's spring energy, J."""
+        return (self.phys.solver.kinetic_energy(self.x[:6])
+                + 0.5 * self.x[self.IX_TS] ** 2 / self.k)
 
     # -- state ---------------------------------------------------------------
     def get_state(self) -> dict:
         return {"t": self.t, "x": list(self.x), "locked": sorted(self.mode.locked),
                 "signs": [list(s) for s in self.mode.signs],
-                "inputs": [self.T_E, self.T_S, self.w_V, dict(self.pressures)]}
+                "inputs": [self.T_E, self.dT_E, self.t_in, self.w_V, dict(self.pressures)]}
 
     def set_state(self, s: dict):
         self.t = s["t"]
         self.x = list(s["x"])
         self.mode = Mode(frozenset(s["locked"]), tuple(tuple(v) for v in s["signs"]))
-        self.T_E, self.T_S, self.w_V, p = s["inputs"]
+        self.T_E, self.dT_E, self.t_in, self.w_V, p = s["inputs"]
         self.pressures = dict(p)
 
 
 class DrivelineModel(_Hybrid):
-    """Output shaft spring + vehicle + road load; state T_S, w_V and the
-    road-load work W_L.
+    """The vehicle side of the output shaft: vehicle inertia I_V = m r^2 and
+    road load (eqs. 2.3.1, 2.3.2, 2.3.4), driven by the shaft torque T_S (an
+    input held over a step).  State: w_V, the road-load work W_L and the work
+    received through the shaft, int T_S w_V dt."""
 
-    With ``angle_coupling`` the shaft torque follows from the angles instead,
-    T_S = k (theta_o - theta_V), theta_o the transmission's output angle (an
-    input) and theta_V the wheel angle (the state in place of T_S): the same
-    equation 2.3.3 integrated once, so that sampling the transmission's output
-    at communication points leaves no drift in T_S.  Over a step, theta_o is
-    extrapolated with the output speed given with it, theta_o + w_o (t - t_in):
-    holding it instead would delay it by half a step, a bias of k w_o h / 2 in
-    T_S (150 N.m at 40 rad/s and 1 ms).
-    """
-
-    def __init__(self, params: HM440 = DEFAULT, T_S0: float = 0.0, w_V0: float = 0.0,
-                 t0: float = 0.0, angle_coupling: bool = False):
+    def __init__(self, params: HM440 = DEFAULT, w_V0: float = 0.0, t0: float = 0.0):
         self.params = params
         self.phys = DrivelinePhysics(params.driveline)
-        self.k = params.driveline.k
         self.t = finite("start time", t0)
-        self.angle_coupling = bool(angle_coupling)
-        T_S0 = finite("initial shaft torque", T_S0)
-        # angle coupling: theta_o starts at 0, so theta_V = -T_S0 / k
-        self.x = [-T_S0 / self.k if self.angle_coupling else T_S0,
-                  finite("initial wheel speed", w_V0), 0.0]
-        self.w_o = 0.0
-        self.theta_o = 0.0
-        self.t_in = self.t  # time the output angle was given
+        self.x = [finite("initial wheel speed", w_V0), 0.0, 0.0]
+        self.T_S = 0.0
         self.mode = False  # stuck at rest
         self.events = []
 
-    def set_inputs(self, w_o=None, theta_o=None):
-        if w_o is not None:
-            self.w_o = finite("output speed", w_o)
-        if theta_o is not None:
-            self.theta_o = finite("output angle", theta_o)
-        self.t_in = self.t
-
-    def _ts(self, x, t=None):
-        if not self.angle_coupling:
-            return x[0]
-        dt = 0.0 if t is None else t - self.t_in
-        return self.k * (self.theta_o + self.w_o * dt - x[0])
+    def set_inputs(self, T_S=None):
+        if T_S is not None:
+            self.T_S = finite("shaft torque", T_S)
 
     def initialize(self):
         self.mode = self.select_mode(self.t, self.x, self.mode)
 
     def derivatives(self, t, x, mode):
-        dT, dw, T_L = self.phys.derivatives(self._ts(x, t), x[1], self.w_o, mode)
-        return [x[1] if self.angle_coupling else dT, dw, T_L * x[1]]
+        dw, T_L = self.phys.vehicle_derivatives(self.T_S, x[0], mode)
+        return [dw, T_L * x[0], self.T_S * x[0]]
 
     def select_mode(self, t, x, mode):
-        return self.phys.is_stuck(x[1], self._ts(x, t))
+        return self.phys.is_stuck(x[0], self.T_S)
 
     def guards(self, t, x, mode):
         if mode:
             return {}
-        w = x[1]
+        w = x[0]
         if abs(w) <= self.phys.eps:
-            w = math.copysign(self.phys.eps, self._ts(x, t))
+            w = math.copysign(self.phys.eps, self.T_S)
         return {"w_V": w}
 
     def guard_values(self, t, x, mode, keys):
-        return {"w_V": x[1]}
+        return {"w_V": x[0]}
 
     def on_event(self, t, x, mode, keys):
         x = list(x)
-        x[1] = 0.0  # the car comes to rest; static road load from here on
-        return x, self.phys.is_stuck(0.0, self._ts(x, t))
+        x[0] = 0.0  # the car comes to rest; static road load from here on
+        return x, self.phys.is_stuck(0.0, self.T_S)
 
     def outputs(self) -> dict:
-        T_S, w_V = self._ts(self.x, self.t), self.x[1]
-        dT, dw, T_L = self.phys.derivatives(T_S, w_V, self.w_o, self.mode)
-        out = _driveline_outputs(T_S, w_V, dT, dw, T_L, self.params.driveline.tire_radius)
-        out["load_work"] = self.x[2]
+        """Outputs for the shaft torque given now (vehicle_acceleration and,
+        at rest, load_torque depend on it)."""
+        w_V = self.x[0]
+        stuck = self.phys.is_stuck(w_V, self.T_S)  # the mode the next step starts in
+        dw, T_L = self.phys.vehicle_derivatives(self.T_S, w_V, stuck)
+        out = _vehicle_outputs(w_V, dw, T_L, self.params.driveline.tire_radius)
+        out.update(load_work=self.x[1], shaft_work=self.x[2])
         return out
 
     def get_state(self) -> dict:
-        return {"t": self.t, "x": list(self.x), "stuck": self.mode, "w_o": self.w_o,
-                "theta_o": self.theta_o, "t_in": self.t_in}
+        return {"t": self.t, "x": list(self.x), "stuck": self.mode, "T_S": self.T_S}
 
     def set_state(self, s: dict):
-        self.t, self.x, self.mode = s["t"], list(s["x"]), s["stuck"]
-        self.w_o, self.theta_o, self.t_in = s["w_o"], s["theta_o"], s["t_in"]
+        self.t, self.x, self.mode, self.T_S = s["t"], list(s["x"]), s["stuck"], s["T_S"]
 
 
 class _EngineCore:
@@ -333,9 +327,30 @@ class _EngineCore:
         f = (t_query - t0) / (t1 - t0) if t1 > t0 else 1.0
         return self.hist_m[i - 1] + f * (self.hist_m[i] - self.hist_m[i - 1])
 
+    def _charge_rate_at(self, t_query, P_m, N, dP_m):
+        """d m_a/dt of the intake event at t_query: the slope of the history's
+        segment there (the charge's own rate if t_query is not yet in it)."""
+        ts = self.hist_t
+        if not ts or t_query >= ts[-1]:
+            return self.eng.charge(dP_m, N)  # the charge is linear in P_m
+        i = bisect.bisect_right(ts, t_query)
+        if i == 0 or ts[i] <= ts[i - 1]:
+            return 0.0
+        return (self.hist_m[i] - self.hist_m[i - 1]) / (ts[i] - ts[i - 1])
+
     def _air_torque(self, t, P_m, N):
         m_a = self._charge_at(t - self.eng.delay(N), P_m, N)
         return self.eng.indicated_torque(m_a, N, self.spark, self.afr)
+
+    def _delivered_rate(self, t, P_m, N, T_lag, dP_m):
+        """d/dt of :meth:`_delivered` with the inputs held (speed included)."""
+        if not self.request_active:
+            dm = self._charge_rate_at(t - self.eng.delay(N), P_m, N, dP_m)
+            return self.eng.torque_per_charge(self.spark) * dm
+        T = T_lag if self.en.request_lag > 0.0 else self.torque_request
+        if not self.en.request_min < T < self.en.request_max:
+            return 0.0
+        return self._lag_rate(T_lag)
 
     def _delivered(self, t, P_m, N, T_lag):
         """Engine torque: the air path, or the torque request (ideal actuator,
@@ -367,8 +382,8 @@ class _EngineCore:
 
 
 class EngineModel(_Hybrid, _EngineCore):
-    """Engine alone: state manifold pressure P_m and the request lag;
-    input speed held over a step."""
+    """Engine alone: state manifold pressure P_m, the request lag and the
+    work delivered at the crank, int T_E w_E dt; input speed held over a step."""
 
     def __init__(self, params: HM440 = DEFAULT, speed0: float = 800 * 2 * math.pi / 60,
                  throttle0: float = 12.0, P_m0: float | None = None, t0: float = 0.0):
@@ -378,7 +393,7 @@ class EngineModel(_Hybrid, _EngineCore):
         self.speed = finite("engine speed", speed0)
         self.throttle = in_range("throttle", throttle0, 0.0, params.engine.throttle_max)
         P = self.eng.steady_manifold_pressure(self.throttle, self.speed) if P_m0 is None else P_m0
-        self.x = [nonnegative("manifold pressure", P), 0.0]
+        self.x = [nonnegative("manifold pressure", P), 0.0, 0.0]
         self.mode = None
         self.events = []
 
@@ -392,8 +407,9 @@ class EngineModel(_Hybrid, _EngineCore):
         self._record(self.t, self.x[0], self.speed)
 
     def derivatives(self, t, x, mode):
+        T_E = self._delivered(t, x[0], self.speed, x[1])
         return [self.eng.dP_m(max(x[0], 0.0), self.throttle, self.speed),
-                self._lag_rate(x[1])]
+                self._lag_rate(x[1]), T_E * self.speed]
 
     def select_mode(self, t, x, mode):
         return None
@@ -412,9 +428,13 @@ class EngineModel(_Hybrid, _EngineCore):
 
     def outputs(self) -> dict:
         P_m = self.x[0]
+        dP = self.eng.dP_m(max(P_m, 0.0), self.throttle, self.speed)
         return {"engine_torque": self._delivered(self.t, P_m, self.speed, self.x[1]),
+                "engine_torque_rate": self._delivered_rate(self.t, P_m, self.speed,
+                                                           self.x[1], dP),
                 "manifold_pressure": P_m,
-                "air_charge": self.eng.charge(P_m, self.speed)}
+                "air_charge": self.eng.charge(P_m, self.speed),
+                "engine_work": self.x[2]}
 
     def get_state(self) -> dict:
         return {"t": self.t, "x": list(self.x), "hist_t": list(self.hist_t),
@@ -538,8 +558,8 @@ class PowertrainModel(_Hybrid, _EngineCore):
             T_S, w_V, self.params.planetary.R_D * w[pl.CR], stuck)
         out = _gearbox_outputs(self.trans, self.params.planetary.R_D, w, tm, info,
                                x[IX_E:IX_E + len(ELEMENTS)])
-        out.update(_driveline_outputs(T_S, w_V, dT_S, dw_V, T_L,
-                                      self.params.driveline.tire_radius))
+        out.update(_vehicle_outputs(w_V, dw_V, T_L, self.params.driveline.tire_radius),
+                   shaft_torque=T_S, shaft_torque_rate=dT_S)
         out.update(engine_torque=T_E, manifold_pressure=x[IX_PM], converter_loss=x[IX_CONV],
                    engine_work=x[IX_WE], load_work=x[IX_WL])
         return out

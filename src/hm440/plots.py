@@ -75,7 +75,7 @@ def open_loop_figures(run: Run, shifts: list[dict], out_dir) -> list[pathlib.Pat
     files.append(_save(fig, out / "fig_3_4_pump_turbine_torque.png"))
 
     fig, ax = _fig(plt, "Figure 3.5: output shaft torque", "T_S (N.m)")
-    ax.plot(t, run["driveline.shaft_torque"])
+    ax.plot(t, run["transmission.shaft_torque"])
     marks(ax)
     files.append(_save(fig, out / "fig_3_5_shaft_torque.png"))
 
@@ -109,7 +109,7 @@ def open_loop_figures(run: Run, shifts: list[dict], out_dir) -> list[pathlib.Pat
     detail(3, "clutch torques", "torque (N.m)",
            [("T_C1 (input, off-going)", run["transmission.T_C1"]),
             ("T_C2 (second, on-coming)", run["transmission.T_C2"])], "clutch_torques")
-    detail(4, "output shaft torque", "T_S (N.m)", [("T_S", run["driveline.shaft_torque"])],
+    detail(4, "output shaft torque", "T_S (N.m)", [("T_S", run["transmission.shaft_torque"])],
            "shaft_torque")
     detail(5, "vehicle acceleration", "acceleration (m/s^2)",
            [("a", run["driveline.vehicle_acceleration"])], "acceleration")
@@ -117,8 +117,8 @@ def open_loop_figures(run: Run, shifts: list[dict], out_dir) -> list[pathlib.Pat
            [("w_T", run["transmission.turbine_speed"]), ("w_RR", run["transmission.w_RR"])],
            "slip_c2")
     detail(7, "shaft torque rate", "dT_S/dt (N.m/s)",
-           [("dT_S/dt", run["driveline.shaft_torque_rate"])], "shaft_torque_rate")
-    detail(8, "shaft torque", "T_S (N.m)", [("T_S", run["driveline.shaft_torque"])],
+           [("dT_S/dt", run["transmission.shaft_torque_rate"])], "shaft_torque_rate")
+    detail(8, "shaft torque", "T_S (N.m)", [("T_S", run["transmission.shaft_torque"])],
            "shaft_torque_b")
     fig, ax = _fig(plt, "1-2 shift: vehicle jerk", "jerk (m/s^3)")
     ax.plot(tt, jerk(run)[m])
@@ -149,9 +149,9 @@ def closed_loop_figures(cl: Run, ol: Run, ol_shift: dict, out_dir,
         [("reference", t, cl["transmission.turbine_speed"])]
         + [("co-simulation", c.t, c["transmission.turbine_speed"]) for c in co])
     fig("fig_4_2_2_shaft_torque.png", "Figure 4.2.2: output shaft torque, closed loop",
-        "T_S (N.m)", [("T_S", t, cl["driveline.shaft_torque"]),
+        "T_S (N.m)", [("T_S", t, cl["transmission.shaft_torque"]),
                       ("T_SD (desired)", t, cl["controller.T_SD"])]
-        + [("T_S co-simulation", c.t, c["driveline.shaft_torque"]) for c in co])
+        + [("T_S co-simulation", c.t, c["transmission.shaft_torque"]) for c in co])
     fig("fig_4_2_3_eps1.png", "Figure 4.2.3: shaft torque error eps1", "eps1 (N.m)",
         [("reference", t, cl["controller.eps1"])]
         + [("co-simulation", c.t, c["controller.eps1"]) for c in co])
@@ -170,7 +170,7 @@ def closed_loop_figures(cl: Run, ol: Run, ol_shift: dict, out_dir,
     ct = t - t[0]
     for name, title, ylabel, col, f_ol in (
             ("fig_compare_shaft_torque.png", "1-2 shift: output shaft torque", "T_S (N.m)",
-             "driveline.shaft_torque", None),
+             "transmission.shaft_torque", None),
             ("fig_compare_acceleration.png", "1-2 shift: vehicle acceleration", "a (m/s^2)",
              "driveline.vehicle_acceleration", None)):
         fig(name, title + " (time from the shift command)", ylabel,

@@ -64,8 +64,8 @@ def open_loop_rows(run: Run, m: dict) -> list[dict]:
                          tol="+-0.15 s", ok=abs(t0 - 6.90) <= 0.15, reason=REASONS["command"]))
         state = {"w_T": run.at("transmission.turbine_speed", t0),
                  "w_CR": run.at("transmission.w_CR", t0),
-                 "T_S": run.at("driveline.shaft_torque", t0),
-                 "dT_S": run.at("driveline.shaft_torque_rate", t0),
+                 "T_S": run.at("transmission.shaft_torque", t0),
+                 "dT_S": run.at("transmission.shaft_torque_rate", t0),
                  "w_V": run.at("driveline.wheel_speed", t0)}
         for k, unit in (("w_T", "rad/s"), ("w_CR", "rad/s"), ("T_S", "N.m"),
                         ("dT_S", "N.m/s"), ("w_V", "rad/s")):
@@ -180,7 +180,7 @@ def reproduce(out: pathlib.Path, short: bool = False) -> int:
         problems = validate_fmu(str(f))
         fmu_lines.append(f"| `{f.name}` | {f.stat().st_size // 1024} KiB | "
                          + ("no problem" if not problems else "; ".join(problems)) + " |")
-    pkg = ssp.package(out / "HM440.ssp", ROOT / "ssp", out / "fmus")
+    pkg, pkg_closed = ssp.package_all(out, ROOT / "ssp", out / "fmus")
     ssd_lines = [f"| `{rel}` | " + ("valid" if not ssp.validate(data, rel[-3:]) else "INVALID")
                  + " |" for rel, data in ssp.source_files().items()]
     fmu_table = ("| FMU | size | fmpy validate |\n|---|---:|---|\n" + "\n".join(fmu_lines)
@@ -200,9 +200,9 @@ def reproduce(out: pathlib.Path, short: bool = False) -> int:
     cs = Run(cc, cr)
     mcs = metrics(cs)
     n = min(len(cs.t), len(run.t))
-    d = cs["driveline.shaft_torque"][:n] - run["driveline.shaft_torque"][:n]
+    d = cs["transmission.shaft_torque"][:n] - run["transmission.shaft_torque"][:n]
     rms = float(np.sqrt(np.mean(d * d)))
-    peak = float(np.max(np.abs(run["driveline.shaft_torque"][:n])))
+    peak = float(np.max(np.abs(run["transmission.shaft_torque"][:n])))
     cosim_text = (_cosim_table(m, mcs, "co-simulation")
                   + f"\nRMS T_S difference over the run: {rms:.2f} N.m, {100 * rms / peak:.3f} % "
                   f"of its {peak:.0f} N.m peak.\n")
@@ -243,11 +243,11 @@ def reproduce(out: pathlib.Path, short: bool = False) -> int:
         f"{(cl.at('transmission.E_C2', mcl['t_lock_C2']) - cl.at('transmission.E_C2', mcl['t0'])) / 1e3:.2f} | "
         f"{(kcs.at('transmission.E_C2', mkc['t_lock_C2']) - kcs.at('transmission.E_C2', mkc['t0'])) / 1e3:.2f} |\n"
         f"| T_S peak-to-peak, 0.5 s after the end (N.m) | "
-        f"{np.ptp(run['driveline.shaft_torque'][after]):.0f} | "
+        f"{np.ptp(run['transmission.shaft_torque'][after]):.0f} | "
         f"{mcl['T_S_peak_to_peak_after_Nm']:.1f} | {mkc['T_S_peak_to_peak_after_Nm']:.1f} |\n"
         f"| largest T_S in the shift and 1 s after (N.m) | "
-        f"{run['driveline.shaft_torque'][win_ol].max():.0f} | "
-        f"{cl['driveline.shaft_torque'].max():.0f} | {kcs['driveline.shaft_torque'].max():.0f} |\n"
+        f"{run['transmission.shaft_torque'][win_ol].max():.0f} | "
+        f"{cl['transmission.shaft_torque'].max():.0f} | {kcs['transmission.shaft_torque'].max():.0f} |\n"
         f"| largest jerk magnitude (m/s^3) | {np.abs(jerk(run)[win_ol]).max():.1f} | "
         f"{np.abs(jerk(cl)).max():.1f} | {np.abs(jerk(kcs)).max():.1f} |\n")
     fig_list = "\n".join(f"* [{f.name}](figures/{f.name})" for f in figs)

@@ -2,9 +2,12 @@
 closed-loop 1-2 start of section 4.2), the parameter sets (.ssv) and the
 .ssp package; reading and XSD validation with lxml.
 
-Layout: ``SystemStructure.ssd`` (open loop) and ``ClosedLoop12.ssd`` at the
-root; ``resources/`` holds the four FMUs and one .ssv per component and
-scenario, bound at component level (libcosim applies only those).
+Layout of ``HM440.ssp``: ``SystemStructure.ssd`` (open loop) and
+``ClosedLoop12.ssd`` at the root; ``resources/`` holds the four FMUs and one
+.ssv per component and scenario, bound at component level (libcosim applies
+only those), all with the one set name ``initialValues`` (Ecos applies sets by
+name).  ``ClosedLoop12.ssp`` has the closed loop as its SystemStructure.ssd,
+for tools that open only that name (Ecos).
 """
 from __future__ import annotations
 
@@ -27,6 +30,15 @@ NS = {
 COMPONENTS = {"engine": "Engine", "transmission": "Transmission", "driveline": "Driveline",
               "controller": "Controller"}
 STEP = 0.001
+#: the one name of every parameter set (.ssv) of every SSD: a master that
+#: applies sets by name (Ecos: ``init(parameter_set="initialValues")``, its
+#: own examples' name) applies all of them with one option
+PARAMETER_SET = "initialValues"
+#: the packages ``hm440 build`` writes: {file: (SSD as SystemStructure.ssd,
+#: other SSDs at the root)}; HM440.ssp keeps both, ClosedLoop12.ssp is for
+#: tools that open only SystemStructure.ssd
+PACKAGES = {"HM440.ssp": ("SystemStructure", ("ClosedLoop12",)),
+            "ClosedLoop12.ssp": ("ClosedLoop12", ())}
 #: the closed-loop controller's robustness terms when sampled at 1 ms (the
 #: thesis's continuous controller had lambda = eta = 0); see docs/modelling.md
 SAMPLED_GAINS = {"lambda1": 300.0, "eta1": 6.0e6, "phi1": 2.0e4, "lambda2": 100.0,
@@ -46,17 +58,16 @@ def connections() -> list[tuple[str, str, str, str]]:
          ("controller", "torque_request_active", "engine", "torque_request_active"),
          ("transmission", "engine_speed", "engine", "engine_speed"),
          ("engine", "engine_torque", "transmission", "engine_torque"),
-         ("driveline", "shaft_torque", "transmission", "shaft_torque"),
-         ("transmission", "output_speed", "driveline", "output_speed"),
-         ("transmission", "output_angle", "driveline", "output_angle"),
+         ("engine", "engine_torque_rate", "transmission", "engine_torque_rate"),
+         ("transmission", "shaft_torque", "driveline", "shaft_torque"),
          ("driveline", "wheel_speed", "transmission", "wheel_speed")]
     c += [("controller", p, "transmission", p) for p in E]
     c += [("driveline", "vehicle_speed_mph", "controller", "vehicle_speed_mph"),
           ("transmission", "turbine_speed", "controller", "turbine_speed"),
           ("transmission", "w_CR", "controller", "w_CR"),
           ("driveline", "wheel_speed", "controller", "wheel_speed"),
-          ("driveline", "shaft_torque", "controller", "shaft_torque"),
-          ("driveline", "shaft_torque_rate", "controller", "shaft_torque_rate"),
+          ("transmission", "shaft_torque", "controller", "shaft_torque"),
+          ("transmission", "shaft_torque_rate", "controller", "shaft_torque_rate"),
           ("driveline", "vehicle_acceleration", "controller", "vehicle_acceleration")]
     for n in interfaces.ELEMENTS:
         for q in ("T", "locked", "slip"):
@@ -71,25 +82,24 @@ def scenarios() -> dict:
 
     st = closed_loop_start(DEFAULT)  # Table 4.2.1 as the reference run honours it
     w = st["w"]
-    coupling = {"transmission": {"shaft_model": True}, "driveline": {"angle_coupling": True}}
     closed = {
-        "transmission": {f"initial_{c}": v for c, v in
-                         zip(("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR"), w)},
-        "driveline": {"initial_shaft_torque": st["T_S"], "initial_wheel_speed": st["w_V"]},
+        "transmission": {**{f"initial_{c}": v for c, v in
+                            zip(("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR"), w)},
+                         "initial_shaft_torque": st["T_S"]},
+        "driveline": {"initial_wheel_speed": st["w_V"]},
         # sampled at 1 ms: the robustness terms the thesis could leave at zero
         "controller": {"control_mode": 1, **{f"closed_loop.{k}": v
                                              for k, v in SAMPLED_GAINS.items()}},
         "engine": {"initial_engine_speed": w[0], "initial_throttle": 70.0},
     }
+    # the FMUs' defaults are this scenario: a master that applies no parameter
+    # set (Ecos's init() without a name) runs it all the same (a test checks)
     open_ = {
-        "transmission": {"initial_w_P": 800 * RPM},
+        "transmission": {"initial_w_P": 800 * RPM, "initial_shaft_torque": 0.0},
         "engine": {"initial_engine_speed": 800 * RPM, "initial_throttle": 12.0},
         "controller": {"control_mode": 0, "initial_gear": 1},
-        "driveline": {"initial_shaft_torque": 0.0, "initial_wheel_speed": 0.0},
+        "driveline": {"initial_wheel_speed": 0.0},
     }
-    for sc in (open_, closed):
-        for comp, vals in coupling.items():
-            sc[comp].update(vals)
     return {
         "SystemStructure": {"name": "HM440_OpenLoop", "start": 0.0, "stop": 25.0,
                             "params": open_,
@@ -193,7 +203,7 @@ def source_files() -> dict[str, bytes]:
         out[f"{ssd}.ssd"] = ssd_document(ssd)
         for comp, values in sc["params"].items():
             out[f"resources/{ssd}_{comp}.ssv"] = ssv_document(
-                f"{ssd}_{comp}", values, interfaces.ALL[COMPONENTS[comp]])
+                PARAMETER_SET, values, interfaces.ALL[COMPONENTS[comp]])
     return out
 
 
@@ -208,18 +218,35 @@ def write_sources(folder) -> list[pathlib.Path]:
     return written
 
 
-def package(ssp_path, sources_dir, fmu_dir) -> pathlib.Path:
-    """build/HM440.ssp: the SSDs at the root, FMUs and .ssv in resources/."""
+def package(ssp_path, sources_dir, fmu_dir, main: str = "SystemStructure",
+            others=("ClosedLoop12",)) -> pathlib.Path:
+    """An .ssp: SSD ``main`` as SystemStructure.ssd and ``others`` under their
+    own names at the root, the FMUs and the SSDs' .ssv in resources/.
+    Entries in a fixed order with a fixed timestamp (same sources, same bytes)."""
     ssp_path = pathlib.Path(ssp_path)
     ssp_path.parent.mkdir(parents=True, exist_ok=True)
     src = pathlib.Path(sources_dir)
+    entries = {"SystemStructure.ssd": (src / f"{main}.ssd").read_bytes()}
+    for o in others:
+        entries[f"{o}.ssd"] = (src / f"{o}.ssd").read_bytes()
+    for ssd in (main, *others):
+        for p in sorted((src / "resources").glob(f"{ssd}_*.ssv")):
+            entries[f"resources/{p.name}"] = p.read_bytes()
+    for fmu in COMPONENTS.values():
+        entries[f"resources/{fmu}.fmu"] = (pathlib.Path(fmu_dir) / f"{fmu}.fmu").read_bytes()
     with zipfile.ZipFile(ssp_path, "w", zipfile.ZIP_DEFLATED) as z:
-        for p in sorted(src.rglob("*")):
-            if p.is_file() and p.suffix in (".ssd", ".ssv"):
-                z.write(p, p.relative_to(src).as_posix())
-        for fmu in COMPONENTS.values():
-            z.write(pathlib.Path(fmu_dir) / f"{fmu}.fmu", f"resources/{fmu}.fmu")
+        for name, data in entries.items():
+            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            z.writestr(info, data)
     return ssp_path
+
+
+def package_all(out_dir, sources_dir, fmu_dir) -> list[pathlib.Path]:
+    """Every package of :data:`PACKAGES` into out_dir."""
+    return [package(pathlib.Path(out_dir) / name, sources_dir, fmu_dir, main, others)
+            for name, (main, others) in PACKAGES.items()]
 
 
 # -- validation --------------------------------------------------------------

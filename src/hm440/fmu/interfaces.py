@@ -136,9 +136,15 @@ ENGINE = [
     Var("engine_torque", "Real", "output", "N.m", "engine brake torque",
         depends=("engine_speed", "torque_request", "torque_request_active", "spark_advance",
                  "air_fuel_ratio")),
+    Var("engine_torque_rate", "Real", "output", "N.m/s",
+        "d engine_torque/dt with the inputs held (from the delayed air charge's history)",
+        depends=("engine_speed", "torque_request", "torque_request_active", "spark_advance",
+                 "air_fuel_ratio")),
     Var("manifold_pressure", "Real", "output", "Pa", "intake manifold pressure"),
     Var("air_charge", "Real", "output", "1", "cylinder air charge per intake event, g",
         depends=("engine_speed",)),
+    Var("engine_work", "Real", "output", "J",
+        "work delivered at the crank since start, int engine_torque engine_speed dt"),
     Var("initial_engine_speed", "Real", "parameter", "rad/s",
         "engine speed for the initial steady-state manifold pressure", 800 * RPM),
     Var("initial_throttle", "Real", "parameter", "deg",
@@ -169,44 +175,45 @@ _T_OUT += [
     Var("gear", "Integer", "output", "", "gear: 1-4, -1 reverse, 0 between gears"),
     Var("tc_mode", "Integer", "output", "", "converter: 0 converter, 1 coupling, 2 locked"),
     Var("converter_loss", "Real", "output", "J", "energy dissipated in the converter since start"),
-    Var("output_angle", "Real", "output", "rad", "output shaft angle, integral of output_speed"),
+    Var("shaft_torque", "Real", "output", "N.m",
+        "output shaft torque T_S (a state: dT_S/dt = k (R_D w_CR - w_V), eq. 2.3.3)"),
+    Var("shaft_torque_rate", "Real", "output", "N.m/s",
+        "dT_S/dt = k (R_D w_CR - w_V) with the wheel_speed input given now",
+        depends=("wheel_speed",)),
+    Var("engine_work", "Real", "output", "J",
+        "work received from the engine since start, int engine_torque engine_speed dt"),
+    Var("shaft_work", "Real", "output", "J",
+        "work delivered to the vehicle since start, int shaft_torque wheel_speed dt"),
 ]
 TRANSMISSION = [
     Var("engine_torque", "Real", "input", "N.m", "engine torque T_E", 0.0),
-    Var("shaft_torque", "Real", "input", "N.m", "output shaft torque T_S", 0.0),
+    Var("engine_torque_rate", "Real", "input", "N.m/s",
+        "rate of engine_torque over the coming step: T_E is ramped with it from the step "
+        "start (0: held)", 0.0),
     Var("wheel_speed", "Real", "input", "rad/s",
-        "vehicle wheel speed w_V (used with shaft_model)", 0.0),
+        "vehicle wheel speed w_V (the vehicle side of the output shaft spring)", 0.0),
 ] + [Var(p, "Real", "input", "Pa", f"{ELEMENT_DESC[p[2:]]} pressure", 0.0) for p in P] + _T_OUT + [
-    Var("shaft_model", "Boolean", "parameter", "",
-        "integrate T_S over each step from the input value, dT_S/dt = k (R_D w_CR - w_V), "
-        "w_V held (co-simulation coupling); false: T_S input held", False),
-    Var("driveline.k", "Real", "parameter", "N.m/rad",
-        "shaft spring rate for shaft_model (the Driveline's k)", DEFAULT.driveline.k),
+    Var("initial_shaft_torque", "Real", "parameter", "N.m", "initial T_S", 0.0),
 ] + [
     Var(f"initial_{c}", "Real", "parameter", "rad/s", f"initial {c}", s)
     for c, s in zip(("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR"), (800 * RPM, 0, 0, 0, 0, 0))
-] + parameter_vars(["inertias", "planetary", "clutches", "friction", "converter"])
+] + parameter_vars(["inertias", "planetary", "clutches", "friction", "converter"]) + [
+    v for v in parameter_vars(["driveline"]) if v.name == "driveline.k"]
 
 DRIVELINE = [
-    Var("output_speed", "Real", "input", "rad/s", "transmission output speed w_o", 0.0),
-    Var("output_angle", "Real", "input", "rad",
-        "transmission output angle (used with angle_coupling)", 0.0),
-    Var("shaft_torque", "Real", "output", "N.m",
-        "output shaft torque T_S (a state; with angle_coupling k (output_angle - wheel angle))",
-        depends=("output_angle",)),
-    Var("shaft_torque_rate", "Real", "output", "N.m/s", "dT_S/dt = k (w_o - w_V)",
-        depends=("output_speed",)),
+    Var("shaft_torque", "Real", "input", "N.m", "output shaft torque T_S", 0.0),
     Var("wheel_speed", "Real", "output", "rad/s", "vehicle (wheel) speed w_V"),
     Var("vehicle_speed", "Real", "output", "m/s", "vehicle speed"),
     Var("vehicle_speed_mph", "Real", "output", "mph", "vehicle speed in mph"),
-    Var("vehicle_acceleration", "Real", "output", "m/s2", "vehicle acceleration"),
-    Var("load_torque", "Real", "output", "N.m", "road load torque T_L (eq. 2.3.2)"),
-    Var("initial_shaft_torque", "Real", "parameter", "N.m", "initial T_S", 0.0),
+    Var("vehicle_acceleration", "Real", "output", "m/s2",
+        "vehicle acceleration (T_S - T_L) r / I_V", depends=("shaft_torque",)),
+    Var("load_torque", "Real", "output", "N.m",
+        "road load torque T_L (eq. 2.3.2; at rest it balances T_S)", depends=("shaft_torque",)),
+    Var("load_work", "Real", "output", "J", "road-load work since start, int T_L w_V dt"),
+    Var("shaft_work", "Real", "output", "J",
+        "work received through the shaft since start, int shaft_torque wheel_speed dt"),
     Var("initial_wheel_speed", "Real", "parameter", "rad/s", "initial w_V", 0.0),
-    Var("angle_coupling", "Boolean", "parameter", "",
-        "T_S = k (output_angle - wheel angle) instead of integrating k (w_o - w_V) with w_o "
-        "held (co-simulation coupling)", False),
-] + parameter_vars(["driveline"])
+] + [v for v in parameter_vars(["driveline"]) if v.name != "driveline.k"]
 
 _C_IN = (["vehicle_speed_mph", "turbine_speed", "w_CR", "wheel_speed", "shaft_torque",
           "shaft_torque_rate", "vehicle_acceleration"]

@@ -31,7 +31,8 @@ class Hm440Slave(Fmi2Slave):
     fmu_name = ""
     #: outputs see inputs set since the last step (declared dependencies);
     #: False: outputs are those of the end of the last step, with the inputs
-    #: held over it (no direct feedthrough at all)
+    #: held over it, except those declared with dependencies, which
+    #: :meth:`live_output` evaluates with the inputs given now
     feedthrough = True
     author = "HM440 FMU set"
     license = "see the project README"
@@ -51,6 +52,8 @@ class Hm440Slave(Fmi2Slave):
         self._model_params = None
         self._t = 0.0
         self._out = None
+        self._live = set() if self.feedthrough else {
+            v.name for v in table if v.causality == "output" and v.depends}
         for v in table:
             self._register(v)
 
@@ -134,6 +137,14 @@ class Hm440Slave(Fmi2Slave):
         return self._model
 
     def _output(self, name):
+        """An output's value.  Reading never changes the model's state, time
+        or held inputs of a step already taken."""
+        if name in self._live and self._phase == "run":
+            try:
+                return self.live_output(self._ensure_model(), name, self._u)
+            except (ValueError, ArithmeticError) as e:
+                self.log(f"cannot evaluate {name}: {e}", Fmi2Status.error)
+                return math.nan
         if self._out is None:
             try:
                 m = self._ensure_model()
@@ -226,3 +237,6 @@ class Hm440Slave(Fmi2Slave):
 
     def commit_step(self, model, t, h):
         model.advance(h)
+
+    def live_output(self, model, name, u):
+        raise NotImplementedError

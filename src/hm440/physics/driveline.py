@@ -1,5 +1,7 @@
 """Driveline of thesis 2.3 (eqs. 2.3.1-4, decision M6): output shaft spring,
-vehicle inertia I_V = m r^2, road load.
+vehicle inertia I_V = m r^2, road load.  The shaft spring (eq. 2.3.3) is
+integrated by the transmission's model (the FMU cut is at the vehicle, see
+docs/cosim.md); the vehicle side here.
 
 Road load (eq. 2.3.2) T_L = (158.2 + 4.479e-2 V_kph^2) r opposes the motion.
 At rest it is static friction: it balances any shaft torque up to
@@ -38,13 +40,18 @@ class DrivelinePhysics:
             return math.copysign(self.T_L0, T_S)  # breakaway from rest
         return math.copysign(self.load_magnitude(w_V), w_V)
 
+    def vehicle_derivatives(self, T_S: float, w_V: float, stuck: bool):
+        """(dw_V/dt, T_L) of eq. 2.3.4, I_V dw_V/dt = T_S - T_L: the vehicle
+        side of the shaft."""
+        finite("shaft torque T_S", T_S)
+        finite("vehicle wheel speed w_V", w_V)
+        T_L = self.load_torque(w_V, T_S, stuck)
+        dw_V = 0.0 if stuck else (T_S - T_L) / self.I_V  # eq. 2.3.4
+        return dw_V, T_L
+
     def derivatives(self, T_S: float, w_V: float, w_o: float, stuck: bool):
         """(dT_S/dt, dw_V/dt, T_L): eqs. 2.3.3 (as dT_S/dt = k (w_o - w_V))
         and 2.3.4."""
-        finite("shaft torque T_S", T_S)
-        finite("vehicle wheel speed w_V", w_V)
         finite("transmission output speed w_o", w_o)
-        dT_S = self.dl.k * (w_o - w_V)  # eq. 2.3.3
-        T_L = self.load_torque(w_V, T_S, stuck)
-        dw_V = 0.0 if stuck else (T_S - T_L) / self.I_V  # eq. 2.3.4
-        return dT_S, dw_V, T_L
+        dw_V, T_L = self.vehicle_derivatives(T_S, w_V, stuck)
+        return self.dl.k * (w_o - w_V), dw_V, T_L  # eq. 2.3.3

@@ -92,6 +92,11 @@ class EnginePhysics:
                 + en.c_sa * s + en.c_sa2 * s * s + en.c_n * n + en.c_n2 * n * n
                 + en.c_nsa * n * s + en.c_sama * s * m + en.c_sa2ma * s * s * m)
 
+    def torque_per_charge(self, spark: float) -> float:
+        """dT/dm_a of the torque regression at spark advance ``spark``, N.m/g."""
+        en = self.en
+        return en.c_ma + en.c_sama * spark + en.c_sa2ma * spark * spark
+
     def steady_manifold_pressure(self, theta: float, N: float) -> float:
         """P_m where throttle flow equals port flow (bisection)."""
         f = self.throttle_flow(theta)
