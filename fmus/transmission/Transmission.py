@@ -21,6 +21,7 @@ class Transmission(_slave.Hm440Slave):
 
     def apply_inputs(self, m, u):
         m.set_inputs(T_E=u["engine_torque"], dT_E=u["engine_torque_rate"], w_V=u["wheel_speed"],
+                     dw_V=u["wheel_acceleration"],
                      pressures={n: u[f"p_{n}"] for n in ELEMENTS})
 
     def read_outputs(self, m, u):

@@ -108,10 +108,11 @@ class TransmissionModel(_Hybrid):
     received from the engine (int T_E w_P dt) and delivered to the vehicle
     (int T_S w_V dt) through the FMU's two ports.
 
-    Inputs held over a step: engine torque T_E (ramped with its rate dT_E
-    when one is given: the engine's torque rises at up to 5 kN.m/s at a
-    tip-in, and holding it over a step lags it by h/2), the wheel speed w_V
-    (the vehicle side of the shaft) and the seven pressures.  The cut at the
+    Inputs over a step: engine torque T_E and the wheel speed w_V (the
+    vehicle side of the shaft), each ramped from the step start with its rate
+    when one is given (held when it is 0: holding a rising signal lags it by
+    h/2, e.g. the engine's torque at a tip-in, or w_V under 9 rad/s2, which
+    biases dT_S by k dw_V h / 2 = 33 N.m/s), and the seven pressures (held).  The cut at the
     vehicle puts the stiff shaft mode (160 rad/s) inside this model; only the
     slow 170 kg.m2 vehicle is sampled (DESIGN.md 4, docs/cosim.md).
     """
@@ -133,6 +134,7 @@ class TransmissionModel(_Hybrid):
         self.dT_E = 0.0
         self.t_in = self.t  # time the held inputs apply from
         self.w_V = 0.0
+        self.dw_V = 0.0
         self.k = params.driveline.k
         self.R_D = params.planetary.R_D
         self.pressures = {n: 0.0 for n in ELEMENTS}
@@ -140,13 +142,16 @@ class TransmissionModel(_Hybrid):
         self.events = []
 
     # -- inputs --------------------------------------------------------------
-    def set_inputs(self, T_E=None, w_V=None, pressures=None, dT_E=None):
+    def set_inputs(self, T_E=None, w_V=None, pressures=None, dT_E=None, dw_V=None):
         if T_E is not None:
             self.T_E = finite("engine torque", T_E)
         if dT_E is not None:
             self.dT_E = finite("engine torque rate", dT_E)
         if w_V is not None:
             self.w_V = finite("wheel speed", w_V)
+        if dw_V is not None:
+            self.dw_V = finite("wheel acceleration", dw_V)
+        self.t_in = self.t  # the inputs apply from now
         if pressures is not None:
             merged = dict(self.pressures)
             merged.update(pressures)
@@ -163,16 +168,21 @@ class TransmissionModel(_Hybrid):
         start (rate 0: held)."""
         return self.T_E + self.dT_E * (t - self.t_in)
 
+    def wheel_speed(self, t) -> float:
+        """w_V over the step: the input ramped with the wheel acceleration
+        from the step start (0: held)."""
+        return self.w_V + self.dw_V * (t - self.t_in)
+
     def advance(self, h: float):
         self.t_in = self.t
         super().advance(h)
 
     # -- hybrid system protocol ---------------------------------------------
     def derivatives(self, t, x, mode):
-        T_S, T_E = x[self.IX_TS], self.engine_torque(t)
+        T_S, T_E, w_V = x[self.IX_TS], self.engine_torque(t), self.wheel_speed(t)
         acc, info = self.phys.evaluate(x[:6], mode, T_E, T_S, self.pressures)
-        dT_S = self.k * (self.R_D * x[pl.CR] - self.w_V)  # eq. 2.3.3
-        return acc + _dissipation(info, x) + [dT_S, T_E * x[pl.P], T_S * self.w_V]
+        dT_S = self.k * (self.R_D * x[pl.CR] - w_V)  # eq. 2.3.3
+        return acc + _dissipation(info, x) + [dT_S, T_E * x[pl.P], T_S * w_V]
 
     def select_mode(self, t, x, mode):
         return self.phys.select_mode(x[:6], mode, self.engine_torque(t), x[self.IX_TS],
@@ -205,7 +215,7 @@ class TransmissionModel(_Hybrid):
                                      self.pressures)
         out = _gearbox_outputs(self.phys, self.R_D, w, self.mode, info, x[6:self.IX_CONV])
         out.update(converter_loss=x[self.IX_CONV], shaft_torque=x[self.IX_TS],
-                   shaft_torque_rate=self.shaft_torque_rate(self.w_V),
+                   shaft_torque_rate=self.shaft_torque_rate(self.wheel_speed(self.t)),
                    engine_work=x[self.IX_WE], shaft_work=x[self.IX_WS])
         return out
 
@@ -218,21 +228,23 @@ class TransmissionModel(_Hybrid):
     def get_state(self) -> dict:
         return {"t": self.t, "x": list(self.x), "locked": sorted(self.mode.locked),
                 "signs": [list(s) for s in self.mode.signs],
-                "inputs": [self.T_E, self.dT_E, self.t_in, self.w_V, dict(self.pressures)]}
+                "inputs": [self.T_E, self.dT_E, self.t_in, self.w_V, self.dw_V,
+                           dict(self.pressures)]}
 
     def set_state(self, s: dict):
         self.t = s["t"]
         self.x = list(s["x"])
         self.mode = Mode(frozenset(s["locked"]), tuple(tuple(v) for v in s["signs"]))
-        self.T_E, self.dT_E, self.t_in, self.w_V, p = s["inputs"]
+        self.T_E, self.dT_E, self.t_in, self.w_V, self.dw_V, p = s["inputs"]
         self.pressures = dict(p)
 
 
 class DrivelineModel(_Hybrid):
     """The vehicle side of the output shaft: vehicle inertia I_V = m r^2 and
     road load (eqs. 2.3.1, 2.3.2, 2.3.4), driven by the shaft torque T_S (an
-    input held over a step).  State: w_V, the road-load work W_L and the work
-    received through the shaft, int T_S w_V dt."""
+    input, ramped over a step with its rate dT_S when one is given, held when
+    it is 0).  State: w_V, the road-load work W_L and the work received
+    through the shaft, int T_S w_V dt."""
 
     def __init__(self, params: HM440 = DEFAULT, w_V0: float = 0.0, t0: float = 0.0):
         self.params = params
@@ -240,29 +252,43 @@ class DrivelineModel(_Hybrid):
         self.t = finite("start time", t0)
         self.x = [finite("initial wheel speed", w_V0), 0.0, 0.0]
         self.T_S = 0.0
+        self.dT_S = 0.0
+        self.t_in = self.t
         self.mode = False  # stuck at rest
         self.events = []
 
-    def set_inputs(self, T_S=None):
+    def set_inputs(self, T_S=None, dT_S=None):
         if T_S is not None:
             self.T_S = finite("shaft torque", T_S)
+        if dT_S is not None:
+            self.dT_S = finite("shaft torque rate", dT_S)
+        self.t_in = self.t  # the inputs apply from now
+
+    def shaft_torque(self, t) -> float:
+        return self.T_S + self.dT_S * (t - self.t_in)
 
     def initialize(self):
+        self.t_in = self.t
         self.mode = self.select_mode(self.t, self.x, self.mode)
 
+    def advance(self, h: float):
+        self.t_in = self.t
+        super().advance(h)
+
     def derivatives(self, t, x, mode):
-        dw, T_L = self.phys.vehicle_derivatives(self.T_S, x[0], mode)
-        return [dw, T_L * x[0], self.T_S * x[0]]
+        T_S = self.shaft_torque(t)
+        dw, T_L = self.phys.vehicle_derivatives(T_S, x[0], mode)
+        return [dw, T_L * x[0], T_S * x[0]]
 
     def select_mode(self, t, x, mode):
-        return self.phys.is_stuck(x[0], self.T_S)
+        return self.phys.is_stuck(x[0], self.shaft_torque(t))
 
     def guards(self, t, x, mode):
         if mode:
             return {}
         w = x[0]
         if abs(w) <= self.phys.eps:
-            w = math.copysign(self.phys.eps, self.T_S)
+            w = math.copysign(self.phys.eps, self.shaft_torque(t))
         return {"w_V": w}
 
     def guard_values(self, t, x, mode, keys):
@@ -271,23 +297,25 @@ class DrivelineModel(_Hybrid):
     def on_event(self, t, x, mode, keys):
         x = list(x)
         x[0] = 0.0  # the car comes to rest; static road load from here on
-        return x, self.phys.is_stuck(0.0, self.T_S)
+        return x, self.phys.is_stuck(0.0, self.shaft_torque(t))
 
     def outputs(self) -> dict:
         """Outputs for the shaft torque given now (vehicle_acceleration and,
         at rest, load_torque depend on it)."""
-        w_V = self.x[0]
-        stuck = self.phys.is_stuck(w_V, self.T_S)  # the mode the next step starts in
-        dw, T_L = self.phys.vehicle_derivatives(self.T_S, w_V, stuck)
+        w_V, T_S = self.x[0], self.shaft_torque(self.t)
+        stuck = self.phys.is_stuck(w_V, T_S)  # the mode the next step starts in
+        dw, T_L = self.phys.vehicle_derivatives(T_S, w_V, stuck)
         out = _vehicle_outputs(w_V, dw, T_L, self.params.driveline.tire_radius)
-        out.update(load_work=self.x[1], shaft_work=self.x[2])
+        out.update(wheel_acceleration=dw, load_work=self.x[1], shaft_work=self.x[2])
         return out
 
     def get_state(self) -> dict:
-        return {"t": self.t, "x": list(self.x), "stuck": self.mode, "T_S": self.T_S}
+        return {"t": self.t, "x": list(self.x), "stuck": self.mode,
+                "inputs": [self.T_S, self.dT_S, self.t_in]}
 
     def set_state(self, s: dict):
-        self.t, self.x, self.mode, self.T_S = s["t"], list(s["x"]), s["stuck"], s["T_S"]
+        self.t, self.x, self.mode = s["t"], list(s["x"]), s["stuck"]
+        self.T_S, self.dT_S, self.t_in = s["inputs"]
 
 
 class _EngineCore:

@@ -60,7 +60,9 @@ def connections() -> list[tuple[str, str, str, str]]:
          ("engine", "engine_torque", "transmission", "engine_torque"),
          ("engine", "engine_torque_rate", "transmission", "engine_torque_rate"),
          ("transmission", "shaft_torque", "driveline", "shaft_torque"),
-         ("driveline", "wheel_speed", "transmission", "wheel_speed")]
+         ("transmission", "shaft_torque_rate", "driveline", "shaft_torque_rate"),
+         ("driveline", "wheel_speed", "transmission", "wheel_speed"),
+         ("driveline", "wheel_acceleration", "transmission", "wheel_acceleration")]
     c += [("controller", p, "transmission", p) for p in E]
     c += [("driveline", "vehicle_speed_mph", "controller", "vehicle_speed_mph"),
           ("transmission", "turbine_speed", "controller", "turbine_speed"),

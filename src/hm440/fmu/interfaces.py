@@ -192,6 +192,9 @@ TRANSMISSION = [
         "start (0: held)", 0.0),
     Var("wheel_speed", "Real", "input", "rad/s",
         "vehicle wheel speed w_V (the vehicle side of the output shaft spring)", 0.0),
+    Var("wheel_acceleration", "Real", "input", "rad/s2",
+        "rate of wheel_speed over the coming step: w_V is ramped with it from the step "
+        "start (0: held)", 0.0),
 ] + [Var(p, "Real", "input", "Pa", f"{ELEMENT_DESC[p[2:]]} pressure", 0.0) for p in P] + _T_OUT + [
     Var("initial_shaft_torque", "Real", "parameter", "N.m", "initial T_S", 0.0),
 ] + [
@@ -202,11 +205,16 @@ TRANSMISSION = [
 
 DRIVELINE = [
     Var("shaft_torque", "Real", "input", "N.m", "output shaft torque T_S", 0.0),
+    Var("shaft_torque_rate", "Real", "input", "N.m/s",
+        "rate of shaft_torque over the coming step: T_S is ramped with it from the step "
+        "start (0: held)", 0.0),
     Var("wheel_speed", "Real", "output", "rad/s", "vehicle (wheel) speed w_V"),
     Var("vehicle_speed", "Real", "output", "m/s", "vehicle speed"),
     Var("vehicle_speed_mph", "Real", "output", "mph", "vehicle speed in mph"),
     Var("vehicle_acceleration", "Real", "output", "m/s2",
         "vehicle acceleration (T_S - T_L) r / I_V", depends=("shaft_torque",)),
+    Var("wheel_acceleration", "Real", "output", "rad/s2",
+        "wheel acceleration dw_V/dt = (T_S - T_L) / I_V (eq. 2.3.4)", depends=("shaft_torque",)),
     Var("load_torque", "Real", "output", "N.m",
         "road load torque T_L (eq. 2.3.2; at rest it balances T_S)", depends=("shaft_torque",)),
     Var("load_work", "Real", "output", "J", "road-load work since start, int T_L w_V dt"),
