@@ -1,4 +1,5 @@
-"""Controller FMU: throttle schedule, shift schedule, open-loop pressure profiles."""
+"""Controller FMU: throttle schedule, shift schedule, open-loop pressure
+profiles (chapter 3) and the sliding-mode 1-2 shift (chapter 4)."""
 import importlib
 
 _RT = "hm440"  # the build replaces this with the FMU's private copy of the runtime
@@ -24,15 +25,14 @@ class Controller(_slave.Hm440Slave):
         pass  # a sampled controller: it reads its inputs when it decides
 
     def initialize_model(self, m):
-        pass
-
-    def _decide(self, m, u, commit):
-        meas = dict(u)
-        f = m.step if commit else m.peek
-        return f(self._t, meas)
+        self._decision = None
 
     def read_outputs(self, m, u):
-        cmd = self._decide(m, u, commit=False)
+        # decide when read, with the measurements' age (0 when the master set
+        # them at this communication point, one step in a Jacobi master); the
+        # step commits this decision, the one the master delivered
+        self._decision = m.decide(self._t, dict(u), self._input_age())
+        cmd = self._decision[0]
         out = {"throttle": cmd["throttle"], "shift_phase": cmd["shift_phase"],
                "gear_command": cmd["gear_command"]}
         for k in ("torque_request", "T_SD", "dw_tD", "eps1", "eps2"):
@@ -42,4 +42,9 @@ class Controller(_slave.Hm440Slave):
         return out
 
     def commit_step(self, m, t, h):
-        self._decide(m, self._u, commit=True)
+        if getattr(self, "_decision", None) is None:  # not read at this point: decide now
+            self._decision = m.decide(t, dict(self._u), self._input_age())
+        m.commit(self._decision[1])
+        for msg in self._decision[1].get("warn", ()):
+            self.log(msg, _slave.Fmi2Status.warning)
+        self._decision = None

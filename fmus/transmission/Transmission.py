@@ -28,4 +28,8 @@ class Transmission(_slave.Hm440Slave):
         return m.outputs()
 
     def live_output(self, m, name, u):
-        return m.shaft_torque_rate(u["wheel_speed"])  # the one output with feedthrough
+        # the one output with feedthrough: dT_S/dt for the wheel speed now,
+        # the input carried forward with its rate if it was set a step ago
+        # (a master that reads outputs before it sets the inputs)
+        w_V = u["wheel_speed"] + u["wheel_acceleration"] * self._input_age()
+        return m.shaft_torque_rate(w_V)

@@ -32,16 +32,29 @@ ELEMENTS = ("C1", "C2", "C3", "C4", "B12", "BR", "LU")
 
 
 class SampledController:
-    """A controller sampled at communication points: ``step`` decides and
-    commits, ``peek`` gives the same commands without changing the state (the
-    Controller FMU's outputs at a communication point)."""
+    """A controller sampled at communication points.  ``step(t, meas, age)``
+    decides and commits; ``decide`` gives the same commands and the state
+    they lead to without changing the controller, and ``commit`` takes that
+    state: the Controller FMU outputs a decision when it is read and commits
+    exactly that one at fmi2DoStep (the commands the master delivered).
 
-    def peek(self, t: float, meas: dict) -> dict:
+    ``age``: how old the measurements are, s (0: taken at t; one
+    communication step in a Jacobi master, where outputs are read before the
+    inputs of the same communication point are set)."""
+
+    def decide(self, t: float, meas: dict, age: float = 0.0):
         saved = self.get_state()
         try:
-            return self.step(t, meas)
+            cmd = self.step(t, meas, age)
+            return cmd, self.get_state()
         finally:
             self.set_state(saved)
+
+    def commit(self, state: dict):
+        self.set_state(state)
+
+    def peek(self, t: float, meas: dict, age: float = 0.0) -> dict:
+        return self.decide(t, meas, age)[0]
 
 
 class OpenLoopController(SampledController):
@@ -62,9 +75,11 @@ class OpenLoopController(SampledController):
     def throttle(self, t: float) -> float:
         return self.ol.throttle_warmup if t < self.ol.t_warmup else self.ol.throttle
 
-    def step(self, t: float, meas: dict) -> dict:
+    def step(self, t: float, meas: dict, age: float = 0.0) -> dict:
         """Commands for the step starting at ``t`` from measurements
-        ``meas`` (vehicle_speed_mph, locked_X, T_X)."""
+        ``meas`` (vehicle_speed_mph, locked_X, T_X); a delay ``age`` of the
+        measurements moves each decision by at most one step (no prediction
+        needed: the thresholds are crossed slowly)."""
         t = finite("time", t)
         v = finite("vehicle_speed_mph", meas["vehicle_speed_mph"])
         g = self.gear

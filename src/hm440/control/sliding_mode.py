@@ -48,7 +48,11 @@ def sat(s: float, phi: float) -> float:
     return s / phi if abs(s) < phi else math.copysign(1.0, s)
 
 
-def solve_phase(dw_t1: float, ddw_t1: float, shift_time: float):
+class PhaseError(ValueError):
+    """No phase phi meets the turbine deceleration at t1 (eq. 4.1.2.18)."""
+
+
+def solve_phase(dw_t1: float, ddw_t1: float, shift_time: float, clip: bool = False):
     """phi, Delta and the amplitude A of eq. 4.2.4 such that
     dw_tD(t1) = dw_t1 (4.1.2.13), d(dw_tD)/dt(t1) = ddw_t1 (4.1.2.18) and
     dw_tD reaches zero with zero slope after shift_time (4.1.2.14, 4.1.2.19).
@@ -56,6 +60,11 @@ def solve_phase(dw_t1: float, ddw_t1: float, shift_time: float):
     With theta = pi (t - t1)/Delta + phi: zero at theta = pi gives
     Delta = shift_time / (1 - phi/pi); A = 2 dw_t1 / (1 + cos phi); the slope
     at t1 is -(A/2) sin(phi) pi/Delta = -dw_t1 (pi - phi) tan(phi/2) / shift_time.
+
+    The slope spans (-dw_t1 pi / (2 shift_time), +inf) over phi in
+    (-pi, pi/2]: no phi meets a steeper deceleration.  Then PhaseError, or with
+    ``clip`` phi = pi/2, the steepest start (the shift still ends at
+    shift_time with zero slope; only the start slope differs).
     """
     if dw_t1 <= 0.0:
         raise ValueError(f"turbine speed above its 2nd-gear value must be positive at t1, "
@@ -67,15 +76,18 @@ def solve_phase(dw_t1: float, ddw_t1: float, shift_time: float):
     lo, hi = -math.pi + 1e-9, math.pi / 2
     f_lo, f_hi = slope(lo) - ddw_t1, slope(hi) - ddw_t1
     if f_lo * f_hi > 0:
-        raise ValueError(f"no phase phi meets the turbine deceleration {ddw_t1!r} at t1")
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        f = slope(mid) - ddw_t1
-        if (f > 0) == (f_lo > 0):
-            lo, f_lo = mid, f
-        else:
-            hi = mid
-    phi = 0.5 * (lo + hi)
+        if not clip:
+            raise PhaseError(f"no phase phi meets the turbine deceleration {ddw_t1!r} at t1")
+        phi = hi
+    else:
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            f = slope(mid) - ddw_t1
+            if (f > 0) == (f_lo > 0):
+                lo, f_lo = mid, f
+            else:
+                hi = mid
+        phi = 0.5 * (lo + hi)
     delta = shift_time / (1.0 - phi / math.pi)
     A = 2.0 * dw_t1 / (1.0 + math.cos(phi))
     return phi, delta, A
@@ -100,7 +112,8 @@ class ClosedLoop12Controller(SampledController):
                   "T_S1": 0.0, "dT_S1": 0.0, "dd1": 0.0, "T": 0.0, "phi": 0.0, "delta": 0.0,
                   "A": 0.0, "int_e2": 0.0, "t_last": None, "T_eng": 0.0, "T_C2": 0.0,
                   "t_f": None, "done": False, "T_hold": 0.0, "log": [],
-                  "mu_ratio": 1.0, "p_prev": 0.0}
+                  "mu_ratio": 1.0, "p_prev": 0.0, "p_prev2": 0.0, "h": None, "warn": []}
+        self.throttle = params.open_loop.throttle  # the driver's 70 deg of section 4.2
 
     # -- desired trajectories ---------------------------------------------
     def desired_T_S(self, t):
@@ -177,7 +190,8 @@ class ClosedLoop12Controller(SampledController):
         N.m of T_C2 error into 160 kN.m/s^2 of d2T_S/dt2: holding mu(slip(t))
         over the sample is a bias the thesis's continuous controller did not
         have."""
-        h = self.cl.sample_time
+        # the sample interval seen (a 2 ms master), else the nominal; 0: continuous
+        h = self.cl.sample_time and (self.s["h"] or self.cl.sample_time)
         w = (1, 4, 2, 4, 1)
         g = 0.0
         for i, wi in enumerate(w):
@@ -187,13 +201,16 @@ class ClosedLoop12Controller(SampledController):
         g *= self.s["mu_ratio"] / 12.0
         return max(T_C2, 0.0) / g
 
-    def _update_friction_estimate(self, meas, slip):
+    def _update_friction_estimate(self, meas, slip, age=0.0):
         """mu_plant / mu_model from the measured C2 torque under the pressure of
         the last sample (beyond the thesis: with lambda and eta alone a 10 %
         friction error on the small carrier inertia needs gains the 1 ms
         sampling cannot carry).  Filtered; only while C2 slips."""
         T_meas = meas.get("T_C2")
-        p_prev = self.s["p_prev"]
+        # T_C2 is measured under the pressure held over the step before the
+        # measurement: the last command, or the one before it if the
+        # measurement is a step old
+        p_prev = self.s["p_prev"] if age <= 0.0 else self.s["p_prev2"]
         if (T_meas is None or p_prev <= 1e4 or abs(slip) < 1.0
                 or meas.get("locked_C2", False) or self.cl.mu_adaptation <= 0.0):
             return
@@ -204,39 +221,98 @@ class ClosedLoop12Controller(SampledController):
             self.s["mu_ratio"] += a * (r - self.s["mu_ratio"])
 
     # -- the sampled controller ---------------------------------------------
-    def step(self, t: float, meas: dict) -> dict:
+    def _predict(self, m: dict, age: float) -> dict:
+        """The measurements ``m`` carried forward by ``age`` seconds with the
+        model (4.1.1.13 or 4.1.2.1-2) and the commands in effect since they
+        were taken: a measurement one communication step old (a Jacobi master,
+        an ECU's sensor path) fed to the sliding surfaces as if it were
+        current makes the 160 rad/s shaft loop unstable at these gains."""
+        s, md = self.s, self.model
+        T_eng, T_C2 = s["T_eng"], s["T_C2"]
+        if s["phase"] == TORQUE_PHASE:
+            dw_T = md.a_E * T_eng - md.a_C2 * T_C2 - md.a_S * self.R_D * m["T_S"]
+            dw_CR = dw_T / md.G_1
+        elif s["phase"] == INERTIA_PHASE:
+            dw_T = md.b_E * (T_eng - T_C2)  # eq. 4.1.2.1
+            dw_CR = md.c_C2 * T_C2 - md.c_S * self.R_D * m["T_S"]  # eq. 4.1.2.2
+        else:
+            return m
+        ddT_S = self.k * (self.R_D * dw_CR - m["dw_V"])  # d/dt of eq. 2.3.3
+        p = dict(m)
+        p["T_S"] = m["T_S"] + age * (m["dT_S"] + 0.5 * age * ddT_S)
+        p["dT_S"] = m["dT_S"] + age * ddT_S
+        p["w_T"] = m["w_T"] + age * dw_T
+        p["w_CR"] = m["w_CR"] + age * dw_CR
+        p["slip_C2"] = m["slip_C2"] + age * (dw_T - md.G_2 * dw_CR)  # = dw_t with B12 locked
+        p["w_V"] = m["w_V"] + age * m["dw_V"]
+        return p
+
+    def _warn(self, t, msg):
+        self.s["warn"].append(f"t = {t:.4f} s: {msg}")
+        self.s["log"].append((t, "warning"))
+
+    def _start_inertia_phase(self, t, m):
+        """t1: the C1 sprag lets go; the inertia-phase trajectory (4.1.2.13-19,
+        4.2.4-7) from the model's turbine deceleration under the commands in
+        effect (not from a difference of samples)."""
+        s, md = self.s, self.model
+        T_SDm, dT_SDm, d2m = self.desired_T_S(t)
+        dw_T1 = md.a_E * s["T_eng"] - md.a_C2 * s["T_C2"] - md.a_S * self.R_D * m["T_S"]
+        dw_t1 = m["w_T"] - md.G_2 * m["w_CR"]
+        ddw_t1 = (1 - md.G_2 / md.G_1) * dw_T1
+        if dw_t1 <= 0.0:
+            self._warn(t, f"turbine already at its 2nd-gear speed at t1 (dw_t = {dw_t1:.3g} "
+                          "rad/s): C2 to line pressure, engine torque held")
+            s.update(phase=NONE, done=True, t1=t, t_f=t, T_hold=s["T_eng"])
+            s["log"].append((t, "torque_phase_end"))
+            s["log"].append((t, "end"))
+            return
+        try:
+            phi, delta, A = solve_phase(dw_t1, ddw_t1, self.cl.shift_time)
+        except PhaseError as e:
+            phi, delta, A = solve_phase(dw_t1, ddw_t1, self.cl.shift_time, clip=True)
+            self._warn(t, f"{e}; phi = {phi:.4f} rad (the steepest start) instead")
+        T = -2.0 * m["dT_S"] / d2m if d2m != 0.0 else 0.0  # eq. 4.2.5 as corrected
+        s.update(phase=INERTIA_PHASE, t1=t, T_S1=m["T_S"], dT_S1=m["dT_S"], dd1=d2m,
+                 T=T, phi=phi, delta=delta, A=A, int_e2=0.0,
+                 state_t1={"w_T": m["w_T"], "w_CR": m["w_CR"], "T_S": m["T_S"],
+                           "dT_S": m["dT_S"], "w_V": m["w_V"]})
+        s["log"].append((t, "torque_phase_end"))
+
+    def step(self, t: float, meas: dict, age: float = 0.0) -> dict:
+        """Decide at t from ``meas`` taken ``age`` seconds earlier (carried
+        forward with :meth:`_predict`); commit; return the commands held over
+        the next sample.  Where a target cannot be met the controller logs a
+        warning (``state["warn"]``) and keeps a safe command; it raises only
+        for bad input."""
         t = finite("time", t)
+        age = finite("measurement age", age)
         m = {"T_S": finite("shaft_torque", meas["shaft_torque"]),
              "dT_S": finite("shaft_torque_rate", meas["shaft_torque_rate"]),
              "dw_V": finite("vehicle_acceleration", meas["vehicle_acceleration"]) / self.r,
              "w_T": finite("turbine_speed", meas["turbine_speed"]),
              "w_CR": finite("w_CR", meas["w_CR"]),
-             "slip_C2": finite("slip_C2", meas["slip_C2"])}
+             "slip_C2": finite("slip_C2", meas["slip_C2"]),
+             "w_V": float(meas.get("wheel_speed", math.nan))}
         s = self.s
-        if s["t_last"] is not None and s["phase"] == INERTIA_PHASE:
-            s["int_e2"] += s["e2_last"] * (t - s["t_last"])
-        self._update_friction_estimate(meas, m["slip_C2"])
+        s["warn"] = []
+        if age > 0.0:
+            m = self._predict(m, age)
+        if s["t_last"] is not None:
+            s["h"] = t - s["t_last"]
+            if s["phase"] == INERTIA_PHASE:
+                s["int_e2"] += s["e2_last"] * (t - s["t_last"])
+        self._update_friction_estimate(meas, float(meas["slip_C2"]), age)
         if s["phase"] == NONE and not s["done"]:
             s.update(phase=TORQUE_PHASE, t0=t, T_S0=m["T_S"], dT_S0=m["dT_S"])
             s["log"].append((t, "command"))
         dw_tD = e2 = 0.0
+        T_C2 = None
         if s["phase"] == TORQUE_PHASE:
             T_eng, T_C2, T_SD, e1 = self._first_gear(t, m)
             measured_release = t > s["t0"] and not meas.get("locked_C1", True)
             if self._rt_C1(T_eng, T_C2, m["T_S"]) <= 0.0 or measured_release:
-                # t1: the C1 sprag lets go; solve the inertia-phase trajectory
-                md = self.model
-                T_SDm, dT_SDm, d2m = self.desired_T_S(t)
-                dw_T1 = md.a_E * s["T_eng"] - md.a_C2 * s["T_C2"] - md.a_S * self.R_D * m["T_S"]
-                dw_t1 = m["w_T"] - md.G_2 * m["w_CR"]
-                phi, delta, A = solve_phase(dw_t1, (1 - md.G_2 / md.G_1) * dw_T1,
-                                            self.cl.shift_time)
-                T = -2.0 * m["dT_S"] / d2m if d2m != 0.0 else 0.0
-                s.update(phase=INERTIA_PHASE, t1=t, T_S1=m["T_S"], dT_S1=m["dT_S"], dd1=d2m,
-                         T=T, phi=phi, delta=delta, A=A, int_e2=0.0,
-                         state_t1={"w_T": m["w_T"], "w_CR": m["w_CR"], "T_S": m["T_S"],
-                                   "dT_S": m["dT_S"], "w_V": meas.get("wheel_speed", math.nan)})
-                s["log"].append((t, "torque_phase_end"))
+                self._start_inertia_phase(t, m)
         if s["phase"] == INERTIA_PHASE:
             theta = math.pi * (t - s["t1"]) / s["delta"] + s["phi"]
             if theta >= math.pi:
@@ -247,15 +323,19 @@ class ClosedLoop12Controller(SampledController):
         if s["phase"] == NONE:  # after the shift: engine torque held, C2 at line pressure
             T_eng, T_C2 = s["T_hold"], None
             T_SD, e1 = m["T_S"], 0.0
-        s["T_eng"], s["T_C2"] = T_eng, (T_C2 if T_C2 is not None else s["T_C2"])
-        s["t_last"], s["e2_last"] = t, e2
         p = {n: 0.0 for n in ELEMENTS}
         p.update(C1=self.p_line, B12=self.p_line, LU=self.cl.p_LU)
         _, rate, acc = self.desired_dw_t(t) if s["phase"] == INERTIA_PHASE else (0, 0, 0)
         p["C2"] = self.p_line if T_C2 is None else min(
             self._pressure(T_C2, m["slip_C2"], rate, acc), 4.0 * self.p_line)
-        s["p_prev"] = p["C2"]
-        return {"throttle": 70.0, "pressures": p, "shift_phase": s["phase"],
+        if not (math.isfinite(T_eng) and math.isfinite(p["C2"])):
+            self._warn(t, f"non-finite command (T_eng {T_eng!r}, p_C2 {p['C2']!r}): the last "
+                          "commands are kept")
+            T_eng, p["C2"], T_C2 = s["T_eng"], s["p_prev"], s["T_C2"]
+        s["T_eng"], s["T_C2"] = T_eng, (T_C2 if T_C2 is not None else s["T_C2"])
+        s["t_last"], s["e2_last"] = t, e2
+        s["p_prev2"], s["p_prev"] = s["p_prev"], p["C2"]
+        return {"throttle": self.throttle, "pressures": p, "shift_phase": s["phase"],
                 "gear_command": 2 if s["done"] else 1, "torque_request": T_eng,
                 "torque_request_active": True, "T_SD": T_SD, "dw_tD": dw_tD,
                 "eps1": e1, "eps2": e2}

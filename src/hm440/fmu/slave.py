@@ -51,6 +51,9 @@ class Hm440Slave(Fmi2Slave):
         self._model = None
         self._model_params = None
         self._t = 0.0
+        self._u_time = 0.0  # FMU time at which an input was last set
+        self._h_last = None
+        self._age_warned = False
         self._out = None
         self._live = set() if self.feedthrough else {
             v.name for v in table if v.causality == "output" and v.depends}
@@ -109,6 +112,7 @@ class Hm440Slave(Fmi2Slave):
             return
         self._bad.pop(name, None)
         self._u[name] = val
+        self._u_time = self._t
         if self.feedthrough or self._phase != "run":
             self._out = None
 
@@ -157,8 +161,23 @@ class Hm440Slave(Fmi2Slave):
         return self._out[name]
 
     # -- FMI calls ---------------------------------------------------------
+    def _input_age(self) -> float:
+        """How old the inputs are: 0 when set at this communication point,
+        one step when set before the last fmi2DoStep (a Jacobi master reads
+        outputs before it sets the inputs of the same point).  Inputs older
+        than 2.5 steps are not being updated (unconnected?): no prediction
+        over such a span, a warning once."""
+        age = max(self._t - self._u_time, 0.0)
+        if self._h_last and age > 2.5 * self._h_last:
+            if not self._age_warned:
+                self.log(f"inputs not set for {age:.6g} s: taken as current", Fmi2Status.warning)
+                self._age_warned = True
+            return 0.0
+        return age
+
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._t = float(start_time)
+        self._u_time = self._t
 
     def enter_initialization_mode(self):
         self._phase = "init"
@@ -202,6 +221,7 @@ class Hm440Slave(Fmi2Slave):
             self.log(f"step from t = {t!r} failed: {e}", Fmi2Status.error)
             return False
         self._t = t + h
+        self._h_last = h
         self._out = None
         return True
 
@@ -209,13 +229,16 @@ class Hm440Slave(Fmi2Slave):
     def _get_fmu_state(self):
         m = self._model
         return copy.deepcopy({"u": self._u, "p": self._p, "bad": self._bad,
-                              "phase": self._phase, "t": self._t,
+                              "phase": self._phase, "t": self._t, "u_time": self._u_time,
+                              "h_last": self._h_last,
                               "model": None if m is None else m.get_state()})
 
     def _set_fmu_state(self, state):
         s = copy.deepcopy(state)
         self._u, self._p, self._bad = s["u"], s["p"], s["bad"]
         self._phase, self._t = s["phase"], s["t"]
+        self._u_time, self._h_last = s["u_time"], s["h_last"]
+        self._decision = None
         self._model = None
         self._out = None
         if s["model"] is not None:

@@ -1,0 +1,82 @@
+"""Run an HM440 SSP with Ecos (ecospy), a third-party FMI master, for
+comparison with ours.
+
+Ecos opens only an .ssp's ``SystemStructure.ssd`` (so the closed loop is
+``build/ClosedLoop12.ssp``), applies a parameter set only when named in
+``init`` (every .ssv of ours is named ``initialValues``; the open loop needs
+none: the FMUs' defaults are that scenario) and starts at the time given to
+``init`` (default 0; ours passes the SSD's start time).  It exchanges values
+between steps with the previous communication point's outputs (a Jacobi
+schedule).  Its CSV writer logs every variable as ``component::name[TYPE]``.
+Needs Debian's libtbb12.
+"""
+from __future__ import annotations
+
+import csv
+import pathlib
+import shutil
+import tempfile
+import zipfile
+
+from lxml import etree
+
+from ..fmu import interfaces
+from .ssp import COMPONENTS, NS, PARAMETER_SET
+
+#: the columns kept: every output of every component (like our master)
+OUTPUTS = {f"{c}.{v.name}" for c, fmu in COMPONENTS.items() for v in interfaces.ALL[fmu]
+           if v.causality == "output"}
+
+
+def default_experiment(ssp_path) -> tuple[float, float | None]:
+    """(start, stop) of the package's SystemStructure.ssd."""
+    with zipfile.ZipFile(ssp_path) as z:
+        root = etree.fromstring(z.read("SystemStructure.ssd"))
+    de = root.find(f"{{{NS['ssd']}}}DefaultExperiment")
+    if de is None:
+        return 0.0, None
+    stop = de.get("stopTime")
+    return float(de.get("startTime") or 0.0), float(stop) if stop else None
+
+
+def _number(v: str) -> float:
+    v = v.strip()
+    if v in ("true", "false"):
+        return float(v == "true")
+    return float(v)
+
+
+def simulate(ssp_path, stop_time: float | None = None, step_size: float = 1e-3,
+             parameter_set: str | None = PARAMETER_SET):
+    """Run ``SystemStructure.ssd`` of the .ssp with Ecos; returns (columns,
+    rows) like our master (``time`` and ``component.variable``, every
+    variable Ecos logs), one row per communication point from the start."""
+    from ecospy import EcosSimulation
+
+    start, stop = default_experiment(ssp_path)
+    t_stop = stop_time if stop_time is not None else stop
+    n = int(round((t_stop - start) / step_size))
+    tmp = tempfile.mkdtemp(prefix="hm440-ecos-")
+    try:
+        out = pathlib.Path(tmp) / "result.csv"
+        sim = EcosSimulation(ssp_path=str(ssp_path), step_size=step_size)
+        try:
+            sim.add_csv_writer(str(out))
+            sim.init(start_time=0.0, parameter_set=parameter_set)
+            sim.step(n)
+            sim.terminate()
+        finally:
+            sim.free()
+        with open(out, newline="") as f:
+            rd = csv.reader(f)
+            head = [h.strip() for h in next(rd)]
+            names = [h.replace("::", ".", 1).rpartition("[")[0] if "::" in h else h
+                     for h in head]
+            keep = [head.index("time")] + [i for i, h in enumerate(names) if h in OUTPUTS]
+            rows = [[_number(r[i]) for i in keep] for r in rd]
+        cols = [names[i] for i in keep]
+        for r in rows:
+            r[0] += start
+        return cols, rows
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
