@@ -25,8 +25,12 @@ def test_transmission_inputs(params, bad):
     m = TransmissionModel(params)
     with pytest.raises(ValueError, match="engine torque"):
         m.set_inputs(T_E=bad)
-    with pytest.raises(ValueError, match="shaft torque"):
-        m.set_inputs(T_S=bad)
+    with pytest.raises(ValueError, match="wheel speed"):
+        m.set_inputs(w_V=bad)
+    with pytest.raises(ValueError, match="wheel acceleration"):
+        m.set_inputs(dw_V=bad)
+    with pytest.raises(ValueError, match="engine torque rate"):
+        m.set_inputs(dT_E=bad)
     with pytest.raises(ValueError, match="p_C2"):
         m.set_inputs(pressures={"C2": bad})
     with pytest.raises(ValueError, match="w_T"):
@@ -60,7 +64,11 @@ def test_driveline_inputs(params, bad):
     with pytest.raises(ValueError, match="shaft torque"):
         d.derivatives(bad, 0.0, 0.0, False)
     with pytest.raises(ValueError, match="output speed"):
-        DrivelineModel(params).set_inputs(w_o=bad)
+        d.derivatives(0.0, 0.0, bad, False)
+    with pytest.raises(ValueError, match="shaft torque"):
+        DrivelineModel(params).set_inputs(T_S=bad)
+    with pytest.raises(ValueError, match="shaft torque rate"):
+        DrivelineModel(params).set_inputs(dT_S=bad)
 
 
 @pytest.mark.parametrize("throttle", [-1.0, 90.5, math.nan, math.inf])

@@ -11,35 +11,55 @@ def test_vehicle_inertia(params):
 def test_a_stopped_car_is_never_pushed_backwards(params):
     """Zero output speed and a small positive shaft torque: the road load is
     static friction, the car stays at rest; it never rolls backwards."""
-    m = DrivelineModel(params, T_S0=20.0, w_V0=0.0)
-    m.set_inputs(w_o=0.0)
+    m = DrivelineModel(params, w_V0=0.0)
+    m.set_inputs(T_S=20.0)
     m.initialize()
     for _ in range(2000):
         m.advance(1e-3)
-        assert m.x[1] == 0.0
-    assert m.outputs()["load_torque"] == pytest.approx(m.x[0])
+        assert m.x[0] == 0.0
+    assert m.outputs()["load_torque"] == pytest.approx(20.0)
 
 
 def test_a_coasting_car_comes_to_rest_and_stays(params):
-    """Neutral (the output turning with the wheels, no shaft wind-up): the
-    road load stops the car exactly at zero speed and it stays there."""
-    m = DrivelineModel(params, T_S0=0.0, w_V0=0.5)
+    """Neutral (no shaft torque): the road load stops the car exactly at zero
+    speed and it stays there."""
+    m = DrivelineModel(params, w_V0=0.5)
+    m.set_inputs(T_S=0.0)
     m.initialize()
     for _ in range(3000):
-        m.set_inputs(w_o=m.x[1])
         m.advance(1e-3)
-        assert m.x[1] >= 0.0
-    assert m.x[1] == 0.0 and m.mode is True
+        assert m.x[0] >= 0.0
+    assert m.x[0] == 0.0 and m.mode is True
     assert any(ev for ev in m.events)  # stopped at the located zero crossing
 
 
 def test_enough_shaft_torque_starts_the_car(params):
-    m = DrivelineModel(params, T_S0=200.0, w_V0=0.0)
-    m.set_inputs(w_o=0.0)
+    m = DrivelineModel(params, w_V0=0.0)
+    m.set_inputs(T_S=200.0)
     m.initialize()
     assert m.mode is False
     m.advance(1e-3)
-    assert m.x[1] > 0.0
+    assert m.x[0] > 0.0
+
+
+def test_shaft_torque_ramped_with_its_rate(params):
+    """With a shaft-torque rate the vehicle is driven by T_S + rate (t - t_in)
+    over the step: the speed gained over a step is the mean torque's (trapezoid
+    is exact for a linear torque), and the received work int T_S w_V dt."""
+    T0, rate, h = 1000.0, 2.0e5, 1e-3
+    m = DrivelineModel(params, w_V0=30.0)
+    m.set_inputs(T_S=T0, dT_S=rate)
+    m.initialize()
+    m.advance(h)
+    held = DrivelineModel(params, w_V0=30.0)
+    held.set_inputs(T_S=T0 + 0.5 * rate * h)  # the mean torque over the step
+    held.initialize()
+    held.advance(h)
+    I_V = params.driveline.I_V
+    assert m.x[0] == pytest.approx(held.x[0], rel=1e-9)
+    assert m.x[0] - 30.0 == pytest.approx((T0 + 0.5 * rate * h - held.outputs()["load_torque"])
+                                          * h / I_V, rel=1e-3)
+    assert m.outputs()["shaft_work"] == pytest.approx((T0 + 0.5 * rate * h) * 30.0 * h, rel=1e-3)
 
 
 def test_road_load_of_eq_2_3_2(params):

@@ -93,13 +93,14 @@ def test_interface_contract(fmus):
     contract = {
         "Engine": ["throttle", "engine_speed", "torque_request", "torque_request_active",
                    "spark_advance", "air_fuel_ratio", "engine_torque", "manifold_pressure"],
-        "Transmission": ["engine_torque", "shaft_torque"] + [f"p_{n}" for n in ELEMENTS] + [
+        "Transmission": ["engine_torque", "wheel_speed"] + [f"p_{n}" for n in ELEMENTS] + [
             "engine_speed", "turbine_speed", "w_SI", "w_RR", "w_SR", "w_CR", "output_speed",
-            "pump_torque", "turbine_torque", "gear", "tc_mode"] + [
+            "shaft_torque", "shaft_torque_rate", "pump_torque", "turbine_torque", "gear",
+            "tc_mode", "initial_shaft_torque", "driveline.k"] + [
             f"{q}_{n}" for n in ELEMENTS for q in ("T", "slip", "locked", "E")],
-        "Driveline": ["output_speed", "shaft_torque", "shaft_torque_rate", "wheel_speed",
-                      "vehicle_speed", "vehicle_speed_mph", "vehicle_acceleration",
-                      "load_torque", "driveline.k", "driveline.mass", "driveline.tire_radius"],
+        "Driveline": ["shaft_torque", "wheel_speed", "vehicle_speed", "vehicle_speed_mph",
+                      "vehicle_acceleration", "load_torque", "initial_wheel_speed",
+                      "driveline.mass", "driveline.tire_radius"],
         "Controller": ["throttle"] + [f"p_{n}" for n in ELEMENTS] + [
             "torque_request", "torque_request_active", "shift_phase", "T_SD", "dw_tD", "eps1",
             "eps2", "control_mode"],
@@ -129,20 +130,26 @@ def test_every_core_parameter_is_an_fmu_parameter(fmus):
 
 # -- standalone runs with fmpy simulate ---------------------------------------
 def test_transmission_alone_keeps_the_first_gear_ratio(fmus):
-    """1st gear locked, constant engine torque, zero shaft torque: the speeds
-    keep the 2.921 ratio while the turbine accelerates."""
+    """1st gear locked, constant engine torque, the wheel held at the initial
+    output speed: the speeds keep the 2.921 ratio while the turbine
+    accelerates, and the shaft inside the FMU winds up as
+    T_S = k int (R_D w_CR - w_V) dt (eq. 2.3.3)."""
     s = GearboxSolver(DEFAULT)
     w = s.kinematic_speeds(GEARS[1], 100.0)
     start = {f"initial_{c}": v for c, v in zip(("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR"), w)}
     start["initial_w_P"] = 150.0
-    start.update(p_C1=1e6, p_B12=1e6, engine_torque=100.0, shaft_torque=0.0)
-    r = simulate_fmu(fmus["Transmission"], stop_time=0.5, output_interval=0.001,
-                     start_values=start, output=["turbine_speed", "w_CR", "gear"])
-    assert len(r) == 501
+    w_V = DEFAULT.planetary.R_D * w[5]
+    start.update(p_C1=1e6, p_B12=1e6, engine_torque=100.0, wheel_speed=w_V)
+    r = simulate_fmu(fmus["Transmission"], stop_time=0.05, output_interval=0.001,
+                     start_values=start, output=["turbine_speed", "w_CR", "gear", "shaft_torque"])
+    assert len(r) == 51
     assert np.all(r["gear"] == 1)
     ratio = r["turbine_speed"] / r["w_CR"]
     assert np.allclose(ratio, 2.920960512, rtol=1e-9)
-    assert r["turbine_speed"][-1] > r["turbine_speed"][0] + 50
+    assert r["turbine_speed"][-1] > r["turbine_speed"][0] + 5
+    wound = DEFAULT.driveline.k * np.trapezoid(DEFAULT.planetary.R_D * r["w_CR"] - w_V, r["time"])
+    assert r["shaft_torque"][-1] == pytest.approx(wound, rel=1e-3)
+    assert r["shaft_torque"][-1] > 100.0
 
 
 def test_engine_alone_settles_to_its_steady_torque(fmus):
@@ -154,20 +161,21 @@ def test_engine_alone_settles_to_its_steady_torque(fmus):
     assert r["engine_torque"][-1] == pytest.approx(EnginePhysics(DEFAULT.engine).steady_torque(70.0, N), rel=1e-3)
 
 
-def test_driveline_alone_follows_a_turning_output(fmus):
-    """Output shaft turned at 10 rad/s from rest: the undamped shaft (2.3)
-    swings the car about 10 rad/s at sqrt(k / I_V) = 6.70 rad/s, up to about
-    twice the output speed, never backwards."""
+def test_driveline_alone_accelerates_the_car(fmus):
+    """A constant 1000 N.m shaft torque from rest: the car accelerates at
+    (T_S - T_L) / I_V with the road load of eq. 2.3.2 (no shaft in this FMU:
+    it is the vehicle side of the spring)."""
     r = simulate_fmu(fmus["Driveline"], stop_time=3.0, output_interval=0.001,
-                     start_values={"output_speed": 10.0},
-                     output=["wheel_speed", "shaft_torque"])
+                     start_values={"shaft_torque": 1000.0},
+                     output=["wheel_speed", "wheel_acceleration", "load_torque", "shaft_work"])
     w = r["wheel_speed"]
-    assert w.min() >= 0.0
-    assert 17.0 < w.max() < 20.5
-    x = w - 10.0
-    idx = np.nonzero(np.signbit(x[1:]) != np.signbit(x[:-1]))[0]
-    half = np.diff(r["time"][idx]).mean()
-    assert math.pi / half == pytest.approx(math.sqrt(7625 / DEFAULT.driveline.I_V), rel=0.05)
+    assert w[0] == 0.0 and np.all(np.diff(w) > 0.0)
+    I_V = DEFAULT.driveline.I_V
+    assert r["wheel_acceleration"][-1] == pytest.approx((1000.0 - r["load_torque"][-1]) / I_V,
+                                                        rel=1e-12)
+    assert w[-1] == pytest.approx(3.0 * (1000.0 - 51.0) / I_V, rel=0.01)
+    # work received through the shaft: int T_S w_V dt
+    assert r["shaft_work"][-1] == pytest.approx(1000.0 * np.trapezoid(w, r["time"]), rel=1e-4)
 
 
 def test_controller_alone_schedules_the_throttle(fmus):
@@ -195,14 +203,18 @@ def test_transmission_reproduces_the_core_step_for_step(fmus):
     w = s.kinematic_speeds(GEARS[1], 300.0)
     w[0] = 330.0
     start = {f"initial_{c}": v for c, v in zip(("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR"), w)}
+    start["initial_shaft_torque"] = 1500.0
     fmu = Fmu(fmus["Transmission"]).init(**start)
-    core = TransmissionModel(DEFAULT, w0=w)
+    core = TransmissionModel(DEFAULT, w0=w, T_S0=1500.0)
     core.initialize()
     for k in range(400):
-        u = dict(engine_torque=150 + 50 * rng.random(), shaft_torque=1500 + 200 * rng.random(),
+        u = dict(engine_torque=150 + 50 * rng.random(), engine_torque_rate=1e3 * rng.random(),
+                 wheel_speed=0.3521 * w[5] + 0.01 * rng.random() + 0.4 * k * 1e-3,
+                 wheel_acceleration=10 * rng.random(),
                  p_C1=1e6, p_B12=1e6, p_C2=min(1.2e6, 4e6 * k * 1e-3))
         fmu.set(**u)
-        core.set_inputs(T_E=u["engine_torque"], T_S=u["shaft_torque"],
+        core.set_inputs(T_E=u["engine_torque"], dT_E=u["engine_torque_rate"],
+                        w_V=u["wheel_speed"], dw_V=u["wheel_acceleration"],
                         pressures={n: u.get(f"p_{n}", 0.0) for n in ELEMENTS})
         fmu.f.doStep(k * 1e-3, 1e-3)
         core.advance(1e-3)
@@ -221,11 +233,12 @@ def test_engine_driveline_controller_reproduce_the_core(fmus):
     c = Fmu(fmus["Controller"]).init()
     cc = OpenLoopController(DEFAULT)
     for k in range(300):
-        th, N, wo = 70 * rng.random(), 100 + 300 * rng.random(), 20 * rng.random()
+        th, N, T_S = 70 * rng.random(), 100 + 300 * rng.random(), 1000 * rng.random()
+        dT_S = 1e4 * (rng.random() - 0.5)
         e.set(throttle=th, engine_speed=N)
         ce.set_inputs(throttle=th, speed=N)
-        d.set(output_speed=wo)
-        cd.set_inputs(w_o=wo)
+        d.set(shaft_torque=T_S, shaft_torque_rate=dT_S)
+        cd.set_inputs(T_S=T_S, dT_S=dT_S)
         meas = {"vehicle_speed_mph": 30 + 5 * k / 100, **{f"T_{n}": 100.0 for n in ELEMENTS},
                 **{f"locked_{n}": n in ("C1", "B12") for n in ELEMENTS}}
         c.set(**meas)
@@ -237,8 +250,7 @@ def test_engine_driveline_controller_reproduce_the_core(fmus):
         ce.advance(1e-3)
         cd.advance(1e-3)
         _compare(e.outputs(), ce.outputs(), f"engine {k}")
-        _compare(d.outputs(), {k2: v for k2, v in cd.outputs().items() if k2 != "load_work"},
-                 f"driveline {k}")
+        _compare(d.outputs(), cd.outputs(), f"driveline {k}")
 
 
 # -- instances, reset, state -----------------------------------------------------
@@ -256,27 +268,28 @@ def test_two_instances_and_all_four_in_one_process(fmus):
 
 
 def test_reset_and_reinstantiate(fmus):
-    f = Fmu(fmus["Driveline"]).init(output_speed=5.0)
+    f = Fmu(fmus["Driveline"]).init(shaft_torque=500.0)
     for k in range(200):
         f.f.doStep(k * 1e-3, 1e-3)
-    assert f.get("shaft_torque") != 0.0
+    assert f.get("wheel_speed") > 0.0
     f.f.reset()
     f.f.setupExperiment(startTime=0.0)
     f.f.enterInitializationMode()
     f.f.exitInitializationMode()
-    assert f.get("shaft_torque") == 0.0 and f.get("wheel_speed") == 0.0
+    assert f.get("wheel_speed") == 0.0 and f.get("shaft_work") == 0.0
     f.f.terminate()
     f.f.freeInstance()
-    g = Fmu(fmus["Driveline"], "again").init(output_speed=5.0)
+    g = Fmu(fmus["Driveline"], "again").init(shaft_torque=500.0)
     g.f.doStep(0.0, 1e-3)
-    assert g.get("shaft_torque") > 0.0
+    assert g.get("wheel_speed") > 0.0
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_state_get_serialize_set_continue_exactly(fmus, name):
-    start = {"Transmission": dict(p_C1=1e6, p_B12=1e6, engine_torque=150.0, shaft_torque=300.0),
+    start = {"Transmission": dict(p_C1=1e6, p_B12=1e6, engine_torque=150.0, wheel_speed=0.1,
+                                  wheel_acceleration=2.0, engine_torque_rate=100.0),
              "Engine": dict(throttle=70.0, engine_speed=300.0),
-             "Driveline": dict(output_speed=12.0),
+             "Driveline": dict(shaft_torque=300.0, shaft_torque_rate=50.0),
              "Controller": dict(vehicle_speed_mph=33.0, locked_C1=True, locked_B12=True,
                                 T_C1=150.0)}[name]
     f = Fmu(fmus[name]).init(**start)
@@ -299,9 +312,9 @@ def test_state_get_serialize_set_continue_exactly(fmus, name):
 
 # -- bad input ---------------------------------------------------------------
 BAD = [
-    ("Transmission", "engine_torque", math.nan), ("Transmission", "shaft_torque", math.inf),
+    ("Transmission", "engine_torque", math.nan), ("Transmission", "wheel_speed", math.inf),
     ("Transmission", "p_C2", -1e5), ("Engine", "throttle", 95.0), ("Engine", "throttle", -1.0),
-    ("Engine", "engine_speed", math.nan), ("Driveline", "output_speed", -math.inf),
+    ("Engine", "engine_speed", math.nan), ("Driveline", "shaft_torque", -math.inf),
     ("Controller", "vehicle_speed_mph", math.nan),
 ]
 
@@ -368,7 +381,7 @@ def bare_python(tmp_path_factory):
 
 @pytest.mark.parametrize("name,stop,start", [
     ("Engine", 0.5, ["throttle=70"]), ("Transmission", 0.5, ["engine_torque=100", "p_C1=1e6"]),
-    ("Driveline", 0.5, ["output_speed=5"]), ("Controller", 3.5, [])])
+    ("Driveline", 0.5, ["shaft_torque=500"]), ("Controller", 3.5, [])])
 def test_fmus_run_where_only_python_is_installed(fmus, bare_python, name, stop, start):
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
     r = subprocess.run([str(bare_python), str(HERE / "fmi_host.py"), fmus[name], str(stop)] + start,
@@ -490,5 +503,6 @@ def test_closed_loop_controller_fmu_equals_the_core_and_restores_state(fmus):
         if k < 200:
             continue
         f.set(**meas)
+        f.outputs()  # read before the step, as above: the step commits what was read
         f.f.doStep(t, 1e-3)
         assert f.outputs() == outs[k - 200], k

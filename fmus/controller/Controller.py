@@ -43,7 +43,7 @@ class Controller(_slave.Hm440Slave):
 
     def commit_step(self, m, t, h):
         if getattr(self, "_decision", None) is None:  # not read at this point: decide now
-            self._decision = m.decide(t, dict(self._u), self._input_age())
+            self._decision = m.decide(self._t, dict(self._u), self._input_age())
         m.commit(self._decision[1])
         for msg in self._decision[1].get("warn", ()):
             self.log(msg, _slave.Fmi2Status.warning)

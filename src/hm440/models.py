@@ -255,6 +255,7 @@ class DrivelineModel(_Hybrid):
         self.dT_S = 0.0
         self.t_in = self.t
         self.mode = False  # stuck at rest
+        self.direction = 1.0  # sign of motion, frozen per step (select_mode)
         self.events = []
 
     def set_inputs(self, T_S=None, dT_S=None):
@@ -277,11 +278,13 @@ class DrivelineModel(_Hybrid):
 
     def derivatives(self, t, x, mode):
         T_S = self.shaft_torque(t)
-        dw, T_L = self.phys.vehicle_derivatives(T_S, x[0], mode)
+        dw, T_L = self.phys.vehicle_derivatives(T_S, x[0], mode, self.direction)
         return [dw, T_L * x[0], T_S * x[0]]
 
     def select_mode(self, t, x, mode):
-        return self.phys.is_stuck(x[0], self.shaft_torque(t))
+        T_S = self.shaft_torque(t)
+        self.direction = math.copysign(1.0, x[0] if x[0] != 0.0 else T_S)
+        return self.phys.is_stuck(x[0], T_S)
 
     def guards(self, t, x, mode):
         if mode:

@@ -19,7 +19,7 @@ next step.  Standard library only.
 """
 from __future__ import annotations
 
-from ..params import HM440
+from ..params import HM440, MPH
 from ..physics.checks import finite
 
 NONE, TORQUE_PHASE, INERTIA_PHASE = 0, 1, 2
@@ -77,11 +77,16 @@ class OpenLoopController(SampledController):
 
     def step(self, t: float, meas: dict, age: float = 0.0) -> dict:
         """Commands for the step starting at ``t`` from measurements
-        ``meas`` (vehicle_speed_mph, locked_X, T_X); a delay ``age`` of the
-        measurements moves each decision by at most one step (no prediction
-        needed: the thresholds are crossed slowly)."""
+        ``meas`` (vehicle_speed_mph, vehicle_acceleration, locked_X, T_X).
+        Measurements ``age`` seconds old: the vehicle speed is carried forward
+        with the measured acceleration (the shift points are then met at the
+        same sample as with current measurements); the lock flags and torques
+        are taken as they are (a decision at most one step late)."""
         t = finite("time", t)
         v = finite("vehicle_speed_mph", meas["vehicle_speed_mph"])
+        if age > 0.0:
+            v += finite("measurement age", age) * finite(
+                "vehicle_acceleration", meas.get("vehicle_acceleration", 0.0)) / MPH
         g = self.gear
         if self.phase == NONE and g in UPSHIFTS and v >= self.ol.upshift_mph[g - 1]:
             self.phase, self.shift_start = TORQUE_PHASE, t

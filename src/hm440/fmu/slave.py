@@ -52,6 +52,7 @@ class Hm440Slave(Fmi2Slave):
         self._model_params = None
         self._t = 0.0
         self._u_time = 0.0  # FMU time at which an input was last set
+        self._u_dirty = True  # an input was set since the last step
         self._h_last = None
         self._age_warned = False
         self._out = None
@@ -113,6 +114,7 @@ class Hm440Slave(Fmi2Slave):
         self._bad.pop(name, None)
         self._u[name] = val
         self._u_time = self._t
+        self._u_dirty = True
         if self.feedthrough or self._phase != "run":
             self._out = None
 
@@ -152,7 +154,9 @@ class Hm440Slave(Fmi2Slave):
         if self._out is None:
             try:
                 m = self._ensure_model()
-                if self.feedthrough or self._phase != "run":
+                # inputs set since the last step apply from now; otherwise the
+                # model's held inputs (and their ramps) over the step stand
+                if self._phase != "run" or (self.feedthrough and self._u_dirty):
                     self.apply_inputs(m, self._u)
                 self._out = self.read_outputs(m, self._u)
             except (ValueError, ArithmeticError) as e:
@@ -222,6 +226,7 @@ class Hm440Slave(Fmi2Slave):
             return False
         self._t = t + h
         self._h_last = h
+        self._u_dirty = False
         self._out = None
         return True
 

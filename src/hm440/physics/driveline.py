@@ -40,12 +40,19 @@ class DrivelinePhysics:
             return math.copysign(self.T_L0, T_S)  # breakaway from rest
         return math.copysign(self.load_magnitude(w_V), w_V)
 
-    def vehicle_derivatives(self, T_S: float, w_V: float, stuck: bool):
+    def vehicle_derivatives(self, T_S: float, w_V: float, stuck: bool,
+                            direction: float | None = None):
         """(dw_V/dt, T_L) of eq. 2.3.4, I_V dw_V/dt = T_S - T_L: the vehicle
-        side of the shaft."""
+        side of the shaft.  ``direction``: the sign of motion frozen for the
+        step (as the clutches' friction directions are): the road load's
+        Coulomb part must not flip between RK4 stages when a stage overshoots
+        zero speed, or the car never reaches the located stop."""
         finite("shaft torque T_S", T_S)
         finite("vehicle wheel speed w_V", w_V)
-        T_L = self.load_torque(w_V, T_S, stuck)
+        if direction is not None and not stuck and abs(w_V) > self.eps:
+            T_L = math.copysign(self.load_magnitude(w_V), direction)
+        else:
+            T_L = self.load_torque(w_V, T_S, stuck)
         dw_V = 0.0 if stuck else (T_S - T_L) / self.I_V  # eq. 2.3.4
         return dw_V, T_L
 
