@@ -30,3 +30,16 @@ def first_gear_powertrain(params, w_T=369.71, w_P=400.0, T_S=1569.8, throttle=70
     m.set_inputs(pressures={"C1": p_line, "B12": p_line}, throttle=throttle)
     m.initialize()
     return m
+
+
+@pytest.fixture(scope="session")
+def built(tmp_path_factory):
+    """The four FMUs and both SSP packages, built once for the session:
+    {"fmus": dir, "HM440.ssp": path, "ClosedLoop12.ssp": path}."""
+    from hm440.cosim import ssp
+    from hm440.fmu.build import ROOT, build_all
+
+    out = tmp_path_factory.mktemp("built")
+    build_all(out / "fmus", progress=lambda *a: None)
+    pkgs = ssp.package_all(out, ROOT / "ssp", out / "fmus")
+    return {"fmus": out / "fmus", **{p.name: p for p in pkgs}}

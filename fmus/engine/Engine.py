@@ -16,7 +16,8 @@ class Engine(_slave.Hm440Slave):
                                    throttle0=p["initial_throttle"])
 
     def apply_inputs(self, m, u):
-        m.set_inputs(speed=u["engine_speed"], throttle=u["throttle"],
+        m.set_inputs(speed=u["engine_speed"], acc=u["engine_acceleration"],
+                     throttle=u["throttle"],
                      spark=u["spark_advance"], afr=u["air_fuel_ratio"],
                      torque_request=u["torque_request"],
                      request_active=u["torque_request_active"])

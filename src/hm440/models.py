@@ -211,10 +211,11 @@ class TransmissionModel(_Hybrid):
     def outputs(self) -> dict:
         """Outputs at the end of the last step, with the inputs held over it."""
         w, x = self.x[:6], self.x
-        _, info = self.phys.evaluate(w, self.mode, self.engine_torque(self.t), x[self.IX_TS],
-                                     self.pressures)
+        acc, info = self.phys.evaluate(w, self.mode, self.engine_torque(self.t), x[self.IX_TS],
+                                       self.pressures)
         out = _gearbox_outputs(self.phys, self.R_D, w, self.mode, info, x[6:self.IX_CONV])
         out.update(converter_loss=x[self.IX_CONV], shaft_torque=x[self.IX_TS],
+                   engine_acceleration=acc[pl.P],
                    shaft_torque_rate=self.shaft_torque_rate(self.wheel_speed(self.t)),
                    engine_work=x[self.IX_WE], shaft_work=x[self.IX_WS])
         return out
@@ -414,7 +415,9 @@ class _EngineCore:
 
 class EngineModel(_Hybrid, _EngineCore):
     """Engine alone: state manifold pressure P_m, the request lag and the
-    work delivered at the crank, int T_E w_E dt; input speed held over a step."""
+    work delivered at the crank, int T_E w_E dt.  Input speed over a step:
+    ramped from the step start with the engine acceleration when one is given
+    (the engine spins up at 1300 rad/s2 at a tip-in), held when it is 0."""
 
     def __init__(self, params: HM440 = DEFAULT, speed0: float = 800 * 2 * math.pi / 60,
                  throttle0: float = 12.0, P_m0: float | None = None, t0: float = 0.0):
@@ -422,25 +425,39 @@ class EngineModel(_Hybrid, _EngineCore):
         self.params = params
         self.t = finite("start time", t0)
         self.speed = finite("engine speed", speed0)
+        self.acc = 0.0
+        self.t_in = self.t
         self.throttle = in_range("throttle", throttle0, 0.0, params.engine.throttle_max)
         P = self.eng.steady_manifold_pressure(self.throttle, self.speed) if P_m0 is None else P_m0
         self.x = [nonnegative("manifold pressure", P), 0.0, 0.0]
         self.mode = None
         self.events = []
 
-    def set_inputs(self, speed=None, **kw):
+    def set_inputs(self, speed=None, acc=None, **kw):
         if speed is not None:
             self.speed = finite("engine speed", speed)
+        if acc is not None:
+            self.acc = finite("engine acceleration", acc)
         self._set_engine_inputs(**kw)
+        self.t_in = self.t  # the inputs apply from now
+
+    def speed_at(self, t) -> float:
+        return self.speed + self.acc * (t - self.t_in)
 
     def initialize(self):
         self.x[1] = self.torque_request
+        self.t_in = self.t
         self._record(self.t, self.x[0], self.speed)
 
+    def advance(self, h: float):
+        self.t_in = self.t
+        super().advance(h)
+
     def derivatives(self, t, x, mode):
-        T_E = self._delivered(t, x[0], self.speed, x[1])
-        return [self.eng.dP_m(max(x[0], 0.0), self.throttle, self.speed),
-                self._lag_rate(x[1]), T_E * self.speed]
+        N = self.speed_at(t)
+        T_E = self._delivered(t, x[0], N, x[1])
+        return [self.eng.dP_m(max(x[0], 0.0), self.throttle, N),
+                self._lag_rate(x[1]), T_E * N]
 
     def select_mode(self, t, x, mode):
         return None
@@ -455,26 +472,26 @@ class EngineModel(_Hybrid, _EngineCore):
         return x, mode
 
     def after_step(self, t, x, mode):
-        self._record(t, x[0], self.speed)
+        self._record(t, x[0], self.speed_at(t))
 
     def outputs(self) -> dict:
-        P_m = self.x[0]
-        dP = self.eng.dP_m(max(P_m, 0.0), self.throttle, self.speed)
-        return {"engine_torque": self._delivered(self.t, P_m, self.speed, self.x[1]),
-                "engine_torque_rate": self._delivered_rate(self.t, P_m, self.speed,
-                                                           self.x[1], dP),
+        P_m, N = self.x[0], self.speed_at(self.t)
+        dP = self.eng.dP_m(max(P_m, 0.0), self.throttle, N)
+        return {"engine_torque": self._delivered(self.t, P_m, N, self.x[1]),
+                "engine_torque_rate": self._delivered_rate(self.t, P_m, N, self.x[1], dP),
                 "manifold_pressure": P_m,
-                "air_charge": self.eng.charge(P_m, self.speed),
+                "air_charge": self.eng.charge(P_m, N),
                 "engine_work": self.x[2]}
 
     def get_state(self) -> dict:
         return {"t": self.t, "x": list(self.x), "hist_t": list(self.hist_t),
-                "hist_m": list(self.hist_m), "speed": self.speed,
+                "hist_m": list(self.hist_m), "speed": self.speed, "acc": [self.acc, self.t_in],
                 "inputs": [self.throttle, self.spark, self.afr, self.torque_request,
                            self.request_active]}
 
     def set_state(self, s: dict):
         self.t, self.x, self.speed = s["t"], list(s["x"]), s["speed"]
+        self.acc, self.t_in = s["acc"]
         self.hist_t, self.hist_m = list(s["hist_t"]), list(s["hist_m"])
         (self.throttle, self.spark, self.afr, self.torque_request,
          self.request_active) = s["inputs"]

@@ -57,6 +57,7 @@ def connections() -> list[tuple[str, str, str, str]]:
          ("controller", "torque_request", "engine", "torque_request"),
          ("controller", "torque_request_active", "engine", "torque_request_active"),
          ("transmission", "engine_speed", "engine", "engine_speed"),
+         ("transmission", "engine_acceleration", "engine", "engine_acceleration"),
          ("engine", "engine_torque", "transmission", "engine_torque"),
          ("engine", "engine_torque_rate", "transmission", "engine_torque_rate"),
          ("transmission", "shaft_torque", "driveline", "shaft_torque"),

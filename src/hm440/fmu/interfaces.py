@@ -129,6 +129,9 @@ ELEMENT_DESC = {"C1": "input clutch", "C2": "second clutch", "C3": "third clutch
 ENGINE = [
     Var("throttle", "Real", "input", "deg", "throttle angle, 0-90 deg", 12.0),
     Var("engine_speed", "Real", "input", "rad/s", "engine (crank) speed", 800 * RPM),
+    Var("engine_acceleration", "Real", "input", "rad/s2",
+        "rate of engine_speed over the coming step: the speed is ramped with it from the "
+        "step start (0: held)", 0.0),
     Var("torque_request", "Real", "input", "N.m", "requested engine torque (ideal actuator)", 0.0),
     Var("torque_request_active", "Boolean", "input", "", "deliver torque_request instead of the air-path torque", False),
     Var("spark_advance", "Real", "input", "deg", "spark advance, deg BTDC", 15.0),
@@ -153,6 +156,8 @@ ENGINE = [
 
 _T_OUT = [
     Var("engine_speed", "Real", "output", "rad/s", "engine and pump speed w_P"),
+    Var("engine_acceleration", "Real", "output", "rad/s2",
+        "dw_P/dt at the end of the last step, with the inputs held over it"),
     Var("turbine_speed", "Real", "output", "rad/s", "turbine speed w_T"),
     Var("w_SI", "Real", "output", "rad/s", "input sun speed"),
     Var("w_RR", "Real", "output", "rad/s", "reaction ring (= input carrier) speed"),

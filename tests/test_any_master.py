@@ -1,0 +1,164 @@
+"""Right answers in any FMI master (DESIGN.md 4: the shaft spring inside the
+Transmission, the cut at the vehicle).  Both SSPs, as shipped, run at 1 ms in
+our master (Gauss-Seidel propagation and Jacobi), libcosim (libcosimpy) and
+Ecos (ecospy), against the monolithic reference:
+
+* open loop: every shift's command, torque-phase end and end within 2 ms;
+  clutch energies and T_S peaks within 1 %; vehicle speed at every whole
+  second within 0.1 %;
+* closed loop: t1 within 3 ms of 7.248 s, Table 4.2.2 within 0.5 %, shift
+  end within 3 ms of 7.548 s, |eps1| <= 0.5 % of T_S;
+* the energy sent across each FMU boundary (engine torque x engine speed,
+  shaft torque x wheel speed), integrated by each side, agrees within 0.1 %.
+
+Each run happens once per session (the runs are the expensive part); the
+achieved numbers are printed with the assertions.
+"""
+import math
+
+import pytest
+
+from hm440.analysis import Run, closed_loop_metrics, metrics
+from hm440.reference import closed_loop, open_loop
+
+MASTERS = ["ours-gauss-seidel", "ours-jacobi", "libcosim", "ecos"]
+TABLE_4_2_2 = {"w_T": 394.72, "w_CR": 135.18, "T_S": 1544.4, "dT_S": -24.5, "w_V": 47.600}
+_cache = {}
+
+
+def _run(built, master, scenario, step=1e-3, stop=None):
+    key = (master, scenario, step, stop)
+    if key in _cache:
+        return _cache[key]
+    pkg = built["HM440.ssp" if scenario == "open" else "ClosedLoop12.ssp"]
+    if master.startswith("ours-"):
+        from hm440.cosim.master import simulate
+        cols, rows = simulate(pkg, schedule=master[5:], step_size=step, stop_time=stop)
+    elif master == "libcosim":
+        from hm440.cosim.libcosim import simulate
+        cols, rows = simulate(pkg, step_size=step, stop_time=stop)
+    else:
+        pytest.importorskip("ecospy")
+        from hm440.cosim.ecos import simulate
+        cols, rows = simulate(pkg, step_size=step, stop_time=stop)
+    _cache[key] = Run(cols, rows)
+    return _cache[key]
+
+
+@pytest.fixture(scope="module")
+def open_reference():
+    cols, rows, _ = open_loop()
+    run = Run(cols, rows)
+    return run, metrics(run)
+
+
+@pytest.fixture(scope="module")
+def closed_reference():
+    cols, rows, st = closed_loop()
+    return closed_loop_metrics(Run(cols, rows), st)
+
+
+@pytest.mark.parametrize("master", MASTERS)
+def test_open_loop_in_every_master(built, master, open_reference):
+    ref, mr = open_reference
+    run = _run(built, master, "open", stop=float(ref.t[-1]))
+    m = metrics(run)
+    assert [s["shift"] for s in m["shifts"]] == ["1-2", "2-3", "3-4"]
+    lines = []
+    for a, b in zip(m["shifts"], mr["shifts"]):
+        for key in ("command_time", "torque_phase_end_time", "end_time"):
+            d = a[key] - b[key]
+            lines.append(f"{a['shift']} {key} {1e3 * d:+.2f} ms")
+            assert abs(d) <= 2e-3 + 1e-9, (master, a["shift"], key, a[key], b[key])
+        for key in ("clutch_energy_J", "shaft_torque_peak_Nm"):
+            d = a[key] / b[key] - 1.0
+            lines.append(f"{a['shift']} {key} {100 * d:+.3f} %")
+            assert abs(d) <= 0.01, (master, a["shift"], key, a[key], b[key])
+    worst = 0.0
+    for s in range(1, int(ref.t[-1]) + 1):
+        v_ref = ref.at("driveline.vehicle_speed_mph", s)
+        d = run.at("driveline.vehicle_speed_mph", s) / v_ref - 1.0
+        worst = max(worst, abs(d))
+        assert abs(d) <= 1e-3, (master, s, d)
+    print(f"\n{master}: " + "; ".join(lines) + f"; worst speed {100 * worst:.4f} %")
+
+
+@pytest.mark.parametrize("master", MASTERS)
+@pytest.mark.parametrize("scenario", ["open", "closed"])
+def test_energy_across_every_fmu_boundary(built, master, scenario, open_reference):
+    """Each side integrates the power it sends or receives (the engine: T_E
+    w_E with the speed it was given; the transmission: the T_E it was given
+    times w_P; the shaft: T_S w_V on both sides); the two agree within 0.1 %
+    of the energy transmitted.  A cut that lets a side read a value the other
+    did not send (the first build's angle coupling) fails this."""
+    stop = float(open_reference[0].t[-1]) if scenario == "open" else None
+    run = _run(built, master, scenario, stop=stop)
+    msgs = []
+    for sent, received in (("engine.engine_work", "transmission.engine_work"),
+                           ("transmission.shaft_work", "driveline.shaft_work")):
+        a, b = run[sent][-1], run[received][-1]
+        msgs.append(f"{sent} {a:.1f} J, {received} {b:.1f} J ({(b - a) / abs(a):+.2e})")
+        assert abs(a) > 1e4
+        assert abs(b - a) <= 1e-3 * abs(a), (master, scenario, sent, a, b)
+    print(f"\n{master} {scenario}: " + "; ".join(msgs))
+
+
+@pytest.mark.parametrize("master", MASTERS)
+def test_closed_loop_in_every_master(built, master, closed_reference):
+    m = closed_loop_metrics(_run(built, master, "closed"))
+    st = m["state_t1"]
+    print(f"\n{master}: t1 {m['t1']:.4f} s, end {m['t_end']:.4f} s, |eps1| "
+          f"{m['max_abs_eps1_Nm']:.3f} N.m ({100 * m['max_abs_eps1_rel']:.4f} % of T_S), "
+          + ", ".join(f"{k} {st[k]:.4f} (thesis {v})" for k, v in TABLE_4_2_2.items()))
+    assert abs(m["t1"] - 7.248) <= 3e-3
+    assert abs(m["t_end"] - 7.548) <= 3e-3
+    for k, v in TABLE_4_2_2.items():
+        assert abs(st[k] / v - 1.0) <= 5e-3, (master, k, st[k], v)
+    assert m["max_abs_eps1_rel"] <= 5e-3
+    assert math.isfinite(m["T_S_peak_to_peak_after_Nm"])
+
+
+@pytest.mark.parametrize("schedule", ["gauss-seidel", "jacobi"])
+def test_closed_loop_at_2_ms(built, schedule):
+    """A 2 ms communication step: the controller sees its sample interval and
+    keeps the shift; no FMU error."""
+    m = closed_loop_metrics(_run(built, f"ours-{schedule}", "closed", step=2e-3))
+    print(f"\n2 ms {schedule}: t1 {m['t1']:.4f}, end {m['t_end']:.4f}, |eps1| "
+          f"{m['max_abs_eps1_Nm']:.2f} N.m ({100 * m['max_abs_eps1_rel']:.3f} %)")
+    assert abs(m["t1"] - 7.248) <= 4e-3 and abs(m["t_end"] - 7.548) <= 4e-3
+    assert m["max_abs_eps1_rel"] <= 1e-2
+
+
+def test_open_loop_needs_no_parameter_set(built):
+    """Ecos's init() without a set name applies no .ssv: the open loop's
+    parameter sets only restate the FMUs' defaults, so it runs the same."""
+    from hm440.cosim import ssp
+    from hm440.fmu import interfaces
+
+    for comp, values in ssp.scenarios()["SystemStructure"]["params"].items():
+        start = {v.name: v.start for v in interfaces.ALL[ssp.COMPONENTS[comp]]}
+        for name, value in values.items():
+            assert start[name] == pytest.approx(value), (comp, name)
+
+
+def test_reading_outputs_changes_nothing(built):
+    """Reading every output any number of times between steps leaves the
+    results bit for bit the same (the first build's angle coupling did not)."""
+    from hm440.cosim.master import Master, System
+
+    def run(reads):
+        s = System(built["HM440.ssp"])
+        m = Master(s)
+        try:
+            orig = m.get
+
+            def get(comp, v):
+                for _ in range(reads - 1):
+                    orig(comp, v)
+                return orig(comp, v)
+            m.get = get
+            cols, rows = m.run(stop_time=3.2)
+            return rows
+        finally:
+            s.close()
+    assert run(1) == run(3)
