@@ -22,6 +22,13 @@ from hm440.analysis import Run, closed_loop_metrics, metrics
 from hm440.reference import closed_loop, open_loop
 
 MASTERS = ["ours-gauss-seidel", "ours-jacobi", "libcosim", "ecos"]
+#: extra delay of every controller command, s: Ecos 0.7.2 hands each FMU at
+#: t_k the outputs its connections read at t_(k-1) (it caches the values it
+#: gets after a step and transfers them after the next one), so its throttle
+#: step reaches the engine at 3.001 s (the manifold pressure starts rising a
+#: step after the other masters').  Its shift times are compared with the
+#: reference's one step later; nothing else is adjusted.
+COMMAND_DELAY = {"ecos": 1e-3}
 TABLE_4_2_2 = {"w_T": 394.72, "w_CR": 135.18, "T_S": 1544.4, "dT_S": -24.5, "w_V": 47.600}
 _cache = {}
 
@@ -67,7 +74,7 @@ def test_open_loop_in_every_master(built, master, open_reference):
     lines = []
     for a, b in zip(m["shifts"], mr["shifts"]):
         for key in ("command_time", "torque_phase_end_time", "end_time"):
-            d = a[key] - b[key]
+            d = a[key] - b[key] - COMMAND_DELAY.get(master, 0.0)
             lines.append(f"{a['shift']} {key} {1e3 * d:+.2f} ms")
             assert abs(d) <= 2e-3 + 1e-9, (master, a["shift"], key, a[key], b[key])
         for key in ("clutch_energy_J", "shaft_torque_peak_Nm"):
@@ -120,13 +127,15 @@ def test_closed_loop_in_every_master(built, master, closed_reference):
 
 @pytest.mark.parametrize("schedule", ["gauss-seidel", "jacobi"])
 def test_closed_loop_at_2_ms(built, schedule):
-    """A 2 ms communication step: the controller sees its sample interval and
-    keeps the shift; no FMU error."""
+    """A 2 ms communication step, with measurements a step (2 ms) old under
+    Jacobi and the engine torque a further step late (it passes through the
+    Engine FMU): the controller sees its sample interval, estimates the engine
+    path's delay and predicts over it; the shift keeps the 1 ms criteria."""
     m = closed_loop_metrics(_run(built, f"ours-{schedule}", "closed", step=2e-3))
     print(f"\n2 ms {schedule}: t1 {m['t1']:.4f}, end {m['t_end']:.4f}, |eps1| "
           f"{m['max_abs_eps1_Nm']:.2f} N.m ({100 * m['max_abs_eps1_rel']:.3f} %)")
-    assert abs(m["t1"] - 7.248) <= 4e-3 and abs(m["t_end"] - 7.548) <= 4e-3
-    assert m["max_abs_eps1_rel"] <= 1e-2
+    assert abs(m["t1"] - 7.248) <= 3e-3 and abs(m["t_end"] - 7.548) <= 3e-3
+    assert m["max_abs_eps1_rel"] <= 5e-3
 
 
 def test_open_loop_needs_no_parameter_set(built):

@@ -215,7 +215,7 @@ class TransmissionModel(_Hybrid):
                                        self.pressures)
         out = _gearbox_outputs(self.phys, self.R_D, w, self.mode, info, x[6:self.IX_CONV])
         out.update(converter_loss=x[self.IX_CONV], shaft_torque=x[self.IX_TS],
-                   engine_acceleration=acc[pl.P],
+                   engine_acceleration=acc[pl.P], T_E=self.engine_torque(self.t),
                    shaft_torque_rate=self.shaft_torque_rate(self.wheel_speed(self.t)),
                    engine_work=x[self.IX_WE], shaft_work=x[self.IX_WS])
         return out

@@ -112,7 +112,8 @@ class ClosedLoop12Controller(SampledController):
                   "T_S1": 0.0, "dT_S1": 0.0, "dd1": 0.0, "T": 0.0, "phi": 0.0, "delta": 0.0,
                   "A": 0.0, "int_e2": 0.0, "t_last": None, "T_eng": 0.0, "T_C2": 0.0,
                   "t_f": None, "done": False, "T_hold": 0.0, "log": [],
-                  "mu_ratio": 1.0, "p_prev": 0.0, "p_prev2": 0.0, "h": None, "warn": []}
+                  "mu_ratio": 1.0, "p_prev": 0.0, "p_prev2": 0.0, "h": None,
+                  "hist": [], "delay_score": [0.0, 0.0, 0.0], "d_T": 0, "warn": []}
         self.throttle = params.open_loop.throttle  # the driver's 70 deg of section 4.2
 
     # -- desired trajectories ---------------------------------------------
@@ -221,31 +222,93 @@ class ClosedLoop12Controller(SampledController):
             self.s["mu_ratio"] += a * (r - self.s["mu_ratio"])
 
     # -- the sampled controller ---------------------------------------------
-    def _predict(self, m: dict, age: float) -> dict:
-        """The measurements ``m`` carried forward by ``age`` seconds with the
-        model (4.1.1.13 or 4.1.2.1-2) and the commands in effect since they
-        were taken: a measurement one communication step old (a Jacobi master,
-        an ECU's sensor path) fed to the sliding surfaces as if it were
-        current makes the 160 rad/s shaft loop unstable at these gains."""
-        s, md = self.s, self.model
-        T_eng, T_C2 = s["T_eng"], s["T_C2"]
-        if s["phase"] == TORQUE_PHASE:
+    def _rates(self, m, T_eng, T_C2):
+        """(dw_T, dw_CR) of the model (4.1.1.13 or 4.1.2.1-2) in the current phase."""
+        md = self.model
+        if self.s["phase"] == TORQUE_PHASE:
             dw_T = md.a_E * T_eng - md.a_C2 * T_C2 - md.a_S * self.R_D * m["T_S"]
-            dw_CR = dw_T / md.G_1
-        elif s["phase"] == INERTIA_PHASE:
-            dw_T = md.b_E * (T_eng - T_C2)  # eq. 4.1.2.1
-            dw_CR = md.c_C2 * T_C2 - md.c_S * self.R_D * m["T_S"]  # eq. 4.1.2.2
-        else:
-            return m
+            return dw_T, dw_T / md.G_1
+        dw_T = md.b_E * (T_eng - T_C2)  # eq. 4.1.2.1
+        return dw_T, md.c_C2 * T_C2 - md.c_S * self.R_D * m["T_S"]  # eq. 4.1.2.2
+
+    def _advance(self, m: dict, dt: float, T_eng: float, T_C2: float) -> dict:
+        """The measurements ``m`` carried forward by dt with the model and the
+        torques (T_eng, T_C2) acting over it (second order in dt)."""
+        dw_T, dw_CR = self._rates(m, T_eng, T_C2)
         ddT_S = self.k * (self.R_D * dw_CR - m["dw_V"])  # d/dt of eq. 2.3.3
         p = dict(m)
-        p["T_S"] = m["T_S"] + age * (m["dT_S"] + 0.5 * age * ddT_S)
-        p["dT_S"] = m["dT_S"] + age * ddT_S
-        p["w_T"] = m["w_T"] + age * dw_T
-        p["w_CR"] = m["w_CR"] + age * dw_CR
-        p["slip_C2"] = m["slip_C2"] + age * (dw_T - md.G_2 * dw_CR)  # = dw_t with B12 locked
-        p["w_V"] = m["w_V"] + age * m["dw_V"]
+        p["T_S"] = m["T_S"] + dt * (m["dT_S"] + 0.5 * dt * ddT_S)
+        p["dT_S"] = m["dT_S"] + dt * ddT_S
+        p["w_T"] = m["w_T"] + dt * dw_T
+        p["w_CR"] = m["w_CR"] + dt * dw_CR
+        p["slip_C2"] = m["slip_C2"] + dt * (dw_T - self.model.G_2 * dw_CR)  # = dw_t, B12 locked
+        p["w_V"] = m["w_V"] + dt * m["dw_V"]
         return p
+
+    def _T_C2_at(self, t):
+        """The C2 torque acting at t: the torque phase's ramp, else the last command."""
+        s = self.s
+        if s["phase"] == TORQUE_PHASE:
+            return self.cl.T_C2_rate * max(t - s["t0"], 0.0)
+        return s["T_C2"]
+
+    def _command(self, offset: int) -> float:
+        """The engine torque commanded ``offset`` decisions ago (1: the last)."""
+        hist = self.s["hist"]
+        if not hist:
+            return self.s["T_eng"]
+        return hist[-min(offset, len(hist))]
+
+    def _predict(self, m: dict, t: float, age: float, lead: int = 0) -> dict:
+        """The measurements ``m``, taken ``age`` seconds before t, carried
+        forward to t + lead samples with the model and the engine torque
+        that acted in each interval: the command of ``d_T`` decisions before
+        it, d_T the engine path's delay that :meth:`_estimate_delay` finds.
+        A measurement a communication step old (a Jacobi master) or an engine
+        torque arriving a step late (a Jacobi master passes it through the
+        Engine FMU) fed to the 380 rad/s shaft-torque loop as if current costs
+        the loop its phase margin (unstable at 2 ms)."""
+        s = self.s
+        if s["phase"] not in (TORQUE_PHASE, INERTIA_PHASE):
+            return m
+        h = s["h"] or self.cl.sample_time
+        n_m = int(round(age / h)) if h > 0.0 else 0
+        d = s["d_T"]
+        t_m = t - age
+        rest = age - n_m * h  # a measurement age that is not whole samples
+        if rest > 0.0:
+            m = self._advance(m, rest, self._command(n_m + d + 1), self._T_C2_at(t_m))
+            t_m += rest
+        for i in range(n_m):  # the past: measured instant to now
+            m = self._advance(m, h, self._command(n_m - i + d), self._T_C2_at(t_m + i * h))
+        for i in range(lead):  # the future: commands already on their way
+            m = self._advance(m, h, self._command(d - i), self._T_C2_at(t + i * h))
+        return m
+
+    def _estimate_delay(self, meas: dict, age: float):
+        """d_T, the engine path's delay in samples: the offset in the command
+        history that the engine torque the transmission applied (measured
+        T_E) matches best, scored with forgetting while the commands vary."""
+        s = self.s
+        h = s["h"] or self.cl.sample_time
+        T_E = meas.get("T_E")
+        hist = s["hist"]
+        if T_E is None or h <= 0.0 or len(hist) < 5:
+            return
+        n_m = int(round(age / h))
+        if max(hist[-5:]) - min(hist[-5:]) < 1.0:
+            return  # constant commands: any delay fits
+        sc = s["delay_score"]
+        for d in range(len(sc)):
+            j = n_m + 1 + d
+            if j <= len(hist):
+                sc[d] = 0.8 * sc[d] + 0.2 * abs(float(T_E) - hist[-j])
+        best = min(range(len(sc)), key=lambda d: (sc[d], d))
+        if best != s["d_T"] and sc[best] < 0.5 * sc[s["d_T"]]:
+            if best:
+                self._warn(s["t_last"] or 0.0, f"the engine torque arrives {best} sample(s) "
+                           "after its command: predicting over that delay")
+            s["d_T"] = best
 
     def _warn(self, t, msg):
         self.s["warn"].append(f"t = {t:.4f} s: {msg}")
@@ -296,10 +359,13 @@ class ClosedLoop12Controller(SampledController):
              "w_V": float(meas.get("wheel_speed", math.nan))}
         s = self.s
         s["warn"] = []
-        if age > 0.0:
-            m = self._predict(m, age)
         if s["t_last"] is not None:
             s["h"] = t - s["t_last"]
+        self._estimate_delay(meas, age)
+        m_now = self._predict(m, t, age) if (age > 0.0 or s["d_T"]) else m
+        m_lead = self._predict(m, t, age, s["d_T"]) if s["d_T"] else m_now
+        m = m_now
+        if s["t_last"] is not None:
             if s["phase"] == INERTIA_PHASE:
                 s["int_e2"] += s["e2_last"] * (t - s["t_last"])
         self._update_friction_estimate(meas, float(meas["slip_C2"]), age)
@@ -310,6 +376,8 @@ class ClosedLoop12Controller(SampledController):
         T_C2 = None
         if s["phase"] == TORQUE_PHASE:
             T_eng, T_C2, T_SD, e1 = self._first_gear(t, m)
+            if s["d_T"]:  # the engine torque acts d_T samples from now
+                T_eng = self._first_gear(t + s["d_T"] * (s["h"] or 0.0), m_lead)[0]
             measured_release = t > s["t0"] and not meas.get("locked_C1", True)
             if self._rt_C1(T_eng, T_C2, m["T_S"]) <= 0.0 or measured_release:
                 self._start_inertia_phase(t, m)
@@ -333,6 +401,7 @@ class ClosedLoop12Controller(SampledController):
                           "commands are kept")
             T_eng, p["C2"], T_C2 = s["T_eng"], s["p_prev"], s["T_C2"]
         s["T_eng"], s["T_C2"] = T_eng, (T_C2 if T_C2 is not None else s["T_C2"])
+        s["hist"] = (s["hist"] + [T_eng])[-8:]
         s["t_last"], s["e2_last"] = t, e2
         s["p_prev2"], s["p_prev"] = s["p_prev"], p["C2"]
         return {"throttle": self.throttle, "pressures": p, "shift_phase": s["phase"],

@@ -277,12 +277,20 @@ class Master:
         else:
             f.setString([v.valueReference], [str(value).encode()])
 
-    def propagate(self):
+    def propagate(self, outputs=()) -> dict:
+        """Exchange values at a communication point; returns every value read,
+        {(component, output): value}.  ``outputs``: [(component, variable)]
+        also to be read (for recording): under Jacobi with the connected ones,
+        before any input is set (so the record holds what was delivered);
+        under Gauss-Seidel after the propagation."""
         if self.schedule == "jacobi":
             values = {(a, va.name): self.get(a, va) for (a, va), _ in self.links}
+            for c, v in outputs:
+                if (c, v.name) not in values:
+                    values[(c, v.name)] = self.get(c, v)
             for (a, va), (c, vc) in self.links:
                 self.set(c, vc, values[(a, va.name)])
-            return
+            return values
         values = {}
         for kind, comp, name in self.order:
             if kind == "out":
@@ -291,6 +299,10 @@ class Master:
             elif (comp, name) in self.source_of:
                 a, va = self.source_of[(comp, name)]
                 self.set(comp, self.vars[comp][name], values[(a, va.name)])
+        for c, v in outputs:
+            if (c, v.name) not in values:
+                values[(c, v.name)] = self.get(c, v)
+        return values
 
     def apply_parameters(self):
         """Component-level bindings, then system-level ones ("comp.name"), which
@@ -332,15 +344,24 @@ class Master:
             self.apply_parameters()
             for f in self.fmus.values():
                 f.enterInitializationMode()
-            self.propagate()
+            # initialization solves the exchange in dependency order under
+            # either schedule (one Jacobi pass would start the FMUs from each
+            # other's start values)
+            schedule, self.schedule = self.schedule, "gauss-seidel"
+            try:
+                self.propagate()
+            finally:
+                self.schedule = schedule
             for f in self.fmus.values():
                 f.exitInitializationMode()
             next_report = 1.0
             for k in range(n + 1):
                 t = t0 + k * self.h
-                self.propagate()
+                values = self.propagate(outputs if record else ())
                 if record:
-                    rows.append([t] + [float(self.get(c, v)) for c, v in outputs])
+                    # the values exchanged, not a second read (a read after the
+                    # inputs were set can differ from what was delivered)
+                    rows.append([t] + [float(values[(c, v.name)]) for c, v in outputs])
                 if k == n:
                     break
                 for comp, f in self.fmus.items():

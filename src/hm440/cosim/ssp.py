@@ -67,6 +67,7 @@ def connections() -> list[tuple[str, str, str, str]]:
     c += [("controller", p, "transmission", p) for p in E]
     c += [("driveline", "vehicle_speed_mph", "controller", "vehicle_speed_mph"),
           ("transmission", "turbine_speed", "controller", "turbine_speed"),
+          ("transmission", "T_E", "controller", "T_E"),
           ("transmission", "w_CR", "controller", "w_CR"),
           ("driveline", "wheel_speed", "controller", "wheel_speed"),
           ("transmission", "shaft_torque", "controller", "shaft_torque"),

@@ -185,6 +185,9 @@ _T_OUT += [
     Var("shaft_torque_rate", "Real", "output", "N.m/s",
         "dT_S/dt = k (R_D w_CR - w_V) with the wheel_speed input given now",
         depends=("wheel_speed",)),
+    Var("T_E", "Real", "output", "N.m",
+        "engine torque applied at the end of the last step (the engine_torque input, ramped "
+        "with its rate)"),
     Var("engine_work", "Real", "output", "J",
         "work received from the engine since start, int engine_torque engine_speed dt"),
     Var("shaft_work", "Real", "output", "J",
@@ -229,11 +232,12 @@ DRIVELINE = [
 ] + [v for v in parameter_vars(["driveline"]) if v.name != "driveline.k"]
 
 _C_IN = (["vehicle_speed_mph", "turbine_speed", "w_CR", "wheel_speed", "shaft_torque",
-          "shaft_torque_rate", "vehicle_acceleration"]
+          "shaft_torque_rate", "vehicle_acceleration", "T_E"]
          + [f"T_{n}" for n in ELEMENTS] + [f"locked_{n}" for n in ELEMENTS]
          + [f"slip_{n}" for n in ELEMENTS])
 _C_UNITS = {"vehicle_speed_mph": "mph", "turbine_speed": "rad/s", "w_CR": "rad/s",
             "wheel_speed": "rad/s", "shaft_torque": "N.m", "shaft_torque_rate": "N.m/s",
+            "T_E": "N.m",
             "vehicle_acceleration": "m/s2"}
 CONTROLLER = [
     Var(n, "Boolean", "input", "", f"measured: {ELEMENT_DESC[n[7:]]} locked", False)
