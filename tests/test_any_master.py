@@ -16,6 +16,7 @@ achieved numbers are printed with the assertions.
 """
 import math
 
+import numpy as np
 import pytest
 
 from hm440.analysis import Run, closed_loop_metrics, metrics
@@ -33,6 +34,21 @@ TABLE_4_2_2 = {"w_T": 394.72, "w_CR": 135.18, "T_S": 1544.4, "dT_S": -24.5, "w_V
 _cache = {}
 
 
+def _need_ecos():
+    """ecospy loads its library at import; it needs Debian's libtbb12.  Where
+    it cannot load, the Ecos cases skip with the reason, except in CI
+    (HM440_REQUIRE_THIRD_PARTY=1, set by .ci/run, which installs libtbb12),
+    where that is a failure."""
+    import os
+
+    try:
+        import ecospy  # noqa: F401
+    except (ImportError, OSError) as e:
+        if os.environ.get("HM440_REQUIRE_THIRD_PARTY"):
+            pytest.fail(f"ecospy cannot load: {e}")
+        pytest.skip(f"ecospy cannot load ({e}); apt-get install libtbb12")
+
+
 def _run(built, master, scenario, step=1e-3, stop=None):
     key = (master, scenario, step, stop)
     if key in _cache:
@@ -45,7 +61,7 @@ def _run(built, master, scenario, step=1e-3, stop=None):
         from hm440.cosim.libcosim import simulate
         cols, rows = simulate(pkg, step_size=step, stop_time=stop)
     else:
-        pytest.importorskip("ecospy")
+        _need_ecos()
         from hm440.cosim.ecos import simulate
         cols, rows = simulate(pkg, step_size=step, stop_time=stop)
     _cache[key] = Run(cols, rows)
@@ -81,6 +97,12 @@ def test_open_loop_in_every_master(built, master, open_reference):
             d = a[key] / b[key] - 1.0
             lines.append(f"{a['shift']} {key} {100 * d:+.3f} %")
             assert abs(d) <= 0.01, (master, a["shift"], key, a[key], b[key])
+    n = min(len(run.t), len(ref.t))
+    d = run["transmission.shaft_torque"][:n] - ref["transmission.shaft_torque"][:n]
+    rms = float(np.sqrt(np.mean(d * d)))
+    peak = float(np.max(np.abs(ref["transmission.shaft_torque"][:n])))
+    lines.append(f"RMS T_S difference {rms:.2f} N.m ({100 * rms / peak:.3f} % of the peak)")
+    assert rms <= 5e-3 * peak, (master, rms)
     worst = 0.0
     for s in range(1, int(ref.t[-1]) + 1):
         v_ref = ref.at("driveline.vehicle_speed_mph", s)

@@ -2,16 +2,13 @@
 import shutil
 import zipfile
 
-import numpy as np
 import pytest
 from lxml import etree
 
-from hm440.analysis import Run, metrics
 from hm440.cosim import ssp
 from hm440.cosim.master import Master, MasterError, System, simulate
 from hm440.fmu import interfaces
 from hm440.fmu.build import ROOT, build_all
-from hm440.reference import open_loop
 
 SSD_NS = ssp.NS["ssd"]
 
@@ -75,56 +72,6 @@ def test_fmpy_reads_the_ssd(package):
     ssd = read_ssd(str(package), validate=True)
     assert {c.name for c in ssd.system.elements} == set(ssp.COMPONENTS)
     assert len(ssd.system.connections) == len(ssp.connections())
-
-
-@pytest.fixture(scope="module")
-def reference():
-    cols, rows, _ = open_loop()
-    run = Run(cols, rows)
-    return run, metrics(run)
-
-
-@pytest.fixture(scope="module")
-def cosim(package):
-    cols, rows = simulate(package)
-    run = Run(cols, rows)
-    return run, metrics(run)
-
-
-def test_cosimulation_matches_the_reference(cosim, reference):
-    """Shift times within 2 ms, clutch energies and post-shift T_S peaks within
-    1 %, RMS T_S difference over the run below 2 % of its peak."""
-    (cs, mc), (ref, mr) = cosim, reference
-    assert [s["shift"] for s in mc["shifts"]] == ["1-2", "2-3", "3-4"]
-    for a, b in zip(mc["shifts"], mr["shifts"]):
-        for key in ("command_time", "torque_phase_end_time", "end_time"):
-            assert abs(a[key] - b[key]) <= 2e-3, (a["shift"], key, a[key], b[key])
-        for key in ("clutch_energy_J", "shaft_torque_peak_Nm"):
-            assert abs(a[key] - b[key]) <= 0.01 * abs(b[key]), (a["shift"], key, a[key], b[key])
-    n = min(len(cs.t), len(ref.t))
-    assert np.allclose(cs.t[:n], ref.t[:n])
-    d = cs["transmission.shaft_torque"][:n] - ref["transmission.shaft_torque"][:n]
-    rms = float(np.sqrt(np.mean(d * d)))
-    peak = float(np.max(np.abs(ref["transmission.shaft_torque"][:n])))
-    print(f"\nco-simulation vs reference: RMS T_S difference {rms:.2f} N.m = "
-          f"{100 * rms / peak:.3f} % of the {peak:.0f} N.m peak")
-    assert rms < 0.02 * peak
-
-
-def test_jacobi_schedule_for_comparison(package, reference):
-    """The plain one-step-delay schedule on the same SSP (to 8 s): every
-    feedthrough path delayed by a step.  Reported, and far outside the
-    tolerances the propagation meets."""
-    cols, rows = simulate(package, stop_time=8.0, schedule="jacobi")
-    mj = metrics(Run(cols, rows))
-    ref = reference[1]["shifts"][0]
-    j = mj["shifts"][0]
-    dt = j["command_time"] - ref["command_time"]
-    dE = (j["clutch_energy_J"] - ref["clutch_energy_J"]) / ref["clutch_energy_J"]
-    dP = (j["shaft_torque_peak_Nm"] - ref["shaft_torque_peak_Nm"]) / ref["shaft_torque_peak_Nm"]
-    print(f"\nJacobi 1-2: command {1e3 * dt:+.0f} ms, clutch energy {100 * dE:+.1f} %, "
-          f"T_S peak {100 * dP:+.1f} %")
-    assert abs(dt) > 0.05 and abs(dE) > 0.05
 
 
 # -- master errors -------------------------------------------------------------
@@ -207,26 +154,6 @@ def test_simulate_cli(package, tmp_path):
     assert main(["simulate", str(package), "--ssd", "Nope", "--output", str(out)]) == 2
 
 
-# -- libcosim ------------------------------------------------------------------
-def test_libcosim_runs_the_same_ssp(package, cosim, reference):
-    """libcosim (libcosimpy) loads the same .ssp and runs the open-loop
-    scenario.  Its schedule delays every connection by one step (Jacobi):
-    its metrics equal our master's Jacobi run, not the propagated one."""
-    from hm440.cosim.libcosim import simulate as lc_simulate
-
-    cols, rows = lc_simulate(package, stop_time=8.0)
-    ml = metrics(Run(cols, rows))
-    cj, rj = simulate(package, stop_time=8.0, schedule="jacobi")
-    mj = metrics(Run(cj, rj))
-    a, j, g = ml["shifts"][0], mj["shifts"][0], cosim[1]["shifts"][0]
-    print(f"\nlibcosim 1-2: command {a['command_time']:.3f} s (ours {g['command_time']:.3f}, "
-          f"ours Jacobi {j['command_time']:.3f}); clutch energy {a['clutch_energy_J']:.0f} J "
-          f"(ours {g['clutch_energy_J']:.0f}, Jacobi {j['clutch_energy_J']:.0f})")
-    assert abs(a["command_time"] - j["command_time"]) <= 2e-3
-    assert abs(a["clutch_energy_J"] - j["clutch_energy_J"]) <= 0.01 * j["clutch_energy_J"]
-    assert abs(a["command_time"] - g["command_time"]) > 0.05
-
-
 def test_parameter_binding_precedence(unpacked, tmp_path):
     """A system-level binding ("engine.initial_throttle") wins over the
     component-level .ssv; names that match nothing are ignored."""
@@ -242,15 +169,15 @@ def test_parameter_binding_precedence(unpacked, tmp_path):
             etree.SubElement(p, f"{{{ssp.NS['ssv']}}}Real", value=value, unit="deg")
         # SSD order: Connectors?, ParameterBindings?, Elements? ... inside a System
         system.insert(0, pbs)
-    d = _variant(unpacked, tmp_path, edit)
-    s = System(d)
+    d = _variant(unpacked, tmp_path, edit, ssd="ClosedLoop12.ssd")
+    s = System(d, "ClosedLoop12")
     try:
         m = Master(s)
         m.apply_parameters()
         v = m.vars["engine"]["initial_throttle"]
-        assert m.get("engine", v) == 30.0  # the component-level .ssv says 12
-        v = m.vars["transmission"]["shaft_model"]
-        assert bool(m.get("transmission", v)) is True  # component level still applied
+        assert m.get("engine", v) == 30.0  # the component-level .ssv says 70
+        v = m.vars["transmission"]["initial_shaft_torque"]
+        assert m.get("transmission", v) == 1569.8  # component level still applied
         m.close()
     finally:
         s.close()

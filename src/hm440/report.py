@@ -192,7 +192,7 @@ def reproduce(out: pathlib.Path, short: bool = False) -> int:
     write_csv(out / "open_loop_reference.csv", cols, rows)
     run = Run(cols, rows)
     m = metrics(run)
-    step(4, "open-loop co-simulation (SystemStructure.ssd, our master)")
+    step(4, "open-loop co-simulation (our master; then libcosim, Ecos and 2 ms on both SSPs)")
     cc, cr = simulate(pkg, stop_time=run.t[-1],
                       progress=lambda t, n, k: print(f"      t = {t:5.1f} s", flush=True)
                       if k % 5000 == 0 else None)
@@ -206,17 +206,19 @@ def reproduce(out: pathlib.Path, short: bool = False) -> int:
     cosim_text = (_cosim_table(m, mcs, "co-simulation")
                   + f"\nRMS T_S difference over the run: {rms:.2f} N.m, {100 * rms / peak:.3f} % "
                   f"of its {peak:.0f} N.m peak.\n")
-    if not short:
-        jc, jr = simulate(pkg, stop_time=8.0, schedule="jacobi")
-        mj = metrics(Run(jc, jr))
-        cosim_text += ("\nThe same with a plain one-step-delay (Jacobi) schedule, to 8 s:\n\n"
-                       + _cosim_table({"shifts": m["shifts"][:1]}, mj, "Jacobi"))
+    from .cosim import masters
+
+    chosen = masters.MASTERS if not short else [m for m in masters.MASTERS if m[0] == "ours, Jacobi"]
+    any_master = masters.compare(pkg, pkg_closed, run, m, chosen,
+                                 progress=lambda name: print(f"      {name}", flush=True))
+    cosim_text += ("\n### The same SSPs in other masters and at 2 ms\n\n"
+                   + masters.markdown(any_master))
     step(5, "closed-loop 1-2 shift (chapter 4): reference and co-simulation")
     clc, clr, clst = closed_loop(DEFAULT)
     write_csv(out / "closed_loop_reference.csv", clc, clr)
     cl = Run(clc, clr)
     mcl = closed_loop_metrics(cl, clst)
-    kc, kr = simulate(pkg, ssd="ClosedLoop12")
+    kc, kr = simulate(pkg_closed)
     write_csv(out / "closed_loop_cosim.csv", kc, kr)
     kcs = Run(kc, kr)
     mkc = closed_loop_metrics(kcs)
@@ -228,6 +230,7 @@ def reproduce(out: pathlib.Path, short: bool = False) -> int:
     m["closed_loop_cosim"] = mkc
     m["open_loop_cosim"] = {"shifts": mcs["shifts"], "resonance": mcs["resonance"],
                             "rms_shaft_torque_difference_Nm": rms}
+    m["masters"] = any_master
     (out / "metrics.json").write_text(json.dumps(m, indent=2))
     ol_rows = open_loop_rows(run, m)
     s12 = m["shifts"][0]
