@@ -107,7 +107,7 @@ def markdown(table: dict) -> str:
             f"{100 * c['max_table_4_2_2_error']:.3f} | {100 * c['max_abs_eps1_rel']:.4f} |")
     return (head + "\n".join(lines) + "\n\nLargest deviation from the monolithic reference "
             "over the three shifts (open loop, `SystemStructure.ssd`) and the closed loop "
-            "(`ClosedLoop12.ssp`); limits 2 ms, 1 %, 1 %, 0.1 %, 0.1 %, 7.248 ± 0.003 s, "
+            "(`ClosedLoop12.ssp`); the tests' limits at 1 ms: 2 ms, 1 %, 1 %, 0.1 %, 0.1 %, 7.248 ± 0.003 s, "
             "7.548 ± 0.003 s, 0.5 %, 0.5 %.  Ecos's shift times are taken one step later "
             "(it delivers every command a step late, docs/cosim.md).\n")
 
