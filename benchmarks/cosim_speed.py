@@ -1,6 +1,6 @@
-"""Wall time and real-time factor of the open-loop run three ways, measured in
-one run: the monolithic reference, our fmpy master on build/HM440.ssp, and
-libcosim on the same SSP.
+"""Wall time and real-time factor of the open-loop run, measured in one run:
+the monolithic reference, our fmpy master on build/HM440.ssp (both schedules),
+libcosim and Ecos on the same SSP.
 
 Run: hm440 build && python benchmarks/cosim_speed.py [stop_time]
 """
@@ -8,6 +8,7 @@ import pathlib
 import sys
 import time
 
+from hm440.cosim.ecos import simulate as ecos_simulate
 from hm440.cosim.libcosim import simulate as lc_simulate
 from hm440.cosim.master import simulate
 from hm440.reference import open_loop
@@ -32,8 +33,9 @@ def main():
     w_j = timed("fmpy master, Jacobi", lambda: simulate(ssp, stop_time=stop, schedule="jacobi"),
                 stop)
     w_lc = timed("libcosim (libcosimpy)", lambda: lc_simulate(ssp, stop_time=stop), stop)
+    w_ec = timed("Ecos (ecospy)", lambda: ecos_simulate(ssp, stop_time=stop), stop)
     print(f"ratios to the reference: master {w_gs / w_ref:.2f}, Jacobi {w_j / w_ref:.2f}, "
-          f"libcosim {w_lc / w_ref:.2f}")
+          f"libcosim {w_lc / w_ref:.2f}, Ecos {w_ec / w_ref:.2f}")
 
 
 if __name__ == "__main__":

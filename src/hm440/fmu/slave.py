@@ -189,6 +189,8 @@ class Hm440Slave(Fmi2Slave):
     def exit_initialization_mode(self):
         try:
             m = self._ensure_model()
+            if hasattr(m, "t"):
+                m.t = self._t  # the model's clock is the FMU's (messages name FMU times)
             self.apply_inputs(m, self._u)
             self.initialize_model(m)
             self._out = None
