@@ -7,7 +7,9 @@
 * ``hm440 tables``: the physics-core comparison with the thesis.
 
 * ``hm440 build``: the four FMUs into build/fmus/ and build/HM440.ssp;
-* ``hm440 simulate SSP [--ssd NAME] [--stop-time T] [--step-size H] --output F.csv``.
+* ``hm440 simulate SSP [--ssd NAME] [--stop-time T] [--step-size H]
+  [--output-interval T] --output F.csv``: rows written as the run goes, a
+  status sidecar F.csv.status.json, exit 1 with the reason on a failed step.
 
 * ``hm440 reference closed-loop --output F.csv``: section 4.2 without FMI.
 """
@@ -23,27 +25,80 @@ from . import __version__
 from .params import DEFAULT
 
 
-def _progress(t, gear):
-    print(f"  t = {t:5.1f} s, gear {gear}", file=sys.stderr, flush=True)
+#: coarsest communication step the stiff shaft mode tolerates without a
+#: warning (docs/cosim.md, "Step size": the measured errors)
+MAX_QUIET_STEP = 2e-3
+
+
+def _every(interval, h) -> int:
+    """Rows to skip between recorded ones for --output-interval (a whole
+    multiple of the step)."""
+    if interval is None:
+        return 1
+    n = interval / h
+    if not (interval > 0 and abs(n - round(n)) <= 1e-9 * max(1.0, n) and round(n) >= 1):
+        raise ValueError(f"--output-interval {interval!r} s must be a positive whole multiple "
+                         f"of the step {h!r} s")
+    return int(round(n))
+
+
+class _Bar:
+    """A tqdm progress bar on a terminal (stderr), nothing otherwise."""
+
+    def __init__(self, total, unit):
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, unit=unit, disable=not sys.stderr.isatty(),
+                        file=sys.stderr, mininterval=0.5)
+
+    def to(self, k):
+        self.bar.update(max(k - self.bar.n, 0))
+
+    def close(self):
+        self.bar.close()
+
+
+def _stopped(tool, sink, e) -> int:
+    sink.close(error=str(e))
+    where = f"t = {sink.last_time:.6f} s" if sink.last_time is not None else "the start"
+    print(f"{tool}: {e}\n{tool}: {sink.rows} rows up to {where} are in {sink.path}; "
+          f"{sink.path.name}.status.json says where and why it stopped", file=sys.stderr)
+    return 1
 
 
 def _reference(args) -> int:
-    from .reference import closed_loop, open_loop, write_csv
+    from .integrate import IntegrationError
+    from .reference import CLOSED_LOOP_COLUMNS, COLUMNS, closed_loop, open_loop
+    from .results import CsvSink
 
-    if args.step_size <= 0:
+    if not args.step_size > 0:
         print("hm440: --step-size must be positive", file=sys.stderr)
+        return 2
+    try:
+        every = _every(args.output_interval, args.step_size)
+    except ValueError as e:
+        print(f"hm440 reference: {e}", file=sys.stderr)
         return 2
     import hm440.models as models
 
     models.PowertrainModel.h_max = min(models.H_MAX, args.step_size)
-    if args.scenario == "closed-loop":
-        cols, rows, _ = closed_loop(DEFAULT, h=args.step_size,
-                                    stop_time=args.stop_time or 8.5)
-    else:
-        cols, rows, _ = open_loop(DEFAULT, h=args.step_size, stop_time=args.stop_time,
-                                  progress=_progress)
-    write_csv(args.output, cols, rows)
-    print(f"wrote {args.output} ({len(rows)} rows)")
+    closed = args.scenario == "closed-loop"
+    sink = CsvSink(args.output, CLOSED_LOOP_COLUMNS if closed else COLUMNS, every)
+    stop = args.stop_time or (8.5 if closed else None)
+    bar = _Bar(None if stop is None else stop, "s")
+    try:
+        if closed:
+            closed_loop(DEFAULT, h=args.step_size, stop_time=stop, sink=sink,
+                        progress=lambda t, g: bar.to(t - 6.9))
+        else:
+            open_loop(DEFAULT, h=args.step_size, stop_time=stop, sink=sink,
+                      progress=lambda t, g: bar.to(t))
+    except (IntegrationError, ValueError, ArithmeticError) as e:
+        bar.close()
+        return _stopped("hm440 reference", sink, e)
+    bar.close()
+    sink.close()
+    print(f"wrote {args.output} ({sink.rows} rows)")
     return 0
 
 
@@ -115,21 +170,41 @@ def _ssp_sources(args) -> int:
 
 
 def _simulate(args) -> int:
-    from .cosim.master import MasterError, simulate
-    from .reference import write_csv
-
-    def progress(t, n, k):
-        print(f"  t = {t:6.2f} s ({100.0 * k / n:3.0f} %)", file=sys.stderr, flush=True)
+    from .cosim.master import Master, MasterError, System
+    from .results import CsvSink
 
     try:
-        cols, rows = simulate(args.ssp, ssd=args.ssd, stop_time=args.stop_time,
-                              step_size=args.step_size, schedule=args.schedule,
-                              progress=progress, logging=args.debug_logging)
+        system = System(args.ssp, args.ssd)
     except MasterError as e:
         print(f"hm440 simulate: {e}", file=sys.stderr)
         return 2
-    write_csv(args.output, cols, rows)
-    print(f"wrote {args.output} ({len(rows)} rows)")
+    try:
+        try:
+            m = Master(system, step_size=args.step_size, schedule=args.schedule,
+                       logging=args.debug_logging)
+            every = _every(args.output_interval, m.h)
+        except (MasterError, ValueError) as e:
+            print(f"hm440 simulate: {e}", file=sys.stderr)
+            return 2
+        if m.h > MAX_QUIET_STEP * (1 + 1e-9):
+            print(f"hm440 simulate: warning: a {1e3 * m.h:g} ms communication step is coarser "
+                  f"than the {1e3 * MAX_QUIET_STEP:g} ms the output shaft mode (160 rad/s) "
+                  "tolerates: shift times and T_S peaks lose accuracy (docs/cosim.md, "
+                  "\"Step size\", has the measured errors)", file=sys.stderr)
+        sink = CsvSink(args.output, m.columns(), every)
+        start = system.start_time or 0.0
+        stop = args.stop_time if args.stop_time is not None else system.stop_time
+        bar = _Bar(int(round((stop - start) / m.h)) if stop else None, "step")
+        try:
+            m.run(stop_time=args.stop_time, sink=sink, progress=lambda t, n, k: bar.to(k))
+        except MasterError as e:
+            bar.close()
+            return _stopped("hm440 simulate", sink, e)
+        bar.close()
+        sink.close()
+    finally:
+        system.close()
+    print(f"wrote {args.output} ({sink.rows} rows)")
     return 0
 
 
@@ -153,6 +228,9 @@ def main(argv=None) -> int:
     p.add_argument("--stop-time", type=float, default=None,
                    help="stop time, s (default: 3 s after the 3-4 shift)")
     p.add_argument("--step-size", type=float, default=1e-3, help="step, s (default 0.001)")
+    p.add_argument("--output-interval", type=float, default=None,
+                   help="record every this many seconds (a multiple of the step; default: "
+                        "every step)")
     p.set_defaults(func=_reference)
     p = sub.add_parser("report", help="metrics.json from a result CSV")
     p.add_argument("result")
@@ -181,7 +259,10 @@ def main(argv=None) -> int:
     p.add_argument("--step-size", type=float, default=None, help="default: the SSD's (1 ms)")
     p.add_argument("--schedule", choices=["gauss-seidel", "jacobi"], default="gauss-seidel")
     p.add_argument("--debug-logging", action="store_true", help="FMU logging on")
-    p.add_argument("--output", required=True, help="result CSV")
+    p.add_argument("--output", required=True, help="result CSV (written as the run goes)")
+    p.add_argument("--output-interval", type=float, default=None,
+                   help="record every this many seconds (a multiple of the step; default: "
+                        "every step)")
     p.set_defaults(func=_simulate)
     args = ap.parse_args(argv)
     t0 = time.time()

@@ -11,13 +11,12 @@ Results have the columns of a co-simulation: ``time`` and
 """
 from __future__ import annotations
 
-import csv
-
 from .control.schedule import OpenLoopController
 from .models import PowertrainModel
 from .params import DEFAULT, HM440, RPM
 from .physics import planetary as pl
 from .physics.gearbox import ELEMENTS
+from .results import ListSink
 
 ENGINE_OUT = ("engine_torque", "manifold_pressure")
 TRANSMISSION_OUT = (
@@ -44,8 +43,11 @@ def _row(t, out, cmd):
 
 
 def open_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None = None,
-              after_last_shift: float = 3.0, max_time: float = 60.0, progress=None):
-    """Run the chapter-3 scenario.  Returns (columns, rows, controller log)."""
+              after_last_shift: float = 3.0, max_time: float = 60.0, progress=None,
+              sink=None):
+    """Run the chapter-3 scenario.  Returns (columns, rows, controller log);
+    with ``sink`` (a :class:`hm440.results.CsvSink`) the rows go there as
+    they are computed and ``rows`` is empty."""
     ctl = OpenLoopController(params)
     m = PowertrainModel(params, w0=[800 * RPM, 0.0, 0.0, 0.0, 0.0, 0.0],
                         throttle0=ctl.throttle(0.0))
@@ -54,7 +56,7 @@ def open_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None 
     cmd = ctl.step(0.0, meas)
     m.set_inputs(pressures=cmd["pressures"], throttle=cmd["throttle"])
     m.initialize()
-    rows = []
+    out_rows = sink if sink is not None else ListSink()
     k = 0
     t_stop = stop_time if stop_time is not None else max_time
     n_stop = int(round(t_stop / h))
@@ -63,7 +65,7 @@ def open_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None 
         t = k * h
         out = m.outputs()
         cmd = ctl.step(t, out)
-        rows.append(_row(t, out, cmd))
+        out_rows.row(_row(t, out, cmd))
         if stop_time is None and ctl.gear == 4 and ctl.phase == 0:
             t_end4 = next(e[0] for e in ctl.log if e[1] == "end" and e[2] == 3)
             n_stop = min(n_stop, int(round((t_end4 + after_last_shift) / h)))
@@ -75,7 +77,7 @@ def open_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None 
         if progress and t >= next_report:
             progress(t, ctl.gear)
             next_report += 1.0
-    return list(COLUMNS), rows, ctl.log
+    return list(COLUMNS), getattr(out_rows, "rows_list", []), ctl.log
 
 
 TABLE_4_2_1 = {"t0": 6.900, "w_T": 369.71, "w_CR": 126.61, "T_S": 1569.8, "dT_S": -121.4,
@@ -131,8 +133,12 @@ class _ContinuousControl(PowertrainModel):
         return super().select_mode(t, x, mode)
 
 
+CLOSED_LOOP_COLUMNS = list(COLUMNS) + [f"controller.{v}" for v in CLOSED_LOOP_OUT]
+
+
 def closed_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float = 8.5,
-                model_params: HM440 | None = None, continuous: bool = True, progress=None):
+                model_params: HM440 | None = None, continuous: bool = True, progress=None,
+                sink=None):
     """Section 4.2: the sliding-mode 1-2 shift from Table 4.2.1 to stop_time.
 
     ``continuous``: the control law is evaluated at every RK4 stage, as in the
@@ -160,7 +166,7 @@ def closed_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float = 8.5
     m.set_inputs(pressures=cmd["pressures"], throttle=70.0, torque_request=cmd["torque_request"],
                  request_active=True)
     m.initialize()
-    rows = []
+    out_rows = sink if sink is not None else ListSink()
     n = int(round((stop_time - t0) / h))
     for k in range(n + 1):
         t = t0 + k * h
@@ -169,7 +175,7 @@ def closed_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float = 8.5
             cmd = ctl.step(t, out)
         elif continuous:
             cmd = dict(cmd, torque_request=out["engine_torque"])
-        rows.append(_row(t, out, cmd) + [float(cmd[v]) for v in CLOSED_LOOP_OUT])
+        out_rows.row(_row(t, out, cmd) + [float(cmd[v]) for v in CLOSED_LOOP_OUT])
         if k == n:
             break
         m.set_inputs(pressures=cmd["pressures"], torque_request=cmd["torque_request"],
@@ -177,22 +183,7 @@ def closed_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float = 8.5
         m.advance(h)
         if progress and k % 1000 == 0:
             progress(t, 0)
-    cols = list(COLUMNS) + [f"controller.{v}" for v in CLOSED_LOOP_OUT]
-    return cols, rows, ctl.get_state()
+    return list(CLOSED_LOOP_COLUMNS), getattr(out_rows, "rows_list", []), ctl.get_state()
 
 
-def write_csv(path, columns, rows):
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(columns)
-        for r in rows:
-            w.writerow([repr(float(v)) for v in r])
-
-
-def read_csv(path):
-    """(columns, list of float rows)."""
-    with open(path, newline="") as f:
-        rd = csv.reader(f)
-        cols = next(rd)
-        rows = [[float(v) for v in r] for r in rd]
-    return cols, rows
+from .results import read_csv, write_csv  # noqa: E402,F401  (CSV I/O lives in results.py)

@@ -168,11 +168,51 @@ class Master:
         self.md = {}
         self.vars = {}
         self._dirs = []
-        self._load()
-        self._check_connections()
-        self.order = self._order()
+        self.messages = {}  # instance name -> its last warnings and errors
+        self._cb = self._callbacks()
+        try:
+            self._load()
+            self._check_connections()
+            self.order = self._order()
+        except BaseException:
+            self.close()  # no instance or extracted folder left behind
+            raise
 
     # -- loading and checks ----------------------------------------------
+    def _callbacks(self):
+        """fmi2CallbackFunctions whose logger keeps each instance's warnings
+        and errors (so that a failed step says why, logging on or off) and
+        prints every message when ``logging`` is on."""
+        from ctypes import byref
+
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+        labels = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+
+        def logger(component, instance, status, category, message):
+            name = instance.decode("utf-8", "replace") if instance else "?"
+            text = message.decode("utf-8", "replace") if message else ""
+            if status >= 1:
+                msgs = self.messages.setdefault(name, [])
+                msgs.append(f"[{labels[status] if status < len(labels) else status}] {text}")
+                del msgs[:-20]
+            if self.logging:
+                print(f"[{labels[status] if status < len(labels) else status}] {name}: {text}")
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(byref(cb))
+        except Exception:  # the proxy only formats printf arguments; ours are strings
+            pass
+        return cb
+
     def _load(self):
         for comp in self.sys.components:
             path = self.sys.fmu_path(comp)
@@ -181,7 +221,7 @@ class Master:
             self._dirs.append(d)
             f = FMU2Slave(guid=md.guid, unzipDirectory=d,
                           modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp)
-            f.instantiate(loggingOn=self.logging)
+            f.instantiate(callbacks=self._cb, loggingOn=True)
             self.fmus[comp] = f
             self.md[comp] = md
             self.vars[comp] = {v.name: v for v in md.modelVariables}
@@ -328,16 +368,29 @@ class Master:
             self.set(comp, v, val)
 
     # -- run ---------------------------------------------------------------
-    def run(self, stop_time: float | None = None, progress=None, record=True):
+    def outputs(self):
+        """[(component, variable)] of every output, in column order."""
+        return [(comp, v) for comp, md in self.md.items() for v in md.modelVariables
+                if v.causality == "output"]
+
+    def columns(self) -> list[str]:
+        return ["time"] + [f"{c}.{v.name}" for c, v in self.outputs()]
+
+    def run(self, stop_time: float | None = None, progress=None, record=True, sink=None):
+        """Initialize and step to stop_time.  Returns (columns, rows); with
+        ``sink`` (``.row(values)``, e.g. :class:`hm440.results.CsvSink`) each
+        row goes there as it is recorded and ``rows`` is empty, so memory does
+        not grow with the stop time; on a failed step the rows up to it are
+        in the sink when MasterError is raised."""
         t0 = self.sys.start_time or 0.0
         t_stop = stop_time if stop_time is not None else self.sys.stop_time
         if t_stop is None or t_stop <= t0:
             raise MasterError(f"stop time must exceed the start time {t0}")
         n = int(round((t_stop - t0) / self.h))
-        outputs = [(comp, v) for comp, md in self.md.items() for v in md.modelVariables
-                   if v.causality == "output"]
-        columns = ["time"] + [f"{c}.{v.name}" for c, v in outputs]
+        outputs = self.outputs()
+        columns = self.columns()
         rows = []
+        emit = sink.row if sink is not None else rows.append
         try:
             for comp, f in self.fmus.items():
                 f.setupExperiment(startTime=t0, stopTime=t_stop)
@@ -361,15 +414,16 @@ class Master:
                 if record:
                     # the values exchanged, not a second read (a read after the
                     # inputs were set can differ from what was delivered)
-                    rows.append([t] + [float(values[(c, v.name)]) for c, v in outputs])
+                    emit([t] + [float(values[(c, v.name)]) for c, v in outputs])
                 if k == n:
                     break
                 for comp, f in self.fmus.items():
                     try:
                         f.doStep(currentCommunicationPoint=t, communicationStepSize=self.h)
                     except FMICallException as e:
+                        why = "; ".join(m for m in self.messages.get(comp, [])[-3:])
                         raise MasterError(f"{comp}: fmi2DoStep at t = {t:.6f} s returned status "
-                                          f"{e.status}") from None
+                                          f"{e.status}" + (f": {why}" if why else "")) from None
                 if progress and t - t0 >= next_report:
                     progress(t, n, k)
                     next_report += 1.0
@@ -394,10 +448,14 @@ class Master:
 
 
 def simulate(ssp_path, ssd: str | None = None, stop_time=None, step_size=None,
-             schedule="gauss-seidel", progress=None, logging=False):
+             schedule="gauss-seidel", progress=None, logging=False, sink=None):
+    """Run an SSD of an .ssp with this master; (columns, rows) (rows empty
+    with ``sink``: see :meth:`Master.run`)."""
     system = System(ssp_path, ssd)
     try:
         m = Master(system, step_size=step_size, schedule=schedule, logging=logging)
-        return m.run(stop_time=stop_time, progress=progress)
+        if callable(sink):  # a factory: called with the columns
+            sink = sink(m.columns())
+        return m.run(stop_time=stop_time, progress=progress, sink=sink)
     finally:
         system.close()

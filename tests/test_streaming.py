@@ -1,0 +1,78 @@
+"""Results written as a run goes: rows on disk up to a failure, a status
+sidecar, a non-zero exit with the reason; --output-interval; the step-size
+warning of hm440 simulate."""
+import json
+import shutil
+import zipfile
+
+import pytest
+
+from hm440.cli import main
+from hm440.results import CsvSink, read_csv, status_path
+
+
+def _variant(built, tmp_path, comp, name, value, unit):
+    d = tmp_path / "variant"
+    with zipfile.ZipFile(built["HM440.ssp"]) as z:
+        z.extractall(d)
+    p = d / "resources" / f"SystemStructure_{comp}.ssv"
+    p.write_text(p.read_text().replace(
+        "</ssv:Parameters>", f'<ssv:Parameter name="{name}"><ssv:Real value="{value}" '
+        f'unit="{unit}"/></ssv:Parameter></ssv:Parameters>'))
+    return d
+
+
+def test_a_failed_step_keeps_the_rows_and_says_why(built, tmp_path, capsys):
+    """friction.mu_decay = -0.5 s/rad makes mu grow as exp(|slip| / 2): the
+    transmission's friction law overflows (math range error) during the
+    tip-in after 3 s, a step fails mid-run."""
+    d = _variant(built, tmp_path, "transmission", "friction.mu_decay", "-0.5", "s/rad")
+    out = tmp_path / "run.csv"
+    rc = main(["simulate", str(d), "--stop-time", "7", "--output", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 1
+    cols, rows = read_csv(out)
+    status = json.loads(status_path(out).read_text())
+    assert status["complete"] is False and status["rows"] == len(rows) > 1000
+    assert status["last_time"] == pytest.approx(rows[-1][0])
+    assert "transmission" in status["error"] and "math range error" in status["error"]
+    assert "math range error" in err and str(out) in err
+    assert 1.0 < rows[-1][0] < 7.0  # stopped mid-run, every row before it kept
+
+
+def test_output_interval_and_status(built, tmp_path):
+    out = tmp_path / "run.csv"
+    assert main(["simulate", str(built["HM440.ssp"]), "--stop-time", "0.5",
+                 "--output-interval", "0.01", "--output", str(out)]) == 0
+    cols, rows = read_csv(out)
+    assert len(rows) == 51 and rows[1][0] == pytest.approx(0.01)
+    assert json.loads(status_path(out).read_text())["complete"] is True
+    assert main(["simulate", str(built["HM440.ssp"]), "--stop-time", "0.5",
+                 "--output-interval", "0.0015", "--output", str(out)]) == 2
+    ref = tmp_path / "ref.csv"
+    assert main(["reference", "open-loop", "--stop-time", "0.5", "--output-interval", "0.1",
+                 "--output", str(ref)]) == 0
+    cols, rows = read_csv(ref)
+    assert [r[0] for r in rows] == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.4, 0.5])
+
+
+def test_coarse_step_warns(built, tmp_path, capsys):
+    out = tmp_path / "run.csv"
+    assert main(["simulate", str(built["HM440.ssp"]), "--stop-time", "0.05", "--step-size",
+                 "0.005", "--output", str(out)]) == 0
+    assert "coarser than the 2 ms" in capsys.readouterr().err
+    assert main(["simulate", str(built["HM440.ssp"]), "--stop-time", "0.05", "--step-size",
+                 "0.002", "--output", str(out)]) == 0
+    assert "coarser" not in capsys.readouterr().err
+
+
+def test_sink_records_an_exception(tmp_path):
+    p = tmp_path / "x.csv"
+    with pytest.raises(RuntimeError):
+        with CsvSink(p, ["time", "a"]) as s:
+            s.row([0.0, 1.0])
+            raise RuntimeError("boom")
+    st = json.loads(status_path(p).read_text())
+    assert st == {"complete": False, "rows": 1, "last_time": 0.0, "columns": 2,
+                  "error": "RuntimeError: boom"}
+    assert read_csv(p) == (["time", "a"], [[0.0, 1.0]])
