@@ -19,7 +19,7 @@ class Engine(_slave.Hm440Slave):
         m.set_inputs(speed=u["engine_speed"], acc=u["engine_acceleration"],
                      throttle=u["throttle"],
                      spark=u["spark_advance"], afr=u["air_fuel_ratio"],
-                     torque_request=u["torque_request"],
+                     torque_request=u["torque_request"], start=u["start"],
                      request_active=u["torque_request_active"])
 
     def read_outputs(self, m, u):

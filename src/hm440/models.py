@@ -335,6 +335,7 @@ class _EngineCore:
         self.afr = params.engine.air_fuel_ratio
         self.torque_request = 0.0
         self.request_active = False
+        self.start = False
 
     def _record(self, t, P_m, N):
         self.hist_t.append(t)
@@ -372,7 +373,8 @@ class _EngineCore:
 
     def _air_torque(self, t, P_m, N):
         m_a = self._charge_at(t - self.eng.delay(N), P_m, N)
-        return self.eng.indicated_torque(m_a, N, self.spark, self.afr)
+        T = self.eng.brake_torque(m_a, N, self.spark, self.afr)
+        return T + self.eng.starter(N) if self.start else T
 
     def _delivered_rate(self, t, P_m, N, T_lag, dP_m):
         """d/dt of :meth:`_delivered` with the inputs held (speed included)."""
@@ -398,7 +400,9 @@ class _EngineCore:
         return 0.0
 
     def _set_engine_inputs(self, throttle=None, spark=None, afr=None,
-                           torque_request=None, request_active=None):
+                           torque_request=None, request_active=None, start=None):
+        if start is not None:
+            self.start = bool(start)
         if throttle is not None:
             self.throttle = in_range("throttle", throttle, 0.0, self.en.throttle_max)
         if spark is not None:
@@ -429,7 +433,7 @@ class EngineModel(_Hybrid, _EngineCore):
         self.t_in = self.t
         self.throttle = in_range("throttle", throttle0, 0.0, params.engine.throttle_max)
         P = self.eng.steady_manifold_pressure(self.throttle, self.speed) if P_m0 is None else P_m0
-        self.x = [nonnegative("manifold pressure", P), 0.0, 0.0]
+        self.x = [nonnegative("manifold pressure", P), 0.0, 0.0, 0.0]
         self.mode = None
         self.events = []
 
@@ -456,8 +460,9 @@ class EngineModel(_Hybrid, _EngineCore):
     def derivatives(self, t, x, mode):
         N = self.speed_at(t)
         T_E = self._delivered(t, x[0], N, x[1])
-        return [self.eng.dP_m(max(x[0], 0.0), self.throttle, N),
-                self._lag_rate(x[1]), T_E * N]
+        u = self.eng.idle_opening(x[3], N, self.throttle)
+        return [self.eng.dP_m(max(x[0], 0.0), self.throttle, N, u),
+                self._lag_rate(x[1]), T_E * N, self.eng.idle_rate(x[3], N, self.throttle)]
 
     def select_mode(self, t, x, mode):
         return None
@@ -476,25 +481,27 @@ class EngineModel(_Hybrid, _EngineCore):
 
     def outputs(self) -> dict:
         P_m, N = self.x[0], self.speed_at(self.t)
-        dP = self.eng.dP_m(max(P_m, 0.0), self.throttle, N)
+        u = self.eng.idle_opening(self.x[3], N, self.throttle)
+        dP = self.eng.dP_m(max(P_m, 0.0), self.throttle, N, u)
         return {"engine_torque": self._delivered(self.t, P_m, N, self.x[1]),
                 "engine_torque_rate": self._delivered_rate(self.t, P_m, N, self.x[1], dP),
                 "manifold_pressure": P_m,
                 "air_charge": self.eng.charge(P_m, N),
-                "engine_work": self.x[2]}
+                "engine_work": self.x[2], "idle_air": u,
+                "stalled": N < 0.5 * self.en.fire_speed}
 
     def get_state(self) -> dict:
         return {"t": self.t, "x": list(self.x), "hist_t": list(self.hist_t),
                 "hist_m": list(self.hist_m), "speed": self.speed, "acc": [self.acc, self.t_in],
                 "inputs": [self.throttle, self.spark, self.afr, self.torque_request,
-                           self.request_active]}
+                           self.request_active, self.start]}
 
     def set_state(self, s: dict):
         self.t, self.x, self.speed = s["t"], list(s["x"]), s["speed"]
         self.acc, self.t_in = s["acc"]
         self.hist_t, self.hist_m = list(s["hist_t"]), list(s["hist_m"])
         (self.throttle, self.spark, self.afr, self.torque_request,
-         self.request_active) = s["inputs"]
+         self.request_active, self.start) = s["inputs"]
 
 
 # -- the monolithic powertrain ----------------------------------------------
@@ -503,13 +510,14 @@ IX_E = 10
 IX_CONV = IX_E + len(ELEMENTS)
 IX_WE = IX_CONV + 1
 IX_WL = IX_CONV + 2
+IX_IDLE = IX_CONV + 3
 
 
 class PowertrainModel(_Hybrid, _EngineCore):
     """Engine + transmission + driveline in one state vector.
 
     x = (w_P, w_T, w_SI, w_RR, w_SR, w_CR, T_S, w_V, P_m, T_lag,
-         E_C1 ... E_LU, E_conv, W_E, W_L)
+         E_C1 ... E_LU, E_conv, W_E, W_L, x_I)  (x_I: the idle controller's integral)
     mode = (transmission Mode, vehicle at rest)
     """
 
@@ -525,7 +533,7 @@ class PowertrainModel(_Hybrid, _EngineCore):
         self.throttle = in_range("throttle", throttle0, 0.0, params.engine.throttle_max)
         P = self.eng.steady_manifold_pressure(self.throttle, w[pl.P]) if P_m0 is None else P_m0
         self.x = w + [finite("initial shaft torque", T_S0), finite("initial wheel speed", w_V0),
-                      nonnegative("manifold pressure", P), 0.0] + [0.0] * (len(ELEMENTS) + 3)
+                      nonnegative("manifold pressure", P), 0.0] + [0.0] * (len(ELEMENTS) + 4)
         self.pressures = {n: 0.0 for n in ELEMENTS}
         self.mode = (Mode(), False)
         self.events = []
@@ -553,9 +561,11 @@ class PowertrainModel(_Hybrid, _EngineCore):
         acc, info = self.trans.evaluate(w, tm, T_E, T_S, self.pressures)
         dT_S, dw_V, T_L = self.drive.derivatives(
             T_S, w_V, self.params.planetary.R_D * w[pl.CR], stuck)
-        dP = self.eng.dP_m(max(x[IX_PM], 0.0), self.throttle, w[pl.P])
+        u = self.eng.idle_opening(x[IX_IDLE], w[pl.P], self.throttle)
+        dP = self.eng.dP_m(max(x[IX_PM], 0.0), self.throttle, w[pl.P], u)
         return (acc + [dT_S, dw_V, dP, self._lag_rate(x[IX_LAG])] + _dissipation(info, w)
-                + [T_E * w[pl.P], T_L * w_V])
+                + [T_E * w[pl.P], T_L * w_V,
+                   self.eng.idle_rate(x[IX_IDLE], w[pl.P], self.throttle)])
 
     def select_mode(self, t, x, mode):
         tm = self.trans.select_mode(x[:6], mode[0], self.engine_torque(t, x), x[IX_TS],
@@ -609,7 +619,9 @@ class PowertrainModel(_Hybrid, _EngineCore):
         out.update(_vehicle_outputs(w_V, dw_V, T_L, self.params.driveline.tire_radius),
                    shaft_torque=T_S, shaft_torque_rate=dT_S)
         out.update(engine_torque=T_E, manifold_pressure=x[IX_PM], converter_loss=x[IX_CONV],
-                   engine_work=x[IX_WE], load_work=x[IX_WL])
+                   engine_work=x[IX_WE], load_work=x[IX_WL],
+                   idle_air=self.eng.idle_opening(x[IX_IDLE], w[pl.P], self.throttle),
+                   stalled=w[pl.P] < 0.5 * self.en.fire_speed)
         return out
 
     def stored_energy(self) -> float:
@@ -625,7 +637,7 @@ class PowertrainModel(_Hybrid, _EngineCore):
             "signs": [list(s) for s in tm.signs], "stuck": stuck,
             "hist_t": self.hist_t, "hist_m": self.hist_m, "pressures": self.pressures,
             "inputs": [self.throttle, self.spark, self.afr, self.torque_request,
-                       self.request_active]})
+                       self.request_active, self.start]})
 
     def set_state(self, s: dict):
         s = copy.deepcopy(s)
@@ -634,4 +646,4 @@ class PowertrainModel(_Hybrid, _EngineCore):
                      s["stuck"])
         self.hist_t, self.hist_m, self.pressures = s["hist_t"], s["hist_m"], s["pressures"]
         (self.throttle, self.spark, self.afr, self.torque_request,
-         self.request_active) = s["inputs"]
+         self.request_active, self.start) = s["inputs"]

@@ -183,6 +183,32 @@ class Engine:
     request_lag: float = 0.0
     request_min: float = -math.inf
     request_max: float = math.inf
+    # -- standstill, idle and start (ours; not in the thesis, whose engine
+    #    never leaves 650-6000 rpm): see docs/modelling.md, M8 --------------
+    #: the regression's air-free part (friction and pumping, -37 N.m at
+    #: 800 rpm) is scaled by tanh(N / drag_speed): it opposes rotation and
+    #: vanishes at standstill, smoothly (no chattering at zero), rad/s
+    drag_speed: float = 5.0
+    #: combustion needs a turning engine: its torque is scaled by a smoothstep
+    #: from 0 at standstill to 1 at fire_speed (143 rpm, cranking speed), rad/s
+    fire_speed: float = 15.0
+    #: idle-speed control: a bypass (idle air) valve, opening u in [0, 1],
+    #: flow u idle_max_flow through the throttle's pressure-ratio law:
+    #: u = idle_base (with the throttle closed, below idle_throttle: the ECU's
+    #: closed-throttle switch) + a PI controller on engine speed with
+    #: conditional-integration anti-windup; target 650 rpm in gear.  The thesis
+    #: run never closes the throttle nor falls below 673 rpm: the valve stays
+    #: shut there, rad/s
+    idle_speed: float = 650.0 * RPM
+    idle_max_flow: float = 0.020  #: kg/s (a 3.8 L engine idles on about 5 g/s)
+    idle_throttle: float = 1.0  #: deg: the closed-throttle switch
+    idle_base: float = 0.25  #: opening with the throttle closed, before the PI
+    idle_kp: float = 0.005  #: valve opening per rad/s of speed error
+    idle_ki: float = 0.005  #: valve opening per rad/s per s
+    #: starter motor (the Engine FMU's ``start`` input): torque falling
+    #: linearly to zero at starter_speed, N.m and rad/s
+    starter_torque: float = 80.0
+    starter_speed: float = 300.0 * RPM
 
 
 @dataclass(frozen=True)
@@ -210,6 +236,10 @@ class OpenLoop:
     throttle_warmup: float = 12.0  #: deg, first t_warmup seconds
     t_warmup: float = 3.0  #: s
     throttle: float = 70.0  #: deg afterwards
+    #: ours, for scenarios beyond the thesis: from t_tip_out the throttle is
+    #: throttle_tip_out (never in the thesis run)
+    t_tip_out: float = math.inf  #: s
+    throttle_tip_out: float = 0.0  #: deg
     upshift_mph: tuple = (32.3, 52.8, 70.5)  #: 1-2, 2-3, 3-4 shift points
     #: Pa, applied elements.  At 1.2 MPa the second clutch (765 N.m static)
     #: is loaded to 754 N.m at the end of the 2-3 shift and slips at the lock

@@ -73,6 +73,10 @@ class OpenLoopController(SampledController):
         return {1: self.ol.profile_12, 2: self.ol.profile_23, 3: self.ol.profile_34}[g]
 
     def throttle(self, t: float) -> float:
+        """The driver: throttle_warmup, from t_warmup throttle, from t_tip_out
+        throttle_tip_out (chapter 3: 12 deg for 3 s, then 70 deg; no tip-out)."""
+        if t >= self.ol.t_tip_out:
+            return self.ol.throttle_tip_out
         return self.ol.throttle_warmup if t < self.ol.t_warmup else self.ol.throttle
 
     def step(self, t: float, meas: dict, age: float = 0.0) -> dict:

@@ -154,7 +154,7 @@ class System:
 
 class Master:
     def __init__(self, system: System, step_size: float | None = None,
-                 schedule: str = "gauss-seidel", logging: bool = False):
+                 schedule: str = "gauss-seidel", logging: bool = False, overrides=None):
         if schedule not in ("gauss-seidel", "jacobi"):
             raise MasterError(f"unknown schedule {schedule!r}")
         self.sys = system
@@ -164,6 +164,7 @@ class Master:
             raise MasterError(f"step size must be positive (SSD gives {system.step_size!r})")
         self.h = float(h)
         self.logging = logging
+        self.overrides = dict(overrides or {})
         self.fmus = {}
         self.md = {}
         self.vars = {}
@@ -346,7 +347,9 @@ class Master:
 
     def apply_parameters(self):
         """Component-level bindings, then system-level ones ("comp.name"), which
-        win (SSP: a higher level wins; a later binding at one level wins)."""
+        win (SSP: a higher level wins; a later binding at one level wins), then
+        the master's own ``overrides`` ({"comp.name": value}), which win over
+        both (a name that matches no variable is an error there)."""
         values = {}
         for comp, c in self.sys.components.items():
             for b in c["bindings"]:
@@ -357,6 +360,12 @@ class Master:
                 comp, _, var = name.partition(".")
                 if comp in self.sys.components:
                     values[(comp, var)] = val
+        for key, val in self.overrides.items():
+            comp, _, var = key.partition(".")
+            v = self.vars.get(comp, {}).get(var)
+            if v is None or v.causality not in ("parameter", "input"):
+                raise MasterError(f"override {key}: no such parameter or input")
+            values[(comp, var)] = (v.type, val, None)
         for (comp, name), (kind, val, unit) in values.items():
             v = self.vars[comp].get(name)
             if v is None or v.variability == "constant" or v.initial not in (None, "exact", "approx"):
@@ -448,12 +457,13 @@ class Master:
 
 
 def simulate(ssp_path, ssd: str | None = None, stop_time=None, step_size=None,
-             schedule="gauss-seidel", progress=None, logging=False, sink=None):
+             schedule="gauss-seidel", progress=None, logging=False, sink=None, overrides=None):
     """Run an SSD of an .ssp with this master; (columns, rows) (rows empty
     with ``sink``: see :meth:`Master.run`)."""
     system = System(ssp_path, ssd)
     try:
-        m = Master(system, step_size=step_size, schedule=schedule, logging=logging)
+        m = Master(system, step_size=step_size, schedule=schedule, logging=logging,
+                   overrides=overrides)
         if callable(sink):  # a factory: called with the columns
             sink = sink(m.columns())
         return m.run(stop_time=stop_time, progress=progress, sink=sink)

@@ -49,8 +49,11 @@ PARAM_UNITS = {
     "engine.R_air": "J/(kg.K)", "engine.throttle_max_flow": "kg/s", "engine.N_eta_peak": "rad/s",
     "engine.delay_angle": "rad", "engine.delay_min_speed": "rad/s", "engine.spark_advance": "deg",
     "engine.throttle_max": "deg", "engine.request_lag": "s", "engine.request_min": "N.m",
-    "engine.request_max": "N.m", "engine.": "1",
-    "open_loop.throttle": "deg", "open_loop.t_warmup": "s", "open_loop.upshift_mph": "mph",
+    "engine.request_max": "N.m", "engine.drag_speed": "rad/s", "engine.fire_speed": "rad/s",
+    "engine.idle_speed": "rad/s", "engine.idle_max_flow": "kg/s", "engine.idle_kp": "s/rad",
+    "engine.idle_ki": "1/rad", "engine.idle_throttle": "deg", "engine.starter_torque": "N.m", "engine.starter_speed": "rad/s",
+    "engine.": "1",
+    "open_loop.throttle": "deg", "open_loop.t_warmup": "s", "open_loop.t_tip_out": "s", "open_loop.upshift_mph": "mph",
     "open_loop.p_": "Pa", "open_loop.profile": "",
     "closed_loop.T_C2_rate": "N.m/s", "closed_loop.ddT_SD": "N.m/s2", "closed_loop.shift_time": "s",
     "closed_loop.lambda": "1/s", "closed_loop.eta1": "N.m/s2", "closed_loop.phi1": "N.m/s",
@@ -59,6 +62,7 @@ PARAM_UNITS = {
 }
 UNITS["N.m/(rad/s)2"] = dict(kg=1, m=2, rad=-2)
 UNITS["1/s"] = dict(s=-1)
+UNITS["1/rad"] = dict(rad=-1)
 UNITS["N.m/s2"] = dict(kg=1, m=2, s=-4)
 
 
@@ -136,9 +140,10 @@ ENGINE = [
     Var("torque_request_active", "Boolean", "input", "", "deliver torque_request instead of the air-path torque", False),
     Var("spark_advance", "Real", "input", "deg", "spark advance, deg BTDC", 15.0),
     Var("air_fuel_ratio", "Real", "input", "1", "air-fuel ratio", 14.6),
+    Var("start", "Boolean", "input", "", "starter motor on (cranks a stalled engine)", False),
     Var("engine_torque", "Real", "output", "N.m", "engine brake torque",
         depends=("engine_speed", "torque_request", "torque_request_active", "spark_advance",
-                 "air_fuel_ratio")),
+                 "air_fuel_ratio", "start")),
     Var("engine_torque_rate", "Real", "output", "N.m/s",
         "d engine_torque/dt with the inputs held (from the delayed air charge's history)",
         depends=("engine_speed", "torque_request", "torque_request_active", "spark_advance",
@@ -148,6 +153,12 @@ ENGINE = [
         depends=("engine_speed",)),
     Var("engine_work", "Real", "output", "J",
         "work delivered at the crank since start, int engine_torque engine_speed dt"),
+    Var("idle_air", "Real", "output", "1",
+        "idle (bypass) air valve opening 0-1 of the idle-speed controller",
+        depends=("engine_speed", "throttle")),
+    Var("stalled", "Boolean", "output", "",
+        "engine not firing: speed below half the firing speed (a stall)",
+        depends=("engine_speed",)),
     Var("initial_engine_speed", "Real", "parameter", "rad/s",
         "engine speed for the initial steady-state manifold pressure", 800 * RPM),
     Var("initial_throttle", "Real", "parameter", "deg",

@@ -70,12 +70,60 @@ class EnginePhysics:
         en = self.en
         return 1e3 * self.eta_v(max(N, 0.0)) * en.V_d / en.n_cyl * P_m / (en.R_air * en.T_m)
 
-    def dP_m(self, P_m: float, theta: float, N: float) -> float:
-        """Manifold pressure derivative, Pa/s."""
+    def dP_m(self, P_m: float, theta: float, N: float, idle_air: float = 0.0) -> float:
+        """Manifold pressure derivative, Pa/s; ``idle_air`` the bypass valve's
+        opening (0-1), whose flow idle_max_flow follows the throttle's
+        pressure-ratio law."""
         nonnegative("manifold pressure", P_m)
         finite("engine speed", N)
-        return self.k_m * (self.throttle_flow(theta) * self.pressure_factor(P_m)
-                           - self.port_flow(P_m, N))
+        inflow = self.throttle_flow(theta) + idle_air * self.en.idle_max_flow
+        return self.k_m * (inflow * self.pressure_factor(P_m) - self.port_flow(P_m, N))
+
+    def _idle_u(self, x_I, N, theta):
+        en = self.en
+        base = en.idle_base if theta <= en.idle_throttle else 0.0
+        return base + en.idle_kp * (en.idle_speed - N) + x_I
+
+    def idle_opening(self, x_I: float, N: float, theta: float) -> float:
+        """Bypass opening u = clamp(base + kp (N_idle - N) + x_I, 0, 1) of the
+        idle-speed controller, base = idle_base with the throttle closed."""
+        return min(max(self._idle_u(x_I, N, theta), 0.0), 1.0)
+
+    def idle_rate(self, x_I: float, N: float, theta: float) -> float:
+        """dx_I/dt = ki (N_idle - N), stopped while the valve is saturated in
+        the direction the error pushes (conditional-integration anti-windup)."""
+        en = self.en
+        e = en.idle_speed - N
+        u = self._idle_u(x_I, N, theta)
+        if (u >= 1.0 and e > 0.0) or (u <= 0.0 and e < 0.0):
+            return 0.0
+        return en.idle_ki * e
+
+    def combustion_factor(self, N: float) -> float:
+        """0 at standstill (and backwards), 1 from fire_speed: smoothstep."""
+        x = N / self.en.fire_speed
+        if x <= 0.0:
+            return 0.0
+        if x >= 1.0:
+            return 1.0
+        return x * x * (3.0 - 2.0 * x)
+
+    def brake_torque(self, m_a: float, N: float, spark: float, afr: float) -> float:
+        """Engine torque at the crank: the regression split into its air part
+        (dT/dm_a m_a, scaled by :meth:`combustion_factor`) and its air-free part
+        (friction and pumping, negative, evaluated at |N| and scaled by
+        tanh(N / drag_speed): opposes rotation, zero at standstill).  Equal to
+        the regression (:meth:`indicated_torque`) within 1e-5 N.m above 400 rpm."""
+        n = finite("engine speed", N)
+        motoring = self.indicated_torque(0.0, abs(n), spark, afr)
+        air = self.indicated_torque(m_a, abs(n), spark, afr) - motoring
+        return (self.combustion_factor(n) * air
+                + math.tanh(n / self.en.drag_speed) * motoring)
+
+    def starter(self, N: float) -> float:
+        """Starter torque at speed N (while ``start`` is on), N.m."""
+        en = self.en
+        return en.starter_torque * max(0.0, 1.0 - N / en.starter_speed)
 
     def delay(self, N: float) -> float:
         """Induction-to-power delay, s."""
@@ -97,9 +145,11 @@ class EnginePhysics:
         en = self.en
         return en.c_ma + en.c_sama * spark + en.c_sa2ma * spark * spark
 
-    def steady_manifold_pressure(self, theta: float, N: float) -> float:
-        """P_m where throttle flow equals port flow (bisection)."""
-        f = self.throttle_flow(theta)
+    def steady_manifold_pressure(self, theta: float, N: float, idle_air: float | None = None) -> float:
+        """P_m where throttle (and idle air) flow equals port flow (bisection);
+        idle_air default: the idle controller's opening at N with x_I = 0."""
+        u = self.idle_opening(0.0, N, theta) if idle_air is None else idle_air
+        f = self.throttle_flow(theta) + u * self.en.idle_max_flow
         lo, hi = 0.0, self.en.P_amb
         for _ in range(200):
             mid = 0.5 * (lo + hi)
