@@ -33,6 +33,51 @@ from . import ssp as sspmod
 Q = sspmod._q
 
 
+_LABELS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+#: instance name -> its last warnings and errors; instance names echoed
+_MESSAGES: dict = {}
+_ECHO: set = set()
+
+
+def _logger(component, instance, status, category, message):
+    name = instance.decode("utf-8", "replace") if instance else "?"
+    text = message.decode("utf-8", "replace") if message else ""
+    label = _LABELS[status] if 0 <= status < len(_LABELS) else str(status)
+    if status >= 1:
+        msgs = _MESSAGES.setdefault(name, [])
+        msgs.append(f"[{label}] {text}")
+        del msgs[:-20]
+    if name in _ECHO:
+        print(f"[{label}] {name}: {text}")
+
+
+def _make_callbacks():
+    """One fmi2CallbackFunctions for the process, alive as long as it is (an
+    FMU may keep the pointer): its logger keeps each instance's warnings and
+    errors, so that a failed step says why with logging on or off.  No
+    fmpy logger proxy: it keeps one global logger pointer, which a second
+    struct would overwrite (and pythonfmu's messages are plain strings)."""
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(_logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    return cb
+
+
+_CALLBACKS = None
+
+
+def callbacks():
+    global _CALLBACKS
+    if _CALLBACKS is None:
+        _CALLBACKS = _make_callbacks()
+    return _CALLBACKS
+
+
 class MasterError(RuntimeError):
     """A problem with the system: missing FMU, bad connection, loop, failed step."""
 
@@ -169,8 +214,7 @@ class Master:
         self.md = {}
         self.vars = {}
         self._dirs = []
-        self.messages = {}  # instance name -> its last warnings and errors
-        self._cb = self._callbacks()
+        self.messages = _MESSAGES
         try:
             self._load()
             self._check_connections()
@@ -180,40 +224,6 @@ class Master:
             raise
 
     # -- loading and checks ----------------------------------------------
-    def _callbacks(self):
-        """fmi2CallbackFunctions whose logger keeps each instance's warnings
-        and errors (so that a failed step says why, logging on or off) and
-        prints every message when ``logging`` is on."""
-        from ctypes import byref
-
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-
-        labels = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
-
-        def logger(component, instance, status, category, message):
-            name = instance.decode("utf-8", "replace") if instance else "?"
-            text = message.decode("utf-8", "replace") if message else ""
-            if status >= 1:
-                msgs = self.messages.setdefault(name, [])
-                msgs.append(f"[{labels[status] if status < len(labels) else status}] {text}")
-                del msgs[:-20]
-            if self.logging:
-                print(f"[{labels[status] if status < len(labels) else status}] {name}: {text}")
-
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(byref(cb))
-        except Exception:  # the proxy only formats printf arguments; ours are strings
-            pass
-        return cb
-
     def _load(self):
         for comp in self.sys.components:
             path = self.sys.fmu_path(comp)
@@ -222,7 +232,12 @@ class Master:
             self._dirs.append(d)
             f = FMU2Slave(guid=md.guid, unzipDirectory=d,
                           modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp)
-            f.instantiate(callbacks=self._cb, loggingOn=True)
+            _MESSAGES.pop(comp, None)
+            if self.logging:
+                _ECHO.add(comp)
+            else:
+                _ECHO.discard(comp)
+            f.instantiate(callbacks=callbacks(), loggingOn=True)
             self.fmus[comp] = f
             self.md[comp] = md
             self.vars[comp] = {v.name: v for v in md.modelVariables}
