@@ -67,3 +67,23 @@ def test_road_load_of_eq_2_3_2(params):
     d = DrivelinePhysics(params.driveline)
     w_V = 100 / 3.6 / 0.3214  # 100 km/h
     assert d.load_magnitude(w_V) == pytest.approx((158.2 + 4.479e-2 * 100 ** 2) * 0.3214)
+
+
+def test_brake_holds_up_to_its_torque_plus_the_static_road_load(params):
+    T_L0 = params.driveline.load_c0 * params.driveline.tire_radius
+    for brake, moves in ((300.0 - T_L0 + 1.0, False), (300.0 - T_L0 - 1.0, True)):
+        m = DrivelineModel(params, w_V0=0.0)
+        m.set_inputs(T_S=300.0, brake=brake)
+        m.initialize()
+        m.advance(1e-3)
+        assert (m.x[0] > 0.0) is moves
+    # moving: the brake decelerates like a Coulomb load, I_V dw = T_S - T_L - brake
+    m = DrivelineModel(params, w_V0=20.0)
+    m.set_inputs(T_S=0.0, brake=500.0)
+    m.initialize()
+    a = m.outputs()["wheel_acceleration"]
+    from hm440.physics.driveline import DrivelinePhysics
+    T_L = DrivelinePhysics(params.driveline).load_magnitude(20.0)
+    assert a == pytest.approx(-(T_L + 500.0) / params.driveline.I_V, rel=1e-12)
+    with pytest.raises(ValueError, match="brake torque"):
+        m.set_inputs(brake=-1.0)

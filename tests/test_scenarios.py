@@ -22,6 +22,10 @@ IDLE = DEFAULT.engine.idle_speed
 SCENARIOS = {
     # 70 deg launch, throttle closed at 4 s (12.5 mph, 1st gear)
     "tip-out in 1st": ({"open_loop.t_tip_out": 4.0, "open_loop.throttle_tip_out": 0.0}, 40.0),
+    # the same, and the driver brakes (400 N.m at the wheels) from 10 s
+    "tip-out in 1st and brake": ({"open_loop.t_tip_out": 4.0, "open_loop.throttle_tip_out": 0.0,
+                                  "open_loop.t_brake": 10.0, "open_loop.brake_torque": 400.0},
+                                 30.0),
     # closed at 8 s, after the 1-2 shift (40 mph, 2nd gear)
     "tip-out in 2nd": ({"open_loop.t_tip_out": 8.0, "open_loop.throttle_tip_out": 0.0}, 30.0),
     # 0 deg from rest, 1st gear applied, 60 s
@@ -68,6 +72,30 @@ def test_tip_out_in_first_idles_and_never_rolls_back():
     # the car coasts down towards the creep speed the idling converter holds
     v = r["driveline.vehicle_speed_mph"]
     assert v[t > 4.5].max() > 13.0 and v[-1] < 7.0 and np.all(np.diff(v[t > 10.0]) < 1e-3)
+
+
+def test_tip_out_in_first_brake_to_a_stop_engine_idles():
+    """Tip-out, coast, brake: the car stops at a located zero crossing and
+    stays (the brake and the static road load hold the idling converter's
+    creep torque), never rolls back; the engine idles against the stalled
+    converter.
+
+    Known model limit (docs/modelling.md, M5/M6): held at rest, the gearbox
+    rings on the undamped shaft with slowly growing amplitude (20 N.m p-p
+    after the stop, 180 N.m after a minute): the thesis's turbine polynomial
+    has dT_T/dw_T = c2 w_P > 0 for w_T below 0.029 w_P, a slight negative
+    damping right at stall, and the thesis's driveline has no damping.  Pinned
+    here (regression, not thesis) at what the first 10 s after the stop reach."""
+    r, log = scenario("tip-out in 1st and brake")
+    t, w_V, w_E = r.t, r["driveline.wheel_speed"], r["transmission.engine_speed"]
+    assert np.all(w_V >= 0.0) and w_E.min() > 500 * RPM
+    stop = float(t[np.argmax((w_V == 0.0) & (t > 10.0))])
+    assert 10.0 < stop < 25.0
+    assert np.all(w_V[t >= stop] == 0.0)
+    assert np.all(np.abs(w_E[t > stop + 3.0] - IDLE) < 10 * RPM)
+    T_S = r["transmission.shaft_torque"][t > stop]
+    assert 0.0 < T_S.min() and T_S.max() < 400.0 + 50.8  # held: the brake never slips
+    assert np.ptp(r["transmission.shaft_torque"][t > 27.0]) < 40.0  # measured 27.4 N.m
 
 
 def test_tip_out_in_second_brakes_with_the_engine():
@@ -190,3 +218,19 @@ def test_cosimulated_scenarios_match_the_monolithic(built, name, stop):
         assert a == pytest.approx(b, rel=2e-3), (t, a / RPM, b / RPM)
         a, b = cs.at("driveline.vehicle_speed_mph", t), ref.at("driveline.vehicle_speed_mph", t)
         assert a == pytest.approx(b, rel=2e-3), (t, a, b)
+
+
+def test_cosimulated_tip_out_in_second(built):
+    from hm440.cosim.master import simulate
+
+    vals, stop = SCENARIOS["tip-out in 2nd"]
+    cols, rows = simulate(built["HM440.ssp"], stop_time=stop,
+                          overrides={f"controller.{k}": v for k, v in vals.items()})
+    cs = Run(cols, rows)
+    ref, _ = scenario("tip-out in 2nd")
+    assert cs["transmission.engine_speed"].min() > 600 * RPM
+    late = cs.t > 10.0
+    assert np.all(cs["transmission.shaft_torque"][late] < 0.0)
+    for t in (9.0, 20.0, stop):
+        for c in ("transmission.engine_speed", "driveline.vehicle_speed_mph"):
+            assert cs.at(c, t) == pytest.approx(ref.at(c, t), rel=2e-3), (c, t)

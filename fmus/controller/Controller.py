@@ -35,7 +35,7 @@ class Controller(_slave.Hm440Slave):
         cmd = self._decision[0]
         out = {"throttle": cmd["throttle"], "shift_phase": cmd["shift_phase"],
                "gear_command": cmd["gear_command"]}
-        for k in ("torque_request", "T_SD", "dw_tD", "eps1", "eps2"):
+        for k in ("torque_request", "T_SD", "dw_tD", "eps1", "eps2", "brake_torque"):
             out[k] = cmd.get(k, 0.0)
         out["torque_request_active"] = cmd.get("torque_request_active", False)
         out.update({f"p_{n}": cmd["pressures"][n] for n in ELEMENTS})

@@ -16,7 +16,7 @@ class Driveline(_slave.Hm440Slave):
         return _models.DrivelineModel(params, w_V0=p["initial_wheel_speed"])
 
     def apply_inputs(self, m, u):
-        m.set_inputs(T_S=u["shaft_torque"], dT_S=u["shaft_torque_rate"])
+        m.set_inputs(T_S=u["shaft_torque"], dT_S=u["shaft_torque_rate"], brake=u["brake_torque"])
 
     def read_outputs(self, m, u):
         return m.outputs()

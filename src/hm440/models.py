@@ -254,16 +254,19 @@ class DrivelineModel(_Hybrid):
         self.x = [finite("initial wheel speed", w_V0), 0.0, 0.0]
         self.T_S = 0.0
         self.dT_S = 0.0
+        self.brake = 0.0
         self.t_in = self.t
         self.mode = False  # stuck at rest
         self.direction = 1.0  # sign of motion, frozen per step (select_mode)
         self.events = []
 
-    def set_inputs(self, T_S=None, dT_S=None):
+    def set_inputs(self, T_S=None, dT_S=None, brake=None):
         if T_S is not None:
             self.T_S = finite("shaft torque", T_S)
         if dT_S is not None:
             self.dT_S = finite("shaft torque rate", dT_S)
+        if brake is not None:
+            self.brake = nonnegative("brake torque", brake)
         self.t_in = self.t  # the inputs apply from now
 
     def shaft_torque(self, t) -> float:
@@ -279,13 +282,13 @@ class DrivelineModel(_Hybrid):
 
     def derivatives(self, t, x, mode):
         T_S = self.shaft_torque(t)
-        dw, T_L = self.phys.vehicle_derivatives(T_S, x[0], mode, self.direction)
+        dw, T_L = self.phys.vehicle_derivatives(T_S, x[0], mode, self.direction, self.brake)
         return [dw, T_L * x[0], T_S * x[0]]
 
     def select_mode(self, t, x, mode):
         T_S = self.shaft_torque(t)
         self.direction = math.copysign(1.0, x[0] if x[0] != 0.0 else T_S)
-        return self.phys.is_stuck(x[0], T_S)
+        return self.phys.is_stuck(x[0], T_S, self.brake)
 
     def guards(self, t, x, mode):
         if mode:
@@ -301,25 +304,25 @@ class DrivelineModel(_Hybrid):
     def on_event(self, t, x, mode, keys):
         x = list(x)
         x[0] = 0.0  # the car comes to rest; static road load from here on
-        return x, self.phys.is_stuck(0.0, self.shaft_torque(t))
+        return x, self.phys.is_stuck(0.0, self.shaft_torque(t), self.brake)
 
     def outputs(self) -> dict:
         """Outputs for the shaft torque given now (vehicle_acceleration and,
         at rest, load_torque depend on it)."""
         w_V, T_S = self.x[0], self.shaft_torque(self.t)
-        stuck = self.phys.is_stuck(w_V, T_S)  # the mode the next step starts in
-        dw, T_L = self.phys.vehicle_derivatives(T_S, w_V, stuck)
+        stuck = self.phys.is_stuck(w_V, T_S, self.brake)  # the mode the next step starts in
+        dw, T_L = self.phys.vehicle_derivatives(T_S, w_V, stuck, brake=self.brake)
         out = _vehicle_outputs(w_V, dw, T_L, self.params.driveline.tire_radius)
         out.update(wheel_acceleration=dw, load_work=self.x[1], shaft_work=self.x[2])
         return out
 
     def get_state(self) -> dict:
         return {"t": self.t, "x": list(self.x), "stuck": self.mode,
-                "inputs": [self.T_S, self.dT_S, self.t_in]}
+                "inputs": [self.T_S, self.dT_S, self.t_in, self.brake]}
 
     def set_state(self, s: dict):
         self.t, self.x, self.mode = s["t"], list(s["x"]), s["stuck"]
-        self.T_S, self.dT_S, self.t_in = s["inputs"]
+        self.T_S, self.dT_S, self.t_in, self.brake = s["inputs"]
 
 
 class _EngineCore:
@@ -535,14 +538,18 @@ class PowertrainModel(_Hybrid, _EngineCore):
         self.x = w + [finite("initial shaft torque", T_S0), finite("initial wheel speed", w_V0),
                       nonnegative("manifold pressure", P), 0.0] + [0.0] * (len(ELEMENTS) + 4)
         self.pressures = {n: 0.0 for n in ELEMENTS}
+        self.brake = 0.0
+        self.direction = 1.0
         self.mode = (Mode(), False)
         self.events = []
 
-    def set_inputs(self, pressures=None, **kw):
+    def set_inputs(self, pressures=None, brake=None, **kw):
         if pressures is not None:
             merged = dict(self.pressures)
             merged.update(pressures)
             self.pressures = check_pressures(merged)
+        if brake is not None:
+            self.brake = nonnegative("brake torque", brake)
         self._set_engine_inputs(**kw)
 
     def initialize(self):
@@ -560,7 +567,7 @@ class PowertrainModel(_Hybrid, _EngineCore):
         T_S, w_V = x[IX_TS], x[IX_WV]
         acc, info = self.trans.evaluate(w, tm, T_E, T_S, self.pressures)
         dT_S, dw_V, T_L = self.drive.derivatives(
-            T_S, w_V, self.params.planetary.R_D * w[pl.CR], stuck)
+            T_S, w_V, self.params.planetary.R_D * w[pl.CR], stuck, self.brake, self.direction)
         u = self.eng.idle_opening(x[IX_IDLE], w[pl.P], self.throttle)
         dP = self.eng.dP_m(max(x[IX_PM], 0.0), self.throttle, w[pl.P], u)
         return (acc + [dT_S, dw_V, dP, self._lag_rate(x[IX_LAG])] + _dissipation(info, w)
@@ -570,7 +577,9 @@ class PowertrainModel(_Hybrid, _EngineCore):
     def select_mode(self, t, x, mode):
         tm = self.trans.select_mode(x[:6], mode[0], self.engine_torque(t, x), x[IX_TS],
                                     self.pressures)
-        return (tm, self.drive.is_stuck(x[IX_WV], x[IX_TS]))
+        # the road load's direction, frozen for the step (see DrivelineModel)
+        self.direction = math.copysign(1.0, x[IX_WV] if x[IX_WV] != 0.0 else x[IX_TS])
+        return (tm, self.drive.is_stuck(x[IX_WV], x[IX_TS], self.brake))
 
     def guards(self, t, x, mode):
         g = self.trans.guards(x[:6], mode[0], self.pressures)
@@ -592,7 +601,7 @@ class PowertrainModel(_Hybrid, _EngineCore):
         tm, stuck = mode
         if "w_V" in keys:
             x[IX_WV] = 0.0
-            stuck = self.drive.is_stuck(0.0, x[IX_TS])
+            stuck = self.drive.is_stuck(0.0, x[IX_TS], self.brake)
         tkeys = [k for k in keys if k != "w_V"]
         if tkeys:
             w, tm, losses = self.trans.lock_up(x[:6], tm, self.engine_torque(t, x),
@@ -613,7 +622,7 @@ class PowertrainModel(_Hybrid, _EngineCore):
         T_S, w_V = x[IX_TS], x[IX_WV]
         _, info = self.trans.evaluate(w, tm, T_E, T_S, self.pressures)
         dT_S, dw_V, T_L = self.drive.derivatives(
-            T_S, w_V, self.params.planetary.R_D * w[pl.CR], stuck)
+            T_S, w_V, self.params.planetary.R_D * w[pl.CR], stuck, self.brake)
         out = _gearbox_outputs(self.trans, self.params.planetary.R_D, w, tm, info,
                                x[IX_E:IX_E + len(ELEMENTS)])
         out.update(_vehicle_outputs(w_V, dw_V, T_L, self.params.driveline.tire_radius),
@@ -636,6 +645,7 @@ class PowertrainModel(_Hybrid, _EngineCore):
             "t": self.t, "x": self.x, "locked": sorted(tm.locked),
             "signs": [list(s) for s in tm.signs], "stuck": stuck,
             "hist_t": self.hist_t, "hist_m": self.hist_m, "pressures": self.pressures,
+            "brake": self.brake,
             "inputs": [self.throttle, self.spark, self.afr, self.torque_request,
                        self.request_active, self.start]})
 
@@ -645,5 +655,6 @@ class PowertrainModel(_Hybrid, _EngineCore):
         self.mode = (Mode(frozenset(s["locked"]), tuple(tuple(v) for v in s["signs"])),
                      s["stuck"])
         self.hist_t, self.hist_m, self.pressures = s["hist_t"], s["hist_m"], s["pressures"]
+        self.brake = s["brake"]
         (self.throttle, self.spark, self.afr, self.torque_request,
          self.request_active, self.start) = s["inputs"]

@@ -240,6 +240,9 @@ class OpenLoop:
     #: throttle_tip_out (never in the thesis run)
     t_tip_out: float = math.inf  #: s
     throttle_tip_out: float = 0.0  #: deg
+    #: and from t_brake the service brake at the wheels, brake_torque
+    t_brake: float = math.inf  #: s
+    brake_torque: float = 0.0  #: N.m
     upshift_mph: tuple = (32.3, 52.8, 70.5)  #: 1-2, 2-3, 3-4 shift points
     #: Pa, applied elements.  At 1.2 MPa the second clutch (765 N.m static)
     #: is loaded to 754 N.m at the end of the 2-3 shift and slips at the lock

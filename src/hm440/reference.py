@@ -26,7 +26,8 @@ TRANSMISSION_OUT = (
     + ("gear", "tc_mode", "shaft_torque", "shaft_torque_rate"))
 DRIVELINE_OUT = ("wheel_speed", "vehicle_speed", "vehicle_speed_mph", "vehicle_acceleration",
                  "load_torque")
-CONTROLLER_OUT = ("throttle",) + tuple(f"p_{n}" for n in ELEMENTS) + ("shift_phase",)
+CONTROLLER_OUT = ("throttle",) + tuple(f"p_{n}" for n in ELEMENTS) + ("shift_phase",
+                                                                     "brake_torque")
 CLOSED_LOOP_OUT = ("torque_request", "T_SD", "dw_tD", "eps1", "eps2")
 
 COLUMNS = (["time"] + [f"engine.{v}" for v in ENGINE_OUT]
@@ -38,7 +39,8 @@ COLUMNS = (["time"] + [f"engine.{v}" for v in ENGINE_OUT]
 def _row(t, out, cmd):
     row = [t] + [out[v] for v in ENGINE_OUT] + [out[v] for v in TRANSMISSION_OUT]
     row += [out[v] for v in DRIVELINE_OUT]
-    row += [cmd["throttle"]] + [cmd["pressures"][n] for n in ELEMENTS] + [cmd["shift_phase"]]
+    row += ([cmd["throttle"]] + [cmd["pressures"][n] for n in ELEMENTS]
+            + [cmd["shift_phase"], cmd.get("brake_torque", 0.0)])
     return [float(v) for v in row]
 
 
@@ -71,7 +73,8 @@ def open_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None 
             n_stop = min(n_stop, int(round((t_end4 + after_last_shift) / h)))
         if k >= n_stop:
             break
-        m.set_inputs(pressures=cmd["pressures"], throttle=cmd["throttle"])
+        m.set_inputs(pressures=cmd["pressures"], throttle=cmd["throttle"],
+                     brake=cmd["brake_torque"])
         m.advance(h)
         k += 1
         if progress and t >= next_report:

@@ -125,7 +125,12 @@ class OpenLoopController(SampledController):
             for n in self.released:
                 p[n] = 0.0
         return {"throttle": self.throttle(t), "pressures": p, "shift_phase": self.phase,
-                "gear_command": g}
+                "gear_command": g, "brake_torque": self.brake(t)}
+
+    def brake(self, t: float) -> float:
+        """The driver's service brake: brake_torque from t_brake (never in
+        the thesis run)."""
+        return self.ol.brake_torque if t >= self.ol.t_brake else 0.0
 
     def get_state(self) -> dict:
         return {"gear": self.gear, "phase": self.phase, "shift_start": self.shift_start,

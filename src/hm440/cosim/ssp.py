@@ -56,6 +56,7 @@ def connections() -> list[tuple[str, str, str, str]]:
     c = [("controller", "throttle", "engine", "throttle"),
          ("controller", "torque_request", "engine", "torque_request"),
          ("controller", "torque_request_active", "engine", "torque_request_active"),
+         ("controller", "brake_torque", "driveline", "brake_torque"),
          ("transmission", "engine_speed", "engine", "engine_speed"),
          ("transmission", "engine_acceleration", "engine", "engine_acceleration"),
          ("engine", "engine_torque", "transmission", "engine_torque"),

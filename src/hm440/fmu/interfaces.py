@@ -53,7 +53,8 @@ PARAM_UNITS = {
     "engine.idle_speed": "rad/s", "engine.idle_max_flow": "kg/s", "engine.idle_kp": "s/rad",
     "engine.idle_ki": "1/rad", "engine.idle_throttle": "deg", "engine.starter_torque": "N.m", "engine.starter_speed": "rad/s",
     "engine.": "1",
-    "open_loop.throttle": "deg", "open_loop.t_warmup": "s", "open_loop.t_tip_out": "s", "open_loop.upshift_mph": "mph",
+    "open_loop.throttle": "deg", "open_loop.t_warmup": "s", "open_loop.t_tip_out": "s", "open_loop.t_brake": "s",
+    "open_loop.brake_torque": "N.m", "open_loop.upshift_mph": "mph",
     "open_loop.p_": "Pa", "open_loop.profile": "",
     "closed_loop.T_C2_rate": "N.m/s", "closed_loop.ddT_SD": "N.m/s2", "closed_loop.shift_time": "s",
     "closed_loop.lambda": "1/s", "closed_loop.eta1": "N.m/s2", "closed_loop.phi1": "N.m/s",
@@ -224,6 +225,9 @@ TRANSMISSION = [
 
 DRIVELINE = [
     Var("shaft_torque", "Real", "input", "N.m", "output shaft torque T_S", 0.0),
+    Var("brake_torque", "Real", "input", "N.m",
+        "service brake torque at the wheels, >= 0 (opposes motion; holds the car at rest up to "
+        "it plus the static road load)", 0.0),
     Var("shaft_torque_rate", "Real", "input", "N.m/s",
         "rate of shaft_torque over the coming step: T_S is ramped with it from the step "
         "start (0: held)", 0.0),
@@ -231,11 +235,13 @@ DRIVELINE = [
     Var("vehicle_speed", "Real", "output", "m/s", "vehicle speed"),
     Var("vehicle_speed_mph", "Real", "output", "mph", "vehicle speed in mph"),
     Var("vehicle_acceleration", "Real", "output", "m/s2",
-        "vehicle acceleration (T_S - T_L) r / I_V", depends=("shaft_torque",)),
+        "vehicle acceleration (T_S - T_L) r / I_V", depends=("shaft_torque", "brake_torque")),
     Var("wheel_acceleration", "Real", "output", "rad/s2",
-        "wheel acceleration dw_V/dt = (T_S - T_L) / I_V (eq. 2.3.4)", depends=("shaft_torque",)),
+        "wheel acceleration dw_V/dt = (T_S - T_L) / I_V (eq. 2.3.4)",
+        depends=("shaft_torque", "brake_torque")),
     Var("load_torque", "Real", "output", "N.m",
-        "road load torque T_L (eq. 2.3.2; at rest it balances T_S)", depends=("shaft_torque",)),
+        "road load torque T_L (eq. 2.3.2) plus the brake; at rest it balances T_S",
+        depends=("shaft_torque", "brake_torque")),
     Var("load_work", "Real", "output", "J", "road-load work since start, int T_L w_V dt"),
     Var("shaft_work", "Real", "output", "J",
         "work received through the shaft since start, int shaft_torque wheel_speed dt"),
@@ -265,6 +271,8 @@ CONTROLLER = [
     Var("torque_request_active", "Boolean", "output", "", "engine torque request active",
         depends=tuple(_C_IN)),
     Var("shift_phase", "Integer", "output", "", "0 none, 1 torque phase, 2 inertia phase",
+        depends=tuple(_C_IN)),
+    Var("brake_torque", "Real", "output", "N.m", "driver's service brake command",
         depends=tuple(_C_IN)),
     Var("gear_command", "Integer", "output", "", "gear the controller is in or shifting from",
         depends=tuple(_C_IN)),
@@ -327,6 +335,6 @@ def checker(var: Var):
     """The validation rule of an input or parameter: (kind, lo, hi)."""
     if var.name in ("throttle", "initial_throttle"):
         return ("range", 0.0, 90.0)
-    if var.unit == "Pa" or var.name.startswith("p_"):
+    if var.unit == "Pa" or var.name.startswith("p_") or var.name.endswith("brake_torque"):
         return ("nonnegative", 0.0, None)
     return ("finite", None, None)

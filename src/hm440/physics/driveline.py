@@ -28,20 +28,22 @@ class DrivelinePhysics:
         v_kph = abs(w_V) * self.dl.tire_radius * 3.6
         return (self.dl.load_c0 + self.dl.load_c2 * v_kph * v_kph) * self.dl.tire_radius
 
-    def is_stuck(self, w_V: float, T_S: float) -> bool:
-        """At rest and the shaft torque within the static road load."""
-        return abs(w_V) <= self.eps and abs(T_S) <= self.T_L0
+    def is_stuck(self, w_V: float, T_S: float, brake: float = 0.0) -> bool:
+        """At rest and the shaft torque within the static road load (plus the
+        service brake's torque, ours: not in the thesis)."""
+        return abs(w_V) <= self.eps and abs(T_S) <= self.T_L0 + brake
 
-    def load_torque(self, w_V: float, T_S: float, stuck: bool) -> float:
-        """T_L acting against the vehicle, N.m (signed like the motion)."""
+    def load_torque(self, w_V: float, T_S: float, stuck: bool, brake: float = 0.0) -> float:
+        """T_L acting against the vehicle, N.m (signed like the motion): the
+        road load of eq. 2.3.2 plus the brake, both Coulomb-like."""
         if stuck:
             return T_S  # static: balances the shaft exactly
         if abs(w_V) <= self.eps:
-            return math.copysign(self.T_L0, T_S)  # breakaway from rest
-        return math.copysign(self.load_magnitude(w_V), w_V)
+            return math.copysign(self.T_L0 + brake, T_S)  # breakaway from rest
+        return math.copysign(self.load_magnitude(w_V) + brake, w_V)
 
     def vehicle_derivatives(self, T_S: float, w_V: float, stuck: bool,
-                            direction: float | None = None):
+                            direction: float | None = None, brake: float = 0.0):
         """(dw_V/dt, T_L) of eq. 2.3.4, I_V dw_V/dt = T_S - T_L: the vehicle
         side of the shaft.  ``direction``: the sign of motion frozen for the
         step (as the clutches' friction directions are): the road load's
@@ -50,15 +52,16 @@ class DrivelinePhysics:
         finite("shaft torque T_S", T_S)
         finite("vehicle wheel speed w_V", w_V)
         if direction is not None and not stuck and abs(w_V) > self.eps:
-            T_L = math.copysign(self.load_magnitude(w_V), direction)
+            T_L = math.copysign(self.load_magnitude(w_V) + brake, direction)
         else:
-            T_L = self.load_torque(w_V, T_S, stuck)
+            T_L = self.load_torque(w_V, T_S, stuck, brake)
         dw_V = 0.0 if stuck else (T_S - T_L) / self.I_V  # eq. 2.3.4
         return dw_V, T_L
 
-    def derivatives(self, T_S: float, w_V: float, w_o: float, stuck: bool):
+    def derivatives(self, T_S: float, w_V: float, w_o: float, stuck: bool,
+                    brake: float = 0.0, direction: float | None = None):
         """(dT_S/dt, dw_V/dt, T_L): eqs. 2.3.3 (as dT_S/dt = k (w_o - w_V))
         and 2.3.4."""
         finite("transmission output speed w_o", w_o)
-        dw_V, T_L = self.vehicle_derivatives(T_S, w_V, stuck)
+        dw_V, T_L = self.vehicle_derivatives(T_S, w_V, stuck, direction, brake)
         return self.dl.k * (w_o - w_V), dw_V, T_L  # eq. 2.3.3
