@@ -234,3 +234,21 @@ def test_cosimulated_tip_out_in_second(built):
     for t in (9.0, 20.0, stop):
         for c in ("transmission.engine_speed", "driveline.vehicle_speed_mph"):
             assert cs.at(c, t) == pytest.approx(ref.at(c, t), rel=2e-3), (c, t)
+
+
+def test_cosimulated_part_throttle_first_shift(built):
+    """30 deg through the FMUs to 25 s: the 1-2 shift at 32.3 mph as in the
+    monolithic run."""
+    from hm440.analysis import shift_events
+    from hm440.cosim.master import simulate
+
+    vals, _ = SCENARIOS["part throttle 30 deg"]
+    cols, rows = simulate(built["HM440.ssp"], stop_time=25.0,
+                          overrides={f"controller.{k}": v for k, v in vals.items()})
+    cs = Run(cols, rows)
+    ref, log = scenario("part throttle 30 deg")
+    ev = shift_events(cs)[0]
+    t_ref = [e[0] for e in log if e[1] == "end" and e[2] == 1][0]
+    assert ev["end_time"] == pytest.approx(t_ref, abs=3e-3)
+    assert cs.at("driveline.vehicle_speed_mph", 25.0) == pytest.approx(
+        ref.at("driveline.vehicle_speed_mph", 25.0), rel=2e-3)
