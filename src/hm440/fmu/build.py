@@ -18,6 +18,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import uuid
 import zipfile
 
 from lxml import etree
@@ -104,7 +105,14 @@ def _unit_definitions(units) -> etree._Element:
     for u in sorted(units):
         e = etree.SubElement(ud, "Unit", name=u)
         etree.SubElement(e, "BaseUnit", **interfaces.unit_attributes(u))
+        if u in interfaces.DISPLAY_UNITS:
+            d, f = interfaces.DISPLAY_UNITS[u]
+            etree.SubElement(e, "DisplayUnit", name=d, factor=repr(f))
     return ud
+
+
+def _number(x) -> str:
+    return repr(float(x)) if isinstance(x, float) else str(x)
 
 
 def complete_model_description(xml: bytes, name: str) -> bytes:
@@ -130,6 +138,14 @@ def complete_model_description(xml: bytes, name: str) -> bytes:
         if v.type == "Real":
             child.set("unit", v.unit)
             units.add(v.unit)
+            if v.unit in interfaces.DISPLAY_UNITS:
+                child.set("displayUnit", interfaces.DISPLAY_UNITS[v.unit][0])
+        lo, hi = interfaces.bounds(v)
+        if v.type in ("Real", "Integer"):
+            if lo is not None:
+                child.set("min", _number(lo))
+            if hi is not None:
+                child.set("max", _number(hi))
     missing = set(table) - set(index)
     if missing:
         raise BuildError(f"{name}: not registered: {sorted(missing)}")
@@ -155,14 +171,41 @@ def complete_model_description(xml: bytes, name: str) -> bytes:
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
+def content_guid(entries: dict) -> str:
+    """A GUID from the FMU's content (every file, the model description with
+    its guid and timestamp removed): the same sources give the same GUID, a
+    changed model a new one."""
+    h = hashlib.sha256()
+    for name in sorted(entries):
+        h.update(name.encode() + b"\0" + entries[name] + b"\0")
+    return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=5)) + "}"
+
+
 def _postprocess(src: pathlib.Path, dst: pathlib.Path, name: str):
-    tmp = dst.with_suffix(".fmu.tmp")
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+    """Complete the model description, give it a content GUID and write the
+    zip reproducibly (sorted entries, fixed timestamps and modes): building
+    the same sources twice gives the same bytes."""
+    entries = {}
+    with zipfile.ZipFile(src) as zin:
         for item in zin.infolist():
-            data = zin.read(item.filename)
-            if item.filename == "modelDescription.xml":
-                data = complete_model_description(data, name)
-            zout.writestr(item.filename.replace("\\", "/"), data)
+            if item.is_dir():
+                continue
+            entries[item.filename.replace("\\", "/")] = zin.read(item.filename)
+    md = etree.fromstring(complete_model_description(entries["modelDescription.xml"], name))
+    md.attrib.pop("generationDateAndTime", None)
+    md.set("guid", "")
+    entries["modelDescription.xml"] = etree.tostring(md, xml_declaration=True, encoding="UTF-8",
+                                                     pretty_print=True)
+    md.set("guid", content_guid(entries))
+    entries["modelDescription.xml"] = etree.tostring(md, xml_declaration=True, encoding="UTF-8",
+                                                     pretty_print=True)
+    tmp = dst.with_suffix(".fmu.tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+        for fn in sorted(entries):
+            info = zipfile.ZipInfo(fn, date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = (0o755 if fn.startswith("binaries/") else 0o644) << 16
+            zout.writestr(info, entries[fn])
     tmp.replace(dst)
 
 

@@ -25,6 +25,25 @@ class Var:
     variability: str = ""  # default: continuous Real, discrete others, fixed parameters
 
 
+#: min/max of bounded variables (written into modelDescription.xml; the FMUs
+#: also enforce the inputs' and parameters' at run time)
+BOUNDS = {"throttle": (0.0, 90.0), "initial_throttle": (0.0, 90.0),
+          "brake_torque": (0.0, None), "idle_air": (0.0, 1.0),
+          "control_mode": (0, 1), "initial_gear": (1, 4), "gear": (-1, 4), "gear_command": (1, 4),
+          "tc_mode": (0, 2), "shift_phase": (0, 2)}
+#: display units: {unit: (display unit, factor)} (display = factor x value)
+DISPLAY_UNITS = {"rad/s": ("rpm", 60.0 / (2.0 * 3.141592653589793)), "Pa": ("bar", 1e-5),
+                 "m/s": ("km/h", 3.6)}
+
+
+def bounds(var) -> tuple:
+    """(min, max) of a variable, None where unbounded."""
+    if var.name in BOUNDS:
+        return BOUNDS[var.name]
+    if var.name.startswith("p_") or (var.unit == "Pa" and var.causality == "input"):
+        return (0.0, None)
+    return (None, None)
+
 #: unit name -> SI base-unit exponents (kg, m, s, rad) and factor
 UNITS = {
     "rad/s": dict(s=-1, rad=1), "N.m": dict(kg=1, m=2, s=-2), "Pa": dict(kg=1, m=-1, s=-2),
@@ -36,6 +55,7 @@ UNITS = {
     "K": dict(K=1), "J/(kg.K)": dict(m=2, s=-2, K=-1), "kg/s": dict(kg=1, s=-1),
     "Pa/s": dict(kg=1, m=-1, s=-3), "s/rad": dict(s=1, rad=-1), "N": dict(kg=1, m=1, s=-2),
     "N.h2/km2": dict(kg=1, m=-1, factor=12960.0), "rad/s2": dict(s=-2, rad=1),
+    "g": dict(kg=1, factor=0.001),
 }
 
 #: units of the core parameters by dotted name (flatten(params)); tuples are
@@ -150,7 +170,7 @@ ENGINE = [
         depends=("engine_speed", "torque_request", "torque_request_active", "spark_advance",
                  "air_fuel_ratio")),
     Var("manifold_pressure", "Real", "output", "Pa", "intake manifold pressure"),
-    Var("air_charge", "Real", "output", "1", "cylinder air charge per intake event, g",
+    Var("air_charge", "Real", "output", "g", "cylinder air charge per intake event",
         depends=("engine_speed",)),
     Var("engine_work", "Real", "output", "J",
         "work delivered at the crank since start, int engine_torque engine_speed dt"),

@@ -37,7 +37,8 @@ class Hm440Slave(Fmi2Slave):
     author = "HM440 FMU set"
     license = "see the project README"
     version = __version__
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.001)
+    #: the chapter-3 run each FMU is part of: 25 s at the thesis's 1 ms
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=25.0, step_size=0.001)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

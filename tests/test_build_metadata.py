@@ -1,0 +1,45 @@
+"""Honest, reproducible FMU metadata: the same sources build to the same
+bytes (fixed zip timestamps, a GUID from the content), bounded variables carry
+min/max, speeds and pressures carry display units, units are right."""
+import zipfile
+
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+from lxml import etree
+
+from hm440.fmu.build import build_all
+
+NAMES = ("Engine", "Transmission", "Driveline", "Controller")
+
+
+def test_building_twice_gives_identical_bytes_and_guids(built, tmp_path):
+    again = build_all(tmp_path / "fmus", progress=lambda *a: None)
+    for f in again:
+        first = built["fmus"] / f.name
+        assert f.read_bytes() == first.read_bytes(), f.name
+    guids = {read_model_description(str(built["fmus"] / f"{n}.fmu")).guid for n in NAMES}
+    assert len(guids) == 4  # one per FMU, and stable across builds (above)
+
+
+def test_min_max_display_units_and_default_experiment(built):
+    for n in NAMES:
+        p = built["fmus"] / f"{n}.fmu"
+        assert validate_fmu(str(p)) == [], n
+        root = etree.fromstring(zipfile.ZipFile(p).read("modelDescription.xml"))
+        assert root.get("generationDateAndTime") is None
+        de = root.find("DefaultExperiment")
+        assert float(de.get("stopTime")) == 25.0 and float(de.get("stepSize")) == 0.001
+        sv = {s.get("name"): s[0] for s in root.iter("ScalarVariable")}
+        units = {u.get("name"): u for u in root.iter("Unit")}
+        if "rad/s" in units:
+            d = units["rad/s"].find("DisplayUnit")
+            assert d.get("name") == "rpm" and abs(float(d.get("factor")) - 9.5492966) < 1e-6
+        if n == "Engine":
+            assert (sv["throttle"].get("min"), sv["throttle"].get("max")) == ("0.0", "90.0")
+            assert sv["air_charge"].get("unit") == "g"
+            assert sv["engine_speed"].get("displayUnit") == "rpm"
+        if n == "Transmission":
+            assert sv["p_C2"].get("min") == "0.0" and sv["p_C2"].get("displayUnit") == "bar"
+            assert (sv["gear"].get("min"), sv["gear"].get("max")) == ("-1", "4")
+        if n == "Controller":
+            assert (sv["control_mode"].get("min"), sv["control_mode"].get("max")) == ("0", "1")
