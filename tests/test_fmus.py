@@ -57,6 +57,8 @@ class Fmu:
                 self.f.setInteger([var.valueReference], [int(v)])
             elif var.type == "Boolean":
                 self.f.setBoolean([var.valueReference], [bool(v)])
+            else:
+                self.f.setString([var.valueReference], [str(v)])
 
     def get(self, *names):
         out = []
@@ -506,3 +508,18 @@ def test_closed_loop_controller_fmu_equals_the_core_and_restores_state(fmus):
         f.outputs()  # read before the step, as above: the step commits what was read
         f.f.doStep(t, 1e-3)
         assert f.outputs() == outs[k - 200], k
+
+
+@pytest.mark.parametrize("name,param,value", [
+    ("Transmission", "driveline.k", -5.0), ("Driveline", "driveline.mass", 0.0),
+    ("Engine", "engine.throttle_model", "foo")])
+def test_out_of_range_parameter_is_refused_at_initialization(fmus, name, param, value, capfd):
+    """A parameter outside its physical range (negative stiffness, zero mass,
+    an unknown throttle model) is named with its value and allowed range when
+    initialization ends, and no step runs with it."""
+    f = Fmu(fmus[name], "bad").init(**{param: value})
+    with pytest.raises(FMICallException) as e:
+        f.f.doStep(0.0, 1e-3)
+    assert e.value.status in (2, 3)
+    logged = capfd.readouterr()
+    assert f"{param} = {value!r}: must" in logged.out + logged.err

@@ -325,3 +325,71 @@ def with_values(obj, values: dict):
     for head, sub in nested.items():
         direct[head] = with_values(getattr(obj, head), sub)
     return replace(obj, **direct)
+
+
+#: physical ranges of parameters, by dotted-name pattern: (lo, hi, lo open?)
+#: checked by :func:`check`; a pattern ending in "." covers a group
+_RANGES = [
+    ("inertias.", 0.0, math.inf, True), ("planetary.", 0.0, 1.0, True),
+    ("clutches.", 0.0, math.inf, True), ("driveline.k", 0.0, math.inf, True),
+    ("driveline.mass", 0.0, math.inf, True), ("driveline.tire_radius", 0.0, math.inf, True),
+    ("driveline.load_c", 0.0, math.inf, False), ("friction.mu_static", 0.0, math.inf, True),
+    ("friction.mu_0", 0.0, math.inf, False), ("friction.mu_1", 0.0, math.inf, False),
+    ("friction.mu_decay", 0.0, math.inf, False), ("friction.slip_zero", 0.0, math.inf, True),
+    ("engine.V_d", 0.0, math.inf, True), ("engine.V_m", 0.0, math.inf, True),
+    ("engine.n_cyl", 1, 16, False), ("engine.P_amb", 0.0, math.inf, True),
+    ("engine.T_m", 0.0, math.inf, True), ("engine.R_air", 0.0, math.inf, True),
+    ("engine.throttle_max_flow", 0.0, math.inf, False), ("engine.eta_", 0.0, math.inf, False),
+    ("engine.N_eta_peak", 0.0, math.inf, True), ("engine.delay_", 0.0, math.inf, True),
+    ("engine.throttle_max", 0.0, 90.0, True), ("engine.request_lag", 0.0, math.inf, False),
+    ("engine.drag_speed", 0.0, math.inf, True), ("engine.fire_speed", 0.0, math.inf, True),
+    ("engine.idle_", 0.0, math.inf, False), ("engine.starter_", 0.0, math.inf, False),
+    ("open_loop.p_", 0.0, math.inf, False), ("open_loop.profile", 0.0, math.inf, False),
+    ("open_loop.throttle", 0.0, 90.0, False), ("open_loop.brake_torque", 0.0, math.inf, False),
+    ("closed_loop.shift_time", 0.0, math.inf, True), ("closed_loop.phi", 0.0, math.inf, True),
+    ("closed_loop.sample_time", 0.0, math.inf, False),
+    ("closed_loop.mu_adaptation", 0.0, 1.0, False), ("closed_loop.p_LU", 0.0, math.inf, False),
+]
+THROTTLE_MODELS = ("cho_hedrick", "crossley_cook")
+
+
+def _flat_items(obj, prefix=""):
+    for f in fields(obj):
+        v = getattr(obj, f.name)
+        name = f"{prefix}{f.name}"
+        if hasattr(v, "__dataclass_fields__"):
+            yield from _flat_items(v, name + ".")
+        elif isinstance(v, tuple):
+            for i, x in enumerate(v, start=1):
+                yield f"{name}[{i}]", x
+        else:
+            yield name, v
+
+
+def check(p: HM440) -> HM440:
+    """Every parameter within its physical range (positive inertias,
+    stiffness, mass, radii, areas, plate counts; friction coefficients and
+    pressures not negative; throttle angles 0-90 deg; a known throttle model);
+    ValueError naming the parameter, its value and the allowed range."""
+    problems = []
+    for name, v in _flat_items(p):
+        if isinstance(v, str):
+            if name == "engine.throttle_model" and v not in THROTTLE_MODELS:
+                problems.append(f"{name} = {v!r}: must be one of {', '.join(THROTTLE_MODELS)}")
+            continue
+        if isinstance(v, float) and math.isnan(v):
+            problems.append(f"{name} = nan: must be a number")
+            continue
+        best = None
+        for pat, lo, hi, open_lo in _RANGES:
+            if name.startswith(pat) and (best is None or len(pat) > len(best[0])):
+                best = (pat, lo, hi, open_lo)
+        if best is None:
+            continue
+        _, lo, hi, open_lo = best
+        if (v <= lo if open_lo else v < lo) or v > hi:
+            rng = f"{'(' if open_lo else '['}{lo:g}, {hi:g}]"
+            problems.append(f"{name} = {v!r}: must lie in {rng}")
+    if problems:
+        raise ValueError("parameters out of range: " + "; ".join(problems))
+    return p

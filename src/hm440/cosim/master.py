@@ -331,7 +331,7 @@ class Master:
         elif v.type == "Boolean":
             f.setBoolean([v.valueReference], [bool(value)])
         else:
-            f.setString([v.valueReference], [str(value).encode()])
+            f.setString([v.valueReference], [str(value)])
 
     def propagate(self, outputs=()) -> dict:
         """Exchange values at a communication point; returns every value read,

@@ -327,7 +327,7 @@ def check_tables():
 def params_from(values: dict):
     """An HM440 parameter set from FMU parameter values {dotted name: value}
     (tuple entries as name[i]); names not of the core are ignored."""
-    from ..params import with_values
+    from ..params import check, with_values
 
     flat = dict(_flat(DEFAULT))
     tuples: dict = {}
@@ -348,7 +348,7 @@ def params_from(values: dict):
         for i, v in items.items():
             lst[i - 1] = v
         direct[base] = tuple(lst)
-    return with_values(DEFAULT, direct)
+    return check(with_values(DEFAULT, direct))
 
 
 def checker(var: Var):
