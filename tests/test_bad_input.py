@@ -135,3 +135,22 @@ def test_out_of_range_parameters_are_named(params, values, name):
     with pytest.raises(ValueError, match=name.replace(".", r"\.") + r" = .*must"):
         check(with_values(params, values))
     assert check(params) is params
+
+
+def test_a_step_beyond_physics_fails_and_keeps_the_last_good_state(params):
+    """engine_torque = 1e30 N.m: the speeds leave every physical scale within
+    one step; the step fails with a message and the model is as it was (no
+    NaN or 1e189 rad/s left behind to be read as outputs)."""
+    from hm440.integrate import IntegrationError
+
+    m = TransmissionModel(params, w0=[100.0, 0, 0, 0, 0, 0])
+    m.set_inputs(T_E=1e30, pressures={"C1": 1e6, "B12": 1e6})
+    m.initialize()
+    before, t = list(m.x), m.t
+    with pytest.raises(IntegrationError, match="beyond the physical limit"):
+        m.advance(1e-3)
+    assert m.x == before and m.t == t
+    assert all(math.isfinite(v) for v in m.outputs().values() if isinstance(v, float))
+    m.set_inputs(T_E=100.0)
+    m.advance(1e-3)  # and it goes on from there
+    assert m.t == pytest.approx(1e-3)

@@ -523,3 +523,20 @@ def test_out_of_range_parameter_is_refused_at_initialization(fmus, name, param, 
     assert e.value.status in (2, 3)
     logged = capfd.readouterr()
     assert f"{param} = {value!r}: must" in logged.out + logged.err
+
+
+def test_a_step_beyond_physics_is_refused_and_the_fmu_stays_usable(fmus, capfd):
+    """engine_torque = 1e30 (finite, so accepted as an input): the step fails
+    with a message, the outputs stay those of the last good state (finite,
+    never NaN under an OK status), and a sane input lets it go on."""
+    f = Fmu(fmus["Transmission"], "huge").init(p_C1=1e6, p_B12=1e6, initial_w_P=100.0)
+    f.set(engine_torque=1e30)
+    with pytest.raises(FMICallException) as e:
+        f.f.doStep(0.0, 1e-3)
+    assert e.value.status in (2, 3)
+    assert "beyond the physical limit" in capfd.readouterr().out
+    out = f.outputs()
+    assert all(math.isfinite(v) for v in out.values() if isinstance(v, float))
+    assert out["engine_speed"] == pytest.approx(100.0)
+    f.set(engine_torque=100.0)
+    f.f.doStep(0.0, 1e-3)

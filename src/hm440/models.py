@@ -79,22 +79,51 @@ class _Hybrid:
     """Shared driver: time, state vector, mode and the fixed-step loop."""
 
     h_max = H_MAX
+    #: state slots that are speeds (rad/s), checked against SPEED_LIMIT
+    speed_slots: tuple = ()
+    #: |speed| above this (95,000 rpm) is no physical state: the step fails
+    SPEED_LIMIT = 1.0e4
 
     def advance(self, h: float):
-        """Advance by h (> 0) in internal RK4 steps of at most h_max."""
+        """Advance by h (> 0) in internal RK4 steps of at most h_max.  A step
+        that fails (non-finite state, a speed beyond SPEED_LIMIT, an event
+        storm) raises and leaves the model as it was before the call."""
         h = finite("communication step size", h)
         if h <= 0.0:
             raise ValueError(f"communication step size must be positive, got {h!r}")
         n = substeps(h, self.h_max)
         hs = h / n
         t0 = self.t
-        for i in range(n):
-            t = t0 + i * hs
-            self.x, self.mode, ev = hybrid_step(self, t, self.x, self.mode, hs)
-            self.events.extend(ev)
-        self.t = t0 + h
-        if not all(math.isfinite(v) for v in self.x):
-            raise IntegrationError(f"non-finite state at t = {self.t:.6f} s")
+        saved = (self.t, list(self.x), self.mode, len(self.events), self._extra_state())
+        try:
+            for i in range(n):
+                t = t0 + i * hs
+                self.x, self.mode, ev = hybrid_step(self, t, self.x, self.mode, hs)
+                self.events.extend(ev)
+            self.t = t0 + h
+            if not all(math.isfinite(v) for v in self.x):
+                raise IntegrationError(f"non-finite state at t = {self.t:.6f} s")
+            for i in self.speed_slots:
+                if abs(self.x[i]) > self.SPEED_LIMIT:
+                    raise IntegrationError(
+                        f"a speed of {self.x[i]:.6g} rad/s at t = {self.t:.6f} s is beyond the "
+                        f"physical limit {self.SPEED_LIMIT:g} rad/s (an input out of all scale?)")
+        except Exception:
+            self.t, self.x, self.mode, n_ev, extra = saved
+            del self.events[n_ev:]
+            self._restore_extra(extra)
+            raise
+
+    def _extra_state(self):
+        """Bookkeeping a failed step must not leave changed (the engine's
+        charge history)."""
+        if hasattr(self, "hist_t"):
+            return (list(self.hist_t), list(self.hist_m))
+        return None
+
+    def _restore_extra(self, extra):
+        if extra is not None:
+            self.hist_t, self.hist_m = extra
 
     def after_step(self, t, x, mode):
         pass
@@ -118,6 +147,7 @@ class TransmissionModel(_Hybrid):
     """
 
     N_E = len(ELEMENTS)
+    speed_slots = tuple(range(6))
     IX_CONV = 6 + N_E
     IX_TS = IX_CONV + 1
     IX_WE = IX_CONV + 2
@@ -246,6 +276,8 @@ class DrivelineModel(_Hybrid):
     input, ramped over a step with its rate dT_S when one is given, held when
     it is 0).  State: w_V, the road-load work W_L and the work received
     through the shaft, int T_S w_V dt."""
+
+    speed_slots = (0,)
 
     def __init__(self, params: HM440 = DEFAULT, w_V0: float = 0.0, t0: float = 0.0):
         self.params = params
@@ -523,6 +555,8 @@ class PowertrainModel(_Hybrid, _EngineCore):
          E_C1 ... E_LU, E_conv, W_E, W_L, x_I)  (x_I: the idle controller's integral)
     mode = (transmission Mode, vehicle at rest)
     """
+
+    speed_slots = tuple(range(6)) + (IX_WV,)
 
     def __init__(self, params: HM440 = DEFAULT, w0=None, T_S0: float = 0.0,
                  w_V0: float = 0.0, throttle0: float = 0.0, P_m0: float | None = None,
