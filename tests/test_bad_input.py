@@ -128,6 +128,7 @@ def test_non_finite_state_is_an_error_not_a_quiet_nan(params):
 @pytest.mark.parametrize("values,name", [
     ({"driveline.k": -5.0}, "driveline.k"), ({"driveline.mass": 0.0}, "driveline.mass"),
     ({"inertias.I_CR": -1e-3}, "inertias.I_CR"), ({"clutches.C2.A": 0.0}, "clutches.C2.A"),
+    ({"friction.mu_decay": -0.5}, "friction.mu_decay"),
     ({"engine.throttle_model": "foo"}, "engine.throttle_model")])
 def test_out_of_range_parameters_are_named(params, values, name):
     from hm440.params import check, with_values

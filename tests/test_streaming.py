@@ -11,22 +11,25 @@ from hm440.cli import main
 from hm440.results import CsvSink, read_csv, status_path
 
 
-def _variant(built, tmp_path, comp, name, value, unit):
+def _variant(built, tmp_path, comp, params):
+    """The shipped SSP with extra parameters {name: (value, unit)} in one
+    component's .ssv."""
     d = tmp_path / "variant"
     with zipfile.ZipFile(built["HM440.ssp"]) as z:
         z.extractall(d)
     p = d / "resources" / f"SystemStructure_{comp}.ssv"
-    p.write_text(p.read_text().replace(
-        "</ssv:Parameters>", f'<ssv:Parameter name="{name}"><ssv:Real value="{value}" '
-        f'unit="{unit}"/></ssv:Parameter></ssv:Parameters>'))
+    extra = "".join(f'<ssv:Parameter name="{n}"><ssv:Real value="{v}" unit="{u}"/>'
+                    "</ssv:Parameter>" for n, (v, u) in params.items())
+    p.write_text(p.read_text().replace("</ssv:Parameters>", extra + "</ssv:Parameters>"))
     return d
 
 
 def test_a_failed_step_keeps_the_rows_and_says_why(built, tmp_path, capsys):
-    """friction.mu_decay = -0.5 s/rad makes mu grow as exp(|slip| / 2): the
-    transmission's friction law overflows (math range error) during the
-    tip-in after 3 s, a step fails mid-run."""
-    d = _variant(built, tmp_path, "transmission", "friction.mu_decay", "-0.5", "s/rad")
+    """A 1-2 on-coming profile of 1e18 Pa/s up to 1e15 Pa (valid parameters,
+    absurd values): at the 1-2 command (6.413 s) C2's torque throws the
+    speeds beyond every physical scale within a step; the step fails mid-run."""
+    d = _variant(built, tmp_path, "controller", {"open_loop.profile_12.p_max": ("1e15", "Pa"),
+                                                 "open_loop.profile_12.rate": ("1e18", "Pa/s")})
     out = tmp_path / "run.csv"
     rc = main(["simulate", str(d), "--stop-time", "7", "--output", str(out)])
     err = capsys.readouterr().err
@@ -35,9 +38,9 @@ def test_a_failed_step_keeps_the_rows_and_says_why(built, tmp_path, capsys):
     status = json.loads(status_path(out).read_text())
     assert status["complete"] is False and status["rows"] == len(rows) > 1000
     assert status["last_time"] == pytest.approx(rows[-1][0])
-    assert "transmission" in status["error"] and "math range error" in status["error"]
-    assert "math range error" in err and str(out) in err
-    assert 1.0 < rows[-1][0] < 7.0  # stopped mid-run, every row before it kept
+    assert "transmission" in status["error"] and "beyond the physical limit" in status["error"]
+    assert "beyond the physical limit" in err and str(out) in err
+    assert 6.4 < rows[-1][0] < 6.5  # stopped mid-run, every row before it kept
 
 
 def test_output_interval_and_status(built, tmp_path):
