@@ -20,17 +20,10 @@ import numpy as np
 import pytest
 
 from hm440.analysis import Run, closed_loop_metrics, metrics
+from hm440.cosim.masters import COMMAND_DELAY, TABLE_4_2_2, run_master
 from hm440.reference import closed_loop, open_loop
 
 MASTERS = ["ours-gauss-seidel", "ours-jacobi", "libcosim", "ecos"]
-#: extra delay of every controller command, s: Ecos 0.7.2 hands each FMU at
-#: t_k the outputs its connections read at t_(k-1) (it caches the values it
-#: gets after a step and transfers them after the next one), so its throttle
-#: step reaches the engine at 3.001 s (the manifold pressure starts rising a
-#: step after the other masters').  Its shift times are compared with the
-#: reference's one step later; nothing else is adjusted.
-COMMAND_DELAY = {"ecos": 1e-3}
-TABLE_4_2_2 = {"w_T": 394.72, "w_CR": 135.18, "T_S": 1544.4, "dT_S": -24.5, "w_V": 47.600}
 _cache = {}
 
 
@@ -54,16 +47,9 @@ def _run(built, master, scenario, step=1e-3, stop=None):
     if key in _cache:
         return _cache[key]
     pkg = built["HM440.ssp" if scenario == "open" else "ClosedLoop12.ssp"]
-    if master.startswith("ours-"):
-        from hm440.cosim.master import simulate
-        cols, rows = simulate(pkg, schedule=master[5:], step_size=step, stop_time=stop)
-    elif master == "libcosim":
-        from hm440.cosim.libcosim import simulate
-        cols, rows = simulate(pkg, step_size=step, stop_time=stop)
-    else:
+    if master == "ecos":
         _need_ecos()
-        from hm440.cosim.ecos import simulate
-        cols, rows = simulate(pkg, step_size=step, stop_time=stop)
+    cols, rows = run_master(master.removeprefix("ours-"), pkg, step, stop_time=stop)
     _cache[key] = Run(cols, rows)
     return _cache[key]
 
@@ -90,7 +76,7 @@ def test_open_loop_in_every_master(built, master, open_reference):
     lines = []
     for a, b in zip(m["shifts"], mr["shifts"]):
         for key in ("command_time", "torque_phase_end_time", "end_time"):
-            d = a[key] - b[key] - COMMAND_DELAY.get(master, 0.0)
+            d = a[key] - b[key] - COMMAND_DELAY.get(master.removeprefix("ours-"), 0.0)
             lines.append(f"{a['shift']} {key} {1e3 * d:+.2f} ms")
             assert abs(d) <= 2e-3 + 1e-9, (master, a["shift"], key, a[key], b[key])
         for key in ("clutch_energy_J", "shaft_torque_peak_Nm"):

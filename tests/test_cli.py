@@ -4,7 +4,8 @@ import json
 import pytest
 
 from hm440.cli import main
-from hm440.reference import COLUMNS, read_csv
+from hm440.reference import COLUMNS
+from hm440.results import read_csv
 
 
 def test_reference_and_report(tmp_path):

@@ -6,7 +6,7 @@ import pytest
 from lxml import etree
 
 from hm440.cosim import ssp
-from hm440.cosim.master import Master, MasterError, System, simulate
+from hm440.cosim.master import Master, MasterError, System
 from hm440.fmu import interfaces
 from hm440.fmu.build import ROOT, build_all
 
@@ -145,7 +145,7 @@ def test_algebraic_loop(unpacked, tmp_path):
 
 def test_simulate_cli(package, tmp_path):
     from hm440.cli import main
-    from hm440.reference import read_csv
+    from hm440.results import read_csv
 
     out = tmp_path / "cs.csv"
     assert main(["simulate", str(package), "--stop-time", "0.5", "--output", str(out)]) == 0

@@ -2,7 +2,6 @@
 sidecar, a non-zero exit with the reason; --output-interval; the step-size
 warning of hm440 simulate."""
 import json
-import shutil
 import zipfile
 
 import pytest

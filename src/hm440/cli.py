@@ -68,7 +68,7 @@ def _stopped(tool, sink, e) -> int:
 
 def _reference(args) -> int:
     from .integrate import IntegrationError
-    from .reference import CLOSED_LOOP_COLUMNS, COLUMNS, closed_loop, open_loop
+    from .reference import CLOSED_LOOP_COLUMNS, COLUMNS, TABLE_4_2_1, closed_loop, open_loop
     from .results import CsvSink
 
     if not args.step_size > 0:
@@ -89,7 +89,7 @@ def _reference(args) -> int:
     try:
         if closed:
             closed_loop(DEFAULT, h=args.step_size, stop_time=stop, sink=sink,
-                        progress=lambda t, g: bar.to(t - 6.9))
+                        progress=lambda t, g: bar.to(t - TABLE_4_2_1["t0"]))
         else:
             open_loop(DEFAULT, h=args.step_size, stop_time=stop, sink=sink,
                       progress=lambda t, g: bar.to(t))
@@ -104,7 +104,7 @@ def _reference(args) -> int:
 
 def _report(args) -> int:
     from .analysis import Run, closed_loop_metrics, metrics
-    from .reference import read_csv
+    from .results import read_csv
 
     try:
         cols, rows = read_csv(args.result)

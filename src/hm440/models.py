@@ -94,6 +94,7 @@ class _Hybrid:
         n = substeps(h, self.h_max)
         hs = h / n
         t0 = self.t
+        self.t_in = t0  # held inputs (and their ramps) apply from the step start
         saved = (self.t, list(self.x), self.mode, len(self.events), self._extra_state())
         try:
             for i in range(n):
@@ -203,10 +204,6 @@ class TransmissionModel(_Hybrid):
         from the step start (0: held)."""
         return self.w_V + self.dw_V * (t - self.t_in)
 
-    def advance(self, h: float):
-        self.t_in = self.t
-        super().advance(h)
-
     # -- hybrid system protocol ---------------------------------------------
     def derivatives(self, t, x, mode):
         T_S, T_E, w_V = x[self.IX_TS], self.engine_torque(t), self.wheel_speed(t)
@@ -307,10 +304,6 @@ class DrivelineModel(_Hybrid):
     def initialize(self):
         self.t_in = self.t
         self.mode = self.select_mode(self.t, self.x, self.mode)
-
-    def advance(self, h: float):
-        self.t_in = self.t
-        super().advance(h)
 
     def derivatives(self, t, x, mode):
         T_S = self.shaft_torque(t)
@@ -487,10 +480,6 @@ class EngineModel(_Hybrid, _EngineCore):
         self.x[1] = self.torque_request
         self.t_in = self.t
         self._record(self.t, self.x[0], self.speed)
-
-    def advance(self, h: float):
-        self.t_in = self.t
-        super().advance(h)
 
     def derivatives(self, t, x, mode):
         N = self.speed_at(t)

@@ -353,12 +353,14 @@ _RANGES = [
 THROTTLE_MODELS = ("cho_hedrick", "crossley_cook")
 
 
-def _flat_items(obj, prefix=""):
+def flat_items(obj, prefix=""):
+    """(dotted name, value) of every leaf parameter, tuple entries as
+    name[1], name[2], ... (the FMU parameter names)."""
     for f in fields(obj):
         v = getattr(obj, f.name)
         name = f"{prefix}{f.name}"
         if hasattr(v, "__dataclass_fields__"):
-            yield from _flat_items(v, name + ".")
+            yield from flat_items(v, name + ".")
         elif isinstance(v, tuple):
             for i, x in enumerate(v, start=1):
                 yield f"{name}[{i}]", x
@@ -372,7 +374,7 @@ def check(p: HM440) -> HM440:
     pressures not negative; throttle angles 0-90 deg; a known throttle model);
     ValueError naming the parameter, its value and the allowed range."""
     problems = []
-    for name, v in _flat_items(p):
+    for name, v in flat_items(p):
         if isinstance(v, str):
             if name == "engine.throttle_model" and v not in THROTTLE_MODELS:
                 problems.append(f"{name} = {v!r}: must be one of {', '.join(THROTTLE_MODELS)}")

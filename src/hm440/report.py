@@ -15,7 +15,8 @@ from .analysis import Run, metrics
 from .core_tables import markdown as core_markdown
 from .params import DEFAULT
 from .plots import open_loop_figures
-from .reference import open_loop, write_csv
+from .reference import TABLE_4_2_2, open_loop
+from .results import write_csv
 
 RPM = 60.0 / (2.0 * math.pi)
 
@@ -121,7 +122,6 @@ def rows_markdown(rows) -> str:
     return "\n".join(lines) + ("\n\n" + "\n".join(notes) if notes else "") + "\n"
 
 
-TABLE_4_2_2 = {"w_T": 394.72, "w_CR": 135.18, "T_S": 1544.4, "dT_S": -24.5, "w_V": 47.600}
 
 
 def closed_loop_rows(m: dict, label: str) -> list[dict]:

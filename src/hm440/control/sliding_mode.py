@@ -285,7 +285,7 @@ class ClosedLoop12Controller(SampledController):
             m = self._advance(m, h, self._command(d - i), self._T_C2_at(t + i * h))
         return m
 
-    def _estimate_delay(self, meas: dict, age: float):
+    def _estimate_delay(self, t: float, meas: dict, age: float):
         """d_T, the engine path's delay in samples: the offset in the command
         history that the engine torque the transmission applied (measured
         T_E) matches best, scored with forgetting while the commands vary."""
@@ -306,7 +306,7 @@ class ClosedLoop12Controller(SampledController):
         best = min(range(len(sc)), key=lambda d: (sc[d], d))
         if best != s["d_T"] and sc[best] < 0.5 * sc[s["d_T"]]:
             if best:
-                self._warn(s["t_last"] or 0.0, f"the engine torque arrives {best} sample(s) "
+                self._warn(t, f"the engine torque arrives {best} sample(s) "
                            "after its command: predicting over that delay")
             s["d_T"] = best
 
@@ -320,7 +320,7 @@ class ClosedLoop12Controller(SampledController):
         effect (not from a difference of samples)."""
         s, md = self.s, self.model
         T_SDm, dT_SDm, d2m = self.desired_T_S(t)
-        dw_T1 = md.a_E * s["T_eng"] - md.a_C2 * s["T_C2"] - md.a_S * self.R_D * m["T_S"]
+        dw_T1 = self._rates(m, s["T_eng"], s["T_C2"])[0]  # eq. 4.1.1.13, still 1st gear
         dw_t1 = m["w_T"] - md.G_2 * m["w_CR"]
         ddw_t1 = (1 - md.G_2 / md.G_1) * dw_T1
         if dw_t1 <= 0.0:
@@ -361,7 +361,7 @@ class ClosedLoop12Controller(SampledController):
         s["warn"] = []
         if s["t_last"] is not None:
             s["h"] = t - s["t_last"]
-        self._estimate_delay(meas, age)
+        self._estimate_delay(t, meas, age)
         m_now = self._predict(m, t, age) if (age > 0.0 or s["d_T"]) else m
         m_lead = self._predict(m, t, age, s["d_T"]) if s["d_T"] else m_now
         m = m_now

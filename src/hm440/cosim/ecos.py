@@ -16,27 +16,13 @@ import csv
 import pathlib
 import shutil
 import tempfile
-import zipfile
-
-from lxml import etree
 
 from ..fmu import interfaces
-from .ssp import COMPONENTS, NS, PARAMETER_SET
+from .ssp import COMPONENTS, PARAMETER_SET
 
 #: the columns kept: every output of every component (like our master)
 OUTPUTS = {f"{c}.{v.name}" for c, fmu in COMPONENTS.items() for v in interfaces.ALL[fmu]
            if v.causality == "output"}
-
-
-def default_experiment(ssp_path) -> tuple[float, float | None]:
-    """(start, stop) of the package's SystemStructure.ssd."""
-    with zipfile.ZipFile(ssp_path) as z:
-        root = etree.fromstring(z.read("SystemStructure.ssd"))
-    de = root.find(f"{{{NS['ssd']}}}DefaultExperiment")
-    if de is None:
-        return 0.0, None
-    stop = de.get("stopTime")
-    return float(de.get("startTime") or 0.0), float(stop) if stop else None
 
 
 def _number(v: str) -> float:
@@ -53,7 +39,11 @@ def simulate(ssp_path, stop_time: float | None = None, step_size: float = 1e-3,
     variable Ecos logs), one row per communication point from the start."""
     from ecospy import EcosSimulation
 
-    start, stop = default_experiment(ssp_path)
+    from .master import System
+
+    system = System(ssp_path)  # its DefaultExperiment, read as our master reads it
+    start, stop = system.start_time or 0.0, system.stop_time
+    system.close()
     t_stop = stop_time if stop_time is not None else stop
     n = int(round((t_stop - start) / step_size))
     tmp = tempfile.mkdtemp(prefix="hm440-ecos-")

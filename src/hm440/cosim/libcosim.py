@@ -60,12 +60,11 @@ def simulate(ssp_path, ssd: str = "SystemStructure", stop_time: float | None = N
                     continue
                 cols.append(f"{comp}.{name}")
                 refs.append((idx, v.reference, kind))
-        from lxml import etree
+        from .master import System
 
-        de = etree.parse(str(root / "SystemStructure.ssd")).getroot().find(
-            "{http://ssp-standard.org/SSP1/SystemStructureDescription}DefaultExperiment")
-        t0 = float(de.get("startTime"))
-        t_stop = stop_time if stop_time is not None else float(de.get("stopTime"))
+        de = System(root)  # the DefaultExperiment, read as our master reads it
+        t0 = de.start_time or 0.0
+        t_stop = stop_time if stop_time is not None else de.stop_time
         n = int(round((t_stop - t0) / step_size))
         rows = []
 

@@ -13,12 +13,14 @@ from __future__ import annotations
 import math
 
 from ..analysis import Run, closed_loop_metrics, metrics
+from ..reference import TABLE_4_2_2
 
-#: Table 4.2.2 of the thesis (the state at t1)
-TABLE_4_2_2 = {"w_T": 394.72, "w_CR": 135.18, "T_S": 1544.4, "dT_S": -24.5, "w_V": 47.600}
-#: one-step delay of every command in Ecos 0.7.2 (docs/cosim.md): its shift
-#: times are compared with the reference's one step later
-COMMAND_DELAY = {"Ecos": 1e-3}
+#: extra delay of every controller command, s, by master kind: Ecos 0.7.2
+#: hands each FMU at t_k the outputs its connections read at t_(k-1) (it
+#: caches the values it gets after a step and transfers them after the next
+#: one), so its throttle step reaches the engine at 3.001 s.  Its shift times
+#: are compared with the reference's one step later; nothing else is adjusted
+COMMAND_DELAY = {"ecos": 1e-3}
 MASTERS = [("ours, Gauss-Seidel", "gauss-seidel", 1e-3), ("ours, Jacobi", "jacobi", 1e-3),
            ("libcosim", "libcosim", 1e-3), ("Ecos", "ecos", 1e-3),
            ("ours, Gauss-Seidel, 2 ms", "gauss-seidel", 2e-3),
@@ -83,7 +85,7 @@ def compare(pkg_open, pkg_closed, ref: Run, mr: dict, masters=MASTERS, progress=
         except Exception as e:  # a master that fails is reported, not hidden
             out[name] = {"error": f"{type(e).__name__}: {e}"}
             continue
-        d = COMMAND_DELAY.get(name, 0.0)
+        d = COMMAND_DELAY.get(kind, 0.0)
         out[name] = {"open": open_loop_deviation(o, ref, mr, d), "closed": closed_loop_deviation(c)}
     return out
 

@@ -6,9 +6,9 @@ Standard library only: the FMUs carry a copy.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
-from ..params import DEFAULT, RPM
+from ..params import DEFAULT, RPM, flat_items
 from ..physics.gearbox import ELEMENTS
 
 
@@ -112,25 +112,12 @@ def _param_unit(name: str) -> str:
     return u
 
 
-def _flat(obj, prefix=""):
-    for f in fields(obj):
-        v = getattr(obj, f.name)
-        name = f"{prefix}{f.name}"
-        if hasattr(v, "__dataclass_fields__"):
-            yield from _flat(v, name + ".")
-        elif isinstance(v, tuple):
-            for i, x in enumerate(v, start=1):
-                yield f"{name}[{i}]", x
-        else:
-            yield name, v
-
-
 def parameter_vars(groups) -> list:
     """FMU parameters for every core parameter of the given groups
     (attributes of params.HM440)."""
     out = []
     for g in groups:
-        for name, value in _flat(getattr(DEFAULT, g), g + "."):
+        for name, value in flat_items(getattr(DEFAULT, g), g + "."):
             if isinstance(value, bool):
                 out.append(Var(name, "Boolean", "parameter", start=value,
                                description=f"core parameter {name}"))
@@ -329,7 +316,7 @@ def params_from(values: dict):
     (tuple entries as name[i]); names not of the core are ignored."""
     from ..params import check, with_values
 
-    flat = dict(_flat(DEFAULT))
+    flat = dict(flat_items(DEFAULT))
     tuples: dict = {}
     direct = {}
     for name, v in values.items():
