@@ -67,7 +67,7 @@ def main(argv):
     h, n = 1e-3, int(round(stop / 1e-3))
     for k in range(n):
         s = lib.fmi2DoStep(c, D(k * h), D(h), 1)
-        if s != 0:
+        if s > 1:  # OK or Warning (the warnings are in logs)
             raise SystemExit(f"fmi2DoStep returned {s} at t = {k * h}: {logs}")
     out = {}
     for name, (vr, typ, caus) in vars_.items():

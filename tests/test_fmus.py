@@ -322,37 +322,40 @@ BAD = [
 
 
 @pytest.mark.parametrize("name,var,value", BAD)
-def test_bad_input_is_refused_with_a_message_and_a_discard(fmus, name, var, value, capfd):
+def test_bad_input_is_refused_with_an_error_and_changes_nothing(fmus, name, var, value, capfd):
+    """fmi2Set of a NaN, infinite, negative or out-of-range value returns
+    fmi2Error naming the variable, keeps the previous value and leaves the
+    instance usable (the next step runs with the old value)."""
     f = Fmu(fmus[name]).init()
-    other = Fmu(fmus[name], "other").init()
-    f.set(**{var: value})  # pythonfmu cannot fail a setter without fmi2Fatal: refused, logged
+    before = f.outputs()
     with pytest.raises(FMICallException) as e:
-        f.f.doStep(0.0, 1e-3)
-    assert e.value.status in (2, 3)  # fmi2Discard or fmi2Error
+        f.set(**{var: value})
+    assert e.value.status == 3  # fmi2Error
     logged = capfd.readouterr()
-    assert var in logged.out + logged.err
-    other.f.doStep(0.0, 1e-3)  # the other instance keeps working
-    # a good value again: the instance recovers
+    assert var in logged.out + logged.err and "nothing was changed" in logged.out
+    assert f.outputs() == before
+    f.f.doStep(0.0, 1e-3)  # still usable
     good = {"throttle": 30.0, "p_C2": 0.0}.get(var, 1.0)
     f.set(**{var: good})
-    f.f.doStep(0.0, 1e-3)
+    f.f.doStep(1e-3, 1e-3)
 
 
-@pytest.mark.parametrize("h", [0.0, -1e-3])
+@pytest.mark.parametrize("h", [0.0, -1e-3, math.nan])
 def test_zero_or_negative_step_is_refused(fmus, h, capfd):
     f = Fmu(fmus["Transmission"]).init()
     with pytest.raises(FMICallException) as e:
         f.f.doStep(0.0, h)
-    assert e.value.status in (2, 3)
+    assert e.value.status == 3
     assert "step size" in capfd.readouterr().out
-    f.f.doStep(0.0, 1e-3)
+    f.f.doStep(0.0, 1e-3)  # a refused argument changes nothing
 
 
 def test_do_step_before_initialization_is_refused(fmus, capfd):
     f = Fmu(fmus["Engine"])
-    with pytest.raises(FMICallException):
+    with pytest.raises(FMICallException) as e:
         f.f.doStep(0.0, 1e-3)
-    assert "before initialization" in capfd.readouterr().out
+    assert e.value.status == 3
+    assert "fmi2DoStep is not allowed in state instantiated" in capfd.readouterr().out
 
 
 # -- self-contained ------------------------------------------------------------
@@ -515,28 +518,49 @@ def test_closed_loop_controller_fmu_equals_the_core_and_restores_state(fmus):
     ("Engine", "engine.throttle_model", "foo")])
 def test_out_of_range_parameter_is_refused_at_initialization(fmus, name, param, value, capfd):
     """A parameter outside its physical range (negative stiffness, zero mass,
-    an unknown throttle model) is named with its value and allowed range when
-    initialization ends, and no step runs with it."""
-    f = Fmu(fmus[name], "bad").init(**{param: value})
+    an unknown throttle model) is named with its value and allowed range by
+    fmi2ExitInitializationMode (fmi2Error); the FMU stays in initialization
+    mode, so the parameter can be corrected and initialization ended."""
+    f = Fmu(fmus[name], "bad")
+    f.f.setupExperiment(startTime=0.0)
+    f.f.enterInitializationMode()
+    f.set(**{param: value})
     with pytest.raises(FMICallException) as e:
-        f.f.doStep(0.0, 1e-3)
-    assert e.value.status in (2, 3)
+        f.f.exitInitializationMode()
+    assert e.value.status == 3
     logged = capfd.readouterr()
     assert f"{param} = {value!r}: must" in logged.out + logged.err
+    with pytest.raises(FMICallException):
+        f.f.doStep(0.0, 1e-3)  # no step runs with it
+    good = {"driveline.k": 200000.0, "driveline.mass": 1644.0,
+            "engine.throttle_model": "crossley_cook"}[param]
+    f.set(**{param: good})
+    f.f.exitInitializationMode()
+    f.f.doStep(0.0, 1e-3)
 
 
-def test_a_step_beyond_physics_is_refused_and_the_fmu_stays_usable(fmus, capfd):
-    """engine_torque = 1e30 (finite, so accepted as an input): the step fails
-    with a message, the outputs stay those of the last good state (finite,
-    never NaN under an OK status), and a sane input lets it go on."""
+def test_a_step_beyond_physics_ends_in_error_and_a_saved_state_goes_on(fmus, capfd):
+    """engine_torque = 1e30 (finite, so accepted as an input): the step ends
+    with fmi2Error and a message, the outputs stay those of the last good
+    state (finite, never NaN), further steps are refused (FMI 2.0 error
+    state) until fmi2SetFMUstate restores a saved state, from which a sane
+    input goes on; fmi2Reset also recovers the instance."""
     f = Fmu(fmus["Transmission"], "huge").init(p_C1=1e6, p_B12=1e6, initial_w_P=100.0)
+    saved = f.f.getFMUstate()
     f.set(engine_torque=1e30)
     with pytest.raises(FMICallException) as e:
         f.f.doStep(0.0, 1e-3)
-    assert e.value.status in (2, 3)
+    assert e.value.status == 3
     assert "beyond the physical limit" in capfd.readouterr().out
     out = f.outputs()
     assert all(math.isfinite(v) for v in out.values() if isinstance(v, float))
     assert out["engine_speed"] == pytest.approx(100.0)
+    with pytest.raises(FMICallException):
+        f.f.doStep(0.0, 1e-3)
+    assert "not allowed in state error" in capfd.readouterr().out
+    f.f.setFMUstate(saved)
     f.set(engine_torque=100.0)
+    f.f.doStep(0.0, 1e-3)
+    f.f.reset()
+    f.init()
     f.f.doStep(0.0, 1e-3)

@@ -31,7 +31,9 @@ ROOT = SRC.parents[1]
 FMU_SCRIPTS = {"Engine": "engine/Engine.py", "Transmission": "transmission/Transmission.py",
                "Driveline": "driveline/Driveline.py", "Controller": "controller/Controller.py"}
 RUNTIME_FILES = ["__init__.py", "params.py", "integrate.py", "models.py", "physics/*.py",
-                 "control/*.py", "fmu/__init__.py", "fmu/interfaces.py", "fmu/slave.py"]
+                 "control/*.py", "fmu/__init__.py", "fmu/interfaces.py", "fmu/slave.py",
+                 "fmu/bridge.py"]
+C_SOURCE = SRC / "fmu" / "c" / "hm440fmi2.c"
 
 
 class BuildError(RuntimeError):
@@ -94,10 +96,68 @@ def build_fmu(name: str, out_dir: pathlib.Path) -> pathlib.Path:
         r = subprocess.run(cmd, cwd=stage, env=env, capture_output=True, text=True)
         if r.returncode != 0 or not (dest / f"{name}.fmu").exists():
             raise BuildError(f"pythonfmu build of {name} failed:\n{r.stdout}\n{r.stderr}")
+        binary = compile_binary(name, rt, stage / "c-build")
         out_dir.mkdir(parents=True, exist_ok=True)
         target = out_dir / f"{name}.fmu"
-        _postprocess(dest / f"{name}.fmu", target, name)
+        _postprocess(dest / f"{name}.fmu", target, name, binary)
     return target
+
+
+def c_compiler():
+    """The C compiler for the Linux binary: $CC, else gcc, else cc (None if none)."""
+    cc = os.environ.get("CC")
+    if cc:
+        found = shutil.which(cc)
+        if not found:
+            raise BuildError(f"CC={cc} is not an executable")
+        return found
+    return shutil.which("gcc") or shutil.which("cc")
+
+
+def build_python():
+    """(libpython, home) of the Python running the build: the binary tries
+    this library first, with this home (the base installation, never a
+    virtual environment).  ("", "") when this Python has no shared library."""
+    import sysconfig
+
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    soname = sysconfig.get_config_var("INSTSONAME") or ""
+    lib = pathlib.Path(libdir) / soname
+    if soname.endswith((".so", ".so.1.0")) and lib.is_file():
+        return str(lib), sys.base_prefix
+    return "", ""
+
+
+def compile_binary(name: str, rt: str, work: pathlib.Path):
+    """binaries/linux64/<name>.so compiled from fmu/c/hm440fmi2.c (our FMI
+    2.0 binary, which finds a Python itself); None, with a warning, when
+    no C compiler exists: the FMU then keeps pythonfmu's binary, which
+    needs a preloaded libpython in a non-Python host."""
+    if not sys.platform.startswith("linux"):
+        return None
+    cc = c_compiler()
+    if cc is None:
+        print(f"  warning: no C compiler (gcc, cc or $CC): {name}.fmu keeps pythonfmu's Linux "
+              "binary, which a non-Python host loads only with LD_PRELOAD of a libpython "
+              "(docs/fmus.md)", file=sys.stderr)
+        return None
+    lib, home = build_python()
+    work.mkdir(parents=True, exist_ok=True)
+    out = work / f"{name}.so"
+
+    def q(x):
+        return '"' + x.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+    cmd = [cc, "-std=gnu11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall",
+           "-Wl,-z,nodelete", f"-ffile-prefix-map={C_SOURCE.parent}=.",
+           f"-I{C_SOURCE.parent}", f"-DHM440_MODEL={q(name)}", f"-DHM440_RUNTIME={q(rt)}",
+           f"-DHM440_BUILD_LIBPYTHON={q(lib)}", f"-DHM440_BUILD_HOME={q(home)}",
+           "-o", str(out), str(C_SOURCE), "-ldl", "-lpthread"]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0 or not out.is_file():
+        raise BuildError(f"compiling the FMI binary of {name} failed:\n{' '.join(cmd)}\n"
+                         f"{r.stdout}\n{r.stderr}")
+    return out.read_bytes()
 
 
 def _unit_definitions(units) -> etree._Element:
@@ -181,7 +241,7 @@ def content_guid(entries: dict) -> str:
     return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=5)) + "}"
 
 
-def _postprocess(src: pathlib.Path, dst: pathlib.Path, name: str):
+def _postprocess(src: pathlib.Path, dst: pathlib.Path, name: str, binary=None):
     """Complete the model description, give it a content GUID and write the
     zip reproducibly (sorted entries, fixed timestamps and modes): building
     the same sources twice gives the same bytes."""
@@ -191,6 +251,11 @@ def _postprocess(src: pathlib.Path, dst: pathlib.Path, name: str):
             if item.is_dir():
                 continue
             entries[item.filename.replace("\\", "/")] = zin.read(item.filename)
+    if binary is not None:
+        key = f"binaries/linux64/{name}.so"
+        if key not in entries:
+            raise BuildError(f"{name}: pythonfmu wrote no {key}")
+        entries[key] = binary
     md = etree.fromstring(complete_model_description(entries["modelDescription.xml"], name))
     md.attrib.pop("generationDateAndTime", None)
     md.set("guid", "")

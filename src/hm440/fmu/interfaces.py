@@ -339,9 +339,11 @@ def params_from(values: dict):
 
 
 def checker(var: Var):
-    """The validation rule of an input or parameter: (kind, lo, hi)."""
-    if var.name in ("throttle", "initial_throttle"):
-        return ("range", 0.0, 90.0)
+    """The validation rule of an input or parameter: (kind, lo, hi); the
+    bounds written into modelDescription.xml are enforced."""
+    lo, hi = bounds(var)
+    if lo is not None and hi is not None:
+        return ("range", lo, hi)
     if var.unit == "Pa" or var.name.startswith("p_") or var.name.endswith("brake_torque"):
         return ("nonnegative", 0.0, None)
     return ("finite", None, None)

@@ -19,6 +19,18 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from .. import __version__
 from . import interfaces
 
+class FmiError(Exception):
+    """A refused FMI call: the message names the cause; status 3 = fmi2Error,
+    2 = fmi2Discard."""
+
+    def __init__(self, msg, status=3, model_failed=False):
+        super().__init__(msg)
+        self.status = status
+        #: the model could not take the step (it kept its last good state);
+        #: False: the call's arguments were refused and nothing changed
+        self.model_failed = model_failed
+
+
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 _CAUS = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
          "parameter": Fmi2Causality.parameter}
@@ -100,10 +112,11 @@ class Hm440Slave(Fmi2Slave):
         if v.type == "Real" and not math.isfinite(x):
             return False, f"{name}: must be finite, got {x!r}"
         kind, lo, hi = interfaces.checker(v)
+        unit = f" {v.unit}" if v.unit else ""
         if kind == "nonnegative" and x < 0.0:
-            return False, f"{name}: must not be negative, got {x!r} {v.unit}"
+            return False, f"{name}: must not be negative, got {x!r}{unit}"
         if kind == "range" and not lo <= x <= hi:
-            return False, f"{name}: must lie in [{lo:g}, {hi:g}] {v.unit}, got {x!r}"
+            return False, f"{name}: must lie in [{lo:g}, {hi:g}]{unit}, got {x!r}"
         return True, x
 
     def _set_input(self, name, x):
@@ -113,6 +126,10 @@ class Hm440Slave(Fmi2Slave):
             self.log(f"refused {val}; keeping {self._u[name]!r}", Fmi2Status.error)
             return
         self._bad.pop(name, None)
+        self.store_input(name, val)
+
+    def store_input(self, name, val):
+        """Store a validated input value."""
         self._u[name] = val
         self._u_time = self._t
         self._u_dirty = True
@@ -130,6 +147,10 @@ class Hm440Slave(Fmi2Slave):
             self.log(f"refused {val}; keeping {self._p[name]!r}", Fmi2Status.error)
             return
         self._bad.pop(name, None)
+        self.store_param(name, val)
+
+    def store_param(self, name, val):
+        """Store a validated parameter value (before initialization ends)."""
         self._p[name] = val
         self._model = None
         self._out = None
@@ -189,15 +210,26 @@ class Hm440Slave(Fmi2Slave):
 
     def exit_initialization_mode(self):
         try:
+            self.fmi_exit_initialization()
+        except FmiError as e:
+            self._bad["initialization"] = str(e)
+            self.log(self._bad["initialization"], Fmi2Status.error)
+        self._phase = "run"
+
+    def fmi_exit_initialization(self):
+        """Build the model from the parameters (each checked against its
+        range) and initialize it; FmiError naming what is wrong.  On failure
+        the FMU stays in initialization mode (parameters may be corrected)."""
+        try:
             m = self._ensure_model()
             if hasattr(m, "t"):
                 m.t = self._t  # the model's clock is the FMU's (messages name FMU times)
             self.apply_inputs(m, self._u)
             self.initialize_model(m)
             self._out = None
-        except (ValueError, ArithmeticError) as e:
-            self._bad["initialization"] = f"initialization failed: {e}"
-            self.log(self._bad["initialization"], Fmi2Status.error)
+        except (ValueError, ArithmeticError, KeyError) as e:
+            self._model = None
+            raise FmiError(f"initialization failed: {e}") from None
         self._phase = "run"
 
     def do_step(self, current_time, step_size):
@@ -210,28 +242,36 @@ class Hm440Slave(Fmi2Slave):
             for msg in self._bad.values():
                 self.log(f"step refused: {msg}", Fmi2Status.error)
             return False
+        try:
+            self.fmi_step(current_time, step_size)
+        except FmiError as e:
+            self.log(str(e), Fmi2Status.error)
+            return False
+        return True
+
+    def fmi_step(self, current_time, step_size):
+        """One communication step; FmiError (the model keeps its last good
+        state) for a bad step size, a time that is not the FMU's, or a step
+        the model cannot take (non-finite or out-of-bounds state)."""
         h = float(step_size)
         if not (math.isfinite(h) and h > 0.0):
-            self.log(f"communication step size must be positive and finite, got {h!r}",
-                     Fmi2Status.error)
-            return False
+            raise FmiError(f"communication step size must be positive and finite, got {h!r}")
         t = float(current_time)
         if abs(t - self._t) > 1e-9 * max(1.0, abs(t)):
-            self.log(f"fmi2DoStep at t = {t!r} but the FMU is at t = {self._t!r} "
-                     "(use fmi2SetFMUstate to go back)", Fmi2Status.error)
-            return False
+            raise FmiError(f"fmi2DoStep at t = {t!r} but the FMU is at t = {self._t!r} "
+                           "(use fmi2SetFMUstate to go back)")
         m = self._ensure_model()
         try:
             self.apply_inputs(m, self._u)
             self.commit_step(m, t, h)
-        except (ValueError, ArithmeticError, RuntimeError) as e:
-            self.log(f"step from t = {t!r} failed: {e}", Fmi2Status.error)
-            return False
+        except (ValueError, ArithmeticError, RuntimeError, KeyError) as e:
+            raise FmiError(f"step from t = {t!r} failed: {e}; the FMU keeps its state at "
+                           f"t = {t!r} (fmi2SetFMUstate or fmi2Reset to go on)",
+                           model_failed=True) from None
         self._t = t + h
         self._h_last = h
         self._u_dirty = False
         self._out = None
-        return True
 
     # -- state ---------------------------------------------------------------
     def _get_fmu_state(self):

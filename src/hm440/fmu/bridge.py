@@ -1,0 +1,399 @@
+"""The Python half of the HM440 FMI 2.0 binary (``fmu/c/hm440fmi2.c``).
+
+The C binary finds or starts a Python, imports this module from the FMU's
+private runtime and forwards every fmi2 call to one :class:`Instance`.  All
+FMI semantics live here, in Python: the co-simulation state machine of
+FMI 2.0 (section 4.2.4), value references and types, the fixed-parameter
+rule, the FMU state and its serialization.  Nothing a caller passes can
+raise out of this module: every call returns a status and the messages to
+log, and a refused call leaves the instance as it was.
+
+Each method returns ``bytes``: a header ``<ii`` (status, payload length),
+the payload (packed values), then the messages, each ``<i`` status followed
+by category and text, both UTF-8 and NUL-terminated.  One Python call per
+FMI call, whatever the number of values.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+import math
+import os
+import struct
+import sys
+import traceback
+import urllib.parse
+import urllib.request
+import xml.etree.ElementTree as ET
+from array import array
+
+from .slave import FmiError
+
+OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
+_STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal")
+_HEADER = struct.Struct("<ii")
+_STATE_MAGIC = b"HM440-FMUSTATE-1\n"
+
+# FMI 2.0 co-simulation states and the calls each allows (section 4.2.4,
+# table of allowed function calls; stepFailed/stepCanceled do not occur:
+# a failed step ends in "error", steps are synchronous)
+_ALL = {"instantiated", "initializationMode", "stepComplete", "terminated", "error"}
+ALLOWED = {
+    "setup_experiment": {"instantiated"},
+    "enter_initialization_mode": {"instantiated"},
+    "exit_initialization_mode": {"initializationMode"},
+    "do_step": {"stepComplete"},
+    "terminate": {"stepComplete", "error"},
+    "get": {"initializationMode", "stepComplete", "terminated", "error"},
+    "set": {"instantiated", "initializationMode", "stepComplete"},
+    "get_state": _ALL,
+    "set_state": _ALL,
+    "serialize": _ALL,
+    "deserialize": _ALL,
+    "free_state": _ALL,
+    "reset": _ALL,
+    "set_debug_logging": _ALL,
+}
+_FMI_NAMES = {
+    "setup_experiment": "fmi2SetupExperiment", "do_step": "fmi2DoStep",
+    "enter_initialization_mode": "fmi2EnterInitializationMode",
+    "exit_initialization_mode": "fmi2ExitInitializationMode", "terminate": "fmi2Terminate",
+    "get": "fmi2Get", "set": "fmi2Set",
+}
+_ARRAY = {"Real": "d", "Integer": "i", "Boolean": "i"}
+
+
+class _Refused(Exception):
+    def __init__(self, msg, status=ERROR):
+        super().__init__(msg)
+        self.status = status
+
+
+def resources_path(uri: str, fallback: str) -> str:
+    """The folder of an fmuResourceLocation URI (file:///..., file:/...,
+    file://localhost/...); the binary's own ../../resources when the URI is
+    empty or names no folder."""
+    if uri:
+        parsed = urllib.parse.urlparse(uri)
+        if parsed.scheme == "file" and parsed.netloc in ("", "localhost"):
+            path = urllib.request.url2pathname(parsed.path)
+            if os.path.isdir(path):
+                return path
+    return fallback
+
+
+def _guid_of(resources: str):
+    md = os.path.join(os.path.dirname(os.path.abspath(resources)), "modelDescription.xml")
+    try:
+        return ET.parse(md).getroot().get("guid")
+    except (OSError, ET.ParseError):
+        return None
+
+
+_CLASSES = {}
+
+
+def _slave_class(resources: str, model: str):
+    """The FMU's slave class, from resources/<model>.py loaded under a name
+    unique to this runtime (two builds of one FMU in a process never share
+    a module)."""
+    path = os.path.join(resources, model + ".py")
+    key = (os.path.realpath(path), __name__)
+    if key not in _CLASSES:
+        if resources not in sys.path:
+            sys.path.insert(0, resources)
+        name = __name__.split(".")[0] + "_wrapper_" + model
+        spec = importlib.util.spec_from_file_location(name, path)
+        if spec is None:
+            raise _Refused(f"cannot load {path}")
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        _CLASSES[key] = getattr(mod, model)
+    return _CLASSES[key]
+
+
+def instantiate(model, instance_name, guid, uri, own_resources, visible, logging_on):
+    """(Instance or None, response bytes with the messages)."""
+    msgs = []
+    try:
+        resources = resources_path(uri, own_resources)
+        expected = _guid_of(resources)
+        if expected is not None and guid != expected:
+            msgs.append((ERROR, "logStatusError",
+                         f"fmi2Instantiate: GUID {guid!r} is not this FMU's ({expected!r})"))
+            return None, _pack(ERROR, b"", msgs)
+        cls = _slave_class(resources, model)
+        inst = Instance(cls, instance_name, resources, bool(visible), bool(logging_on))
+        return inst, _pack(OK, b"", inst._drain())
+    except BaseException as e:  # noqa: BLE001 - nothing may raise into the host
+        msgs.append((ERROR, "logStatusError",
+                     f"fmi2Instantiate: {type(e).__name__}: {e}\n{traceback.format_exc()}"))
+        return None, _pack(ERROR, b"", msgs)
+
+
+def _pack(status, payload, msgs):
+    out = [_HEADER.pack(status, len(payload)), payload]
+    for st, cat, text in msgs:
+        out.append(struct.pack("<i", st))
+        out.append(cat.encode("utf-8", "replace").replace(b"\0", b"") + b"\0")
+        out.append(text.encode("utf-8", "replace").replace(b"\0", b"") + b"\0")
+    return b"".join(out)
+
+
+class Instance:
+    """One FMU instance as the C binary sees it."""
+
+    def __init__(self, cls, instance_name, resources, visible, logging_on):
+        self.cls = cls
+        self.instance_name = instance_name
+        self.resources = resources
+        self.visible = visible
+        self.logging_on = logging_on
+        self.state = "instantiated"
+        self._msgs = []
+        self._states = {}
+        self._next_id = 1
+        self.slave = self._new_slave()
+
+    def _new_slave(self):
+        s = self.cls(instance_name=self.instance_name, resources=self.resources,
+                     visible=self.visible)
+        self.vars = {}
+        for vr, v in s.vars.items():
+            self.vars[vr] = (type(v).__name__, v.name, v.causality.name, v)
+        self.guid = _guid_of(self.resources) or ""
+        return s
+
+    # -- plumbing -----------------------------------------------------------
+    def _log(self, status, msg):
+        cat = f"logStatus{_STATUS_NAMES[status]}"
+        self._msgs.append((status, cat, msg))
+
+    def _drain(self):
+        q = getattr(self.slave, "log_queue", [])
+        for m in q:
+            st = int(m.status)
+            if st == OK and not self.logging_on:
+                continue
+            self._msgs.append((st, m.category or "logAll", str(m.msg)))
+        q.clear()
+        out, self._msgs = self._msgs, []
+        return out
+
+    def _run(self, what, fn, *args):
+        """Run one FMI call: check the state machine, call fn, pack the
+        result.  fn returns the payload (bytes) or None."""
+        payload = b""
+        status = OK
+        try:
+            if self.state not in ALLOWED[what]:
+                raise _Refused(f"{_FMI_NAMES.get(what, what)} is not allowed in state "
+                               f"{self.state} (FMI 2.0, section 4.2.4)")
+            payload = fn(*args) or b""
+        except _Refused as e:
+            status = e.status
+            self._log(status, str(e))
+            payload = b""
+        except FmiError as e:
+            status = e.status
+            self._log(status, str(e))
+            payload = b""
+        except BaseException as e:  # noqa: BLE001 - a bug must not kill the host
+            status = ERROR
+            self._log(ERROR, f"internal error in {what}: {type(e).__name__}: {e}\n"
+                             f"{traceback.format_exc()}")
+            payload = b""
+        msgs = self._drain()
+        for st, _, _ in msgs:
+            if st == WARNING and status == OK:
+                status = WARNING
+        return _pack(status, payload, msgs)
+
+    # -- lifecycle ------------------------------------------------------------
+    def setup_experiment(self, start, has_stop, stop, has_tol, tol):
+        def f():
+            if not math.isfinite(start):
+                raise _Refused(f"fmi2SetupExperiment: startTime must be finite, got {start!r}")
+            self.slave.setup_experiment(start, stop if has_stop else None,
+                                        tol if has_tol else None)
+        return self._run("setup_experiment", f)
+
+    def enter_initialization_mode(self):
+        def f():
+            self.slave.enter_initialization_mode()
+            self.state = "initializationMode"
+        return self._run("enter_initialization_mode", f)
+
+    def exit_initialization_mode(self):
+        def f():
+            self.slave.fmi_exit_initialization()
+            self.state = "stepComplete"
+        return self._run("exit_initialization_mode", f)
+
+    def do_step(self, t, h, no_prior):
+        def f():
+            try:
+                self.slave.fmi_step(t, h)
+            except FmiError as e:
+                if e.model_failed:  # FMI 2.0: after fmi2Error, fmi2SetFMUstate or fmi2Reset
+                    self.state = "error"
+                raise
+        return self._run("do_step", f)
+
+    def terminate(self):
+        def f():
+            self.slave.terminate()
+            self.state = "terminated"
+        return self._run("terminate", f)
+
+    def reset(self):
+        def f():
+            self.slave = self._new_slave()
+            self.state = "instantiated"
+        return self._run("reset", f)
+
+    def set_debug_logging(self, on):
+        def f():
+            self.logging_on = bool(on)
+        return self._run("set_debug_logging", f)
+
+    # -- values -----------------------------------------------------------------
+    def _lookup(self, vrs, kind):
+        out = []
+        for vr in vrs:
+            v = self.vars.get(vr)
+            if v is None:
+                raise _Refused(f"fmi2Get/Set{kind}: unknown value reference {vr}")
+            if v[0] != kind:
+                raise _Refused(f"fmi2Get/Set{kind}: value reference {vr} ({v[1]}) is a {v[0]}")
+            out.append(v)
+        return out
+
+    def get(self, kind, vrb):
+        def f():
+            vrs = array("I", vrb)
+            vals = [v[3].getter() for v in self._lookup(vrs, kind)]
+            if kind == "Real":
+                bad = [v[1] for v, x in zip(self._lookup(vrs, kind), vals) if math.isnan(x)]
+                if bad:
+                    raise _Refused(f"fmi2GetReal: {', '.join(bad)} not a number (the model "
+                                   "could not evaluate it; see the messages above)")
+                return array("d", vals).tobytes()
+            if kind in ("Integer", "Boolean"):
+                return array("i", [int(x) for x in vals]).tobytes()
+            return b"".join(str(x).encode("utf-8").replace(b"\0", b"") + b"\0" for x in vals)
+        return self._run("get", f)
+
+    def set(self, kind, vrb, valb):
+        def f():
+            vrs = array("I", vrb)
+            if kind == "String":
+                vals = [x.decode("utf-8") for x in valb.split(b"\0")[:len(vrs)]]
+            else:
+                vals = list(array(_ARRAY[kind], valb))
+                if kind == "Boolean":
+                    vals = [bool(x) for x in vals]
+            s = self.slave
+            checked = []
+            for v, x in zip(self._lookup(vrs, kind), vals):
+                _, name, caus, _ = v
+                if caus == "output":
+                    raise _Refused(f"fmi2Set{kind}: {name} is an output; it cannot be set")
+                if caus == "parameter" and self.state not in ("instantiated",
+                                                              "initializationMode"):
+                    raise _Refused(f"fmi2Set{kind}: {name} is a fixed parameter; set it before "
+                                   "fmi2ExitInitializationMode (or after fmi2Reset). Nothing "
+                                   "was changed")
+                ok, val = s._valid(name, x)
+                if not ok:
+                    raise _Refused(f"fmi2Set{kind}: refused {val}; nothing was changed")
+                checked.append((name, caus, val))
+            for name, caus, val in checked:
+                (s.store_param if caus == "parameter" else s.store_input)(name, val)
+        return self._run("set", f)
+
+    # -- FMU state ----------------------------------------------------------------
+    def _snapshot(self):
+        return {"fmi_state": self.state, "slave": self.slave._get_fmu_state()}
+
+    def _restore(self, snap):
+        before = self._snapshot()
+        try:
+            if snap.get("fmi_state") not in _ALL:
+                raise ValueError(f"unknown FMI state {snap.get('fmi_state')!r}")
+            self.slave._set_fmu_state(snap["slave"])
+            self.state = snap["fmi_state"]
+        except Exception as e:
+            self.slave._set_fmu_state(before["slave"])
+            self.state = before["fmi_state"]
+            raise _Refused(f"fmi2SetFMUstate: the state does not fit this FMU "
+                           f"({type(e).__name__}: {e}); nothing was changed") from None
+
+    def get_state(self, sid):
+        def f():
+            nonlocal sid
+            if sid <= 0:
+                sid = self._next_id
+                self._next_id += 1
+            self._states[sid] = self._snapshot()
+            return struct.pack("<q", sid)
+        return self._run("get_state", f)
+
+    def set_state(self, sid):
+        def f():
+            if sid not in self._states:
+                raise _Refused(f"fmi2SetFMUstate: {sid} is not a state of this instance")
+            self._restore(self._states[sid])
+        return self._run("set_state", f)
+
+    def free_state(self, sid):
+        def f():
+            self._states.pop(sid, None)
+        return self._run("free_state", f)
+
+    def serialize(self, sid):
+        def f():
+            if sid not in self._states:
+                raise _Refused(f"fmi2SerializeFMUstate: {sid} is not a state of this instance")
+            body = json.dumps(self._states[sid], sort_keys=True).encode()
+            digest = hashlib.sha256(body).hexdigest()[:32].encode()
+            return _STATE_MAGIC + self.guid.encode() + b"\n" + digest + b"\n" + body
+        return self._run("serialize", f)
+
+    def deserialize(self, blob):
+        def f():
+            parts = blob.split(b"\n", 3)
+            if len(parts) != 4 or parts[0] + b"\n" != _STATE_MAGIC:
+                raise _Refused("fmi2DeSerializeFMUstate: not a serialized HM440 FMU state "
+                               f"({len(blob)} bytes)")
+            _, guid, digest, body = parts
+            if guid.decode("utf-8", "replace") != self.guid:
+                raise _Refused("fmi2DeSerializeFMUstate: the state is of another FMU or build "
+                               f"(GUID {guid.decode('utf-8', 'replace')}, this FMU {self.guid})")
+            if hashlib.sha256(body).hexdigest()[:32].encode() != digest:
+                raise _Refused("fmi2DeSerializeFMUstate: the state is corrupted "
+                               "(checksum mismatch)")
+            try:
+                snap = json.loads(body)
+            except ValueError as e:
+                raise _Refused(f"fmi2DeSerializeFMUstate: unreadable state ({e})") from None
+            if not isinstance(snap, dict) or "slave" not in snap:
+                raise _Refused("fmi2DeSerializeFMUstate: unreadable state (no slave part)")
+            # try it now so that a state that does not fit is refused here
+            self._restore_check(snap)
+            sid = self._next_id
+            self._next_id += 1
+            self._states[sid] = snap
+            return struct.pack("<q", sid)
+        return self._run("deserialize", f)
+
+    def _restore_check(self, snap):
+        before = self._snapshot()
+        self._restore(snap)
+        self._restore(before)
+
+    def free(self):
+        self._states.clear()
+        self.slave = None
+        return _pack(OK, b"", [])

@@ -1,0 +1,1051 @@
+/* HM440 FMI 2.0 co-simulation binary: finds a Python, forwards every fmi2
+ * call to the FMU's Python bridge (runtime package <HM440_RUNTIME>.fmu.bridge).
+ *
+ * - No link dependency on libpython: every Python C-API function is looked up
+ *   with dlsym, in the process (a Python host: fmpy, a Python script) or in a
+ *   libpython this file loads itself (a C host: fmusim, a Compliance Checker,
+ *   libcosim, Ecos, Dymola ...).  Search order: $HM440_LIBPYTHON (only that,
+ *   when set), the libpython the FMU was built with (HM440_BUILD_LIBPYTHON),
+ *   then libpython3.13 ... libpython3.8 by soname.  The library is loaded
+ *   RTLD_GLOBAL (extension modules link against it) and the interpreter's
+ *   home set to that installation's prefix (never a virtual environment,
+ *   never $PYTHONHOME: the environment is ignored).
+ * - No Python found, or a Python that cannot start: fmi2Instantiate logs
+ *   why and how to fix it and returns NULL.  The host process never dies.
+ * - The interpreter is never finalized (an FMU cannot know whether the host
+ *   or another FMU still uses it); this library is never unloaded
+ *   (-z nodelete), so nothing of it is called after dlclose.
+ * - All FMI semantics (state machine, value references, parameters, FMU
+ *   states) are in bridge.py; each call returns one bytes object: status,
+ *   payload, messages.  This file only moves bytes and forwards messages.
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <limits.h>
+#include <pthread.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "fmi/fmi2Functions.h"
+
+#ifndef HM440_MODEL
+#error "HM440_MODEL (the model identifier) must be defined"
+#endif
+#ifndef HM440_RUNTIME
+#error "HM440_RUNTIME (the FMU's runtime package) must be defined"
+#endif
+#ifndef HM440_BUILD_LIBPYTHON
+#define HM440_BUILD_LIBPYTHON ""
+#endif
+#ifndef HM440_BUILD_HOME
+#define HM440_BUILD_HOME ""
+#endif
+
+/* ---- the Python C-API, looked up at run time -------------------------- */
+typedef void PyObject;
+typedef intptr_t Py_ssize_t;
+typedef int PyGILState_STATE;
+
+static struct {
+    int (*IsInitialized)(void);
+    void (*InitializeEx)(int);
+    void (*SetPythonHome)(const wchar_t *);
+    wchar_t *(*DecodeLocale)(const char *, size_t *);
+    const char *(*GetVersion)(void);
+    void *(*EvalSaveThread)(void);
+    PyGILState_STATE (*GILEnsure)(void);
+    void (*GILRelease)(PyGILState_STATE);
+    PyObject *(*ImportModule)(const char *);
+    PyObject *(*CallMethod)(PyObject *, const char *, const char *, ...);
+    PyObject *(*GetAttrString)(PyObject *, const char *);
+    void (*DecRef)(PyObject *);
+    void (*IncRef)(PyObject *);
+    PyObject *(*BytesFrom)(const char *, Py_ssize_t);
+    int (*BytesAsStringAndSize)(PyObject *, char **, Py_ssize_t *);
+    PyObject *(*TupleGetItem)(PyObject *, Py_ssize_t);
+    PyObject *(*ErrOccurred)(void);
+    void (*ErrFetch)(PyObject **, PyObject **, PyObject **);
+    void (*ErrClear)(void);
+    PyObject *(*ObjectStr)(PyObject *);
+    const char *(*UnicodeAsUTF8)(PyObject *);
+    int *IgnoreEnvironmentFlag;
+    int *NoUserSiteDirectory;
+} py;
+
+static pthread_once_t py_once = PTHREAD_ONCE_INIT;
+static int py_ok = 0;
+static char py_why[4096] = "";    /* why no Python could be used */
+static char py_where[1024] = "";  /* which Python is used, for the log */
+
+static void *sym(void *h, const char *name, int *missing)
+{
+    void *p = dlsym(h, name);
+    if (!p) {
+        if (*missing == 0)
+            snprintf(py_why + strlen(py_why), sizeof py_why - strlen(py_why),
+                     " missing symbol %s;", name);
+        (*missing)++;
+    }
+    return p;
+}
+
+static int resolve(void *h)
+{
+    int m = 0;
+    *(void **)&py.IsInitialized = sym(h, "Py_IsInitialized", &m);
+    *(void **)&py.InitializeEx = sym(h, "Py_InitializeEx", &m);
+    *(void **)&py.DecodeLocale = sym(h, "Py_DecodeLocale", &m);
+    *(void **)&py.GetVersion = sym(h, "Py_GetVersion", &m);
+    *(void **)&py.EvalSaveThread = sym(h, "PyEval_SaveThread", &m);
+    *(void **)&py.GILEnsure = sym(h, "PyGILState_Ensure", &m);
+    *(void **)&py.GILRelease = sym(h, "PyGILState_Release", &m);
+    *(void **)&py.ImportModule = sym(h, "PyImport_ImportModule", &m);
+    *(void **)&py.CallMethod = sym(h, "PyObject_CallMethod", &m);
+    *(void **)&py.GetAttrString = sym(h, "PyObject_GetAttrString", &m);
+    *(void **)&py.DecRef = sym(h, "Py_DecRef", &m);
+    *(void **)&py.IncRef = sym(h, "Py_IncRef", &m);
+    *(void **)&py.BytesFrom = sym(h, "PyBytes_FromStringAndSize", &m);
+    *(void **)&py.BytesAsStringAndSize = sym(h, "PyBytes_AsStringAndSize", &m);
+    *(void **)&py.TupleGetItem = sym(h, "PyTuple_GetItem", &m);
+    *(void **)&py.ErrOccurred = sym(h, "PyErr_Occurred", &m);
+    *(void **)&py.ErrFetch = sym(h, "PyErr_Fetch", &m);
+    *(void **)&py.ErrClear = sym(h, "PyErr_Clear", &m);
+    *(void **)&py.ObjectStr = sym(h, "PyObject_Str", &m);
+    *(void **)&py.UnicodeAsUTF8 = sym(h, "PyUnicode_AsUTF8", &m);
+    /* optional: configuration before Py_InitializeEx (3.8 - 3.13) */
+    *(void **)&py.SetPythonHome = dlsym(h, "Py_SetPythonHome");
+    py.IgnoreEnvironmentFlag = (int *)dlsym(h, "Py_IgnoreEnvironmentFlag");
+    py.NoUserSiteDirectory = (int *)dlsym(h, "Py_NoUserSiteDirectory");
+    return m == 0;
+}
+
+static int is_file(const char *p)
+{
+    struct stat st;
+    return stat(p, &st) == 0 && S_ISREG(st.st_mode);
+}
+
+static int version_of(int *major, int *minor)
+{
+    const char *v = py.GetVersion();
+    return v && sscanf(v, "%d.%d", major, minor) == 2;
+}
+
+/* The installation prefix of the loaded libpython: the nearest ancestor of
+ * the library's folder that holds lib/pythonX.Y/os.py (a virtual
+ * environment has no os.py, so it is never chosen). */
+static int home_of_library(char *home, size_t n, int major, int minor)
+{
+    Dl_info info;
+    char path[PATH_MAX], probe[PATH_MAX + 64];
+    if (!dladdr((void *)py.GetVersion, &info) || !info.dli_fname ||
+        !realpath(info.dli_fname, path))
+        return 0;
+    for (int up = 0; up < 5; up++) {
+        char *slash = strrchr(path, '/');
+        if (!slash || slash == path)
+            return 0;
+        *slash = '\0';
+        snprintf(probe, sizeof probe, "%s/lib/python%d.%d/os.py", path, major, minor);
+        if (is_file(probe)) {
+            snprintf(home, n, "%s", path);
+            return 1;
+        }
+    }
+    return 0;
+}
+
+static void *try_library(const char *name)
+{
+    void *h = dlopen(name, RTLD_NOW | RTLD_GLOBAL);
+    if (!h) {
+        const char *e = dlerror();
+        snprintf(py_why + strlen(py_why), sizeof py_why - strlen(py_why),
+                 "\n  %s: %s", name, e ? e : "cannot load");
+        return NULL;
+    }
+    if (!resolve(h)) {
+        snprintf(py_why + strlen(py_why), sizeof py_why - strlen(py_why),
+                 "\n  %s: not a usable libpython", name);
+        return NULL;
+    }
+    int major, minor;
+    if (!version_of(&major, &minor) || major != 3 || minor < 8) {
+        snprintf(py_why + strlen(py_why), sizeof py_why - strlen(py_why),
+                 "\n  %s: Python %s, 3.8 or newer needed", name, py.GetVersion());
+        return NULL;
+    }
+    return h;
+}
+
+/* the interpreter's home, which must outlive it (not static: kept, not lost) */
+wchar_t *hm440_python_home = NULL;
+
+static void load_python(void)
+{
+    /* 1. a Python already in the process (a Python host) */
+    void *h = NULL;
+    const char *how = "";
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized") && resolve(RTLD_DEFAULT) &&
+        py.IsInitialized()) {
+        py_ok = 1;
+        snprintf(py_where, sizeof py_where, "the host's Python %.40s", py.GetVersion());
+        return;
+    }
+    py_why[0] = '\0';
+    const char *override = getenv("HM440_LIBPYTHON");
+    if (override && *override) {
+        h = try_library(override);
+        how = "HM440_LIBPYTHON";
+        if (!h) {
+            char tmp[sizeof py_why];
+            snprintf(tmp, sizeof tmp, "HM440_LIBPYTHON=%s cannot be used:%s", override, py_why);
+            snprintf(py_why, sizeof py_why, "%s", tmp);
+            return;
+        }
+    } else {
+        if (*HM440_BUILD_LIBPYTHON && is_file(HM440_BUILD_LIBPYTHON)) {
+            h = try_library(HM440_BUILD_LIBPYTHON);
+            how = "the build's";
+        }
+        static const char *names[] = {"libpython3.13.so.1.0", "libpython3.12.so.1.0",
+                                      "libpython3.11.so.1.0", "libpython3.10.so.1.0",
+                                      "libpython3.9.so.1.0", "libpython3.8.so.1.0", NULL};
+        for (int i = 0; !h && names[i]; i++) {
+            h = try_library(names[i]);
+            how = "found by name";
+        }
+        if (!h) {
+            char tmp[sizeof py_why];
+            snprintf(tmp, sizeof tmp,
+                     "no Python runtime found (tried:%s\n"
+                     "). Install a shared libpython 3.8 or newer (Debian/Ubuntu: apt install "
+                     "libpython3.11) or set HM440_LIBPYTHON=/path/to/libpython3.X.so.1.0",
+                     py_why);
+            snprintf(py_why, sizeof py_why, "%s", tmp);
+            return;
+        }
+    }
+    if (py.IsInitialized()) { /* loaded by someone else and started */
+        py_ok = 1;
+        snprintf(py_where, sizeof py_where, "Python %.40s (already running)", py.GetVersion());
+        return;
+    }
+    int major = 0, minor = 0;
+    version_of(&major, &minor);
+    char home[PATH_MAX] = "";
+    Dl_info info;
+    char lib[PATH_MAX] = "", build[PATH_MAX] = "";
+    if (dladdr((void *)py.GetVersion, &info) && info.dli_fname)
+        if (!realpath(info.dli_fname, lib))
+            snprintf(lib, sizeof lib, "%s", info.dli_fname);
+    if (*HM440_BUILD_HOME && *HM440_BUILD_LIBPYTHON && realpath(HM440_BUILD_LIBPYTHON, build) &&
+        strcmp(lib, build) == 0)
+        snprintf(home, sizeof home, "%s", HM440_BUILD_HOME);
+    else if (!home_of_library(home, sizeof home, major, minor)) {
+        snprintf(py_why, sizeof py_why,
+                 "%s (%s) has no standard library beside it (no lib/python%d.%d/os.py above "
+                 "it); set HM440_LIBPYTHON to the libpython of a complete installation",
+                 lib, how, major, minor);
+        return;
+    }
+    /* the environment is ignored: PYTHONHOME/PYTHONPATH of a virtual
+     * environment or of another Python kill an embedded interpreter */
+    if (py.IgnoreEnvironmentFlag)
+        *py.IgnoreEnvironmentFlag = 1;
+    if (py.NoUserSiteDirectory)
+        *py.NoUserSiteDirectory = 1;
+    hm440_python_home = py.DecodeLocale(home, NULL);
+    if (py.SetPythonHome && hm440_python_home)
+        py.SetPythonHome(hm440_python_home);
+    else
+        setenv("PYTHONHOME", home, 1);
+    py.InitializeEx(0); /* no signal handlers in the host */
+    if (!py.IsInitialized()) {
+        snprintf(py_why, sizeof py_why, "Python %d.%d at %s did not start", major, minor, home);
+        return;
+    }
+    py.EvalSaveThread(); /* release the GIL: every call takes it */
+    py_ok = 1;
+    snprintf(py_where, sizeof py_where, "Python %d.%d (%s, home %s)", major, minor, lib, home);
+}
+
+/* ---- instances ------------------------------------------------------------ */
+typedef struct State State;
+typedef struct {
+    PyObject *inst;
+    fmi2CallbackFunctions cb;
+    char *name;
+    char *strbuf;            /* fmi2GetString values, valid until the next call */
+    const char **strptr;
+    size_t strcap, ptrcap;
+    State **states;
+    size_t nstates, capstates;
+    pthread_mutex_t lock;
+} Comp;
+
+struct State {
+    int64_t id;
+    char *blob;  /* serialized, between fmi2SerializedFMUstateSize and fmi2SerializeFMUstate */
+    size_t blen;
+};
+
+static void logmsg(const fmi2CallbackFunctions *cb, const char *name, fmi2Status st,
+                   const char *cat, const char *msg)
+{
+    /* the logger takes a printf format: escape '%' */
+    size_t n = strlen(msg), k = 0;
+    char *esc = malloc(2 * n + 1);
+    if (!esc)
+        return;
+    for (size_t i = 0; i < n; i++) {
+        esc[k++] = msg[i];
+        if (msg[i] == '%')
+            esc[k++] = '%';
+    }
+    esc[k] = '\0';
+    if (cb && cb->logger)
+        cb->logger(cb->componentEnvironment, name ? name : HM440_MODEL, st, cat, esc);
+    else
+        fprintf(stderr, "[%s] %s: %s\n", name ? name : HM440_MODEL, cat, msg);
+    free(esc);
+}
+
+/* Format the pending Python exception (the GIL held); clears it. */
+static void py_error_text(char *out, size_t n)
+{
+    PyObject *t = NULL, *v = NULL, *tb = NULL;
+    snprintf(out, n, "unknown Python error");
+    if (!py.ErrOccurred())
+        return;
+    py.ErrFetch(&t, &v, &tb);
+    PyObject *s = v ? py.ObjectStr(v) : (t ? py.ObjectStr(t) : NULL);
+    const char *txt = s ? py.UnicodeAsUTF8(s) : NULL;
+    if (txt)
+        snprintf(out, n, "Python error: %s", txt);
+    if (s)
+        py.DecRef(s);
+    if (t)
+        py.DecRef(t);
+    if (v)
+        py.DecRef(v);
+    if (tb)
+        py.DecRef(tb);
+    py.ErrClear();
+}
+
+/* A parsed bridge response; messages copied out so that they are logged
+ * without the GIL. */
+typedef struct {
+    fmi2Status status;
+    char *payload;
+    size_t plen;
+    char *msgs;
+    size_t mlen;
+} Reply;
+
+static int parse_reply(PyObject *r, Reply *out)
+{
+    char *buf;
+    Py_ssize_t len;
+    memset(out, 0, sizeof *out);
+    if (!r || py.BytesAsStringAndSize(r, &buf, &len) != 0 || len < 8)
+        return 0;
+    int32_t st, plen;
+    memcpy(&st, buf, 4);
+    memcpy(&plen, buf + 4, 4);
+    if (plen < 0 || 8 + (Py_ssize_t)plen > len)
+        return 0;
+    out->status = (fmi2Status)st;
+    out->plen = (size_t)plen;
+    out->payload = malloc(out->plen + 1);
+    out->mlen = (size_t)(len - 8 - plen);
+    out->msgs = malloc(out->mlen + 1);
+    if (!out->payload || !out->msgs)
+        return 0;
+    memcpy(out->payload, buf + 8, out->plen);
+    out->payload[out->plen] = '\0';
+    memcpy(out->msgs, buf + 8 + plen, out->mlen);
+    out->msgs[out->mlen] = '\0';
+    return 1;
+}
+
+static void emit(const fmi2CallbackFunctions *cb, const char *name, Reply *r)
+{
+    size_t i = 0;
+    while (i + 4 <= r->mlen) {
+        int32_t st;
+        memcpy(&st, r->msgs + i, 4);
+        i += 4;
+        const char *cat = r->msgs + i;
+        i += strnlen(cat, r->mlen - i) + 1;
+        if (i > r->mlen)
+            break;
+        const char *msg = r->msgs + i;
+        i += strnlen(msg, r->mlen - i) + 1;
+        if (i > r->mlen + 1)
+            break;
+        logmsg(cb, name, (fmi2Status)st, cat, msg);
+    }
+}
+
+static void reply_free(Reply *r)
+{
+    free(r->payload);
+    free(r->msgs);
+}
+
+/* Call c->inst.<method>(fmt, ...) with the GIL; copies the reply and logs
+ * its messages after releasing the GIL.  Evaluates to the status. */
+#define CALL(c, out, method, fmt, ...)                                                     \
+    ({                                                                                     \
+        PyGILState_STATE g_ = py.GILEnsure();                                              \
+        PyObject *r_ = py.CallMethod((c)->inst, method, fmt, __VA_ARGS__);                  \
+        int ok_ = parse_reply(r_, (out));                                                    \
+        char err_[2048] = "";                                                              \
+        if (!ok_)                                                                          \
+            py_error_text(err_, sizeof err_);                                              \
+        if (r_)                                                                            \
+            py.DecRef(r_);                                                                 \
+        py.GILRelease(g_);                                                                 \
+        if (!ok_) {                                                                        \
+            reply_free((out));                                                             \
+            memset((out), 0, sizeof *(out));                                               \
+            (out)->status = fmi2Error;                                                     \
+            logmsg(&(c)->cb, (c)->name, fmi2Error, "logStatusError", err_);                \
+        } else                                                                             \
+            emit(&(c)->cb, (c)->name, (out));                                              \
+        (out)->status;                                                                     \
+    })
+
+static PyObject *bytes_with_gil(const void *p, size_t n)
+{
+    return py.BytesFrom((const char *)p, (Py_ssize_t)n);
+}
+
+/* ---- inquiry ---------------------------------------------------------------- */
+FMI2_Export const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+FMI2_Export const char *fmi2GetVersion(void) { return fmi2Version; }
+
+/* ---- the resources folder beside this binary (.../binaries/linux64/X.so) ---- */
+static void own_resources(char *out, size_t n)
+{
+    Dl_info info;
+    char path[PATH_MAX];
+    out[0] = '\0';
+    if (!dladdr((void *)fmi2GetVersion, &info) || !info.dli_fname ||
+        !realpath(info.dli_fname, path))
+        return;
+    for (int up = 0; up < 3; up++) {
+        char *s = strrchr(path, '/');
+        if (!s)
+            return;
+        *s = '\0';
+    }
+    snprintf(out, n, "%s/resources", path);
+}
+
+FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
+                                          fmi2String fmuGUID, fmi2String fmuResourceLocation,
+                                          const fmi2CallbackFunctions *functions,
+                                          fmi2Boolean visible, fmi2Boolean loggingOn)
+{
+    const char *name = instanceName ? instanceName : HM440_MODEL;
+    if (fmuType != fmi2CoSimulation) {
+        logmsg(functions, name, fmi2Error, "logStatusError",
+               "fmi2Instantiate: " HM440_MODEL " is a co-simulation FMU only "
+               "(fmuType must be fmi2CoSimulation)");
+        return NULL;
+    }
+    pthread_once(&py_once, load_python);
+    if (!py_ok) {
+        char msg[sizeof py_why + 64];
+        snprintf(msg, sizeof msg, "fmi2Instantiate: %s", py_why);
+        logmsg(functions, name, fmi2Error, "logStatusError", msg);
+        return NULL;
+    }
+    Comp *c = calloc(1, sizeof *c);
+    if (!c)
+        return NULL;
+    if (functions)
+        memcpy(&c->cb, functions, sizeof c->cb);
+    c->name = strdup(name);
+    pthread_mutex_init(&c->lock, NULL);
+    char res[PATH_MAX + 16];
+    own_resources(res, sizeof res);
+
+    PyGILState_STATE g = py.GILEnsure();
+    char err[2048] = "";
+    PyObject *bridge = NULL, *pair = NULL, *reply = NULL;
+    Reply r;
+    memset(&r, 0, sizeof r);
+    int ok = 0;
+    /* sys.path gets the resources folder (the runtime package lives there) */
+    PyObject *sys = py.ImportModule("sys");
+    PyObject *path = sys ? py.GetAttrString(sys, "path") : NULL;
+    PyObject *ins = path ? py.CallMethod(path, "insert", "(is)", 0, res) : NULL;
+    if (ins) {
+        py.DecRef(ins);
+        bridge = py.ImportModule(HM440_RUNTIME ".fmu.bridge");
+        if (path) { /* the bridge keeps its own entry; leave no duplicate */
+            PyObject *rm = py.CallMethod(path, "remove", "(s)", res);
+            if (rm)
+                py.DecRef(rm);
+            else
+                py.ErrClear();
+        }
+    }
+    if (bridge)
+        pair = py.CallMethod(bridge, "instantiate", "(sssssii)", HM440_MODEL, name,
+                             fmuGUID ? fmuGUID : "", fmuResourceLocation ? fmuResourceLocation : "",
+                             res, visible ? 1 : 0, loggingOn ? 1 : 0);
+    if (pair) {
+        PyObject *inst = py.TupleGetItem(pair, 0); /* borrowed */
+        reply = inst ? py.TupleGetItem(pair, 1) : NULL;
+        ok = reply && parse_reply(reply, &r);
+        if (!ok)
+            py_error_text(err, sizeof err);
+        else if (r.status <= fmi2Warning) { /* an Instance, not None */
+            py.IncRef(inst);
+            c->inst = inst;
+        }
+    } else
+        py_error_text(err, sizeof err);
+    if (pair)
+        py.DecRef(pair);
+    if (bridge)
+        py.DecRef(bridge);
+    if (path)
+        py.DecRef(path);
+    if (sys)
+        py.DecRef(sys);
+    py.GILRelease(g);
+
+    if (ok)
+        emit(&c->cb, c->name, &r);
+    else {
+        char msg[2200];
+        snprintf(msg, sizeof msg, "fmi2Instantiate: cannot start the FMU's Python part (%s) "
+                 "with %s", err, py_where);
+        logmsg(&c->cb, c->name, fmi2Error, "logStatusError", msg);
+    }
+    reply_free(&r);
+    if (!c->inst) {
+        free(c->name);
+        pthread_mutex_destroy(&c->lock);
+        free(c);
+        return NULL;
+    }
+    return c;
+}
+
+/* ---- the rest of the API ---------------------------------------------------- */
+#define COMP(c)                                                                     \
+    Comp *c = (Comp *)c_;                                                           \
+    if (!c || !c->inst)                                                             \
+        return fmi2Error;
+
+static fmi2Status simple(Comp *c, const char *method)
+{
+    Reply r;
+    fmi2Status st = CALL(c, &r, method, NULL, NULL);
+    reply_free(&r);
+    return st;
+}
+
+FMI2_Export void fmi2FreeInstance(fmi2Component c_)
+{
+    Comp *c = (Comp *)c_;
+    if (!c)
+        return;
+    if (c->inst) {
+        Reply r;
+        CALL(c, &r, "free", NULL, NULL);
+        reply_free(&r);
+        PyGILState_STATE g = py.GILEnsure();
+        py.DecRef(c->inst);
+        py.GILRelease(g);
+        c->inst = NULL;
+    }
+    for (size_t i = 0; i < c->nstates; i++) {
+        free(c->states[i]->blob);
+        free(c->states[i]);
+    }
+    free(c->states);
+    free(c->strbuf);
+    free(c->strptr);
+    free(c->name);
+    pthread_mutex_destroy(&c->lock);
+    free(c);
+}
+
+FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c_, fmi2Boolean loggingOn,
+                                           size_t nCategories, const fmi2String categories[])
+{
+    COMP(c);
+    (void)nCategories;
+    (void)categories;
+    Reply r;
+    fmi2Status st = CALL(c, &r, "set_debug_logging", "(i)", loggingOn ? 1 : 0);
+    reply_free(&r);
+    return st;
+}
+
+FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c_, fmi2Boolean toleranceDefined,
+                                           fmi2Real tolerance, fmi2Real startTime,
+                                           fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
+    COMP(c);
+    Reply r;
+    fmi2Status st = CALL(c, &r, "setup_experiment", "(didid)", startTime,
+                         stopTimeDefined ? 1 : 0, stopTime, toleranceDefined ? 1 : 0, tolerance);
+    reply_free(&r);
+    return st;
+}
+
+FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c_)
+{
+    COMP(c);
+    return simple(c, "enter_initialization_mode");
+}
+
+FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c_)
+{
+    COMP(c);
+    return simple(c, "exit_initialization_mode");
+}
+
+FMI2_Export fmi2Status fmi2Terminate(fmi2Component c_)
+{
+    COMP(c);
+    return simple(c, "terminate");
+}
+
+FMI2_Export fmi2Status fmi2Reset(fmi2Component c_)
+{
+    COMP(c);
+    return simple(c, "reset");
+}
+
+FMI2_Export fmi2Status fmi2DoStep(fmi2Component c_, fmi2Real currentCommunicationPoint,
+                                  fmi2Real communicationStepSize,
+                                  fmi2Boolean noSetFMUStatePriorToCurrentPoint)
+{
+    COMP(c);
+    Reply r;
+    fmi2Status st = CALL(c, &r, "do_step", "(ddi)", currentCommunicationPoint,
+                         communicationStepSize, noSetFMUStatePriorToCurrentPoint ? 1 : 0);
+    reply_free(&r);
+    return st;
+}
+
+/* ---- values ------------------------------------------------------------------ */
+static fmi2Status get_values(Comp *c, const char *kind, const fmi2ValueReference vr[],
+                             size_t nvr, void *out, size_t size)
+{
+    if (nvr == 0)
+        return fmi2OK;
+    if (!vr || !out) {
+        logmsg(&c->cb, c->name, fmi2Error, "logStatusError", "fmi2Get: NULL array");
+        return fmi2Error;
+    }
+    PyGILState_STATE g = py.GILEnsure();
+    PyObject *vrb = bytes_with_gil(vr, nvr * sizeof(fmi2ValueReference));
+    py.GILRelease(g);
+    Reply r;
+    fmi2Status st = CALL(c, &r, "get", "(sO)", kind, vrb);
+    g = py.GILEnsure();
+    if (vrb)
+        py.DecRef(vrb);
+    py.GILRelease(g);
+    if (st <= fmi2Warning) {
+        if (size && r.plen == nvr * size)
+            memcpy(out, r.payload, r.plen);
+        else if (size) {
+            logmsg(&c->cb, c->name, fmi2Error, "logStatusError", "fmi2Get: wrong reply size");
+            st = fmi2Error;
+        }
+    }
+    if (st <= fmi2Warning && !size) { /* strings: NUL-separated, kept until the next call */
+        free(c->strbuf);
+        c->strbuf = r.payload;
+        r.payload = NULL;
+        if (c->ptrcap < nvr) {
+            free(c->strptr);
+            c->strptr = malloc(nvr * sizeof *c->strptr);
+            c->ptrcap = c->strptr ? nvr : 0;
+        }
+        size_t k = 0;
+        for (size_t i = 0; i < nvr && c->strptr; i++) {
+            c->strptr[i] = c->strbuf + k;
+            k += strlen(c->strbuf + k) + 1;
+            if (k > r.plen) {
+                st = fmi2Error;
+                break;
+            }
+        }
+        if (st <= fmi2Warning && c->strptr)
+            memcpy(out, c->strptr, nvr * sizeof *c->strptr);
+    }
+    reply_free(&r);
+    return st;
+}
+
+static fmi2Status set_values(Comp *c, const char *kind, const fmi2ValueReference vr[],
+                             size_t nvr, const void *vals, size_t size)
+{
+    if (nvr == 0)
+        return fmi2OK;
+    if (!vr || !vals) {
+        logmsg(&c->cb, c->name, fmi2Error, "logStatusError", "fmi2Set: NULL array");
+        return fmi2Error;
+    }
+    char *joined = NULL;
+    size_t jlen = 0;
+    if (!size) { /* strings: join with NULs */
+        const fmi2String *s = (const fmi2String *)vals;
+        for (size_t i = 0; i < nvr; i++)
+            jlen += (s[i] ? strlen(s[i]) : 0) + 1;
+        joined = malloc(jlen ? jlen : 1);
+        if (!joined)
+            return fmi2Error;
+        size_t k = 0;
+        for (size_t i = 0; i < nvr; i++) {
+            size_t n = s[i] ? strlen(s[i]) : 0;
+            memcpy(joined + k, s[i] ? s[i] : "", n);
+            joined[k + n] = '\0';
+            k += n + 1;
+        }
+    }
+    PyGILState_STATE g = py.GILEnsure();
+    PyObject *vrb = bytes_with_gil(vr, nvr * sizeof(fmi2ValueReference));
+    PyObject *valb = size ? bytes_with_gil(vals, nvr * size) : bytes_with_gil(joined, jlen);
+    py.GILRelease(g);
+    free(joined);
+    Reply r;
+    fmi2Status st = CALL(c, &r, "set", "(sOO)", kind, vrb, valb);
+    g = py.GILEnsure();
+    if (vrb)
+        py.DecRef(vrb);
+    if (valb)
+        py.DecRef(valb);
+    py.GILRelease(g);
+    reply_free(&r);
+    return st;
+}
+
+FMI2_Export fmi2Status fmi2GetReal(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
+                                   fmi2Real value[])
+{
+    COMP(c);
+    return get_values(c, "Real", vr, nvr, value, sizeof(fmi2Real));
+}
+FMI2_Export fmi2Status fmi2GetInteger(fmi2Component c_, const fmi2ValueReference vr[],
+                                      size_t nvr, fmi2Integer value[])
+{
+    COMP(c);
+    return get_values(c, "Integer", vr, nvr, value, sizeof(fmi2Integer));
+}
+FMI2_Export fmi2Status fmi2GetBoolean(fmi2Component c_, const fmi2ValueReference vr[],
+                                      size_t nvr, fmi2Boolean value[])
+{
+    COMP(c);
+    return get_values(c, "Boolean", vr, nvr, value, sizeof(fmi2Boolean));
+}
+FMI2_Export fmi2Status fmi2GetString(fmi2Component c_, const fmi2ValueReference vr[],
+                                     size_t nvr, fmi2String value[])
+{
+    COMP(c);
+    return get_values(c, "String", vr, nvr, value, 0);
+}
+FMI2_Export fmi2Status fmi2SetReal(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
+                                   const fmi2Real value[])
+{
+    COMP(c);
+    return set_values(c, "Real", vr, nvr, value, sizeof(fmi2Real));
+}
+FMI2_Export fmi2Status fmi2SetInteger(fmi2Component c_, const fmi2ValueReference vr[],
+                                      size_t nvr, const fmi2Integer value[])
+{
+    COMP(c);
+    return set_values(c, "Integer", vr, nvr, value, sizeof(fmi2Integer));
+}
+FMI2_Export fmi2Status fmi2SetBoolean(fmi2Component c_, const fmi2ValueReference vr[],
+                                      size_t nvr, const fmi2Boolean value[])
+{
+    COMP(c);
+    return set_values(c, "Boolean", vr, nvr, value, sizeof(fmi2Boolean));
+}
+FMI2_Export fmi2Status fmi2SetString(fmi2Component c_, const fmi2ValueReference vr[],
+                                     size_t nvr, const fmi2String value[])
+{
+    COMP(c);
+    return set_values(c, "String", vr, nvr, value, 0);
+}
+
+/* ---- FMU states: handles registered per instance, so a pointer that is not
+ * ours is refused instead of dereferenced ---------------------------------- */
+static State *find_state(Comp *c, fmi2FMUstate s, size_t *index)
+{
+    for (size_t i = 0; s && i < c->nstates; i++)
+        if (c->states[i] == (State *)s) {
+            if (index)
+                *index = i;
+            return c->states[i];
+        }
+    return NULL;
+}
+
+static State *new_state(Comp *c, int64_t id)
+{
+    if (c->nstates == c->capstates) {
+        size_t cap = c->capstates ? 2 * c->capstates : 8;
+        State **p = realloc(c->states, cap * sizeof *p);
+        if (!p)
+            return NULL;
+        c->states = p;
+        c->capstates = cap;
+    }
+    State *s = calloc(1, sizeof *s);
+    if (!s)
+        return NULL;
+    s->id = id;
+    c->states[c->nstates++] = s;
+    return s;
+}
+
+static void bad_state(Comp *c, const char *fn)
+{
+    char msg[256];
+    snprintf(msg, sizeof msg, "%s: not an FMU state of this instance (NULL, freed, or of "
+             "another instance)", fn);
+    logmsg(&c->cb, c->name, fmi2Error, "logStatusError", msg);
+}
+
+FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c_, fmi2FMUstate *FMUstate)
+{
+    COMP(c);
+    if (!FMUstate)
+        return fmi2Error;
+    State *s = find_state(c, *FMUstate, NULL);
+    Reply r;
+    fmi2Status st = CALL(c, &r, "get_state", "(L)", (long long)(s ? s->id : 0));
+    if (st <= fmi2Warning && r.plen == 8) {
+        int64_t id;
+        memcpy(&id, r.payload, 8);
+        if (!s)
+            s = new_state(c, id);
+        if (s) {
+            free(s->blob);
+            s->blob = NULL;
+            *FMUstate = s;
+        } else
+            st = fmi2Error;
+    } else if (st <= fmi2Warning)
+        st = fmi2Error;
+    reply_free(&r);
+    return st;
+}
+
+FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c_, fmi2FMUstate FMUstate)
+{
+    COMP(c);
+    State *s = find_state(c, FMUstate, NULL);
+    if (!s) {
+        bad_state(c, "fmi2SetFMUstate");
+        return fmi2Error;
+    }
+    Reply r;
+    fmi2Status st = CALL(c, &r, "set_state", "(L)", (long long)s->id);
+    reply_free(&r);
+    return st;
+}
+
+FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component c_, fmi2FMUstate *FMUstate)
+{
+    COMP(c);
+    if (!FMUstate || !*FMUstate)
+        return fmi2OK; /* FMI 2.0: freeing NULL is a no-op */
+    size_t i;
+    State *s = find_state(c, *FMUstate, &i);
+    if (!s) {
+        bad_state(c, "fmi2FreeFMUstate");
+        return fmi2Error;
+    }
+    Reply r;
+    fmi2Status st = CALL(c, &r, "free_state", "(L)", (long long)s->id);
+    reply_free(&r);
+    free(s->blob);
+    free(s);
+    c->states[i] = c->states[--c->nstates];
+    *FMUstate = NULL;
+    return st;
+}
+
+static fmi2Status serialize(Comp *c, State *s)
+{
+    if (s->blob)
+        return fmi2OK;
+    Reply r;
+    fmi2Status st = CALL(c, &r, "serialize", "(L)", (long long)s->id);
+    if (st <= fmi2Warning) {
+        s->blob = r.payload;
+        s->blen = r.plen;
+        r.payload = NULL;
+    }
+    reply_free(&r);
+    return st;
+}
+
+FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c_, fmi2FMUstate FMUstate,
+                                                  size_t *size)
+{
+    COMP(c);
+    State *s = find_state(c, FMUstate, NULL);
+    if (!s || !size) {
+        bad_state(c, "fmi2SerializedFMUstateSize");
+        return fmi2Error;
+    }
+    free(s->blob); /* the state may have been overwritten by fmi2GetFMUstate */
+    s->blob = NULL;
+    fmi2Status st = serialize(c, s);
+    if (st <= fmi2Warning)
+        *size = s->blen;
+    return st;
+}
+
+FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c_, fmi2FMUstate FMUstate,
+                                             fmi2Byte serializedState[], size_t size)
+{
+    COMP(c);
+    State *s = find_state(c, FMUstate, NULL);
+    if (!s || !serializedState) {
+        bad_state(c, "fmi2SerializeFMUstate");
+        return fmi2Error;
+    }
+    fmi2Status st = serialize(c, s);
+    if (st > fmi2Warning)
+        return st;
+    if (size < s->blen) {
+        char msg[160];
+        snprintf(msg, sizeof msg, "fmi2SerializeFMUstate: buffer of %zu bytes, the state needs "
+                 "%zu (ask fmi2SerializedFMUstateSize)", size, s->blen);
+        logmsg(&c->cb, c->name, fmi2Error, "logStatusError", msg);
+        return fmi2Error;
+    }
+    memcpy(serializedState, s->blob, s->blen);
+    return st;
+}
+
+FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c_,
+                                               const fmi2Byte serializedState[], size_t size,
+                                               fmi2FMUstate *FMUstate)
+{
+    COMP(c);
+    if (!FMUstate || (!serializedState && size)) {
+        logmsg(&c->cb, c->name, fmi2Error, "logStatusError",
+               "fmi2DeSerializeFMUstate: NULL argument");
+        return fmi2Error;
+    }
+    PyGILState_STATE g = py.GILEnsure();
+    PyObject *blob = bytes_with_gil(serializedState ? (const void *)serializedState : "", size);
+    py.GILRelease(g);
+    Reply r;
+    fmi2Status st = CALL(c, &r, "deserialize", "(O)", blob);
+    g = py.GILEnsure();
+    if (blob)
+        py.DecRef(blob);
+    py.GILRelease(g);
+    if (st <= fmi2Warning && r.plen == 8) {
+        int64_t id;
+        memcpy(&id, r.payload, 8);
+        State *s = find_state(c, *FMUstate, NULL);
+        if (s) { /* overwrite the given state */
+            Reply r2;
+            CALL(c, &r2, "free_state", "(L)", (long long)s->id);
+            reply_free(&r2);
+            free(s->blob);
+            s->blob = NULL;
+            s->id = id;
+        } else
+            s = new_state(c, id);
+        if (s)
+            *FMUstate = s;
+        else
+            st = fmi2Error;
+    } else if (st <= fmi2Warning)
+        st = fmi2Error;
+    reply_free(&r);
+    return st;
+}
+
+/* ---- not provided (the model description says so) ---------------------------- */
+static fmi2Status unsupported(fmi2Component c_, const char *fn, const char *why)
+{
+    Comp *c = (Comp *)c_;
+    char msg[300];
+    snprintf(msg, sizeof msg, "%s: not supported by this FMU (%s)", fn, why);
+    logmsg(c ? &c->cb : NULL, c ? c->name : NULL, fmi2Error, "logStatusError", msg);
+    return fmi2Error;
+}
+
+FMI2_Export fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference a[],
+                                                    size_t na, const fmi2ValueReference b[],
+                                                    size_t nb, const fmi2Real dv[], fmi2Real df[])
+{
+    (void)a, (void)na, (void)b, (void)nb, (void)dv, (void)df;
+    return unsupported(c, "fmi2GetDirectionalDerivative", "providesDirectionalDerivative=false");
+}
+FMI2_Export fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                                   size_t nvr, const fmi2Integer order[],
+                                                   const fmi2Real value[])
+{
+    (void)vr, (void)nvr, (void)order, (void)value;
+    return unsupported(c, "fmi2SetRealInputDerivatives",
+                       "canInterpolateInputs=false; connect the *_rate/*_acceleration inputs");
+}
+FMI2_Export fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                                    size_t nvr, const fmi2Integer order[],
+                                                    fmi2Real value[])
+{
+    (void)vr, (void)nvr, (void)order, (void)value;
+    return unsupported(c, "fmi2GetRealOutputDerivatives",
+                       "maxOutputDerivativeOrder=0; read the *_rate/*_acceleration outputs");
+}
+FMI2_Export fmi2Status fmi2CancelStep(fmi2Component c)
+{
+    return unsupported(c, "fmi2CancelStep", "steps are synchronous");
+}
+FMI2_Export fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *v)
+{
+    (void)s, (void)v;
+    return unsupported(c, "fmi2GetStatus", "steps are synchronous");
+}
+FMI2_Export fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *v)
+{
+    (void)s, (void)v;
+    return unsupported(c, "fmi2GetRealStatus", "steps are synchronous");
+}
+FMI2_Export fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s,
+                                            fmi2Integer *v)
+{
+    (void)s, (void)v;
+    return unsupported(c, "fmi2GetIntegerStatus", "steps are synchronous");
+}
+FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s,
+                                            fmi2Boolean *v)
+{
+    (void)s, (void)v;
+    return unsupported(c, "fmi2GetBooleanStatus", "steps are synchronous");
+}
+FMI2_Export fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s,
+                                           fmi2String *v)
+{
+    (void)s, (void)v;
+    return unsupported(c, "fmi2GetStringStatus", "steps are synchronous");
+}
