@@ -134,6 +134,8 @@ def test_all_four_fmus_run_in_one_c_process_without_preload(host, unzipped):
     r, _ = run(host, cmds)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "undefined symbol" not in r.stdout + r.stderr
+    # the build's libpython, with its installation as home (the suite runs in a venv)
+    assert f", home {sys.base_prefix})" in r.stdout
     got = {}
     for n, res in zip(NAMES, sections(r)):
         d, guid, vr = unzipped[n]
@@ -165,8 +167,10 @@ def test_a_virtual_environments_pythonhome_does_not_kill_the_host(host, unzipped
     _, clean = _engine_torque(host, unzipped, BARE)
     env = dict(BARE, PYTHONHOME=sys.prefix, PYTHONPATH="/nonexistent")
     r, got = _engine_torque(host, unzipped, env)
-    assert sys.prefix != sys.base_prefix or True  # the suite runs in a venv in CI
     assert got == clean, r.stdout
+    assert f"home {sys.base_prefix})" in r.stdout
+    if sys.prefix != sys.base_prefix:  # the suite runs in a virtual environment
+        assert f"home {sys.prefix})" not in r.stdout
 
 
 def test_another_libpython_through_HM440_LIBPYTHON(host, unzipped):
@@ -177,6 +181,7 @@ def test_another_libpython_through_HM440_LIBPYTHON(host, unzipped):
     _, clean = _engine_torque(host, unzipped, BARE)
     r, got = _engine_torque(host, unzipped, dict(BARE, HM440_LIBPYTHON=str(DEBIAN_LIBPYTHON)))
     assert got == clean, r.stdout
+    assert f"running on Python 3.11 ({DEBIAN_LIBPYTHON}, home /usr)" in r.stdout
 
 
 @pytest.mark.parametrize("lib,why", [("/nonexistent/libpython3.11.so.1.0", "cannot open"),

@@ -43,3 +43,26 @@ def test_min_max_display_units_and_default_experiment(built):
             assert (sv["gear"].get("min"), sv["gear"].get("max")) == ("-1", "4")
         if n == "Controller":
             assert (sv["control_mode"].get("min"), sv["control_mode"].get("max")) == ("0", "1")
+
+
+def test_the_linux_binary_is_ours_and_without_a_compiler_pythonfmus(built, tmp_path, monkeypatch,
+                                                                    capsys):
+    """With a C compiler the Linux binary is ours (it exports fmi2 functions,
+    links no libpython and carries the loader); without one the build says
+    so and keeps pythonfmu's binary, and the FMU still validates."""
+    import subprocess
+
+    from hm440.fmu import build
+
+    so = zipfile.ZipFile(built["fmus"] / "Engine.fmu").read("binaries/linux64/Engine.so")
+    assert b"HM440_LIBPYTHON" in so
+    path = tmp_path / "ours.so"
+    path.write_bytes(so)
+    deps = subprocess.run(["ldd", str(path)], capture_output=True, text=True).stdout
+    assert "libpython" not in deps
+    monkeypatch.setattr(build, "c_compiler", lambda: None)
+    [fmu] = build.build_all(tmp_path / "fallback", names=["Engine"], progress=lambda *a: None)
+    assert "no C compiler" in capsys.readouterr().err
+    fallback = zipfile.ZipFile(fmu).read("binaries/linux64/Engine.so")
+    assert b"HM440_LIBPYTHON" not in fallback and fallback != so
+    assert validate_fmu(str(fmu)) == []

@@ -526,9 +526,14 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
         py.DecRef(sys);
     py.GILRelease(g);
 
-    if (ok)
+    if (ok) {
+        if (loggingOn) {
+            char msg[sizeof py_where + 32];
+            snprintf(msg, sizeof msg, "running on %s", py_where);
+            logmsg(&c->cb, c->name, fmi2OK, "logAll", msg);
+        }
         emit(&c->cb, c->name, &r);
-    else {
+    } else {
         char msg[2200];
         snprintf(msg, sizeof msg, "fmi2Instantiate: cannot start the FMU's Python part (%s) "
                  "with %s", err, py_where);
