@@ -181,3 +181,27 @@ def test_parameter_binding_precedence(unpacked, tmp_path):
         m.close()
     finally:
         s.close()
+
+
+@pytest.mark.parametrize("pkg,schedule,stop", [
+    ("HM440.ssp", "gauss-seidel", 6.6), ("HM440.ssp", "jacobi", 6.6),
+    ("ClosedLoop12.ssp", "gauss-seidel", 7.6), ("ClosedLoop12.ssp", "jacobi", 7.6)])
+def test_batched_exchange_equals_one_call_per_value(built, pkg, schedule, stop):
+    """One FMI call per FMU, type and direction (straight through ctypes,
+    the record from the values fetched) gives the results of one call per
+    value to the last bit: over the open loop's 1-2 shift (about 6.3 s) and
+    the closed loop's shift."""
+    rows = {}
+    for batched in (False, True):
+        system = System(built[pkg])
+        try:
+            m = Master(system, schedule=schedule, batched=batched)
+            n_calls = None if not batched else len(m._plan(tuple(
+                (c, v.name) for c, v in m.outputs())))
+            rows[batched] = m.run(stop_time=stop)[1]
+        finally:
+            system.close()
+    assert len(rows[True]) > 100 and rows[True] == rows[False]
+    # at most one get and one set per FMU and type (Jacobi), a few more along
+    # the feedthrough order (Gauss-Seidel), instead of one per value
+    assert n_calls <= (16 if schedule == "jacobi" else 30), n_calls

@@ -17,6 +17,7 @@
 """
 from __future__ import annotations
 
+import ctypes
 import math
 import pathlib
 import shutil
@@ -197,9 +198,64 @@ class System:
         return p
 
 
+_CTYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}
+_PY = {"Real": float, "Integer": int, "Boolean": bool}
+
+
+class _Batch:
+    """One fmi2Get<Type> or fmi2Set<Type> of several values of one FMU:
+    value-reference and value arrays built once, the FMU's function called
+    straight through ctypes."""
+
+    def __init__(self, master, comp, kind, typ, keys, sources=None):
+        self.master = master
+        self.comp = comp
+        self.kind = kind  # "get" or "set"
+        self.typ = typ
+        self.keys = keys  # [(comp, name)] read (get) or written (set)
+        self.sources = sources  # set: [(comp, name)] of the values to write
+        f = master.fmus[comp]
+        vars_ = master.vars[comp]
+        n = len(keys)
+        self.n = n
+        self.vr = (ctypes.c_uint * n)(*[vars_[name].valueReference for _, name in keys])
+        self.f = f
+        if typ in _CTYPES:
+            self.buf = (_CTYPES[typ] * n)()
+            self.fn = getattr(f.dll, f"fmi2{kind.capitalize()}{typ}")
+        self.conv = _PY.get(typ)
+
+    def __call__(self, values):
+        f = self.f
+        if self.typ not in _CTYPES:  # strings: fmpy's own call
+            vrs = list(self.vr)
+            if self.kind == "get":
+                for key, x in zip(self.keys, f.getString(vrs)):
+                    values[key] = x
+            else:
+                f.setString(vrs, [str(values[k]) for k in self.sources])
+            return
+        buf = self.buf
+        if self.kind == "get":
+            st = self.fn(f.component, self.vr, self.n, buf)
+            if st > 1:
+                self.master._failed(self.comp, f"fmi2Get{self.typ}", st)
+            conv = self.conv
+            for i, key in enumerate(self.keys):
+                values[key] = conv(buf[i])
+        else:
+            conv = self.conv
+            for i, key in enumerate(self.sources):
+                buf[i] = conv(values[key])
+            st = self.fn(f.component, self.vr, self.n, buf)
+            if st > 1:
+                self.master._failed(self.comp, f"fmi2Set{self.typ}", st)
+
+
 class Master:
     def __init__(self, system: System, step_size: float | None = None,
-                 schedule: str = "gauss-seidel", logging: bool = False, overrides=None):
+                 schedule: str = "gauss-seidel", logging: bool = False, overrides=None,
+                 batched: bool = True):
         if schedule not in ("gauss-seidel", "jacobi"):
             raise MasterError(f"unknown schedule {schedule!r}")
         self.sys = system
@@ -210,6 +266,11 @@ class Master:
         self.h = float(h)
         self.logging = logging
         self.overrides = dict(overrides or {})
+        #: one FMI call per FMU, type and direction per communication point
+        #: (False: one call per value, the plain reading of the schedule; same
+        #: results to the last bit, tested)
+        self.batched = batched
+        self._plans = {}
         self.fmus = {}
         self.md = {}
         self.vars = {}
@@ -339,6 +400,8 @@ class Master:
         also to be read (for recording): under Jacobi with the connected ones,
         before any input is set (so the record holds what was delivered);
         under Gauss-Seidel after the propagation."""
+        if self.batched:
+            return self._run_plan(tuple((c, v.name) for c, v in outputs))
         if self.schedule == "jacobi":
             values = {(a, va.name): self.get(a, va) for (a, va), _ in self.links}
             for c, v in outputs:
@@ -358,6 +421,72 @@ class Master:
         for c, v in outputs:
             if (c, v.name) not in values:
                 values[(c, v.name)] = self.get(c, v)
+        return values
+
+    # -- batched exchange ------------------------------------------------------
+    def _failed(self, comp, call, status):
+        why = "; ".join(m for m in self.messages.get(comp, [])[-3:])
+        raise MasterError(f"{comp}: {call} returned status {status}" + (f": {why}" if why else ""))
+
+    def _group(self, kind, items):
+        """[(key, source)] -> one _Batch per FMU and type (in first-seen order)."""
+        by = {}
+        for key, src in items:
+            comp = key[0]
+            typ = self.vars[comp][key[1]].type
+            by.setdefault((comp, typ), []).append((key, src))
+        return [_Batch(self, comp, kind, typ, [k for k, _ in its],
+                       [s_ for _, s_ in its] if kind == "set" else None)
+                for (comp, typ), its in by.items()]
+
+    def _feedthrough(self):
+        """{(comp, output): {(comp, input)}}: the connected inputs each output
+        depends on directly (declared dependencies; all inputs if undeclared)."""
+        deps = {}
+        for comp, md in self.md.items():
+            for u in md.outputs:
+                ins = [d for d in (u.dependencies or []) if d.causality == "input"] \
+                    if u.dependencies is not None else [
+                        x for x in md.modelVariables if x.causality == "input"]
+                deps[(comp, u.variable.name)] = {(comp, d.name) for d in ins
+                                                 if (comp, d.name) in self.source_of}
+        return deps
+
+    def _plan(self, record):
+        """The batches of one communication point (cached per schedule and
+        recorded outputs).  Jacobi: every get, then every set.  Gauss-Seidel:
+        in rounds along the feedthrough dependencies: the outputs whose
+        inputs are all set, then the inputs whose sources are read, until
+        all are exchanged; then the recorded outputs not exchanged."""
+        key = (self.schedule, record)
+        if key in self._plans:
+            return self._plans[key]
+        sets = [((c, vc.name), (a, va.name)) for (a, va), (c, vc) in self.links]
+        gets = list(dict.fromkeys((a, va.name) for (a, va), _ in self.links))
+        if self.schedule == "jacobi":
+            gets += [k for k in record if k not in set(gets)]
+            plan = self._group("get", [(k, None) for k in gets]) + self._group("set", sets)
+        else:
+            deps = self._feedthrough()
+            done_get, done_set, plan = set(), set(), []
+            while len(done_get) < len(gets) or len(done_set) < len(sets):
+                ready_g = [g for g in gets if g not in done_get and deps.get(g, set()) <= done_set]
+                avail = done_get | set(ready_g)
+                ready_s = [(k, src) for k, src in sets if k not in done_set and src in avail]
+                if not ready_g and not ready_s:  # _order refuses loops; never here
+                    raise MasterError("no exchange order (algebraic loop)")
+                plan += self._group("get", [(g, None) for g in ready_g])
+                plan += self._group("set", ready_s)
+                done_get |= set(ready_g)
+                done_set |= {k for k, _ in ready_s}
+            plan += self._group("get", [(k, None) for k in record if k not in done_get])
+        self._plans[key] = plan
+        return plan
+
+    def _run_plan(self, record) -> dict:
+        values = {}
+        for batch in self._plan(record):
+            batch(values)
         return values
 
     def apply_parameters(self):
@@ -442,12 +571,11 @@ class Master:
                 if k == n:
                     break
                 for comp, f in self.fmus.items():
-                    try:
-                        f.doStep(currentCommunicationPoint=t, communicationStepSize=self.h)
-                    except FMICallException as e:
+                    st = f.dll.fmi2DoStep(f.component, t, self.h, 1)
+                    if st > 1:
                         why = "; ".join(m for m in self.messages.get(comp, [])[-3:])
                         raise MasterError(f"{comp}: fmi2DoStep at t = {t:.6f} s returned status "
-                                          f"{e.status}" + (f": {why}" if why else "")) from None
+                                          f"{st}" + (f": {why}" if why else ""))
                 if progress and t - t0 >= next_report:
                     progress(t, n, k)
                     next_report += 1.0
