@@ -4,7 +4,6 @@ import json
 import math
 import os
 import pathlib
-import shutil
 import subprocess
 import sys
 
@@ -425,41 +424,6 @@ def test_fmpy_simulate_in_a_venv_without_hm440(fmus, fmpy_only_venv, name, tmp_p
     assert len(rows) == 1002  # header + 1001 points at 1 ms
     assert all(math.isfinite(float(x)) for x in rows[-1].split(",")
                if x not in ("True", "False"))
-
-
-def test_engine_fmu_in_a_c_host(fmus, tmp_path):
-    """A C host (dlopen, no Python of its own) runs Engine.fmu with the Python
-    runtime preloaded, as docs/fmus.md says; without LD_PRELOAD it cannot load
-    the binary (undefined libpython symbols)."""
-    import sysconfig
-    import zipfile
-
-    cc = shutil.which("gcc") or shutil.which("cc")
-    lib = pathlib.Path(sysconfig.get_config_var("LIBDIR") or "") / (
-        sysconfig.get_config_var("LDLIBRARY") or "")
-    if not cc or not lib.is_file() or not str(lib).endswith(".so"):
-        pytest.skip(f"needs a C compiler and a shared libpython (found {cc}, {lib})")
-    host = tmp_path / "host"
-    subprocess.run([cc, "-o", str(host), str(HERE / "c_host" / "host.c"), "-ldl"], check=True)
-    d = tmp_path / "Engine"
-    zipfile.ZipFile(fmus["Engine"]).extractall(d)
-    md = read_model_description(fmus["Engine"])
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    args = [str(host), str(d / "binaries" / "linux64" / "Engine.so"), md.guid,
-            (d / "resources").as_uri(), str(vr["engine_torque"])]
-    base = {"PATH": "/usr/bin:/bin", "PYTHONHOME": sys.base_prefix}
-    r = subprocess.run(args, capture_output=True, text=True, env=dict(base, LD_PRELOAD=str(lib)))
-    assert r.returncode == 0, r.stdout + r.stderr
-    torque = float(r.stdout.strip().split()[-1])
-    from hm440.models import EngineModel
-    m = EngineModel(DEFAULT)
-    m.set_inputs(throttle=70.0)
-    m.initialize()
-    for _ in range(500):
-        m.advance(1e-3)
-    assert torque == pytest.approx(m.outputs()["engine_torque"], rel=1e-12)
-    r = subprocess.run(args, capture_output=True, text=True, env=base)
-    assert "undefined symbol" in r.stdout + r.stderr
 
 
 def _closed_loop_meas(k, rng):

@@ -89,9 +89,11 @@ def test_runtime_code_is_standard_library_only():
             assert mod != "hm440", f"{f.name}: absolute import of hm440"
 
 
-def test_fmu_slave_imports_only_stdlib_and_pythonfmu():
-    """fmu/slave.py runs inside the FMU next to the pythonfmu copy it ships."""
-    for mod, level in _imports(SRC / "fmu" / "slave.py"):
+@pytest.mark.parametrize("name", ["slave.py", "bridge.py"])
+def test_fmu_slave_imports_only_stdlib_and_pythonfmu(name):
+    """fmu/slave.py and fmu/bridge.py run inside the FMU next to the
+    pythonfmu copy it ships."""
+    for mod, level in _imports(SRC / "fmu" / name):
         if not level:
             assert mod in sys.stdlib_module_names or mod in ("__future__", "pythonfmu"), mod
 
@@ -101,7 +103,7 @@ def test_the_build_ships_exactly_the_checked_runtime():
 
     shipped = {str(f.relative_to(SRC)) for f in runtime_files()}
     checked = set()
-    for item in RUNTIME + ["fmu/slave.py", "__init__.py", "fmu/__init__.py"]:
+    for item in RUNTIME + ["fmu/slave.py", "fmu/bridge.py", "__init__.py", "fmu/__init__.py"]:
         p = SRC / item
         checked |= {str(f.relative_to(SRC)) for f in (p.rglob("*.py") if p.is_dir() else [p])}
     assert shipped <= checked

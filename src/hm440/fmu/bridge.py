@@ -160,6 +160,7 @@ class Instance:
         s = self.cls(instance_name=self.instance_name, resources=self.resources,
                      visible=self.visible)
         self.vars = {}
+        self._resolved = {}
         for vr, v in s.vars.items():
             self.vars[vr] = (type(v).__name__, v.name, v.causality.name, v)
         self.guid = _guid_of(self.resources) or ""
@@ -259,8 +260,15 @@ class Instance:
         return self._run("set_debug_logging", f)
 
     # -- values -----------------------------------------------------------------
-    def _lookup(self, vrs, kind):
+    def _lookup(self, vrb, kind):
+        """The variables of packed value references (cached: masters pass the
+        same arrays at every communication point)."""
+        key = (kind, vrb)
+        hit = self._resolved.get(key)
+        if hit is not None:
+            return hit
         out = []
+        vrs = array("I", vrb)
         for vr in vrs:
             v = self.vars.get(vr)
             if v is None:
@@ -268,14 +276,16 @@ class Instance:
             if v[0] != kind:
                 raise _Refused(f"fmi2Get/Set{kind}: value reference {vr} ({v[1]}) is a {v[0]}")
             out.append(v)
+        if len(self._resolved) < 4096:
+            self._resolved[key] = out
         return out
 
     def get(self, kind, vrb):
         def f():
-            vrs = array("I", vrb)
-            vals = [v[3].getter() for v in self._lookup(vrs, kind)]
+            found = self._lookup(vrb, kind)
+            vals = [v[3].getter() for v in found]
             if kind == "Real":
-                bad = [v[1] for v, x in zip(self._lookup(vrs, kind), vals) if math.isnan(x)]
+                bad = [v[1] for v, x in zip(found, vals) if x != x]
                 if bad:
                     raise _Refused(f"fmi2GetReal: {', '.join(bad)} not a number (the model "
                                    "could not evaluate it; see the messages above)")
@@ -287,16 +297,16 @@ class Instance:
 
     def set(self, kind, vrb, valb):
         def f():
-            vrs = array("I", vrb)
+            found = self._lookup(vrb, kind)
             if kind == "String":
-                vals = [x.decode("utf-8") for x in valb.split(b"\0")[:len(vrs)]]
+                vals = [x.decode("utf-8") for x in valb.split(b"\0")[:len(found)]]
             else:
                 vals = list(array(_ARRAY[kind], valb))
                 if kind == "Boolean":
                     vals = [bool(x) for x in vals]
             s = self.slave
             checked = []
-            for v, x in zip(self._lookup(vrs, kind), vals):
+            for v, x in zip(found, vals):
                 _, name, caus, _ = v
                 if caus == "output":
                     raise _Refused(f"fmi2Set{kind}: {name} is an output; it cannot be set")

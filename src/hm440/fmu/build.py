@@ -78,12 +78,16 @@ def _stage_runtime(dest: pathlib.Path, name: str) -> pathlib.Path:
     return pkg
 
 
-def build_fmu(name: str, out_dir: pathlib.Path) -> pathlib.Path:
-    rt = runtime_name(name)
+def build_fmu(name: str, out_dir: pathlib.Path, script: str | None = None,
+              tag: str = "") -> pathlib.Path:
+    """One FMU.  ``script``: the wrapper's source instead of fmus/<name>
+    (e.g. the benchmark's do-nothing FMUs), with ``tag`` in its runtime's
+    name so that it never shares modules with the real FMU."""
+    rt = runtime_name(name) + (f"_{tag}" if tag else "")
     with tempfile.TemporaryDirectory(prefix=f"hm440-{name}-") as tmp:
         stage = pathlib.Path(tmp)
         pkg = _stage_runtime(stage, rt)
-        src = (fmu_sources() / FMU_SCRIPTS[name]).read_text()
+        src = script if script is not None else (fmu_sources() / FMU_SCRIPTS[name]).read_text()
         marker = '_RT = "hm440"'
         if marker not in src:
             raise BuildError(f"{FMU_SCRIPTS[name]}: runtime marker {marker!r} missing")

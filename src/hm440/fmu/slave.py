@@ -57,6 +57,8 @@ class Hm440Slave(Fmi2Slave):
         self.description = self.__doc__.strip().splitlines()[0] if self.__doc__ else None
         table = interfaces.ALL[self.fmu_name]
         self._vars = {v.name: v for v in table}
+        self._checks = {v.name: interfaces.checker(v) for v in table
+                        if v.causality in ("input", "parameter")}
         self._u = {v.name: v.start for v in table if v.causality == "input"}
         self._p = {v.name: v.start for v in table if v.causality == "parameter"}
         self._bad = {}
@@ -111,7 +113,9 @@ class Hm440Slave(Fmi2Slave):
             return False, f"{name}: not a number ({x!r})"
         if v.type == "Real" and not math.isfinite(x):
             return False, f"{name}: must be finite, got {x!r}"
-        kind, lo, hi = interfaces.checker(v)
+        kind, lo, hi = self._checks[name]
+        if kind == "finite":
+            return True, x
         unit = f" {v.unit}" if v.unit else ""
         if kind == "nonnegative" and x < 0.0:
             return False, f"{name}: must not be negative, got {x!r}{unit}"

@@ -17,6 +17,7 @@ from . import planetary as pl
 from . import torque_converter as tc
 from .checks import nonnegative
 from .gearbox import ELEMENTS, JOINT, SLIP_ROWS, GearboxSolver, gear_of
+from .kernels import compile_kernel
 
 PRESSURES = tuple(f"p_{n}" for n in ELEMENTS)
 
@@ -60,6 +61,7 @@ class TransmissionPhysics:
         self.geometry = {n: getattr(cl, n) for n in ELEMENTS}
         self.friction = params.friction
         self.eps = params.friction.slip_zero
+        self._kernels = {}
 
     # -- element torques -------------------------------------------------
     def capacity(self, name: str, pressure: float) -> float:
@@ -79,11 +81,26 @@ class TransmissionPhysics:
         return out
 
     # -- continuous part ---------------------------------------------------
+    #: compiled kernels kept per instance (modes a run reaches: a few dozen)
+    MAX_KERNELS = 512
+
     def evaluate(self, w, mode: Mode, T_E: float, T_S: float, pressures: dict):
-        """Speed derivatives and every torque for speeds ``w`` in ``mode``.
+        """Speed derivatives and every torque for speeds ``w`` in ``mode``
+        (eqs. 2.2.3.1-7, the KKT system of :mod:`.gearbox`), through the
+        mode's generated kernel (:mod:`.kernels`): the numbers of
+        :meth:`evaluate_generic` to the last bit, without its loops and dicts.
 
         Returns (dw/dt, info) with info = dict(slip, friction, reactions,
         T_P, T_T, tc_mode)."""
+        k = self._kernels.get(mode)
+        if k is None:
+            if len(self._kernels) >= self.MAX_KERNELS:
+                self._kernels.clear()
+            k = self._kernels[mode] = compile_kernel(self, mode)
+        return k(w, T_E, T_S, pressures)
+
+    def evaluate_generic(self, w, mode: Mode, T_E: float, T_S: float, pressures: dict):
+        """:meth:`evaluate` through the generic solver (the kernels' oracle)."""
         slip = {n: sum(a * b for a, b in zip(SLIP_ROWS[n], w)) for n in ELEMENTS}
         T_P, T_T, tc_mode = tc.torques(self.params.converter, w[pl.P], w[pl.T])
         if "LU" in mode.locked:
