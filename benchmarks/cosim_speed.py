@@ -30,7 +30,6 @@ from fmpy.fmi2 import FMU2Slave
 from hm440.cosim import ssp as sspmod
 from hm440.cosim.libcosim import simulate as lc_simulate
 from hm440.cosim.master import Master, System
-from hm440.fmu import interfaces
 from hm440.fmu.build import FMU_SCRIPTS, ROOT, build_fmu
 from hm440.models import TransmissionModel
 from hm440.params import DEFAULT

@@ -10,7 +10,6 @@ import random
 
 import pytest
 
-from hm440.models import PowertrainModel
 from hm440.params import DEFAULT
 from hm440.physics.gearbox import ELEMENTS, JOINT
 from hm440.physics.transmission import Mode, TransmissionPhysics

@@ -174,6 +174,9 @@ def test_parameter_binding_precedence(unpacked, tmp_path):
     try:
         m = Master(s)
         m.apply_parameters()
+        for f in m.fmus.values():  # FMI 2.0: no fmi2Get before initialization mode
+            f.setupExperiment(startTime=6.9)
+            f.enterInitializationMode()
         v = m.vars["engine"]["initial_throttle"]
         assert m.get("engine", v) == 30.0  # the component-level .ssv says 70
         v = m.vars["transmission"]["initial_shaft_torque"]

@@ -25,7 +25,6 @@ import tempfile
 import zipfile
 
 from fmpy import extract, read_model_description
-from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from lxml import etree
 

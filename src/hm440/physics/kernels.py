@@ -81,9 +81,9 @@ def kernel_source(phys, mode) -> str:
         if sprag is not None:
             L.append(f"    if t_{n} * {sprag!r} < 0.0:")
             L.append(f"        t_{n} = 0.0")
-    L.append(f"    Q0 = T_E - T_P")
-    L.append(f"    Q1 = T_T")
-    L.append(f"    Q2 = Q3 = Q4 = 0.0")
+    L.append("    Q0 = T_E - T_P")
+    L.append("    Q1 = T_T")
+    L.append("    Q2 = Q3 = Q4 = 0.0")
     L.append(f"    Q5 = {-R_D!r} * T_S")
     live = {0, 1, 5}  # entries of Q that are not exact zeros by structure
     for n in slipping:
