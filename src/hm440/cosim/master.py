@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import operator
 import pathlib
 import shutil
 import tempfile
@@ -219,10 +220,23 @@ class _Batch:
         self.n = n
         self.vr = (ctypes.c_uint * n)(*[vars_[name].valueReference for _, name in keys])
         self.f = f
+        self.cf = f.component
+        self.copy = None
         if typ in _CTYPES:
             self.buf = (_CTYPES[typ] * n)()
             self.fn = getattr(f.dll, f"fmi2{kind.capitalize()}{typ}")
         self.conv = _PY.get(typ)
+
+    def run(self):
+        """The call on the batch's own buffer (a set first copies its values
+        from the get batches' buffers: see :meth:`Master._link`)."""
+        buf = self.buf
+        if self.kind == "set":
+            for i, src, j in self.copy:
+                buf[i] = src[j]
+        st = self.fn(self.cf, self.vr, self.n, buf)
+        if st > 1:
+            self.master._failed(self.comp, f"fmi2{self.kind.capitalize()}{self.typ}", st)
 
     def __call__(self, values):
         f = self.f
@@ -482,6 +496,36 @@ class Master:
         self._plans[key] = plan
         return plan
 
+    def _link(self, plan, record):
+        """Wire a plan's buffers: each set copies from the get batch that
+        fetched its source; returns the recorder, a function of t giving the
+        row [t, outputs...] from the buffers (the values exchanged), or None
+        when a batch is not numeric (strings: the dict path)."""
+        if any(b.typ not in _CTYPES for b in plan):
+            return None
+        where, offset, flat_batches = {}, {}, []
+        for b in plan:
+            if b.kind == "get":
+                offset[id(b)] = sum(x.n for x in flat_batches)
+                flat_batches.append(b)
+                for i, key in enumerate(b.keys):
+                    where[key] = (b, i)
+            else:
+                b.copy = [(i, where[src][0].buf, where[src][1])
+                          for i, src in enumerate(b.sources)]
+        idx = [offset[id(where[k][0])] + where[k][1] for k in record]
+        bufs = [b.buf for b in flat_batches]
+        if not idx:
+            return lambda t: [t]
+        pick = operator.itemgetter(*idx) if len(idx) > 1 else (lambda x: (x[idx[0]],))
+
+        def row(t):
+            flat = []
+            for buf in bufs:
+                flat.extend(buf)
+            return [t, *map(float, pick(flat))]
+        return row
+
     def _run_plan(self, record) -> dict:
         values = {}
         for batch in self._plan(record):
@@ -560,17 +604,32 @@ class Master:
             for f in self.fmus.values():
                 f.exitInitializationMode()
             next_report = 1.0
+            keys = tuple((c, v.name) for c, v in outputs) if record else ()
+            fast = None
+            if self.batched:
+                plan = self._plan(keys)
+                recorder = self._link(plan, keys)
+                if recorder is not None:
+                    fast = [b.run for b in plan]
+            steps = [(comp, f.dll.fmi2DoStep, f.component) for comp, f in self.fmus.items()]
+            h = self.h
             for k in range(n + 1):
-                t = t0 + k * self.h
-                values = self.propagate(outputs if record else ())
-                if record:
-                    # the values exchanged, not a second read (a read after the
-                    # inputs were set can differ from what was delivered)
-                    emit([t] + [float(values[(c, v.name)]) for c, v in outputs])
+                t = t0 + k * h
+                if fast is not None:
+                    for call in fast:
+                        call()
+                    if record:
+                        emit(recorder(t))
+                else:
+                    values = self.propagate(outputs if record else ())
+                    if record:
+                        # the values exchanged, not a second read (a read after the
+                        # inputs were set can differ from what was delivered)
+                        emit([t] + [float(values[(c, v.name)]) for c, v in outputs])
                 if k == n:
                     break
-                for comp, f in self.fmus.items():
-                    st = f.dll.fmi2DoStep(f.component, t, self.h, 1)
+                for comp, do_step, cf in steps:
+                    st = do_step(cf, t, h, 1)
                     if st > 1:
                         why = "; ".join(m for m in self.messages.get(comp, [])[-3:])
                         raise MasterError(f"{comp}: fmi2DoStep at t = {t:.6f} s returned status "

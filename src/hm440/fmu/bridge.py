@@ -62,6 +62,8 @@ _FMI_NAMES = {
     "get": "fmi2Get", "set": "fmi2Set",
 }
 _ARRAY = {"Real": "d", "Integer": "i", "Boolean": "i"}
+_GET_STATES = ALLOWED["get"]
+_SET_STATES = ALLOWED["set"]
 
 
 class _Refused(Exception):
@@ -161,6 +163,7 @@ class Instance:
                      visible=self.visible)
         self.vars = {}
         self._resolved = {}
+        self._plans = {}
         for vr, v in s.vars.items():
             self.vars[vr] = (type(v).__name__, v.name, v.causality.name, v)
         self.guid = _guid_of(self.resources) or ""
@@ -232,15 +235,31 @@ class Instance:
             self.state = "stepComplete"
         return self._run("exit_initialization_mode", f)
 
-    def do_step(self, t, h, no_prior):
-        def f():
-            try:
-                self.slave.fmi_step(t, h)
-            except FmiError as e:
-                if e.model_failed:  # FMI 2.0: after fmi2Error, fmi2SetFMUstate or fmi2Reset
-                    self.state = "error"
-                raise
-        return self._run("do_step", f)
+    def do_step(self, t, h, no_prior=True):
+        if self.state != "stepComplete":
+            return self._run("do_step", lambda: None)  # refused: the state machine says why
+        status = OK
+        try:
+            self.slave.fmi_step(t, h)
+        except FmiError as e:
+            if e.model_failed:  # FMI 2.0: after fmi2Error, fmi2SetFMUstate or fmi2Reset
+                self.state = "error"
+            status = e.status
+            self._log(status, str(e))
+        except BaseException as e:  # noqa: BLE001
+            status = ERROR
+            self._log(ERROR, f"internal error in do_step: {type(e).__name__}: {e}\n"
+                             f"{traceback.format_exc()}")
+        return self._reply(status, b"")
+
+    def _reply(self, status, payload):
+        """The packed reply; the messages drained (fast when there are none)."""
+        if not self._msgs and not self.slave.log_queue:
+            return _HEADER.pack(status, len(payload)) + payload
+        msgs = self._drain()
+        if status == OK and any(st == WARNING for st, _, _ in msgs):
+            status = WARNING
+        return _pack(status, payload, msgs)
 
     def terminate(self):
         def f():
@@ -280,48 +299,114 @@ class Instance:
             self._resolved[key] = out
         return out
 
-    def get(self, kind, vrb):
-        def f():
+    def _plan(self, kind, vrb):
+        """(variables, getters, fast reader, packer) of packed value
+        references, cached: masters pass the same arrays at every point."""
+        key = (kind, vrb)
+        plan = self._plans.get(key)
+        if plan is None:
             found = self._lookup(vrb, kind)
-            vals = [v[3].getter() for v in found]
-            if kind == "Real":
-                bad = [v[1] for v, x in zip(found, vals) if x != x]
-                if bad:
-                    raise _Refused(f"fmi2GetReal: {', '.join(bad)} not a number (the model "
-                                   "could not evaluate it; see the messages above)")
-                return array("d", vals).tobytes()
-            if kind in ("Integer", "Boolean"):
-                return array("i", [int(x) for x in vals]).tobytes()
-            return b"".join(str(x).encode("utf-8").replace(b"\0", b"") + b"\0" for x in vals)
-        return self._run("get", f)
+            getters = [v[3].getter for v in found]
+            names = [v[1] for v in found]
+            plain = all(v[2] == "output" and v[1] not in self.slave._live for v in found)
+            fmt = {"Real": "d", "Integer": "i", "Boolean": "i"}.get(kind)
+            packer = struct.Struct(f"<{len(found)}{fmt}").pack if fmt else None
+            plan = (found, getters, names if plain else None, packer)
+            if len(self._plans) < 4096:
+                self._plans[key] = plan
+        return plan
+
+    def get(self, kind, vrb):
+        if self.state in _GET_STATES and kind != "String":
+            try:
+                found, getters, plain, packer = self._plan(kind, vrb)
+                vals = None
+                if plain:  # outputs from the cached evaluation, one dict look-up each
+                    s = self.slave
+                    if s._out is None:
+                        getters[0]()  # evaluates the outputs (None again if it failed)
+                    out = s._out
+                    if out is not None:
+                        vals = [out[n] for n in plain]
+                if vals is None:
+                    vals = [g() for g in getters]
+                if kind == "Real":
+                    total = sum(vals)
+                    if total != total:  # a NaN (or +inf and -inf): the slow path says which
+                        raise ValueError
+                payload = packer(*vals)
+            except Exception:  # noqa: BLE001 - the slow path reports it
+                pass
+            else:
+                return self._reply(OK, payload)
+        return self._run("get", self._get_slow, kind, vrb)
+
+    def _get_slow(self, kind, vrb):
+        found = self._lookup(vrb, kind)
+        vals = [v[3].getter() for v in found]
+        if kind == "Real":
+            bad = [v[1] for v, x in zip(found, vals) if x != x]
+            if bad:
+                raise _Refused(f"fmi2GetReal: {', '.join(bad)} not a number (the model "
+                               "could not evaluate it; see the messages above)")
+            return array("d", vals).tobytes()
+        if kind in ("Integer", "Boolean"):
+            return array("i", [int(x) for x in vals]).tobytes()
+        return b"".join(str(x).encode("utf-8").replace(b"\0", b"") + b"\0" for x in vals)
 
     def set(self, kind, vrb, valb):
-        def f():
-            found = self._lookup(vrb, kind)
-            if kind == "String":
-                vals = [x.decode("utf-8") for x in valb.split(b"\0")[:len(found)]]
+        if self.state in _SET_STATES and kind != "String":
+            try:
+                found = self._plan(kind, vrb)[0]
+                vals = array(_ARRAY[kind], valb)
+                s = self.slave
+                valid = s._valid
+                checked = []
+                for v, x in zip(found, vals):
+                    caus = v[2]
+                    if caus != "input":
+                        raise ValueError  # outputs, parameters: the slow path decides
+                    ok, val = valid(v[1], x)
+                    if not ok:
+                        raise ValueError
+                    checked.append((v[1], val))
+                if len(checked) != len(vals):
+                    raise ValueError
+            except Exception:  # noqa: BLE001 - the slow path reports it
+                pass
             else:
-                vals = list(array(_ARRAY[kind], valb))
-                if kind == "Boolean":
-                    vals = [bool(x) for x in vals]
-            s = self.slave
-            checked = []
-            for v, x in zip(found, vals):
-                _, name, caus, _ = v
-                if caus == "output":
-                    raise _Refused(f"fmi2Set{kind}: {name} is an output; it cannot be set")
-                if caus == "parameter" and self.state not in ("instantiated",
-                                                              "initializationMode"):
-                    raise _Refused(f"fmi2Set{kind}: {name} is a fixed parameter; set it before "
-                                   "fmi2ExitInitializationMode (or after fmi2Reset). Nothing "
-                                   "was changed")
-                ok, val = s._valid(name, x)
-                if not ok:
-                    raise _Refused(f"fmi2Set{kind}: refused {val}; nothing was changed")
-                checked.append((name, caus, val))
-            for name, caus, val in checked:
-                (s.store_param if caus == "parameter" else s.store_input)(name, val)
-        return self._run("set", f)
+                store = s.store_input
+                for name, val in checked:
+                    store(name, val)
+                return self._reply(OK, b"")
+        return self._run("set", self._set_slow, kind, vrb, valb)
+
+    def _set_slow(self, kind, vrb, valb):
+        found = self._lookup(vrb, kind)
+        if kind == "String":
+            vals = [x.decode("utf-8") for x in valb.split(b"\0")[:len(found)]]
+        else:
+            vals = list(array(_ARRAY[kind], valb))
+        if len(vals) != len(found):
+            raise _Refused(f"fmi2Set{kind}: {len(found)} value references, {len(vals)} values")
+        if kind == "Boolean":
+            vals = [bool(x) for x in vals]
+        s = self.slave
+        checked = []
+        for v, x in zip(found, vals):
+            _, name, caus, _ = v
+            if caus == "output":
+                raise _Refused(f"fmi2Set{kind}: {name} is an output; it cannot be set")
+            if caus == "parameter" and self.state not in ("instantiated", "initializationMode"):
+                raise _Refused(f"fmi2Set{kind}: {name} is a fixed parameter; set it before "
+                               "fmi2ExitInitializationMode (or after fmi2Reset). Nothing "
+                               "was changed")
+            ok, val = s._valid(name, x)
+            if not ok:
+                raise _Refused(f"fmi2Set{kind}: refused {val}; nothing was changed")
+            checked.append((name, caus, val))
+        for name, caus, val in checked:
+            (s.store_param if caus == "parameter" else s.store_input)(name, val)
 
     # -- FMU state ----------------------------------------------------------------
     def _snapshot(self):

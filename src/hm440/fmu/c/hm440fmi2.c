@@ -62,6 +62,9 @@ static struct {
     void (*GILRelease)(PyGILState_STATE);
     PyObject *(*ImportModule)(const char *);
     PyObject *(*CallMethod)(PyObject *, const char *, const char *, ...);
+    PyObject *(*CallObjArgs)(PyObject *, ...);
+    PyObject *(*UnicodeFromString)(const char *);
+    PyObject *(*FloatFromDouble)(double);
     PyObject *(*GetAttrString)(PyObject *, const char *);
     void (*DecRef)(PyObject *);
     void (*IncRef)(PyObject *);
@@ -106,6 +109,9 @@ static int resolve(void *h)
     *(void **)&py.GILRelease = sym(h, "PyGILState_Release", &m);
     *(void **)&py.ImportModule = sym(h, "PyImport_ImportModule", &m);
     *(void **)&py.CallMethod = sym(h, "PyObject_CallMethod", &m);
+    *(void **)&py.CallObjArgs = sym(h, "PyObject_CallFunctionObjArgs", &m);
+    *(void **)&py.UnicodeFromString = sym(h, "PyUnicode_FromString", &m);
+    *(void **)&py.FloatFromDouble = sym(h, "PyFloat_FromDouble", &m);
     *(void **)&py.GetAttrString = sym(h, "PyObject_GetAttrString", &m);
     *(void **)&py.DecRef = sym(h, "Py_DecRef", &m);
     *(void **)&py.IncRef = sym(h, "Py_IncRef", &m);
@@ -279,6 +285,7 @@ static void load_python(void)
 typedef struct State State;
 typedef struct {
     PyObject *inst;
+    PyObject *m_get, *m_set, *m_step; /* bound methods, looked up once */
     fmi2CallbackFunctions cb;
     char *name;
     char *strbuf;            /* fmi2GetString values, valid until the next call */
@@ -428,6 +435,103 @@ static PyObject *bytes_with_gil(const void *p, size_t n)
     return py.BytesFrom((const char *)p, (Py_ssize_t)n);
 }
 
+/* ---- the hot calls: bound methods looked up once, no format strings, the
+ * GIL taken once, the payload copied straight into the caller's array ---- */
+static PyObject *kind_str[4]; /* "Real", "Integer", "Boolean", "String" (made once) */
+enum { K_REAL, K_INTEGER, K_BOOLEAN, K_STRING };
+
+/* With the GIL held: check the reply r, copy its payload into out (when
+ * outlen bytes are expected) and its messages into a malloc'd *msgs. */
+static fmi2Status take_reply(PyObject *r, void *out, size_t outlen, char **msgs, size_t *mlen,
+                             char *err, size_t nerr)
+{
+    char *buf;
+    Py_ssize_t len;
+    int32_t st, plen;
+    *msgs = NULL;
+    *mlen = 0;
+    if (!r || py.BytesAsStringAndSize(r, &buf, &len) != 0 || len < 8) {
+        py_error_text(err, nerr);
+        return fmi2Error;
+    }
+    memcpy(&st, buf, 4);
+    memcpy(&plen, buf + 4, 4);
+    if (plen < 0 || 8 + (Py_ssize_t)plen > len) {
+        snprintf(err, nerr, "malformed reply from the FMU's Python part");
+        return fmi2Error;
+    }
+    if (st <= fmi2Warning && out) {
+        if ((size_t)plen != outlen) {
+            snprintf(err, nerr, "reply of %d bytes, %zu expected", plen, outlen);
+            st = fmi2Error;
+        } else
+            memcpy(out, buf + 8, outlen);
+    }
+    size_t m = (size_t)(len - 8 - plen);
+    if (m) {
+        *msgs = malloc(m + 1);
+        if (*msgs) {
+            memcpy(*msgs, buf + 8 + plen, m);
+            (*msgs)[m] = '\0';
+            *mlen = m;
+        }
+    }
+    return (fmi2Status)st;
+}
+
+static void finish(Comp *c, char *msgs, size_t mlen, const char *err)
+{
+    if (*err)
+        logmsg(&c->cb, c->name, fmi2Error, "logStatusError", err);
+    if (msgs) {
+        Reply r = {fmi2OK, NULL, 0, msgs, mlen};
+        emit(&c->cb, c->name, &r);
+        free(msgs);
+    }
+}
+
+static fmi2Status fast_get(Comp *c, int kind, const fmi2ValueReference vr[], size_t nvr,
+                           void *out, size_t size)
+{
+    char *msgs;
+    size_t mlen;
+    char err[600] = "";
+    PyGILState_STATE g = py.GILEnsure();
+    PyObject *vrb = py.BytesFrom((const char *)vr, (Py_ssize_t)(nvr * sizeof *vr));
+    PyObject *r = vrb ? py.CallObjArgs(c->m_get, kind_str[kind], vrb, NULL) : NULL;
+    fmi2Status st = take_reply(r, out, nvr * size, &msgs, &mlen, err, sizeof err);
+    if (r)
+        py.DecRef(r);
+    if (vrb)
+        py.DecRef(vrb);
+    py.GILRelease(g);
+    finish(c, msgs, mlen, err);
+    return st;
+}
+
+static fmi2Status fast_set(Comp *c, int kind, const fmi2ValueReference vr[], size_t nvr,
+                           const void *vals, size_t nbytes)
+{
+    char *msgs;
+    size_t mlen;
+    char err[600] = "";
+    PyGILState_STATE g = py.GILEnsure();
+    PyObject *vrb = py.BytesFrom((const char *)vr, (Py_ssize_t)(nvr * sizeof *vr));
+    PyObject *valb = py.BytesFrom((const char *)vals, (Py_ssize_t)nbytes);
+    PyObject *r = (vrb && valb) ? py.CallObjArgs(c->m_set, kind_str[kind], vrb, valb, NULL)
+                                : NULL;
+    fmi2Status st = take_reply(r, NULL, 0, &msgs, &mlen, err, sizeof err);
+    if (r)
+        py.DecRef(r);
+    if (vrb)
+        py.DecRef(vrb);
+    if (valb)
+        py.DecRef(valb);
+    py.GILRelease(g);
+    finish(c, msgs, mlen, err);
+    return st;
+}
+
 /* ---- inquiry ---------------------------------------------------------------- */
 FMI2_Export const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 FMI2_Export const char *fmi2GetVersion(void) { return fmi2Version; }
@@ -511,8 +615,20 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
         if (!ok)
             py_error_text(err, sizeof err);
         else if (r.status <= fmi2Warning) { /* an Instance, not None */
-            py.IncRef(inst);
-            c->inst = inst;
+            c->m_get = py.GetAttrString(inst, "get");
+            c->m_set = py.GetAttrString(inst, "set");
+            c->m_step = py.GetAttrString(inst, "do_step");
+            static const char *kinds[] = {"Real", "Integer", "Boolean", "String"};
+            for (int k = 0; k < 4; k++)
+                if (!kind_str[k])
+                    kind_str[k] = py.UnicodeFromString(kinds[k]); /* kept for good */
+            if (c->m_get && c->m_set && c->m_step && kind_str[3]) {
+                py.IncRef(inst);
+                c->inst = inst;
+            } else {
+                py_error_text(err, sizeof err);
+                ok = 0;
+            }
         }
     } else
         py_error_text(err, sizeof err);
@@ -573,6 +689,9 @@ FMI2_Export void fmi2FreeInstance(fmi2Component c_)
         CALL(c, &r, "free", NULL, NULL);
         reply_free(&r);
         PyGILState_STATE g = py.GILEnsure();
+        py.DecRef(c->m_get);
+        py.DecRef(c->m_set);
+        py.DecRef(c->m_step);
         py.DecRef(c->inst);
         py.GILRelease(g);
         c->inst = NULL;
@@ -642,10 +761,23 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c_, fmi2Real currentCommunicatio
                                   fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     COMP(c);
-    Reply r;
-    fmi2Status st = CALL(c, &r, "do_step", "(ddi)", currentCommunicationPoint,
-                         communicationStepSize, noSetFMUStatePriorToCurrentPoint ? 1 : 0);
-    reply_free(&r);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    char *msgs;
+    size_t mlen;
+    char err[600] = "";
+    PyGILState_STATE g = py.GILEnsure();
+    PyObject *t = py.FloatFromDouble(currentCommunicationPoint);
+    PyObject *h = py.FloatFromDouble(communicationStepSize);
+    PyObject *r = (t && h) ? py.CallObjArgs(c->m_step, t, h, NULL) : NULL;
+    fmi2Status st = take_reply(r, NULL, 0, &msgs, &mlen, err, sizeof err);
+    if (r)
+        py.DecRef(r);
+    if (t)
+        py.DecRef(t);
+    if (h)
+        py.DecRef(h);
+    py.GILRelease(g);
+    finish(c, msgs, mlen, err);
     return st;
 }
 
@@ -659,6 +791,9 @@ static fmi2Status get_values(Comp *c, const char *kind, const fmi2ValueReference
         logmsg(&c->cb, c->name, fmi2Error, "logStatusError", "fmi2Get: NULL array");
         return fmi2Error;
     }
+    if (size)
+        return fast_get(c, !strcmp(kind, "Real") ? K_REAL : !strcmp(kind, "Integer") ? K_INTEGER
+                        : K_BOOLEAN, vr, nvr, out, size);
     PyGILState_STATE g = py.GILEnsure();
     PyObject *vrb = bytes_with_gil(vr, nvr * sizeof(fmi2ValueReference));
     py.GILRelease(g);
@@ -710,6 +845,9 @@ static fmi2Status set_values(Comp *c, const char *kind, const fmi2ValueReference
         logmsg(&c->cb, c->name, fmi2Error, "logStatusError", "fmi2Set: NULL array");
         return fmi2Error;
     }
+    if (size)
+        return fast_set(c, !strcmp(kind, "Real") ? K_REAL : !strcmp(kind, "Integer") ? K_INTEGER
+                        : K_BOOLEAN, vr, nvr, vals, nvr * size);
     char *joined = NULL;
     size_t jlen = 0;
     if (!size) { /* strings: join with NULs */
