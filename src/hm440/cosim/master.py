@@ -468,9 +468,9 @@ class Master:
     def _plan(self, record):
         """The batches of one communication point (cached per schedule and
         recorded outputs).  Jacobi: every get, then every set.  Gauss-Seidel:
-        in rounds along the feedthrough dependencies: the outputs whose
-        inputs are all set, then the inputs whose sources are read, until
-        all are exchanged; then the recorded outputs not exchanged."""
+        in rounds along the feedthrough dependencies: the outputs (connected
+        or recorded) whose inputs are all set, then the inputs whose sources
+        are read, until all are exchanged."""
         key = (self.schedule, record)
         if key in self._plans:
             return self._plans[key]
@@ -481,6 +481,9 @@ class Master:
             plan = self._group("get", [(k, None) for k in gets]) + self._group("set", sets)
         else:
             deps = self._feedthrough()
+            # recorded outputs join the rounds too: each is read with its FMU's
+            # other outputs as soon as the inputs it depends on are set
+            gets += [k for k in record if k not in set(gets)]
             done_get, done_set, plan = set(), set(), []
             while len(done_get) < len(gets) or len(done_set) < len(sets):
                 ready_g = [g for g in gets if g not in done_get and deps.get(g, set()) <= done_set]
@@ -492,39 +495,44 @@ class Master:
                 plan += self._group("set", ready_s)
                 done_get |= set(ready_g)
                 done_set |= {k for k, _ in ready_s}
-            plan += self._group("get", [(k, None) for k in record if k not in done_get])
         self._plans[key] = plan
         return plan
 
     def _link(self, plan, record):
-        """Wire a plan's buffers: each set copies from the get batch that
-        fetched its source; returns the recorder, a function of t giving the
-        row [t, outputs...] from the buffers (the values exchanged), or None
-        when a batch is not numeric (strings: the dict path)."""
+        """The exchange of one communication point as one generated function
+        of t: the plan's calls in order on raw ctypes function pointers
+        (no argument conversion), each set's values copied from the buffer
+        of the get that fetched them, and the row [t, outputs...] built from
+        the buffers (the values exchanged).  None when a batch is not
+        numeric (strings: the dict path)."""
         if any(b.typ not in _CTYPES for b in plan):
             return None
-        where, offset, flat_batches = {}, {}, []
-        for b in plan:
+        ns = {"fail": self._failed}
+        lines = ["def exchange(t):"]
+        where = {}
+        for k, b in enumerate(plan):
+            raw = b.f.dll[f"fmi2{b.kind.capitalize()}{b.typ}"]  # a new pointer: argtypes None
+            raw.restype = ctypes.c_int
+            ns.update({f"F{k}": raw, f"C{k}": ctypes.c_void_p(b.cf), f"V{k}": b.vr,
+                       f"N{k}": ctypes.c_size_t(b.n), f"B{k}": b.buf,
+                       f"L{k}": (b.comp, f"fmi2{b.kind.capitalize()}{b.typ}")})
+            if b.kind == "set":
+                for i, src in enumerate(b.sources):
+                    j, m = where[src]
+                    lines.append(f"    B{k}[{i}] = B{j}[{m}]")
+            lines.append(f"    st = F{k}(C{k}, V{k}, N{k}, B{k})")
+            lines.append("    if st > 1:")
+            lines.append(f"        fail(*L{k}, st)")
             if b.kind == "get":
-                offset[id(b)] = sum(x.n for x in flat_batches)
-                flat_batches.append(b)
                 for i, key in enumerate(b.keys):
-                    where[key] = (b, i)
-            else:
-                b.copy = [(i, where[src][0].buf, where[src][1])
-                          for i, src in enumerate(b.sources)]
-        idx = [offset[id(where[k][0])] + where[k][1] for k in record]
-        bufs = [b.buf for b in flat_batches]
-        if not idx:
-            return lambda t: [t]
-        pick = operator.itemgetter(*idx) if len(idx) > 1 else (lambda x: (x[idx[0]],))
-
-        def row(t):
-            flat = []
-            for buf in bufs:
-                flat.extend(buf)
-            return [t, *map(float, pick(flat))]
-        return row
+                    where[key] = (k, i)
+        cols = []
+        for key in record:
+            j, m = where[key]
+            cols.append(f"B{j}[{m}]" if plan[j].typ == "Real" else f"float(B{j}[{m}])")
+        lines.append("    return [t, " + ", ".join(cols) + "]")
+        exec(compile("\n".join(lines) + "\n", "<hm440 master exchange>", "exec"), ns)
+        return ns["exchange"]
 
     def _run_plan(self, record) -> dict:
         values = {}
@@ -605,21 +613,17 @@ class Master:
                 f.exitInitializationMode()
             next_report = 1.0
             keys = tuple((c, v.name) for c, v in outputs) if record else ()
-            fast = None
+            exchange = None
             if self.batched:
-                plan = self._plan(keys)
-                recorder = self._link(plan, keys)
-                if recorder is not None:
-                    fast = [b.run for b in plan]
+                exchange = self._link(self._plan(keys), keys)
             steps = [(comp, f.dll.fmi2DoStep, f.component) for comp, f in self.fmus.items()]
             h = self.h
             for k in range(n + 1):
                 t = t0 + k * h
-                if fast is not None:
-                    for call in fast:
-                        call()
+                if exchange is not None:
+                    row = exchange(t)
                     if record:
-                        emit(recorder(t))
+                        emit(row)
                 else:
                     values = self.propagate(outputs if record else ())
                     if record:

@@ -133,10 +133,14 @@ class Hm440Slave(Fmi2Slave):
         self.store_input(name, val)
 
     def store_input(self, name, val):
-        """Store a validated input value."""
-        self._u[name] = val
+        """Store a validated input value.  Outputs already evaluated at this
+        point stay valid when the value is the one they were evaluated with
+        (a master sets every input at every point; most do not change)."""
         self._u_time = self._t
         self._u_dirty = True
+        if self._u[name] == val and type(self._u[name]) is type(val):
+            return
+        self._u[name] = val
         if self.feedthrough or self._phase != "run":
             self._out = None
 

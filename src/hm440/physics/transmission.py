@@ -176,10 +176,9 @@ class TransmissionPhysics:
                         joint_in = True
         while True:
             trial_mode = Mode(frozenset(trial), self._directions(slip, trial, signs))
-            frc = self.friction_torques(slip, pressures, trial_mode)
-            T_P, T_T, _ = tc.torques(self.params.converter, w[pl.P], w[pl.T])
-            Q = self.solver.generalized_forces(T_E, T_P, T_T, T_S, frc)
-            _, rt = self.solver.solve(trial, Q)
+            # the reactions of the trial set: evaluate's (its kernel's), whose
+            # slips, friction torques and Q are those of this trial
+            rt = self.evaluate(w, trial_mode, T_E, T_S, pressures)[1]["reactions"]
             worst, worst_v = None, 1.0 + 1e-12
             for n, r in rt.items():
                 v = self._violation(n, r, pressures)
