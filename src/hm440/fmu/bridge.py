@@ -300,8 +300,11 @@ class Instance:
         return out
 
     def _plan(self, kind, vrb):
-        """(variables, getters, fast reader, packer) of packed value
-        references, cached: masters pass the same arrays at every point."""
+        """What a get or set of packed value references needs, computed once
+        (masters pass the same arrays at every point): (variables, getters,
+        output names when all are plain outputs, packer, the OK header of a
+        get's reply, and for a set of inputs only: names and (lo, hi) bounds
+        that every valid value lies within)."""
         key = (kind, vrb)
         plan = self._plans.get(key)
         if plan is None:
@@ -311,18 +314,35 @@ class Instance:
             plain = all(v[2] == "output" and v[1] not in self.slave._live for v in found)
             fmt = {"Real": "d", "Integer": "i", "Boolean": "i"}.get(kind)
             packer = struct.Struct(f"<{len(found)}{fmt}").pack if fmt else None
-            plan = (found, getters, names if plain else None, packer)
+            size = struct.calcsize(f"<{len(found)}{fmt}") if fmt else 0
+            bounds = None
+            if all(v[2] == "input" for v in found) and kind in ("Real", "Integer"):
+                bounds = [self._bounds(n) for n in names]
+            plan = (found, getters, names if plain else None, packer,
+                    _HEADER.pack(OK, size), bounds, names)
             if len(self._plans) < 4096:
                 self._plans[key] = plan
         return plan
 
+    def _bounds(self, name):
+        """(lo, hi) with lo <= x <= hi exactly for the valid values of an
+        input (finite: the largest doubles, so NaN and infinities fail)."""
+        kind, lo, hi = self.slave._checks[name]
+        big = 1.7976931348623157e308
+        if kind == "range":
+            return (lo, hi)
+        if kind == "nonnegative":
+            return (0.0, big)
+        return (-big, big)
+
     def get(self, kind, vrb):
-        if self.state in _GET_STATES and kind != "String":
+        if self.state in _GET_STATES:
             try:
-                found, getters, plain, packer = self._plan(kind, vrb)
+                plan = self._plans.get((kind, vrb)) or self._plan(kind, vrb)
+                _, getters, plain, packer, header, _, _ = plan
                 vals = None
+                s = self.slave
                 if plain:  # outputs from the cached evaluation, one dict look-up each
-                    s = self.slave
                     if s._out is None:
                         getters[0]()  # evaluates the outputs (None again if it failed)
                     out = s._out
@@ -335,6 +355,8 @@ class Instance:
                     if total != total:  # a NaN (or +inf and -inf): the slow path says which
                         raise ValueError
                 payload = packer(*vals)
+                if not self._msgs and not s.log_queue:
+                    return header + payload
             except Exception:  # noqa: BLE001 - the slow path reports it
                 pass
             else:
@@ -355,30 +377,26 @@ class Instance:
         return b"".join(str(x).encode("utf-8").replace(b"\0", b"") + b"\0" for x in vals)
 
     def set(self, kind, vrb, valb):
-        if self.state in _SET_STATES and kind != "String":
+        if self.state in _SET_STATES:
             try:
-                found = self._plan(kind, vrb)[0]
-                vals = array(_ARRAY[kind], valb)
-                s = self.slave
-                valid = s._valid
-                checked = []
-                for v, x in zip(found, vals):
-                    caus = v[2]
-                    if caus != "input":
-                        raise ValueError  # outputs, parameters: the slow path decides
-                    ok, val = valid(v[1], x)
-                    if not ok:
-                        raise ValueError
-                    checked.append((v[1], val))
-                if len(checked) != len(vals):
-                    raise ValueError
+                plan = self._plans.get((kind, vrb)) or self._plan(kind, vrb)
+                bounds, names = plan[5], plan[6]
+                if bounds is not None:
+                    vals = array(_ARRAY[kind], valb)
+                    if len(vals) == len(names):
+                        for x, (lo, hi) in zip(vals, bounds):
+                            if not lo <= x <= hi:
+                                break
+                        else:
+                            self.slave.store_inputs(names, vals)
+                            return self._reply(OK, b"")
+                elif kind == "Boolean" and plan[0] and all(v[2] == "input" for v in plan[0]):
+                    vals = array("i", valb)
+                    if len(vals) == len(names):
+                        self.slave.store_inputs(names, [bool(x) for x in vals])
+                        return self._reply(OK, b"")
             except Exception:  # noqa: BLE001 - the slow path reports it
                 pass
-            else:
-                store = s.store_input
-                for name, val in checked:
-                    store(name, val)
-                return self._reply(OK, b"")
         return self._run("set", self._set_slow, kind, vrb, valb)
 
     def _set_slow(self, kind, vrb, valb):

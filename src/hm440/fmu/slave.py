@@ -144,6 +144,19 @@ class Hm440Slave(Fmi2Slave):
         if self.feedthrough or self._phase != "run":
             self._out = None
 
+    def store_inputs(self, names, vals):
+        """:meth:`store_input` of validated values of one type, in bulk."""
+        self._u_time = self._t
+        self._u_dirty = True
+        u = self._u
+        changed = False
+        for n, x in zip(names, vals):
+            if u[n] != x:
+                u[n] = x
+                changed = True
+        if changed and (self.feedthrough or self._phase != "run"):
+            self._out = None
+
     def _set_param(self, name, x):
         if self._phase == "run":
             self._bad[name] = f"{name}: a fixed parameter cannot change after initialization"
