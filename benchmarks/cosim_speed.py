@@ -2,7 +2,9 @@
 
 Measured in one run, repeats interleaved (A B C ... A B C ...), min and
 median of wall and CPU time, printed as microseconds per 1 ms step and as
-ratios of numbers measured here:
+ratios of numbers measured here.  The cost per step is the difference of
+runs to 2T and to T divided by the steps between: loading, extracting and
+initializing (the same for every stop time) drop out.
 
 * overhead: our master on do-nothing FMUs of the same interfaces (built
   here) against a bare batched ctypes loop over the same FMUs (one get and
@@ -192,16 +194,26 @@ def transmission_steps(generic: bool, n=3000):
         TransmissionPhysics.evaluate = orig
 
 
-def measure(cases, repeats):
-    """{label: ([wall], [cpu])}, the cases interleaved."""
-    res = {label: ([], []) for label, _, _ in cases}
+def measure(cases, repeats, stop):
+    """{label: (wall per step [min, median], cpu per step [min, median])}:
+    each case run to stop and to 2 stop, the cases interleaved."""
+    raw = {(label, k): ([], []) for label, _, _ in cases for k in (1, 2)}
     for _ in range(repeats):
         for label, fn, _ in cases:
-            w0, c0 = time.perf_counter(), time.process_time()
-            fn()
-            res[label][0].append(time.perf_counter() - w0)
-            res[label][1].append(time.process_time() - c0)
-    return res
+            for k in (1, 2):
+                w0, c0 = time.perf_counter(), time.process_time()
+                fn(k * stop)
+                raw[(label, k)][0].append(time.perf_counter() - w0)
+                raw[(label, k)][1].append(time.process_time() - c0)
+    out = {}
+    for label, _, steps in cases:
+        per = []
+        for i in (0, 1):  # wall, cpu
+            a, b = raw[(label, 1)][i], raw[(label, 2)][i]
+            per.append(((min(b) - min(a)) / steps * 1e6,
+                        (statistics.median(b) - statistics.median(a)) / steps * 1e6))
+        out[label] = per
+    return out
 
 
 def main():
@@ -213,27 +225,27 @@ def main():
     with tempfile.TemporaryDirectory(prefix="hm440-null-") as tmp:
         null = build_null_ssp(pathlib.Path(tmp))
         n_steps = stop / 1e-3
-        n_tr = 3000
+        n_tr = 1000
         cases = [
-            ("reference (monolithic)", lambda: open_loop(stop_time=stop), n_steps),
-            ("our master, GS", lambda: master_run(ssp, stop), n_steps),
-            ("our master, Jacobi", lambda: master_run(ssp, stop, "jacobi"), n_steps),
-            ("libcosim", lambda: lc_simulate(ssp, stop_time=stop), n_steps),
-            ("our master, null FMUs", lambda: master_run(null, stop), n_steps),
-            ("bare ctypes loop, null FMUs", lambda: bare_run(null, stop), n_steps),
-            ("transmission, kernels", lambda: transmission_steps(False, n_tr), n_tr),
-            ("transmission, generic", lambda: transmission_steps(True, n_tr), n_tr),
+            ("reference (monolithic)", lambda T: open_loop(stop_time=T), n_steps),
+            ("our master, GS", lambda T: master_run(ssp, T), n_steps),
+            ("our master, Jacobi", lambda T: master_run(ssp, T, "jacobi"), n_steps),
+            ("libcosim", lambda T: lc_simulate(ssp, stop_time=T), n_steps),
+            ("our master, null FMUs", lambda T: master_run(null, T), n_steps),
+            ("bare ctypes loop, null FMUs", lambda T: bare_run(null, T), n_steps),
+            ("transmission, kernels",
+             lambda T: transmission_steps(False, int(round(T / stop * n_tr))), n_tr),
+            ("transmission, generic",
+             lambda T: transmission_steps(True, int(round(T / stop * n_tr))), n_tr),
         ]
-        res = measure(cases, repeats)
-    print(f"{stop:g} s at 1 ms, {repeats} interleaved repeats; us per 1 ms step "
-          f"(min / median), wall and CPU")
+        res = measure(cases, repeats, stop)
+    print(f"runs to {stop:g} s and {2 * stop:g} s at 1 ms, {repeats} interleaved repeats; "
+          "us per 1 ms step (min / median), wall and CPU")
     per = {}
-    for label, _, n in cases:
-        wall, cpu = res[label]
-        per[label] = min(wall) / n * 1e6
-        print(f"  {label:30s} wall {min(wall) / n * 1e6:7.1f} / "
-              f"{statistics.median(wall) / n * 1e6:7.1f}   CPU {min(cpu) / n * 1e6:7.1f} / "
-              f"{statistics.median(cpu) / n * 1e6:7.1f}")
+    for label, _, _ in cases:
+        (wmin, wmed), (cmin, cmed) = res[label]
+        per[label] = wmin
+        print(f"  {label:30s} wall {wmin:7.1f} / {wmed:7.1f}   CPU {cmin:7.1f} / {cmed:7.1f}")
     print("ratios (min wall, this run):")
     print(f"  master / bare loop, null FMUs: "
           f"{per['our master, null FMUs'] / per['bare ctypes loop, null FMUs']:.2f}  (target <= 1.5)")

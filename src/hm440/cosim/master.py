@@ -482,8 +482,17 @@ class Master:
         else:
             deps = self._feedthrough()
             # recorded outputs join the rounds too: each is read with its FMU's
-            # other outputs as soon as the inputs it depends on are set
-            gets += [k for k in record if k not in set(gets)]
+            # other outputs once all of that FMU's inputs are set (as late as
+            # an unbatched record, and no evaluation is spent on outputs that
+            # a later set would make stale)
+            connected = set(gets)
+            gets += [k for k in record if k not in connected]
+            inputs_of = {}
+            for k, _ in sets:
+                inputs_of.setdefault(k[0], set()).add(k)
+            for g in gets:
+                if g not in connected:
+                    deps[g] = inputs_of.get(g[0], set())
             done_get, done_set, plan = set(), set(), []
             while len(done_get) < len(gets) or len(done_set) < len(sets):
                 ready_g = [g for g in gets if g not in done_get and deps.get(g, set()) <= done_set]
