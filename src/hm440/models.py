@@ -183,7 +183,7 @@ class TransmissionModel(_Hybrid):
         if dw_V is not None:
             self.dw_V = finite("wheel acceleration", dw_V)
         self.t_in = self.t  # the inputs apply from now
-        if pressures is not None:
+        if pressures is not None and pressures != self.pressures:  # unchanged: valid already
             merged = dict(self.pressures)
             merged.update(pressures)
             self.pressures = check_pressures(merged)
@@ -567,7 +567,7 @@ class PowertrainModel(_Hybrid, _EngineCore):
         self.events = []
 
     def set_inputs(self, pressures=None, brake=None, **kw):
-        if pressures is not None:
+        if pressures is not None and pressures != self.pressures:  # unchanged: valid already
             merged = dict(self.pressures)
             merged.update(pressures)
             self.pressures = check_pressures(merged)

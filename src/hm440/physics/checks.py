@@ -7,6 +7,8 @@ import math
 
 def finite(name: str, value) -> float:
     """Return ``value`` as float; ValueError if it is not a finite number."""
+    if type(value) is float and value - value == 0.0:  # the common case: a finite float
+        return value
     try:
         x = float(value)
     except (TypeError, ValueError):
