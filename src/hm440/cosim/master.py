@@ -13,13 +13,17 @@
   or with all outputs read before any input is set ("jacobi", the plain
   one-step-delay schedule, for comparison);
 * counts steps as integers, records ``time`` and ``<component>.<variable>``
-  for every output at every communication point, shows progress.
+  for every output at every communication point, shows progress;
+* batches the exchange (``batched=True``, the default): one fmi2Get/Set call
+  per FMU, type and round of the feedthrough order, value-reference and value
+  arrays built once, the whole communication point one generated function on
+  raw ctypes pointers, the record taken from the values fetched.  Results
+  equal one call per value (``batched=False``) to the last bit (tested).
 """
 from __future__ import annotations
 
 import ctypes
 import math
-import operator
 import pathlib
 import shutil
 import tempfile
@@ -221,22 +225,10 @@ class _Batch:
         self.vr = (ctypes.c_uint * n)(*[vars_[name].valueReference for _, name in keys])
         self.f = f
         self.cf = f.component
-        self.copy = None
         if typ in _CTYPES:
             self.buf = (_CTYPES[typ] * n)()
             self.fn = getattr(f.dll, f"fmi2{kind.capitalize()}{typ}")
         self.conv = _PY.get(typ)
-
-    def run(self):
-        """The call on the batch's own buffer (a set first copies its values
-        from the get batches' buffers: see :meth:`Master._link`)."""
-        buf = self.buf
-        if self.kind == "set":
-            for i, src, j in self.copy:
-                buf[i] = src[j]
-        st = self.fn(self.cf, self.vr, self.n, buf)
-        if st > 1:
-            self.master._failed(self.comp, f"fmi2{self.kind.capitalize()}{self.typ}", st)
 
     def __call__(self, values):
         f = self.f
