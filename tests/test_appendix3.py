@@ -174,7 +174,7 @@ def test_moduli_satisfy_the_planetary_constraints():
 
 @pytest.mark.parametrize("mode", list(MODES))
 def test_generic_solver_reproduces_appendix_iii(solver, mode):
-    rng = np.random.default_rng(abs(hash(mode)) % 2**32)
+    rng = np.random.default_rng(int(mode.split(".")[1]))  # fixed per mode, every process
     locked = MODES[mode]
     for _ in range(20):
         Tb = rng.uniform(-500.0, 500.0, size=8)

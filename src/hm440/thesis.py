@@ -1,0 +1,81 @@
+"""The thesis's printed constants, transcribed once, with where they are
+printed: Appendix I (inertias, planetary moduli, clutch and band geometry,
+vehicle), the friction law of section 2.2.3, the converter coefficients of
+eqs. 2.2.4.1-3, the road load of eq. 2.3.2 and the shaft spring rate of
+eq. 3.1.1.
+
+This is a second, independent transcription beside :mod:`hm440.params`
+(the model's single source of parameters): tests/test_thesis_constants.py
+checks every entry against ``params.DEFAULT``, so a typo in either shows.
+Keys are the dotted names of :func:`hm440.params.flat_items`.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+
+class Printed(NamedTuple):
+    value: float
+    unit: str
+    where: str
+
+
+_AI = "Appendix I"
+
+#: Appendix I, as printed
+APPENDIX_I = {
+    "inertias.I_E": Printed(0.087, "kg.m2", f"{_AI}, engine inertia"),
+    "inertias.I_P": Printed(0.058, "kg.m2", f"{_AI}, pump inertia"),
+    "inertias.I_T": Printed(0.05623, "kg.m2", f"{_AI}, lumped turbine inertia"),
+    "inertias.I_SI": Printed(0.00102, "kg.m2", f"{_AI}, lumped input sun gear inertia"),
+    "inertias.I_RR": Printed(0.00902, "kg.m2", f"{_AI}, lumped reaction ring gear inertia"),
+    "inertias.I_SR": Printed(0.00452, "kg.m2", f"{_AI}, lumped reaction sun gear inertia"),
+    "inertias.I_CR": Printed(0.005806, "kg.m2", f"{_AI}, lumped reaction carrier inertia"),
+    "planetary.R_SI": Printed(0.2955, "1", f"{_AI}, input sun gear modulus"),
+    "planetary.R_RI": Printed(0.7045, "1", f"{_AI}, input ring gear modulus"),
+    "planetary.R_SR": Printed(0.3621, "1", f"{_AI}, reaction sun gear modulus"),
+    "planetary.R_RR": Printed(0.6379, "1", f"{_AI}, reaction ring gear modulus"),
+    "planetary.R_D": Printed(0.3521, "1", f"{_AI}, final drive modulus"),
+    "clutches.C1.N": Printed(8, "1", f"{_AI}, plate clutches: input, number of surfaces"),
+    "clutches.C1.R": Printed(0.052, "m", f"{_AI}, plate clutches: input, effective radius"),
+    "clutches.C1.A": Printed(0.0070, "m2", f"{_AI}, plate clutches: input, piston area"),
+    "clutches.C2.N": Printed(10, "1", f"{_AI}, plate clutches: second, number of surfaces"),
+    "clutches.C2.R": Printed(0.055, "m", f"{_AI}, plate clutches: second, effective radius"),
+    "clutches.C2.A": Printed(0.0075, "m2", f"{_AI}, plate clutches: second, piston area"),
+    "clutches.C3.N": Printed(8, "1", f"{_AI}, plate clutches: third, number of surfaces"),
+    "clutches.C3.R": Printed(0.050, "m", f"{_AI}, plate clutches: third, effective radius"),
+    "clutches.C3.A": Printed(0.0059, "m2", f"{_AI}, plate clutches: third, piston area"),
+    "clutches.C4.N": Printed(2, "1", f"{_AI}, plate clutches: fourth, number of surfaces"),
+    "clutches.C4.R": Printed(0.055, "m", f"{_AI}, plate clutches: fourth, effective radius"),
+    "clutches.C4.A": Printed(0.0078, "m2", f"{_AI}, plate clutches: fourth, piston area"),
+    "clutches.B12.theta": Printed(12.0, "rad", f"{_AI}, bands: 1-2, wrap angle"),
+    "clutches.B12.R": Printed(0.069, "m", f"{_AI}, bands: 1-2, drum radius"),
+    "clutches.B12.A": Printed(0.0043, "m2", f"{_AI}, bands: 1-2, piston area"),
+    "clutches.BR.theta": Printed(6.0, "rad", f"{_AI}, bands: reverse, wrap angle"),
+    "clutches.BR.R": Printed(0.075, "m", f"{_AI}, bands: reverse, drum radius"),
+    "clutches.BR.A": Printed(0.0044, "m2", f"{_AI}, bands: reverse, piston area"),
+    "driveline.mass": Printed(1644.0, "kg", f"{_AI}, vehicle mass"),
+    "driveline.tire_radius": Printed(0.3214, "m", f"{_AI}, tire radius"),
+}
+
+#: constants printed in the text of chapters 2 and 3
+TEXT = {
+    "friction.mu_static": Printed(0.1545, "1", "section 2.2.3, mu at zero slip"),
+    "friction.mu_0": Printed(0.0631, "1", "section 2.2.3, mu = 0.0631 + 0.0504 exp(-0.033|w|)"),
+    "friction.mu_1": Printed(0.0504, "1", "section 2.2.3, mu = 0.0631 + 0.0504 exp(-0.033|w|)"),
+    "friction.mu_decay": Printed(0.033, "s/rad", "section 2.2.3, exp(-0.033|w|)"),
+    "converter.pump[1]": Printed(3.4325e-3, "N.m.s2", "eq. 2.2.4.1, w_P^2"),
+    "converter.pump[2]": Printed(2.2210e-3, "N.m.s2", "eq. 2.2.4.1, w_P w_T"),
+    "converter.pump[3]": Printed(-4.6041e-3, "N.m.s2", "eq. 2.2.4.1, w_T^2"),
+    "converter.turbine[1]": Printed(5.7656e-3, "N.m.s2", "eq. 2.2.4.2, w_P^2"),
+    "converter.turbine[2]": Printed(3.107e-4, "N.m.s2", "eq. 2.2.4.2, w_P w_T"),
+    "converter.turbine[3]": Printed(-5.4323e-3, "N.m.s2", "eq. 2.2.4.2, w_T^2"),
+    "converter.coupling[1]": Printed(-6.7644e-3, "N.m.s2", "eq. 2.2.4.3, w_P^2"),
+    "converter.coupling[2]": Printed(3.20084e-2, "N.m.s2", "eq. 2.2.4.3, w_P w_T"),
+    "converter.coupling[3]": Printed(-2.52441e-2, "N.m.s2", "eq. 2.2.4.3, w_T^2"),
+    "driveline.load_c0": Printed(158.2, "N", "eq. 2.3.2, T_L = (158.2 + 4.479e-2 V_kph^2) r"),
+    "driveline.load_c2": Printed(4.479e-2, "N.h2/km2", "eq. 2.3.2"),
+    "driveline.k": Printed(7625.0, "N.m/rad", "eq. 3.1.1 and section 3.1, shaft spring rate"),
+}
+
+PRINTED = {**APPENDIX_I, **TEXT}
