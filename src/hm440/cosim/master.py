@@ -461,8 +461,10 @@ class Master:
         """The batches of one communication point (cached per schedule and
         recorded outputs).  Jacobi: every get, then every set.  Gauss-Seidel:
         in rounds along the feedthrough dependencies: the outputs (connected
-        or recorded) whose inputs are all set, then the inputs whose sources
-        are read, until all are exchanged."""
+        or recorded; recorded-only ones once their FMU's inputs are set)
+        whose inputs are all set, then the inputs whose sources are read,
+        until all are exchanged; inputs that no output depends on are set
+        last, together."""
         key = (self.schedule, record)
         if key in self._plans:
             return self._plans[key]
@@ -479,6 +481,11 @@ class Master:
             # a later set would make stale)
             connected = set(gets)
             gets += [k for k in record if k not in connected]
+            # inputs no output depends on directly: set once, at the end of
+            # the point (nothing read before depends on them)
+            needed = set().union(*deps.values()) if deps else set()
+            late = [(k, src) for k, src in sets if k not in needed]
+            sets = [(k, src) for k, src in sets if k in needed]
             inputs_of = {}
             for k, _ in sets:
                 inputs_of.setdefault(k[0], set()).add(k)
@@ -496,6 +503,7 @@ class Master:
                 plan += self._group("set", ready_s)
                 done_get |= set(ready_g)
                 done_set |= {k for k, _ in ready_s}
+            plan += self._group("set", late)
         self._plans[key] = plan
         return plan
 
