@@ -13,6 +13,9 @@ class Controller(_slave.Hm440Slave):
     """HM440 shift controller: driver throttle, 1-2-3-4 upshifts, clutch pressures."""
 
     fmu_name = "Controller"
+    #: the driver's service brake is a function of time: read without a
+    #: decision (a Gauss-Seidel master reads it before it sets the measurements)
+    live_outputs = ("brake_torque",)
 
     def make_model(self, params, p):
         if p["control_mode"] == 1:
@@ -40,6 +43,10 @@ class Controller(_slave.Hm440Slave):
         out["torque_request_active"] = cmd.get("torque_request_active", False)
         out.update({f"p_{n}": cmd["pressures"][n] for n in ELEMENTS})
         return out
+
+    def live_output(self, m, name, u):
+        brake = getattr(m, "brake", None)  # the open-loop driver; none in the closed loop
+        return brake(self._t) if brake is not None else 0.0
 
     def commit_step(self, m, t, h):
         if getattr(self, "_decision", None) is None:  # not read at this point: decide now

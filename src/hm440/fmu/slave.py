@@ -46,6 +46,9 @@ class Hm440Slave(Fmi2Slave):
     #: held over it, except those declared with dependencies, which
     #: :meth:`live_output` evaluates with the inputs given now
     feedthrough = True
+    #: with feedthrough: outputs :meth:`live_output` gives without evaluating
+    #: the others (e.g. the Controller's driver brake, a function of time)
+    live_outputs: tuple = ()
     author = "HM440 FMU set"
     license = "see the project README"
     version = __version__
@@ -71,7 +74,7 @@ class Hm440Slave(Fmi2Slave):
         self._h_last = None
         self._age_warned = False
         self._out = None
-        self._live = set() if self.feedthrough else {
+        self._live = set(self.live_outputs) if self.feedthrough else {
             v.name for v in table if v.causality == "output" and v.depends}
         for v in table:
             self._register(v)
