@@ -49,13 +49,19 @@ def test_start_state_honours_table_4_2_1():
     assert st["w"][0] == st["w"][1]  # converter locked
 
 
-def _check_shift(m):
-    assert abs(m["t1"] - 7.248) <= 0.003
+def _check_shift(m, eps2_max=0.01):
+    """Tolerances about 3x what the runs achieve: Table 4.2.2 within 0.25 %
+    (achieved: at most 0.08 %, dT_S -24.48 against -24.5), |eps1| within
+    0.25 % of T_S (achieved 0.09 %), |eps2| within eps2_max (the reference
+    achieves 0.003 rad/s, the sampled co-simulation 0.019 rad/s)."""
+    assert abs(m["t1"] - 7.248) <= 0.003, m["t1"]
     for key, thesis in TABLE_4_2_2.items():
-        assert abs(m["state_t1"][key] - thesis) <= 0.005 * abs(thesis), (key, m["state_t1"][key])
-    assert abs(m["t_end"] - 7.548) <= 0.003
-    assert m["max_abs_eps1_rel"] <= 0.005
-    assert m["max_abs_eps2_rad_s"] <= 1.0
+        got = m["state_t1"][key]
+        assert abs(got - thesis) <= 0.0025 * abs(thesis), (
+            f"{key}: thesis {thesis}, ours {got} ({(got - thesis) / thesis:+.3%}), tolerance 0.25 %")
+    assert abs(m["t_end"] - 7.548) <= 0.003, m["t_end"]
+    assert m["max_abs_eps1_rel"] <= 0.0025, f"|eps1|/T_S {m['max_abs_eps1_rel']:.3%}"
+    assert m["max_abs_eps2_rad_s"] <= eps2_max, f"|eps2| {m['max_abs_eps2_rad_s']:.4g} rad/s"
     # engine torque continuous: no step above 1 % of its ~300 N.m in one ms
     assert m["max_engine_torque_step_Nm"] < 3.0
     # after the shift T_S is flat: peak-to-peak over 0.5 s at most 2 % of its mean
@@ -65,8 +71,8 @@ def _check_shift(m):
 def test_reference_reproduces_tables_4_2_1_and_4_2_2(reference):
     """Thesis: t1 = 7.248 s, Table 4.2.2 (w_T 394.72, w_CR 135.18, T_S
     1544.4, dT_S -24.5, w_V 47.600) within 0.5 %, phi = -0.0341 rad,
-    Delta = 0.2968 s, shift end 7.548 s; |eps1| <= 0.5 % of T_S, |eps2| <= 1
-    rad/s with lambda = eta = 0."""
+    Delta = 0.2968 s, shift end 7.548 s; |eps1| <= 0.25 % of T_S, |eps2| <=
+    0.01 rad/s with lambda = eta = 0 (see _check_shift)."""
     _, m = reference
     _check_shift(m)
     assert abs(m["phi_rad"] - (-0.0341)) <= 0.002
@@ -79,7 +85,7 @@ def test_cosimulation_reproduces_the_shift(cosim):
     same start as the reference (ClosedLoop12's .ssv files come from
     closed_loop_start)."""
     run, m = cosim
-    _check_shift(m)
+    _check_shift(m, eps2_max=0.05)
     assert run["transmission.locked_LU"].min() == 1.0  # converter locked throughout
     assert run["transmission.gear"][-1] == 2
 
@@ -117,10 +123,10 @@ def test_phase_and_period_solve_the_boundary_conditions():
     assert sat(0.5, 1.0) == 0.5 and sat(-3.0, 1.0) == -1.0 and sat(-0.2, 1.0) == -0.2
 
 
-CORNERS = list(itertools.product((0.95, 1.05), (0.9, 1.1), (0.9, 1.1)))
+CORNERS = list(itertools.product((0.95, 1.05), (0.9, 1.1)))  # inertias x friction
 
 
-def _plant(nominal, fi, ff, fc):
+def _plant(nominal, fi, ff, fc=1.0):
     inr, fr, cv = DEFAULT.inertias, DEFAULT.friction, DEFAULT.converter
     vals = {f"inertias.{n}": getattr(inr, n) * fi
             for n in ("I_E", "I_P", "I_T", "I_SI", "I_RR", "I_SR", "I_CR")}
@@ -131,16 +137,45 @@ def _plant(nominal, fi, ff, fc):
     return with_values(nominal, vals)
 
 
-@pytest.mark.parametrize("fi,ff,fc", CORNERS)
-def test_robust_to_plant_model_mismatch(fi, ff, fc):
-    """Beyond the thesis: the plant's inertias off by +-5 % and its friction
-    and converter coefficients by +-10 % from the controller's model; sampled
-    at 1 ms with lambda, eta > 0 (and the friction estimate): the tracking
-    error stays within 3 % of T_S."""
-    nominal = replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop,
-                                                   **ssp.SAMPLED_GAINS))
+def _mismatch_run(fi, ff, fc=1.0, estimator=None):
+    gains = dict(ssp.SAMPLED_GAINS)
+    if estimator is not None:
+        gains["mu_adaptation"] = estimator
+    nominal = replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop, **gains))
     cols, rows, st = closed_loop(_plant(nominal, fi, ff, fc), continuous=False,
                                  model_params=nominal)
-    m = closed_loop_metrics(Run(cols, rows), st)
-    assert m["max_abs_eps1_rel"] <= 0.03
+    return closed_loop_metrics(Run(cols, rows), st)
+
+
+@pytest.mark.parametrize("fi,ff", CORNERS)
+def test_robust_to_plant_model_mismatch(fi, ff):
+    """Beyond the thesis: the plant's inertias off by +-5 % and its friction
+    coefficients by +-10 % from the controller's model; sampled at 1 ms with
+    lambda, eta > 0 and the on-line friction estimate (the shipped gains):
+    |eps1| within 0.05 % of T_S (achieved 0.010 % with lighter, 0.014 % with
+    heavier inertias; the estimate cancels the friction error) and the shift
+    ends at 7.549 s."""
+    m = _mismatch_run(fi, ff)
+    assert m["max_abs_eps1_rel"] <= 5e-4, f"|eps1|/T_S {m['max_abs_eps1_rel']:.4%}"
+    assert abs(m["t_end"] - 7.549) <= 0.002, m["t_end"]
     assert m["t_end"] > m["t1"] > m["t0"]
+
+
+def test_the_friction_estimate_is_what_removes_a_friction_error():
+    """With the estimator off, lambda and eta alone leave a 10 % friction
+    error at 2.6 % (mu high) and 3.2 % (mu low) of T_S (so each corner changes
+    the answer); the estimator takes both below 0.05 %."""
+    off = {ff: _mismatch_run(1.0, ff, estimator=0.0)["max_abs_eps1_rel"] for ff in (0.9, 1.1)}
+    for ff, e in off.items():
+        assert 0.01 < e < 0.06, f"friction x{ff}, estimator off: |eps1|/T_S {e:.3%}"
+    assert abs(off[0.9] - off[1.1]) > 2e-3, off  # the sign of the error matters
+    on = _mismatch_run(1.0, 0.9)["max_abs_eps1_rel"]
+    assert on <= 5e-4 and on < off[0.9] / 50, (on, off)
+
+
+def test_converter_coefficients_are_inert_in_the_closed_loop_shift():
+    """The converter is locked through section 4.2's shift (p_LU), so a
+    +-10 % converter error changes nothing: the sweep leaves it out."""
+    a = _mismatch_run(1.0, 1.0, fc=0.9)
+    b = _mismatch_run(1.0, 1.0, fc=1.0)
+    assert a["max_abs_eps1_rel"] == b["max_abs_eps1_rel"] and a["t_end"] == b["t_end"]

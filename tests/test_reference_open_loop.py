@@ -77,12 +77,21 @@ def test_1_2_command_time_documented_difference(ref):
     assert abs(t0 - 6.90) > 0.15  # the documented miss: if it closes, update the docs
 
 
+#: Table 3.1 clutch energies: (thesis J, tolerance) with the tolerance about
+#: 2.5x what the model achieves (ours: 15.57 kJ -2.1 %, the 1-2 shift starts
+#: 0.49 s early, the documented miss; 7.67 kJ +0.8 %; 5.03 kJ -0.2 %)
+TABLE_3_1_ENERGY = {"1-2": (15.9e3, 0.05), "2-3": (7.61e3, 0.02), "3-4": (5.04e3, 0.005)}
+
+
 def test_clutch_energies_of_table_3_1(ref):
-    """Thesis: C2 15.9 kJ, C3 7.61 kJ, C4 5.04 kJ; ours within 10 %."""
+    """Thesis: C2 15.9 kJ, C3 7.61 kJ, C4 5.04 kJ; ours within the tolerances
+    of TABLE_3_1_ENERGY (about 2.5x the achieved error)."""
     _, m, _ = ref
-    for name, E in (("1-2", 15.9e3), ("2-3", 7.61e3), ("3-4", 5.04e3)):
+    for name, (E, tol) in TABLE_3_1_ENERGY.items():
         ours = shift(m, name)["clutch_energy_J"]
-        assert abs(ours - E) / E < 0.10, (name, ours, E)
+        assert abs(ours - E) / E < tol, (
+            f"{name}: thesis {E:.0f} J, ours {ours:.0f} J ({(ours - E) / E:+.2%}), "
+            f"tolerance {tol:.1%}")
 
 
 def test_resonances_measured_from_T_S(ref):
