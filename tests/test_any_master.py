@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 from hm440.analysis import Run, closed_loop_metrics, metrics
-from hm440.cosim.masters import COMMAND_DELAY, TABLE_4_2_2, run_master
+from hm440.cosim.masters import COMMAND_DELAY, run_master
+from hm440.thesis import TABLE_4_2_2
 from hm440.reference import closed_loop, open_loop
 
 MASTERS = ["ours-gauss-seidel", "ours-jacobi", "libcosim", "ecos"]

@@ -16,8 +16,8 @@ from hm440.cosim.master import simulate
 from hm440.fmu.build import ROOT, build_all
 from hm440.params import DEFAULT, with_values
 from hm440.reference import closed_loop, closed_loop_start, open_loop
+from hm440.thesis import TABLE_4_2_2
 
-TABLE_4_2_2 = {"w_T": 394.72, "w_CR": 135.18, "T_S": 1544.4, "dT_S": -24.5, "w_V": 47.600}
 
 
 @pytest.fixture(scope="module")

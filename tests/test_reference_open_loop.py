@@ -11,8 +11,8 @@ import pytest
 import hm440.models as models
 from hm440.analysis import Run, metrics
 from hm440.reference import open_loop
+from hm440.thesis import TABLE_3_1_ENERGY, TABLE_4_2_1
 
-TABLE_4_2_1 = {"w_T": 369.71, "w_CR": 126.61, "T_S": 1569.8, "w_V": 44.596}
 
 
 def _run(h):
@@ -60,7 +60,8 @@ def test_state_at_the_1_2_command_matches_table_4_2_1(ref):
             "w_CR": run.at("transmission.w_CR", t0),
             "T_S": run.at("transmission.shaft_torque", t0),
             "w_V": run.at("driveline.wheel_speed", t0)}
-    for k, v in TABLE_4_2_1.items():
+    for k in ours:
+        v = TABLE_4_2_1[k]
         assert abs(ours[k] - v) / v < 0.03, (k, ours[k], v)
 
 
@@ -80,14 +81,15 @@ def test_1_2_command_time_documented_difference(ref):
 #: Table 3.1 clutch energies: (thesis J, tolerance) with the tolerance about
 #: 2.5x what the model achieves (ours: 15.57 kJ -2.1 %, the 1-2 shift starts
 #: 0.49 s early, the documented miss; 7.67 kJ +0.8 %; 5.03 kJ -0.2 %)
-TABLE_3_1_ENERGY = {"1-2": (15.9e3, 0.05), "2-3": (7.61e3, 0.02), "3-4": (5.04e3, 0.005)}
+TABLE_3_1_TOL = {"1-2": 0.05, "2-3": 0.02, "3-4": 0.005}
 
 
 def test_clutch_energies_of_table_3_1(ref):
     """Thesis: C2 15.9 kJ, C3 7.61 kJ, C4 5.04 kJ; ours within the tolerances
-    of TABLE_3_1_ENERGY (about 2.5x the achieved error)."""
+    of TABLE_3_1_TOL (about 2.5x the achieved error)."""
     _, m, _ = ref
-    for name, (E, tol) in TABLE_3_1_ENERGY.items():
+    for name, E in TABLE_3_1_ENERGY.items():
+        tol = TABLE_3_1_TOL[name]
         ours = shift(m, name)["clutch_energy_J"]
         assert abs(ours - E) / E < tol, (
             f"{name}: thesis {E:.0f} J, ours {ours:.0f} J ({(ours - E) / E:+.2%}), "

@@ -68,7 +68,8 @@ def _stopped(tool, sink, e) -> int:
 
 def _reference(args) -> int:
     from .integrate import IntegrationError
-    from .reference import CLOSED_LOOP_COLUMNS, COLUMNS, TABLE_4_2_1, closed_loop, open_loop
+    from .reference import CLOSED_LOOP_COLUMNS, COLUMNS, closed_loop, open_loop
+    from .thesis import TABLE_4_2_1
     from .results import CsvSink
 
     if not args.step_size > 0:

@@ -17,6 +17,7 @@ from .params import DEFAULT, HM440, RPM
 from .physics import planetary as pl
 from .physics.gearbox import ELEMENTS
 from .results import ListSink
+from .thesis import TABLE_4_2_1
 
 ENGINE_OUT = ("engine_torque", "manifold_pressure")
 TRANSMISSION_OUT = (
@@ -83,10 +84,6 @@ def open_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None 
     return list(COLUMNS), getattr(out_rows, "rows_list", []), ctl.log
 
 
-#: Table 4.2.2: the state at t1, the start of the inertia phase
-TABLE_4_2_2 = {"w_T": 394.72, "w_CR": 135.18, "T_S": 1544.4, "dT_S": -24.5, "w_V": 47.600}
-TABLE_4_2_1 = {"t0": 6.900, "w_T": 369.71, "w_CR": 126.61, "T_S": 1569.8, "dT_S": -121.4,
-               "ddT_S": 278.5, "w_V": 44.596}
 
 
 def closed_loop_start(params: HM440 = DEFAULT):

@@ -15,15 +15,13 @@ from .analysis import Run, metrics
 from .core_tables import markdown as core_markdown
 from .params import DEFAULT
 from .plots import open_loop_figures
-from .reference import TABLE_4_2_2, open_loop
+from .reference import open_loop
 from .results import write_csv
+from .thesis import TABLE_3_1_ENERGY as TABLE_3_1
+from .thesis import TABLE_4_2_1, TABLE_4_2_2
 
 RPM = 60.0 / (2.0 * math.pi)
 
-#: Table 4.2.1: the state at the 1-2 command
-TABLE_4_2_1 = {"w_T": 369.71, "w_CR": 126.61, "T_S": 1569.8, "dT_S": -121.4, "w_V": 44.596}
-#: Table 3.1: on-coming clutch energies, J
-TABLE_3_1 = {"1-2": 15.9e3, "2-3": 7.61e3, "3-4": 5.04e3}
 
 REASONS = {
     "command": (

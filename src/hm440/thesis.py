@@ -2,7 +2,8 @@
 printed: Appendix I (inertias, planetary moduli, clutch and band geometry,
 vehicle), the friction law of section 2.2.3, the converter coefficients of
 eqs. 2.2.4.1-3, the road load of eq. 2.3.2 and the shaft spring rate of
-eq. 3.1.1.
+eq. 3.1.1; and the result tables the reproduction is judged by (Tables 3.1,
+4.2.1, 4.2.2), used by the reference, the report and the tests alike.
 
 This is a second, independent transcription beside :mod:`hm440.params`
 (the model's single source of parameters): tests/test_thesis_constants.py
@@ -79,3 +80,12 @@ TEXT = {
 }
 
 PRINTED = {**APPENDIX_I, **TEXT}
+
+#: Table 3.1: the on-coming clutch's energy in each open-loop upshift, J
+TABLE_3_1_ENERGY = {"1-2": 15.9e3, "2-3": 7.61e3, "3-4": 5.04e3}
+#: Table 4.2.1: the state at the 1-2 command (t0, s; speeds rad/s; T_S N.m;
+#: dT_S N.m/s; ddT_S N.m/s^2, the desired second derivative)
+TABLE_4_2_1 = {"t0": 6.900, "w_T": 369.71, "w_CR": 126.61, "T_S": 1569.8, "dT_S": -121.4,
+               "ddT_S": 278.5, "w_V": 44.596}
+#: Table 4.2.2: the state at t1, the start of the inertia phase
+TABLE_4_2_2 = {"w_T": 394.72, "w_CR": 135.18, "T_S": 1544.4, "dT_S": -24.5, "w_V": 47.600}

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 
 from ..analysis import Run, closed_loop_metrics, metrics
-from ..reference import TABLE_4_2_2
+from ..thesis import TABLE_4_2_2
 
 #: extra delay of every controller command, s, by master kind: Ecos 0.7.2
 #: hands each FMU at t_k the outputs its connections read at t_(k-1) (it
