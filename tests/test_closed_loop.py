@@ -179,3 +179,25 @@ def test_converter_coefficients_are_inert_in_the_closed_loop_shift():
     a = _mismatch_run(1.0, 1.0, fc=0.9)
     b = _mismatch_run(1.0, 1.0, fc=1.0)
     assert a["max_abs_eps1_rel"] == b["max_abs_eps1_rel"] and a["t_end"] == b["t_end"]
+
+
+def test_eq_4_2_5_as_corrected_brings_dT_SD_to_zero_in_T():
+    """Eq. 4.2.5 as corrected, T = -2 dT_S(t1) / d2T_S(t1), against a
+    numerical solution of the condition it encodes: d2T_SD falls linearly
+    from d2T_S(t1) to zero in T, and dT_SD (dT_S(t1) plus the numerically
+    integrated d2T_SD) reaches zero exactly then; T_SD is constant after.
+    The printed T = 2 dT_S(t1) / T_S(t1) is a negative time (-0.032 s) here."""
+    _, _, st = closed_loop(DEFAULT)
+    c = ClosedLoop12Controller(DEFAULT)
+    c.s.update(st)
+    t1, T = st["t1"], st["T"]
+    tau = np.linspace(0.0, 0.5, 50001)
+    d2 = np.array([c.desired_T_S(t1 + x)[2] for x in tau])
+    dT = st["dT_S1"] + np.concatenate([[0.0], np.cumsum(0.5 * (d2[1:] + d2[:-1]) * np.diff(tau))])
+    root = tau[int(np.argmax(dT >= 0.0))]  # the first time dT_SD reaches zero
+    assert st["dT_S1"] < 0.0 < st["dd1"]
+    assert root == pytest.approx(T, abs=2e-5), (root, T)
+    assert np.all(np.abs(dT[tau > T + 1e-4]) < 1e-6)  # and stays there
+    flat = [c.desired_T_S(t1 + T + x)[0] for x in (0.0, 0.05, 0.2)]
+    assert max(flat) - min(flat) < 1e-9
+    assert 2.0 * st["dT_S1"] / st["T_S1"] < 0.0  # the printed form: no time at all
