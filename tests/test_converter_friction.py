@@ -9,13 +9,20 @@ from hm440.physics import torque_converter as tc
 
 
 def test_stall_torque_ratio(params):
-    """Thesis: 1.68 at stall; at 2000 rpm T_P = 150.6 N.m, T_T = 252.9 N.m."""
+    """At stall (w_T = 0) eqs. 2.2.4.1-2 reduce to T = a w_P^2: the torque
+    ratio is the printed 5.7656e-3 / 3.4325e-3 = 1.6797 (derived; the thesis
+    prints no stall ratio), and at 2000 rpm T_P and T_T are the printed
+    coefficients times w_P^2 (150.6 and 252.9 N.m)."""
+    from hm440.thesis import PRINTED
+
+    a_P, a_T = PRINTED["converter.pump[1]"].value, PRINTED["converter.turbine[1]"].value
     w = 2000 * 2 * math.pi / 60
     T_P, T_T, mode = tc.torques(params.converter, w, 0.0)
     assert mode == tc.CONVERTER
-    assert T_T / T_P == pytest.approx(1.68, abs=0.005)
-    assert T_P == pytest.approx(150.6, abs=0.1)
-    assert T_T == pytest.approx(252.9, abs=0.1)
+    assert T_T / T_P == pytest.approx(a_T / a_P, rel=1e-12)
+    assert T_P == pytest.approx(a_P * w * w, rel=1e-12)
+    assert T_T == pytest.approx(a_T * w * w, rel=1e-12)
+    assert (round(T_P, 1), round(T_T, 1)) == (150.6, 252.9)
 
 
 def test_converter_coupling_switch_is_continuous_within_2_percent(params):

@@ -11,6 +11,7 @@ from .physics import planetary as pl
 from .physics import torque_converter as tc
 from .physics.engine import EnginePhysics
 from .physics.gearbox import GEARS, GearboxSolver
+from .thesis import PRINTED
 
 GEAR_NAMES = {1: "1st", 2: "2nd", 3: "3rd", 4: "4th", -1: "Rev"}
 THESIS_RATIOS = {1: 8.32, 2: 4.46, 3: 2.84, 4: 1.99, -1: 6.76}
@@ -58,8 +59,10 @@ def comparison_rows(params: HM440) -> list[dict]:
     cv = params.converter
     w = 2000 * RPM
     T_P, T_T, _ = tc.torques(cv, w, 0.0)
-    rows.append(dict(quantity="converter stall torque ratio", thesis=1.68, ours=T_T / T_P,
-                     unit="-", note=""))
+    rows.append(dict(quantity="converter stall torque ratio (derived, not printed: eq. "
+                              "2.2.4.2 / 2.2.4.1 at w_T = 0)", thesis=(PRINTED["converter.turbine[1]"].value
+                                                       / PRINTED["converter.pump[1]"].value),
+                     ours=T_T / T_P, unit="-", note="a check of the coefficients' transcription"))
     e = EnginePhysics(params.engine)
     curve = [(e.steady_torque(90.0, r * RPM), r) for r in range(800, 6001, 25)]
     T_max, r_max = max(curve)

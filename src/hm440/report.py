@@ -89,8 +89,9 @@ def open_loop_rows(run: Run, m: dict) -> list[dict]:
                          ours=ours, unit="rad/s", tol="5 %",
                          ok=math.isfinite(ours) and abs(_pct(ours, thesis)) <= 5.0, reason=""))
     if s12:
-        rows.append(dict(quantity="1-2: T_S at the shift end", thesis=1500.0,
-                         ours=s12["shaft_torque_at_end_Nm"], unit="N.m", tol="below",
+        rows.append(dict(quantity="1-2: T_S at the shift end (thesis: a bound, \"less than "
+                                  "1500\")", thesis=1500.0,
+                         ours=s12["shaft_torque_at_end_Nm"], unit="N.m", tol="below (bound)",
                          ok=s12["shaft_torque_at_end_Nm"] < 1500.0, reason=""))
         rows.append(dict(quantity="1-2: T_S peak within 1 s after the end", thesis=2700.0,
                          ours=s12["shaft_torque_peak_Nm"], unit="N.m", tol="10 %",
@@ -99,11 +100,14 @@ def open_loop_rows(run: Run, m: dict) -> list[dict]:
         t1 = s12["end_time"]
         w_after = run.at("transmission.turbine_speed", t1 + 0.5) * RPM
         w_end = s12["turbine_speed_rpm_at_end"]
-        rows.append(dict(quantity="1-2: turbine speed at the shift end", thesis=2800.0,
+        rows.append(dict(quantity="1-2: turbine speed at the shift end (thesis: "
+                                  "\"approximately 2800\", read off Figure 3.1.1)", thesis=2800.0,
                          ours=w_end, unit="rpm", tol="near", ok=None,
                          reason=REASONS["turbine"].format(ours_after=w_after, ours_end=w_end)))
-        rows.append(dict(quantity="1-2: turbine speed 0.5 s after the end", thesis=2200.0,
-                         ours=w_after, unit="rpm", tol="toward", ok=None, reason=""))
+        rows.append(dict(quantity="1-2: turbine speed after the end (thesis: \"immediately "
+                                  "drops to 2200\", read off Figure 3.1.1; ours 0.5 s later)",
+                         thesis=2200.0, ours=w_after, unit="rpm", tol="toward", ok=None,
+                         reason=""))
     return rows
 
 
