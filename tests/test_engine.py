@@ -20,8 +20,11 @@ def test_full_throttle_torque_peak(params):
     assert curve[0][0] < T_max - 5 and curve[-1][0] < T_max - 50
 
 
-def test_regression_matches_published_point(params):
-    """At N = 209.4 rad/s, m_a = 0.735 g, AF 14.6, spark 15: 261.8 N.m."""
+def test_torque_regression_pinned_at_one_point(params):
+    """A regression pin, not a thesis value (the thesis gives no engine
+    equations): the Crossley-Cook torque regression with params.Engine's
+    coefficients gives 261.8 N.m at N = 209.4 rad/s, m_a = 0.735 g, AF 14.6,
+    spark 15 deg (the operating point of the 262 N.m peak)."""
     e = EnginePhysics(params.engine)
     assert e.indicated_torque(0.735, 209.4, 15.0, 14.6) == pytest.approx(261.8, abs=0.1)
 
