@@ -344,17 +344,24 @@ class Master:
         self.source_of = {(c, vc.name): (a, va) for (a, va), (c, vc) in self.links}
         self.connected_outputs = {(a, va.name) for (a, va), _ in self.links}
 
+    def _input_deps(self):
+        """[(comp, output name, [input variables it depends on directly])]:
+        the declared dependencies; all inputs where none are declared."""
+        out = []
+        for comp, md in self.md.items():
+            for u in md.outputs:
+                ins = [d for d in (u.dependencies or []) if d.causality == "input"] \
+                    if u.dependencies is not None else [
+                        x for x in md.modelVariables if x.causality == "input"]
+                out.append((comp, u.variable.name, ins))
+        return out
+
     def _order(self):
         """Evaluation order of (component, output) and (component, input) nodes
         along direct-feedthrough dependencies; an algebraic loop is an error."""
         deps = {}
-        for comp, md in self.md.items():
-            for u in md.outputs:
-                v = u.variable
-                ins = [d for d in (u.dependencies or []) if d.causality == "input"] \
-                    if u.dependencies is not None else [
-                        x for x in md.modelVariables if x.causality == "input"]
-                deps[("out", comp, v.name)] = [("in", comp, d.name) for d in ins]
+        for comp, name, ins in self._input_deps():
+            deps[("out", comp, name)] = [("in", comp, d.name) for d in ins]
         for (c, name), (a, va) in self.source_of.items():
             deps[("in", c, name)] = [("out", a, va.name)]
         order, state = [], {}
@@ -447,15 +454,8 @@ class Master:
     def _feedthrough(self):
         """{(comp, output): {(comp, input)}}: the connected inputs each output
         depends on directly (declared dependencies; all inputs if undeclared)."""
-        deps = {}
-        for comp, md in self.md.items():
-            for u in md.outputs:
-                ins = [d for d in (u.dependencies or []) if d.causality == "input"] \
-                    if u.dependencies is not None else [
-                        x for x in md.modelVariables if x.causality == "input"]
-                deps[(comp, u.variable.name)] = {(comp, d.name) for d in ins
-                                                 if (comp, d.name) in self.source_of}
-        return deps
+        return {(comp, name): {(comp, d.name) for d in ins if (comp, d.name) in self.source_of}
+                for comp, name, ins in self._input_deps()}
 
     def _plan(self, record):
         """The batches of one communication point (cached per schedule and
@@ -644,9 +644,7 @@ class Master:
                 for comp, do_step, cf in steps:
                     st = do_step(cf, t, h, 1)
                     if st > 1:
-                        why = "; ".join(m for m in self.messages.get(comp, [])[-3:])
-                        raise MasterError(f"{comp}: fmi2DoStep at t = {t:.6f} s returned status "
-                                          f"{st}" + (f": {why}" if why else ""))
+                        self._failed(comp, f"fmi2DoStep at t = {t:.6f} s", st)
                 if progress and t - t0 >= next_report:
                     progress(t, n, k)
                     next_report += 1.0

@@ -162,7 +162,6 @@ class Instance:
         s = self.cls(instance_name=self.instance_name, resources=self.resources,
                      visible=self.visible)
         self.vars = {}
-        self._resolved = {}
         self._plans = {}
         for vr, v in s.vars.items():
             self.vars[vr] = (type(v).__name__, v.name, v.causality.name, v)
@@ -195,24 +194,14 @@ class Instance:
                 raise _Refused(f"{_FMI_NAMES.get(what, what)} is not allowed in state "
                                f"{self.state} (FMI 2.0, section 4.2.4)")
             payload = fn(*args) or b""
-        except _Refused as e:
+        except (_Refused, FmiError) as e:
             status = e.status
             self._log(status, str(e))
-            payload = b""
-        except FmiError as e:
-            status = e.status
-            self._log(status, str(e))
-            payload = b""
         except BaseException as e:  # noqa: BLE001 - a bug must not kill the host
             status = ERROR
             self._log(ERROR, f"internal error in {what}: {type(e).__name__}: {e}\n"
                              f"{traceback.format_exc()}")
-            payload = b""
-        msgs = self._drain()
-        for st, _, _ in msgs:
-            if st == WARNING and status == OK:
-                status = WARNING
-        return _pack(status, payload, msgs)
+        return self._reply(status, payload)
 
     # -- lifecycle ------------------------------------------------------------
     def setup_experiment(self, start, has_stop, stop, has_tol, tol):
@@ -280,12 +269,8 @@ class Instance:
 
     # -- values -----------------------------------------------------------------
     def _lookup(self, vrb, kind):
-        """The variables of packed value references (cached: masters pass the
-        same arrays at every communication point)."""
-        key = (kind, vrb)
-        hit = self._resolved.get(key)
-        if hit is not None:
-            return hit
+        """The variables of packed value references (checked: known, of the
+        type asked for)."""
         out = []
         vrs = array("I", vrb)
         for vr in vrs:
@@ -295,16 +280,15 @@ class Instance:
             if v[0] != kind:
                 raise _Refused(f"fmi2Get/Set{kind}: value reference {vr} ({v[1]}) is a {v[0]}")
             out.append(v)
-        if len(self._resolved) < 4096:
-            self._resolved[key] = out
         return out
 
     def _plan(self, kind, vrb):
         """What a get or set of packed value references needs, computed once
         (masters pass the same arrays at every point): (variables, getters,
         output names when all are plain outputs, packer, the OK header of a
-        get's reply, and for a set of inputs only: names and (lo, hi) bounds
-        that every valid value lies within)."""
+        get's reply, and for a set of inputs only: (lo, hi) bounds that every
+        valid value lies within (0, 1 for Booleans: other values go the slow
+        way), and the names)."""
         key = (kind, vrb)
         plan = self._plans.get(key)
         if plan is None:
@@ -312,14 +296,14 @@ class Instance:
             getters = [v[3].getter for v in found]
             names = [v[1] for v in found]
             plain = all(v[2] == "output" and v[1] not in self.slave._live for v in found)
-            fmt = {"Real": "d", "Integer": "i", "Boolean": "i"}.get(kind)
-            packer = struct.Struct(f"<{len(found)}{fmt}").pack if fmt else None
-            size = struct.calcsize(f"<{len(found)}{fmt}") if fmt else 0
+            fmt = _ARRAY.get(kind)
+            packed = struct.Struct(f"<{len(found)}{fmt}") if fmt else None
             bounds = None
-            if all(v[2] == "input" for v in found) and kind in ("Real", "Integer"):
-                bounds = [self._bounds(n) for n in names]
-            plan = (found, getters, names if plain else None, packer,
-                    _HEADER.pack(OK, size), bounds, names)
+            if all(v[2] == "input" for v in found) and kind != "String":
+                bounds = [(0, 1) if kind == "Boolean" else self._bounds(n) for n in names]
+            plan = (found, getters, names if plain else None,
+                    packed.pack if packed else None,
+                    _HEADER.pack(OK, packed.size if packed else 0), bounds, names)
             if len(self._plans) < 4096:
                 self._plans[key] = plan
         return plan
@@ -328,7 +312,7 @@ class Instance:
         """(lo, hi) with lo <= x <= hi exactly for the valid values of an
         input (finite: the largest doubles, so NaN and infinities fail)."""
         kind, lo, hi = self.slave._checks[name]
-        big = 1.7976931348623157e308
+        big = sys.float_info.max
         if kind == "range":
             return (lo, hi)
         if kind == "nonnegative":
@@ -364,7 +348,7 @@ class Instance:
         return self._run("get", self._get_slow, kind, vrb)
 
     def _get_slow(self, kind, vrb):
-        found = self._lookup(vrb, kind)
+        found = self._plan(kind, vrb)[0]
         vals = [v[3].getter() for v in found]
         if kind == "Real":
             bad = [v[1] for v, x in zip(found, vals) if x != x]
@@ -388,19 +372,16 @@ class Instance:
                             if not lo <= x <= hi:
                                 break
                         else:
+                            if kind == "Boolean":
+                                vals = [bool(x) for x in vals]
                             self.slave.store_inputs(names, vals)
                             return self._reply(OK, b"")
-                elif kind == "Boolean" and plan[0] and all(v[2] == "input" for v in plan[0]):
-                    vals = array("i", valb)
-                    if len(vals) == len(names):
-                        self.slave.store_inputs(names, [bool(x) for x in vals])
-                        return self._reply(OK, b"")
             except Exception:  # noqa: BLE001 - the slow path reports it
                 pass
         return self._run("set", self._set_slow, kind, vrb, valb)
 
     def _set_slow(self, kind, vrb, valb):
-        found = self._lookup(vrb, kind)
+        found = self._plan(kind, vrb)[0]
         if kind == "String":
             vals = [x.decode("utf-8") for x in valb.split(b"\0")[:len(found)]]
         else:

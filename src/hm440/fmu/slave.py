@@ -136,25 +136,19 @@ class Hm440Slave(Fmi2Slave):
         self.store_input(name, val)
 
     def store_input(self, name, val):
-        """Store a validated input value.  Outputs already evaluated at this
-        point stay valid when the value is the one they were evaluated with
-        (a master sets every input at every point; most do not change)."""
-        self._u_time = self._t
-        self._u_dirty = True
-        if self._u[name] == val and type(self._u[name]) is type(val):
-            return
-        self._u[name] = val
-        if self.feedthrough or self._phase != "run":
-            self._out = None
+        """Store a validated input value (see :meth:`store_inputs`)."""
+        self.store_inputs((name,), (val,))
 
     def store_inputs(self, names, vals):
-        """:meth:`store_input` of validated values of one type, in bulk."""
+        """Store validated input values.  Outputs already evaluated at this
+        point stay valid when every value is the one they were evaluated with
+        (a master sets every input at every point; most do not change)."""
         self._u_time = self._t
         self._u_dirty = True
         u = self._u
         changed = False
         for n, x in zip(names, vals):
-            if u[n] != x:
+            if u[n] != x or type(u[n]) is not type(x):
                 u[n] = x
                 changed = True
         if changed and (self.feedthrough or self._phase != "run"):

@@ -356,28 +356,44 @@ typedef struct {
     size_t mlen;
 } Reply;
 
-static int parse_reply(PyObject *r, Reply *out)
+/* The parts of a bridge reply (the GIL held): status, the payload and the
+ * messages that follow it, pointing into r's bytes.  0 when r is not a
+ * well-formed reply. */
+static int reply_parts(PyObject *r, int32_t *st, char **payload, int32_t *plen, char **msgs,
+                       size_t *mlen)
 {
     char *buf;
     Py_ssize_t len;
-    memset(out, 0, sizeof *out);
     if (!r || py.BytesAsStringAndSize(r, &buf, &len) != 0 || len < 8)
         return 0;
+    memcpy(st, buf, 4);
+    memcpy(plen, buf + 4, 4);
+    if (*plen < 0 || 8 + (Py_ssize_t)*plen > len)
+        return 0;
+    *payload = buf + 8;
+    *msgs = buf + 8 + *plen;
+    *mlen = (size_t)(len - 8 - *plen);
+    return 1;
+}
+
+static int parse_reply(PyObject *r, Reply *out)
+{
+    char *pay, *m;
     int32_t st, plen;
-    memcpy(&st, buf, 4);
-    memcpy(&plen, buf + 4, 4);
-    if (plen < 0 || 8 + (Py_ssize_t)plen > len)
+    size_t mlen;
+    memset(out, 0, sizeof *out);
+    if (!reply_parts(r, &st, &pay, &plen, &m, &mlen))
         return 0;
     out->status = (fmi2Status)st;
     out->plen = (size_t)plen;
     out->payload = malloc(out->plen + 1);
-    out->mlen = (size_t)(len - 8 - plen);
+    out->mlen = mlen;
     out->msgs = malloc(out->mlen + 1);
     if (!out->payload || !out->msgs)
         return 0;
-    memcpy(out->payload, buf + 8, out->plen);
+    memcpy(out->payload, pay, out->plen);
     out->payload[out->plen] = '\0';
-    memcpy(out->msgs, buf + 8 + plen, out->mlen);
+    memcpy(out->msgs, m, out->mlen);
     out->msgs[out->mlen] = '\0';
     return 1;
 }
@@ -445,19 +461,16 @@ enum { K_REAL, K_INTEGER, K_BOOLEAN, K_STRING };
 static fmi2Status take_reply(PyObject *r, void *out, size_t outlen, char **msgs, size_t *mlen,
                              char *err, size_t nerr)
 {
-    char *buf;
-    Py_ssize_t len;
+    char *pay, *m;
     int32_t st, plen;
+    size_t n;
     *msgs = NULL;
     *mlen = 0;
-    if (!r || py.BytesAsStringAndSize(r, &buf, &len) != 0 || len < 8) {
-        py_error_text(err, nerr);
-        return fmi2Error;
-    }
-    memcpy(&st, buf, 4);
-    memcpy(&plen, buf + 4, 4);
-    if (plen < 0 || 8 + (Py_ssize_t)plen > len) {
-        snprintf(err, nerr, "malformed reply from the FMU's Python part");
+    if (!reply_parts(r, &st, &pay, &plen, &m, &n)) {
+        if (!r || py.ErrOccurred())
+            py_error_text(err, nerr); /* and clears it */
+        else
+            snprintf(err, nerr, "malformed reply from the FMU's Python part");
         return fmi2Error;
     }
     if (st <= fmi2Warning && out) {
@@ -465,15 +478,14 @@ static fmi2Status take_reply(PyObject *r, void *out, size_t outlen, char **msgs,
             snprintf(err, nerr, "reply of %d bytes, %zu expected", plen, outlen);
             st = fmi2Error;
         } else
-            memcpy(out, buf + 8, outlen);
+            memcpy(out, pay, outlen);
     }
-    size_t m = (size_t)(len - 8 - plen);
-    if (m) {
-        *msgs = malloc(m + 1);
+    if (n) {
+        *msgs = malloc(n + 1);
         if (*msgs) {
-            memcpy(*msgs, buf + 8 + plen, m);
-            (*msgs)[m] = '\0';
-            *mlen = m;
+            memcpy(*msgs, m, n);
+            (*msgs)[n] = '\0';
+            *mlen = n;
         }
     }
     return (fmi2Status)st;
