@@ -10,13 +10,13 @@ import pytest
 
 from hm440.analysis import Run, closed_loop_metrics
 from hm440.control.plant_model import shift_model_12
-from hm440.control.sliding_mode import ClosedLoop12Controller, sat, solve_phase
+from hm440.control.sliding_mode import ClosedLoop12Controller, sat
 from hm440.cosim import ssp
 from hm440.cosim.master import simulate
 from hm440.fmu.build import ROOT, build_all
 from hm440.params import DEFAULT, with_values
 from hm440.reference import closed_loop, closed_loop_start, open_loop
-from hm440.thesis import TABLE_4_2_2
+from hm440.thesis import TABLE_4_2_2, describe, within
 
 
 
@@ -50,16 +50,15 @@ def test_start_state_honours_table_4_2_1():
 
 
 def _check_shift(m, eps2_max=0.01):
-    """Tolerances about 3x what the runs achieve: Table 4.2.2 within 0.25 %
-    (achieved: at most 0.08 %, dT_S -24.48 against -24.5), |eps1| within
-    0.25 % of T_S (achieved 0.09 %), |eps2| within eps2_max (the reference
-    achieves 0.003 rad/s, the sampled co-simulation 0.019 rad/s)."""
-    assert abs(m["t1"] - 7.248) <= 0.003, m["t1"]
-    for key, thesis in TABLE_4_2_2.items():
-        got = m["state_t1"][key]
-        assert abs(got - thesis) <= 0.0025 * abs(thesis), (
-            f"{key}: thesis {thesis}, ours {got} ({(got - thesis) / thesis:+.3%}), tolerance 0.25 %")
-    assert abs(m["t_end"] - 7.548) <= 0.003, m["t_end"]
+    """The claims of hm440.thesis (about 3x what the runs achieve): t1 and the
+    shift end within 3 ms, Table 4.2.2 within 0.25 % (achieved: at most
+    0.07 %, dT_S -24.48 against -24.5); and ours: |eps1| within 0.25 % of
+    T_S (achieved 0.09 %), |eps2| within eps2_max (the reference achieves
+    0.003 rad/s, the sampled co-simulation 0.019 rad/s)."""
+    checks = [("closed_loop.t1", m["t1"]), ("closed_loop.t_end", m["t_end"])]
+    checks += [(f"closed_loop.table_4_2_2.{k}", m["state_t1"][k]) for k in TABLE_4_2_2]
+    for key, ours in checks:
+        assert within(key, ours), describe(key, ours)
     assert m["max_abs_eps1_rel"] <= 0.0025, f"|eps1|/T_S {m['max_abs_eps1_rel']:.3%}"
     assert m["max_abs_eps2_rad_s"] <= eps2_max, f"|eps2| {m['max_abs_eps2_rad_s']:.4g} rad/s"
     # engine torque continuous: no step above 1 % of its ~300 N.m in one ms
@@ -72,11 +71,13 @@ def test_reference_reproduces_tables_4_2_1_and_4_2_2(reference):
     """Thesis: t1 = 7.248 s, Table 4.2.2 (w_T 394.72, w_CR 135.18, T_S
     1544.4, dT_S -24.5, w_V 47.600) within 0.5 %, phi = -0.0341 rad,
     Delta = 0.2968 s, shift end 7.548 s; |eps1| <= 0.25 % of T_S, |eps2| <=
-    0.01 rad/s with lambda = eta = 0 (see _check_shift)."""
+    0.01 rad/s with lambda = eta = 0 (see _check_shift); phi within 2e-4 rad
+    and Delta within 1e-4 s (achieved -0.03405, 0.29678: the print rounds to
+    5e-5)."""
     _, m = reference
     _check_shift(m)
-    assert abs(m["phi_rad"] - (-0.0341)) <= 0.002
-    assert abs(m["Delta_s"] - 0.2968) <= 0.001
+    for key, ours in (("closed_loop.phi", m["phi_rad"]), ("closed_loop.Delta", m["Delta_s"])):
+        assert within(key, ours), describe(key, ours)
 
 
 def test_cosimulation_reproduces_the_shift(cosim):
@@ -113,14 +114,45 @@ def test_controller_coefficients_come_from_the_solver():
     assert c.model.b_E < shift_model_12(DEFAULT).b_E
 
 
-def test_phase_and_period_solve_the_boundary_conditions():
-    """phi and Delta of 4.2.4 from 4.1.2.13-19 (thesis values at its t1: phi =
-    -0.0341, Delta = 0.2968 for dw_t = 182.5 rad/s)."""
-    phi, delta, A = solve_phase(182.5, 32.94, 0.3)
-    assert phi == pytest.approx(-0.0341, abs=5e-4)
-    assert delta == pytest.approx(0.2968, abs=2e-4)
-    assert 0.5 * A * (1 + np.cos(phi)) == pytest.approx(182.5)
-    assert sat(0.5, 1.0) == 0.5 and sat(-3.0, 1.0) == -1.0 and sat(-0.2, 1.0) == -0.2
+def test_phi_and_Delta_identified_from_the_simulated_slip(reference):
+    """phi and Delta of eq. 4.2.4 found from the simulation, not from the
+    controller's formula: the reference run's turbine slip above its 2nd-gear
+    value, dw_t = w_T - G_2 w_CR, over the inertia phase [t1, t1 + 0.3 s], is
+    fitted (least squares, scipy) with (A/2)(1 + cos(pi (t - t1)/Delta + phi)).
+    The fit meets the thesis (phi -0.0341, Delta 0.2968; achieved -0.03402,
+    0.29679), agrees with the phi and Delta the controller solved at t1
+    (achieved within 3e-5 rad and 1e-5 s), fits to the tracking error
+    (achieved 0.0034 rad/s), meets 4.1.2.13 at the run's own state at t1
+    ((A/2)(1 + cos phi) = dw_t(t1)) and reaches zero with zero slope at
+    t1 + 0.3 s (4.1.2.14, 4.1.2.19)."""
+    from scipy.optimize import curve_fit
+
+    run, m = reference
+    G_2 = shift_model_12(DEFAULT).G_2
+    T = DEFAULT.closed_loop.shift_time
+    t = run.t
+    dw_t = run["transmission.turbine_speed"] - G_2 * run["transmission.w_CR"]
+    ip = (t >= m["t1"] - 1e-9) & (t <= m["t1"] + T + 1e-9)
+    x = t[ip] - m["t1"]
+
+    def f(x, A, phi, Delta):
+        return 0.5 * A * (1.0 + np.cos(np.pi * x / Delta + phi))
+
+    (A, phi, Delta), _ = curve_fit(f, x, dw_t[ip], p0=[dw_t[ip][0], 0.0, T], xtol=1e-14,
+                                   ftol=1e-14)
+    for key, ours in (("closed_loop.phi", phi), ("closed_loop.Delta", Delta)):
+        assert within(key, ours), describe(key, ours)
+    assert abs(phi - m["phi_rad"]) < 1e-4 and abs(Delta - m["Delta_s"]) < 3e-5, (
+        phi, m["phi_rad"], Delta, m["Delta_s"])
+    assert np.max(np.abs(f(x, A, phi, Delta) - dw_t[ip])) < 0.01
+    assert 0.5 * A * (1 + np.cos(phi)) == pytest.approx(dw_t[ip][0], abs=0.02)
+    assert Delta * (1 - phi / np.pi) == pytest.approx(T, abs=1e-4)  # theta = pi at t1 + T
+
+
+def test_sat_of_eq_4_1_1_8():
+    """Sat(S) = S/phi inside the boundary layer, Sgn(S) outside."""
+    assert sat(0.5, 1.0) == 0.5 and sat(-3.0, 1.0) == -1.0 and sat(-0.2, 2.0) == -0.1
+    assert sat(1.0, 1.0) == 1.0 and sat(7.0, 2.0) == 1.0
 
 
 CORNERS = list(itertools.product((0.95, 1.05), (0.9, 1.1)))  # inertias x friction
@@ -137,14 +169,17 @@ def _plant(nominal, fi, ff, fc=1.0):
     return with_values(nominal, vals)
 
 
-def _mismatch_run(fi, ff, fc=1.0, estimator=None):
+def _mismatch_run(fi, ff, fc=1.0, estimator=None, p_LU=None, **kw):
     gains = dict(ssp.SAMPLED_GAINS)
     if estimator is not None:
         gains["mu_adaptation"] = estimator
+    if p_LU is not None:
+        gains["p_LU"] = p_LU
     nominal = replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop, **gains))
     cols, rows, st = closed_loop(_plant(nominal, fi, ff, fc), continuous=False,
-                                 model_params=nominal)
-    return closed_loop_metrics(Run(cols, rows), st)
+                                 model_params=nominal, **kw)
+    run = Run(cols, rows)
+    return dict(closed_loop_metrics(run, st), locked_LU=float(run["transmission.locked_LU"].mean()))
 
 
 @pytest.mark.parametrize("fi,ff", CORNERS)
@@ -179,6 +214,83 @@ def test_converter_coefficients_are_inert_in_the_closed_loop_shift():
     a = _mismatch_run(1.0, 1.0, fc=0.9)
     b = _mismatch_run(1.0, 1.0, fc=1.0)
     assert a["max_abs_eps1_rel"] == b["max_abs_eps1_rel"] and a["t_end"] == b["t_end"]
+
+
+@pytest.mark.parametrize("term,metric", [("lambda1", "max_abs_eps1_rel"),
+                                         ("eta1", "max_abs_eps1_rel"),
+                                         ("lambda2", "max_abs_eps2_rad_s"),
+                                         ("eta2", "max_abs_eps2_rad_s")])
+def test_the_signs_of_the_robust_terms(term, metric):
+    """The robust terms of eqs. 4.1.1.1-7 (lambda1, eta1) and 4.1.2.7-10
+    (lambda2, eta2) tested without FMI: the sampled reference with the
+    shipped gains against a 10 % friction error, estimator off (|eps1|
+    2.6-3.2 % of T_S, |eps2| 19-23 rad/s); the same term with its sign
+    flipped does worse in its own loop under both friction corners (achieved:
+    lambda1, lambda2 flipped: the run leaves the physical range; eta1: |eps1|
+    140-380 %; eta2: |eps2| +8 rad/s)."""
+    from hm440.integrate import IntegrationError
+
+    for ff in (0.9, 1.1):
+        good = _mismatch_run(1.0, ff, estimator=0.0)[metric]
+        flipped = dict(ssp.SAMPLED_GAINS, mu_adaptation=0.0)
+        flipped[term] = -flipped[term]
+        nominal = replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop, **flipped))
+        try:
+            cols, rows, st = closed_loop(_plant(nominal, 1.0, ff), continuous=False,
+                                         model_params=nominal)
+        except IntegrationError:
+            continue  # unstable: worse
+        bad = closed_loop_metrics(Run(cols, rows), st)[metric]
+        assert bad > 1.2 * good, (term, ff, good, bad)
+
+
+def test_a_slipping_lock_up_makes_the_converter_coefficients_matter():
+    """Beyond the thesis: with the lock-up clutch at 0.3 MPa instead of 1.5 it
+    slips through part of the shift (locked 93 % of the run) and the
+    converter's coefficients reach the shaft: a +-10 % converter error moves
+    |eps1| (achieved 3.33, 3.00, 2.72 % of T_S for x0.9, x1, x1.1), the shift
+    still ends (7.542 s).  The controller's model assumes the converter
+    locked (section 4.1), which is why |eps1| is 25x the locked case's."""
+    e = {fc: _mismatch_run(1.0, 1.0, fc=fc, p_LU=3e5) for fc in (0.9, 1.0, 1.1)}
+    assert 0.5 < e[1.0]["locked_LU"] < 0.99, e[1.0]["locked_LU"]
+    eps = [e[fc]["max_abs_eps1_rel"] for fc in (0.9, 1.0, 1.1)]
+    assert eps[0] > eps[1] + 1e-3 and eps[1] > eps[2] + 1e-3, eps  # each corner changes it
+    assert all(0.01 < x < 0.06 for x in eps), eps
+    assert all(abs(e[fc]["t_end"] - 7.542) <= 0.003 for fc in e), [e[fc]["t_end"] for fc in e]
+
+
+def test_an_open_converter_is_outside_the_design():
+    """With the lock-up released (p_LU = 0) the torque reaching the gearbox is
+    the converter's, not the engine's: the controller, whose model has the
+    engine on the turbine (section 4.1), loses T_S (achieved |eps1| 59 % of
+    T_S).  A documented limit of the thesis's design (docs/modelling.md),
+    pinned so that a change of it shows."""
+    m = _mismatch_run(1.0, 1.0, p_LU=0.0)
+    assert m["locked_LU"] == 0.0
+    assert m["max_abs_eps1_rel"] > 0.3, m["max_abs_eps1_rel"]
+
+
+@pytest.mark.parametrize("known,limit", [(True, 5e-4), (False, None)])
+def test_one_sample_of_measurement_delay(known, limit):
+    """Beyond the thesis: the controller sees the plant one 1 ms sample late.
+    Told the measurements' age it carries them forward with its model
+    (_predict) and |eps1| stays within 0.05 % of T_S (achieved 0.016 %);
+    not told, the 380 rad/s T_S loop loses phase and |eps1| reaches 5.0 %
+    (so the corner changes the answer and the compensation is what removes
+    it).  Two samples and more: issue 16 (delay margin)."""
+    m = _mismatch_run(1.0, 1.0, measurement_delay=1, delay_known=known)
+    assert m["t_end"] > m["t1"] > m["t0"]
+    if known:
+        assert m["max_abs_eps1_rel"] <= limit, f"|eps1|/T_S {m['max_abs_eps1_rel']:.4%}"
+    else:
+        assert 0.01 < m["max_abs_eps1_rel"] < 0.1, f"|eps1|/T_S {m['max_abs_eps1_rel']:.4%}"
+
+
+def test_measurement_delay_is_checked():
+    with pytest.raises(ValueError, match="whole number"):
+        closed_loop(DEFAULT, continuous=False, measurement_delay=-1)
+    with pytest.raises(ValueError, match="sampled"):
+        closed_loop(DEFAULT, measurement_delay=1)
 
 
 def test_eq_4_2_5_as_corrected_brings_dT_SD_to_zero_in_T():

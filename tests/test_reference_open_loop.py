@@ -11,7 +11,7 @@ import pytest
 import hm440.models as models
 from hm440.analysis import Run, metrics
 from hm440.reference import open_loop
-from hm440.thesis import TABLE_3_1_ENERGY, TABLE_4_2_1
+from hm440.thesis import CLAIMS, TABLE_3_1_ENERGY, describe, within
 
 
 
@@ -53,16 +53,17 @@ def test_all_three_upshifts_happen_at_their_speeds(ref):
 
 def test_state_at_the_1_2_command_matches_table_4_2_1(ref):
     """Thesis (Table 4.2.1): w_T 369.71, w_CR 126.61 rad/s, T_S 1569.8 N.m,
-    w_V 44.596 rad/s; ours within 3 %."""
+    w_V 44.596 rad/s; ours within the claims of hm440.thesis (2 %, 0.5 % for
+    T_S; achieved +0.75 %, +0.72 %, -0.15 %, +0.75 %)."""
     run, m, _ = ref
     t0 = shift(m, "1-2")["command_time"]
     ours = {"w_T": run.at("transmission.turbine_speed", t0),
             "w_CR": run.at("transmission.w_CR", t0),
             "T_S": run.at("transmission.shaft_torque", t0),
             "w_V": run.at("driveline.wheel_speed", t0)}
-    for k in ours:
-        v = TABLE_4_2_1[k]
-        assert abs(ours[k] - v) / v < 0.03, (k, ours[k], v)
+    for k, v in ours.items():
+        key = f"open_loop.table_4_2_1.{k}"
+        assert within(key, v), describe(key, v)
 
 
 def test_1_2_command_time_documented_difference(ref):
@@ -75,35 +76,31 @@ def test_1_2_command_time_documented_difference(ref):
     _, m, _ = ref
     t0 = shift(m, "1-2")["command_time"]
     assert 6.35 < t0 < 6.50
-    assert abs(t0 - 6.90) > 0.15  # the documented miss: if it closes, update the docs
-
-
-#: Table 3.1 clutch energies: (thesis J, tolerance) with the tolerance about
-#: 2.5x what the model achieves (ours: 15.57 kJ -2.1 %, the 1-2 shift starts
-#: 0.49 s early, the documented miss; 7.67 kJ +0.8 %; 5.03 kJ -0.2 %)
-TABLE_3_1_TOL = {"1-2": 0.05, "2-3": 0.02, "3-4": 0.005}
+    assert CLAIMS["open_loop.t0_1_2"].miss
+    assert not within("open_loop.t0_1_2", t0), (  # the documented miss: if it closes, update
+        describe("open_loop.t0_1_2", t0))        # the docs and the claim
 
 
 def test_clutch_energies_of_table_3_1(ref):
-    """Thesis: C2 15.9 kJ, C3 7.61 kJ, C4 5.04 kJ; ours within the tolerances
-    of TABLE_3_1_TOL (about 2.5x the achieved error)."""
+    """Thesis: C2 15.9 kJ, C3 7.61 kJ, C4 5.04 kJ; ours within the claims of
+    hm440.thesis (5, 2, 0.5 %: about 2.5x the achieved -2.1 % (the 1-2 shift
+    starts 0.49 s early, the documented miss), +0.76 %, -0.17 %)."""
     _, m, _ = ref
-    for name, E in TABLE_3_1_ENERGY.items():
-        tol = TABLE_3_1_TOL[name]
-        ours = shift(m, name)["clutch_energy_J"]
-        assert abs(ours - E) / E < tol, (
-            f"{name}: thesis {E:.0f} J, ours {ours:.0f} J ({(ours - E) / E:+.2%}), "
-            f"tolerance {tol:.1%}")
+    for name in TABLE_3_1_ENERGY:
+        key, ours = f"open_loop.table_3_1.{name}", shift(m, name)["clutch_energy_J"]
+        assert within(key, ours), describe(key, ours)
 
 
 def test_resonances_measured_from_T_S(ref):
     """Thesis: 161.6 rad/s (1-2 inertia phase, 9 cycles in 7.225-7.575 s)
-    and 71.81 rad/s (2nd gear, 4 cycles in 7.625-7.975 s); ours within 5 %,
-    measured in the same windows relative to the shift."""
+    and 71.81 rad/s (2nd gear, 4 cycles in 7.625-7.975 s); ours within 5 %
+    (achieved -4.2 %, see the claim) and 2 % (achieved -0.74 %), measured in
+    the same windows relative to the shift."""
     _, m, _ = ref
     r = m["resonance"]
-    assert abs(r["inertia_phase_1_2_rad_s"] - 161.6) / 161.6 < 0.05
-    assert abs(r["second_gear_rad_s"] - 71.81) / 71.81 < 0.05
+    for key, ours in (("open_loop.resonance_inertia_phase", r["inertia_phase_1_2_rad_s"]),
+                      ("open_loop.resonance_second_gear", r["second_gear_rad_s"])):
+        assert within(key, ours), describe(key, ours)
 
 
 def test_character_of_the_1_2_shift(ref):
@@ -116,8 +113,9 @@ def test_character_of_the_1_2_shift(ref):
     tp = (t >= s["command_time"]) & (t <= s["torque_phase_end_time"])
     T0 = run.at("transmission.shaft_torque", s["command_time"])
     assert T_S[tp].min() < T0 - 300.0  # the droop
-    assert s["shaft_torque_at_end_Nm"] < 1500.0
-    assert abs(s["shaft_torque_peak_Nm"] - 2700.0) / 2700.0 < 0.10
+    for key, ours in (("open_loop.T_S_end_1_2", s["shaft_torque_at_end_Nm"]),
+                      ("open_loop.T_S_peak_1_2", s["shaft_torque_peak_Nm"])):
+        assert within(key, ours), describe(key, ours)
     # the peak comes after the end, in 2nd gear (the jerk)
     after = (t >= s["end_time"]) & (t <= s["end_time"] + 1.0)
     assert t[after][np.argmax(T_S[after])] > s["end_time"]

@@ -140,7 +140,7 @@ CLOSED_LOOP_COLUMNS = list(COLUMNS) + [f"controller.{v}" for v in CLOSED_LOOP_OU
 
 def closed_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float = 8.5,
                 model_params: HM440 | None = None, continuous: bool = True, progress=None,
-                sink=None):
+                sink=None, measurement_delay: int = 0, delay_known: bool = True):
     """Section 4.2: the sliding-mode 1-2 shift from Table 4.2.1 to stop_time.
 
     ``continuous``: the control law is evaluated at every RK4 stage, as in the
@@ -148,11 +148,20 @@ def closed_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float = 8.5
     controller's decisions (t1, the shift end) are taken at the 1 ms steps.
     False: sampled every h and held, as the Controller FMU in a co-simulation.
     ``model_params``: the controller's model when it differs from the plant
-    (robustness studies).  Returns (columns, rows, controller state)."""
+    (robustness studies).  ``measurement_delay``: the controller sees the
+    plant's outputs that many samples late (sampled only; beyond the thesis,
+    a sensor or bus delay; the first samples repeat the start), told to the
+    controller as the measurements' age when ``delay_known``.  Returns
+    (columns, rows, controller state)."""
     from dataclasses import replace
 
     from .control.sliding_mode import ClosedLoop12Controller
 
+    if measurement_delay < 0 or measurement_delay != int(measurement_delay):
+        raise ValueError(f"measurement_delay is a whole number of samples >= 0, "
+                         f"got {measurement_delay!r}")
+    if measurement_delay and continuous:
+        raise ValueError("measurement_delay needs the sampled controller (continuous=False)")
     st = closed_loop_start(params)
     if continuous:
         params = replace(params, closed_loop=replace(params.closed_loop, sample_time=0.0))
@@ -170,11 +179,17 @@ def closed_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float = 8.5
     m.initialize()
     out_rows = sink if sink is not None else ListSink()
     n = int(round((stop_time - t0) / h))
+    seen = [out] * measurement_delay  # what the controller has yet to see
     for k in range(n + 1):
         t = t0 + k * h
         out = m.outputs()
         if k > 0:
-            cmd = ctl.step(t, out)
+            if measurement_delay:
+                seen.append(out)
+                age = measurement_delay * h if delay_known else 0.0
+                cmd = ctl.step(t, seen.pop(0), age)
+            else:
+                cmd = ctl.step(t, out)
         elif continuous:
             cmd = dict(cmd, torque_request=out["engine_torque"])
         out_rows.row(_row(t, out, cmd) + [float(cmd[v]) for v in CLOSED_LOOP_OUT])

@@ -18,7 +18,7 @@ from .plots import open_loop_figures
 from .reference import open_loop
 from .results import write_csv
 from .thesis import TABLE_3_1_ENERGY as TABLE_3_1
-from .thesis import TABLE_4_2_1, TABLE_4_2_2
+from .thesis import CLAIMS, tolerance_text, within
 
 RPM = 60.0 / (2.0 * math.pi)
 
@@ -52,6 +52,14 @@ def _pct(ours, thesis):
     return 100.0 * (ours - thesis) / abs(thesis)
 
 
+def _claim(key: str, quantity: str, ours: float, reason: str = "") -> dict:
+    """A report row for claim ``key`` of :data:`hm440.thesis.CLAIMS`: the
+    tolerance and the verdict are the tests' own."""
+    c = CLAIMS[key]
+    return dict(quantity=quantity, thesis=c.thesis, ours=ours, unit=c.unit,
+                tol=tolerance_text(key), ok=within(key, ours), reason=reason or c.achieved)
+
+
 def open_loop_rows(run: Run, m: dict) -> list[dict]:
     """Rows {quantity, thesis, ours, unit, tol, ok, reason} for chapter 3."""
     rows = []
@@ -59,44 +67,31 @@ def open_loop_rows(run: Run, m: dict) -> list[dict]:
     s12 = sh.get("1-2")
     if s12:
         t0 = s12["command_time"]
-        rows.append(dict(quantity="1-2 shift command time", thesis=6.90, ours=t0, unit="s",
-                         tol="+-0.15 s", ok=abs(t0 - 6.90) <= 0.15, reason=REASONS["command"]))
+        rows.append(_claim("open_loop.t0_1_2", "1-2 shift command time", t0, REASONS["command"]))
         state = {"w_T": run.at("transmission.turbine_speed", t0),
                  "w_CR": run.at("transmission.w_CR", t0),
                  "T_S": run.at("transmission.shaft_torque", t0),
                  "dT_S": run.at("transmission.shaft_torque_rate", t0),
                  "w_V": run.at("driveline.wheel_speed", t0)}
-        for k, unit in (("w_T", "rad/s"), ("w_CR", "rad/s"), ("T_S", "N.m"),
-                        ("dT_S", "N.m/s"), ("w_V", "rad/s")):
-            ok = abs(_pct(state[k], TABLE_4_2_1[k])) <= 3.0 if k != "dT_S" else None
-            rows.append(dict(quantity=f"Table 4.2.1 {k} at the 1-2 command",
-                             thesis=TABLE_4_2_1[k], ours=state[k], unit=unit,
-                             tol="3 %" if k != "dT_S" else "-", ok=ok,
-                             reason="" if k != "dT_S" else
-                             "not a target: dT_S = k (R_D w_CR - w_V) is the small difference of "
-                             "two speeds, 0.1 % of w_CR moves it by 340 N.m/s"))
-    for name, E in TABLE_3_1.items():
+        for k in ("w_T", "w_CR", "T_S", "dT_S", "w_V"):
+            rows.append(_claim(f"open_loop.table_4_2_1.{k}",
+                               f"Table 4.2.1 {k} at the 1-2 command", state[k]))
+    for name in TABLE_3_1:
         if name in sh:
-            ours = sh[name]["clutch_energy_J"]
-            rows.append(dict(quantity=f"Table 3.1 clutch energy {name} ({sh[name]['oncoming']})",
-                             thesis=E, ours=ours, unit="J", tol="10 %",
-                             ok=abs(_pct(ours, E)) <= 10.0, reason=""))
+            rows.append(_claim(f"open_loop.table_3_1.{name}",
+                               f"Table 3.1 clutch energy {name} ({sh[name]['oncoming']})",
+                               sh[name]["clutch_energy_J"]))
     res = m["resonance"]
-    for key, thesis, label in (("inertia_phase_1_2_rad_s", 161.6, "1-2 inertia phase"),
-                               ("second_gear_rad_s", 71.81, "2nd gear")):
-        ours = res[key]
-        rows.append(dict(quantity=f"shaft resonance measured from T_S, {label}", thesis=thesis,
-                         ours=ours, unit="rad/s", tol="5 %",
-                         ok=math.isfinite(ours) and abs(_pct(ours, thesis)) <= 5.0, reason=""))
+    for key, claim, label in (("inertia_phase_1_2_rad_s", "resonance_inertia_phase",
+                               "1-2 inertia phase"),
+                              ("second_gear_rad_s", "resonance_second_gear", "2nd gear")):
+        rows.append(_claim(f"open_loop.{claim}", f"shaft resonance measured from T_S, {label}",
+                           res[key]))
     if s12:
-        rows.append(dict(quantity="1-2: T_S at the shift end (thesis: a bound, \"less than "
-                                  "1500\")", thesis=1500.0,
-                         ours=s12["shaft_torque_at_end_Nm"], unit="N.m", tol="below (bound)",
-                         ok=s12["shaft_torque_at_end_Nm"] < 1500.0, reason=""))
-        rows.append(dict(quantity="1-2: T_S peak within 1 s after the end", thesis=2700.0,
-                         ours=s12["shaft_torque_peak_Nm"], unit="N.m", tol="10 %",
-                         ok=abs(_pct(s12["shaft_torque_peak_Nm"], 2700.0)) <= 10.0,
-                         reason=REASONS["peak"]))
+        rows.append(_claim("open_loop.T_S_end_1_2", "1-2: T_S at the shift end (thesis: a "
+                           "bound, \"less than 1500\")", s12["shaft_torque_at_end_Nm"]))
+        rows.append(_claim("open_loop.T_S_peak_1_2", "1-2: T_S peak within 1 s after the end",
+                           s12["shaft_torque_peak_Nm"], REASONS["peak"]))
         t1 = s12["end_time"]
         w_after = run.at("transmission.turbine_speed", t1 + 0.5) * RPM
         w_end = s12["turbine_speed_rpm_at_end"]
@@ -127,21 +122,14 @@ def rows_markdown(rows) -> str:
 
 
 def closed_loop_rows(m: dict, label: str) -> list[dict]:
-    rows = [dict(quantity=f"{label}: t1 (torque phase end)", thesis=7.248, ours=m["t1"], unit="s",
-                 tol="+-3 ms", ok=abs(m["t1"] - 7.248) <= 0.003, reason="")]
-    for k, unit in (("w_T", "rad/s"), ("w_CR", "rad/s"), ("T_S", "N.m"), ("dT_S", "N.m/s"),
-                    ("w_V", "rad/s")):
-        ok = abs(_pct(m["state_t1"][k], TABLE_4_2_2[k])) <= 0.5
-        rows.append(dict(quantity=f"{label}: Table 4.2.2 {k} at t1", thesis=TABLE_4_2_2[k],
-                         ours=m["state_t1"][k], unit=unit, tol="0.5 %", ok=ok, reason=""))
+    rows = [_claim("closed_loop.t1", f"{label}: t1 (torque phase end)", m["t1"])]
+    for k in ("w_T", "w_CR", "T_S", "dT_S", "w_V"):
+        rows.append(_claim(f"closed_loop.table_4_2_2.{k}", f"{label}: Table 4.2.2 {k} at t1",
+                           m["state_t1"][k]))
     if m.get("phi_rad") is not None:
-        rows.append(dict(quantity=f"{label}: phase phi", thesis=-0.0341, ours=m["phi_rad"],
-                         unit="rad", tol="+-0.002", ok=abs(m["phi_rad"] + 0.0341) <= 0.002,
-                         reason=""))
-        rows.append(dict(quantity=f"{label}: Delta", thesis=0.2968, ours=m["Delta_s"], unit="s",
-                         tol="+-0.001", ok=abs(m["Delta_s"] - 0.2968) <= 0.001, reason=""))
-    rows.append(dict(quantity=f"{label}: shift end", thesis=7.548, ours=m["t_end"], unit="s",
-                     tol="+-3 ms", ok=abs(m["t_end"] - 7.548) <= 0.003, reason=""))
+        rows.append(_claim("closed_loop.phi", f"{label}: phase phi", m["phi_rad"]))
+        rows.append(_claim("closed_loop.Delta", f"{label}: Delta", m["Delta_s"]))
+    rows.append(_claim("closed_loop.t_end", f"{label}: shift end", m["t_end"]))
     return rows
 
 

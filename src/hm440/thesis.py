@@ -89,3 +89,100 @@ TABLE_4_2_1 = {"t0": 6.900, "w_T": 369.71, "w_CR": 126.61, "T_S": 1569.8, "dT_S"
                "ddT_S": 278.5, "w_V": 44.596}
 #: Table 4.2.2: the state at t1, the start of the inertia phase
 TABLE_4_2_2 = {"w_T": 394.72, "w_CR": 135.18, "T_S": 1544.4, "dT_S": -24.5, "w_V": 47.600}
+
+
+class Claim(NamedTuple):
+    """A thesis result the reproduction is judged by, with the tolerance the
+    project claims for it.  ``kind``: "rel" (|ours/thesis - 1| <= tol), "abs"
+    (|ours - thesis| <= tol, in ``unit``), "below" (a bound the thesis
+    states: ours < thesis) or "none" (reported, not a target).  ``achieved``:
+    what the model achieves, the basis of the tolerance (2-3x the achieved
+    error, or the value's printed rounding where that is larger), or why a
+    value is missed."""
+
+    thesis: float
+    unit: str
+    where: str
+    kind: str
+    tol: float
+    achieved: str
+    miss: bool = False  #: a documented miss (the report marks it, the tests pin it)
+
+
+#: The chapter 3 and 4 results, one entry per reported number (the report's
+#: "target" column and the tests' limits both come from here).
+CLAIMS = {
+    # chapter 3, the open-loop run
+    "open_loop.t0_1_2": Claim(
+        6.90, "s", "section 3.1 / Table 4.2.1, 1-2 shift command", "abs", 0.15,
+        "ours 6.413 s: a documented miss, the launch with our engine (M8) reaches 32.3 mph "
+        "sooner", miss=True),
+    **{f"open_loop.table_4_2_1.{k}": Claim(
+        TABLE_4_2_1[k], u, f"Table 4.2.1, {k} at the 1-2 command", "rel", tol, a)
+       for k, u, tol, a in (
+           ("w_T", "rad/s", 0.02, "ours +0.75 %"), ("w_CR", "rad/s", 0.02, "ours +0.72 %"),
+           ("T_S", "N.m", 0.005, "ours -0.15 %"), ("w_V", "rad/s", 0.02, "ours +0.75 %"))},
+    "open_loop.table_4_2_1.dT_S": Claim(
+        TABLE_4_2_1["dT_S"], "N.m/s", "Table 4.2.1, dT_S at the 1-2 command", "none", 0.0,
+        "not a target: k (R_D w_CR - w_V) is the small difference of two speeds, 0.1 % of "
+        "w_CR moves it by 340 N.m/s"),
+    **{f"open_loop.table_3_1.{k}": Claim(E, "J", f"Table 3.1, on-coming energy {k}", "rel", tol, a)
+       for (k, E), tol, a in zip(TABLE_3_1_ENERGY.items(), (0.05, 0.02, 0.005),
+                                 ("ours -2.1 % (the shift starts 0.49 s early)", "ours +0.76 %",
+                                  "ours -0.17 %"))},
+    "open_loop.resonance_inertia_phase": Claim(
+        161.6, "rad/s", "section 3.1, T_S oscillation in the 1-2 inertia phase (9 cycles)",
+        "rel", 0.05, "ours -4.2 %: 0.35 s windows count whole half-cycles, and our slip at the "
+        "lock is smaller; the analytic 160.5 rad/s is met to 0.03 %"),
+    "open_loop.resonance_second_gear": Claim(
+        71.81, "rad/s", "section 3.1, T_S oscillation in 2nd gear (4 cycles)", "rel", 0.02,
+        "ours -0.74 %"),
+    "open_loop.T_S_end_1_2": Claim(
+        1500.0, "N.m", "section 3.1, T_S at the 1-2 shift end \"less than 1500\"", "below", 0.0,
+        "ours 1297 N.m"),
+    "open_loop.T_S_peak_1_2": Claim(
+        2700.0, "N.m", "section 3.1, T_S peak after the 1-2 shift (Figure 3.1.4)", "rel", 0.10,
+        "ours -7.9 %: the on-coming profile (M9) meets Table 3.1 and the bound above at once"),
+    # chapter 4, the closed-loop 1-2 shift
+    "closed_loop.t1": Claim(7.248, "s", "section 4.2, the torque phase ends", "abs", 0.003,
+                            "ours 7.248 s (the 1 ms decision grid)"),
+    **{f"closed_loop.table_4_2_2.{k}": Claim(
+        TABLE_4_2_2[k], u, f"Table 4.2.2, {k} at t1", "rel", 0.0025, a)
+       for k, u, a in (("w_T", "rad/s", "ours +0.02 %"), ("w_CR", "rad/s", "ours -0.02 %"),
+                       ("T_S", "N.m", "ours +0.001 %"), ("dT_S", "N.m/s", "ours +0.07 %"),
+                       ("w_V", "rad/s", "ours -0.02 %"))},
+    "closed_loop.phi": Claim(-0.0341, "rad", "section 4.2, phase of eq. 4.2.4", "abs", 2e-4,
+                             "ours -0.03405 (the print rounds to 5e-5)"),
+    "closed_loop.Delta": Claim(0.2968, "s", "section 4.2, period of eq. 4.2.4", "abs", 1e-4,
+                               "ours 0.29678 (the print rounds to 5e-5)"),
+    "closed_loop.t_end": Claim(7.548, "s", "section 4.2, the shift ends", "abs", 0.003,
+                               "ours 7.549 s (one 1 ms decision later)"),
+}
+
+
+def within(key: str, ours: float) -> bool | None:
+    """Whether ``ours`` meets claim ``key`` (None for a value that is not a
+    target; False for NaN)."""
+    c = CLAIMS[key]
+    if c.kind == "none":
+        return None
+    if c.kind == "below":
+        return bool(ours < c.thesis)
+    err = abs(ours - c.thesis) / (abs(c.thesis) if c.kind == "rel" else 1.0)
+    return bool(err <= c.tol)
+
+
+def tolerance_text(key: str) -> str:
+    """The claim's tolerance as the report prints it."""
+    c = CLAIMS[key]
+    return {"rel": f"{100 * c.tol:g} %", "abs": f"+-{c.tol:g} {c.unit}",
+            "below": "below (a bound)", "none": "-"}[c.kind]
+
+
+def describe(key: str, ours: float) -> str:
+    """A test's failure message: thesis, ours, the difference, the tolerance
+    and what the model achieves."""
+    c = CLAIMS[key]
+    diff = (ours - c.thesis) / abs(c.thesis)
+    return (f"{key} ({c.where}): thesis {c.thesis:g} {c.unit}, ours {ours:.6g} ({diff:+.3%}), "
+            f"tolerance {tolerance_text(key)}; achieved when set: {c.achieved}")
