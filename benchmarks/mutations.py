@@ -3,8 +3,11 @@ listed parameters and laws, one at a time, each in a copy of src/ and
 tests/, against the fast physics and thesis tests; prints which test
 caught each mutant and the caught/total score.
 
-Run: python benchmarks/mutations.py [name ...]    (about 5 min for all)
-A mutant is caught when pytest fails (the first failing test is named).
+Run: python benchmarks/mutations.py [name ...]    (about 15 min for all)
+A mutant is caught when pytest fails (the first failing test is named).  A
+parameter mutant caught by the transcription check (test_thesis_constants)
+is run again without it, so the score also says how many mutants a test of
+the model's behaviour catches.
 """
 from __future__ import annotations
 
@@ -58,10 +61,54 @@ MUTANTS = [
      "if s is not None and torque * s < 0.0:", "if False:"),
     ("lock-up without momentum projection", "physics/transmission.py",
      "            w = [sum(P[i][j] * w[j] for j in range(6)) for i in range(6)]\n", ""),
+    ("C3 piston area 0.0059 -> 0.0065", "params.py",
+     "C3: PlateClutch = PlateClutch(N=8, R=0.050, A=0.0059)",
+     "C3: PlateClutch = PlateClutch(N=8, R=0.050, A=0.0065)"),
+    ("reverse band wrap angle 6.0 -> 6.6", "params.py",
+     "BR: Band = Band(theta=6.0, R=0.075, A=0.0044)", "BR: Band = Band(theta=6.6, R=0.075, A=0.0044)"),
+    ("reaction carrier inertia +10 %", "params.py", "I_CR: float = 0.005806",
+     "I_CR: float = 0.0063866"),
+    ("reaction sun modulus 0.3621 -> 0.37", "params.py", "R_SR: float = 0.3621",
+     "R_SR: float = 0.37"),
+    ("mu decay 0.033 -> 0.030", "params.py", "mu_decay: float = 0.033",
+     "mu_decay: float = 0.030"),
+    ("rolling resistance 158.2 -> 140", "params.py", "load_c0: float = 158.2",
+     "load_c0: float = 140.0"),
+    ("turbine coefficient w_P^2 +5 %", "params.py", "turbine: tuple = (5.7656e-3,",
+     "turbine: tuple = (6.05388e-3,"),
+    ("coupling coefficient w_P w_T +5 %", "params.py",
+     "coupling: tuple = (-6.7644e-3, 3.20084e-2,", "coupling: tuple = (-6.7644e-3, 3.360882e-2,"),
+    ("manifold volume +20 % (ours, M8)", "params.py", "V_m: float = 3.0e-3",
+     "V_m: float = 3.6e-3"),
+    ("shaft spring law sign", "physics/driveline.py",
+     "return self.dl.k * (w_o - w_V), dw_V, T_L  # eq. 2.3.3",
+     "return self.dl.k * (w_V - w_o), dw_V, T_L  # eq. 2.3.3"),
+    ("converter: no coupling phase", "physics/torque_converter.py",
+     "if t_t < t_p:  # torque ratio below one: fluid coupling", "if False:"),
+    ("eq. 4.1.1.8 Sat without |S|", "control/sliding_mode.py",
+     "return s / phi if abs(s) < phi else math.copysign(1.0, s)",
+     "return s / phi if s < phi else math.copysign(1.0, s)"),
+    ("eq. 4.2.4 Delta = shift time (no phase)", "control/sliding_mode.py",
+     "delta = shift_time / (1.0 - phi / math.pi)", "delta = shift_time"),
+    ("eq. 4.2.4 amplitude as printed (dw_t1/2)", "control/sliding_mode.py",
+     "A = 2.0 * dw_t1 / (1.0 + math.cos(phi))", "A = dw_t1"),
+    ("eq. 4.2.5 as printed (2 dT_S / T_S)", "control/sliding_mode.py",
+     'T = -2.0 * m["dT_S"] / d2m if d2m != 0.0 else 0.0',
+     'T = 2.0 * m["dT_S"] / m["T_S"] if d2m != 0.0 else 0.0'),
+    ("eq. 4.1.1.7 eta1 term sign", "control/sliding_mode.py",
+     "- self.cl.eta1 * sat(S1, self.cl.phi1)) / self.k",
+     "+ self.cl.eta1 * sat(S1, self.cl.phi1)) / self.k"),
+    ("eq. 4.1.2.10 eta2 term sign", "control/sliding_mode.py",
+     "- self.cl.eta2 * sat(S2, self.cl.phi2)) / md.b_E",
+     "+ self.cl.eta2 * sat(S2, self.cl.phi2)) / md.b_E"),
 ]
 
+#: the transcription check: a parameter mutant it catches is also run without
+#: it, to show whether the model's behaviour (a thesis number, a pin) moves
+CONSTANTS_TEST = "tests/test_thesis_constants.py"
 
-def run_one(name, rel, old, new, python):
+
+def run_one(name, rel, old, new, python, tests=TESTS):
     with tempfile.TemporaryDirectory(prefix="hm440-mutant-") as tmp:
         tmp = pathlib.Path(tmp)
         for d in ("src", "tests", "fmus", "ssp"):
@@ -74,7 +121,7 @@ def run_one(name, rel, old, new, python):
         target.write_text(text.replace(old, new))
         t0 = time.perf_counter()
         r = subprocess.run([python, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-                            *TESTS], cwd=tmp, capture_output=True, text=True,
+                            *tests], cwd=tmp, capture_output=True, text=True,
                            env={"PYTHONPATH": str(tmp / "src"), "PATH": "/usr/bin:/bin"})
         dt = time.perf_counter() - t0
         if r.returncode == 0:
@@ -91,12 +138,21 @@ def main(argv):
     print(f"{'unmutated':45s} {base[1] if base[1] != 'SURVIVED' else 'passes'} ({base[2]:.0f} s)")
     if base[1] != "SURVIVED":
         raise SystemExit("the unmutated copy fails its tests: fix that first")
-    caught = 0
+    caught = behaviour = 0
     for name, rel, old, new in chosen:
         n, res, dt = run_one(name, rel, old, new, python)
         caught += res.startswith("caught")
-        print(f"{n:45s} {res} ({dt:.0f} s)", flush=True)
-    print(f"score: {caught}/{len(chosen)} mutants caught")
+        line = f"{n:45s} {res} ({dt:.0f} s)"
+        if CONSTANTS_TEST in res:  # also without the transcription check
+            others = [t for t in TESTS if t != CONSTANTS_TEST]
+            _, res2, dt2 = run_one(name, rel, old, new, python, others)
+            behaviour += res2.startswith("caught")
+            line += f"; without it: {res2} ({dt2:.0f} s)"
+        else:
+            behaviour += res.startswith("caught")
+        print(line, flush=True)
+    print(f"score: {caught}/{len(chosen)} mutants caught; {behaviour}/{len(chosen)} by a test "
+          f"of the model's behaviour (not only the transcription check)")
     return 0 if caught == len(chosen) else 1
 
 

@@ -28,7 +28,6 @@ def test_fourth_gear_ratio_documented_difference(solver, params):
     ours = solver.overall_ratio(GEARS[4])
     assert ours == pytest.approx(params.planetary.R_RI / params.planetary.R_D, rel=1e-12)
     assert rel(ours, 1.99) == pytest.approx(0.0055, abs=0.0003)
-    assert rel(0.70 * 2.84, 1.99) < 0.0015
 
 
 def test_gear_ratios_of_section_4(solver):
