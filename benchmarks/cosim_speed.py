@@ -163,11 +163,8 @@ class BareLoop:
 
 
 def master_run(ssp_path, stop, schedule="gauss-seidel"):
-    system = System(ssp_path)
-    try:
-        Master(system, schedule=schedule).run(stop_time=stop)
-    finally:
-        system.close()
+    with System(ssp_path) as system, Master(system, schedule=schedule) as m:
+        m.run(stop_time=stop)
 
 
 def bare_run(ssp_path, stop):

@@ -165,9 +165,7 @@ def test_reading_outputs_changes_nothing(built):
     from hm440.cosim.master import Master, System
 
     def run(reads):
-        s = System(built["HM440.ssp"])
-        m = Master(s)
-        try:
+        with System(built["HM440.ssp"]) as s, Master(s) as m:
             orig = m.get
 
             def get(comp, v):
@@ -177,6 +175,4 @@ def test_reading_outputs_changes_nothing(built):
             m.get = get
             cols, rows = m.run(stop_time=3.2)
             return rows
-        finally:
-            s.close()
     assert run(1) == run(3)

@@ -1,4 +1,5 @@
 """SSP package, the fmpy co-simulation master and libcosim on the same SSP."""
+import pathlib
 import shutil
 import zipfile
 
@@ -92,11 +93,8 @@ def _connection(root, end, connector):
 
 
 def _open(d):
-    s = System(d)
-    try:
-        Master(s)
-    finally:
-        s.close()
+    with System(d) as s, Master(s):
+        pass
 
 
 def test_missing_fmu(unpacked, tmp_path):
@@ -170,9 +168,7 @@ def test_parameter_binding_precedence(unpacked, tmp_path):
         # SSD order: Connectors?, ParameterBindings?, Elements? ... inside a System
         system.insert(0, pbs)
     d = _variant(unpacked, tmp_path, edit, ssd="ClosedLoop12.ssd")
-    s = System(d, "ClosedLoop12")
-    try:
-        m = Master(s)
+    with System(d, "ClosedLoop12") as s, Master(s) as m:
         m.apply_parameters()
         for f in m.fmus.values():  # FMI 2.0: no fmi2Get before initialization mode
             f.setupExperiment(startTime=6.9)
@@ -181,9 +177,6 @@ def test_parameter_binding_precedence(unpacked, tmp_path):
         assert m.get("engine", v) == 30.0  # the component-level .ssv says 70
         v = m.vars["transmission"]["initial_shaft_torque"]
         assert m.get("transmission", v) == 1569.8  # component level still applied
-        m.close()
-    finally:
-        s.close()
 
 
 @pytest.mark.parametrize("pkg,schedule,stop", [
@@ -196,15 +189,51 @@ def test_batched_exchange_equals_one_call_per_value(built, pkg, schedule, stop):
     the closed loop's shift."""
     rows = {}
     for batched in (False, True):
-        system = System(built[pkg])
-        try:
-            m = Master(system, schedule=schedule, batched=batched)
+        with System(built[pkg]) as system, \
+                Master(system, schedule=schedule, batched=batched) as m:
             n_calls = None if not batched else len(m._plan(tuple(
                 (c, v.name) for c, v in m.outputs())))
             rows[batched] = m.run(stop_time=stop)[1]
-        finally:
-            system.close()
     assert len(rows[True]) > 100 and rows[True] == rows[False]
     # at most one get and one set per FMU and type (Jacobi), a few more along
     # the feedthrough order (Gauss-Seidel), instead of one per value
     assert n_calls <= (16 if schedule == "jacobi" else 30), n_calls
+
+
+def test_the_master_owns_its_instances(built):
+    """A Master is a context manager that leaves nothing behind: after the
+    block its extracted FMUs are gone and its instances freed; a second run
+    (after fmi2Reset) repeats the first to the last bit; a closed master
+    refuses to run."""
+    with System(built["ClosedLoop12.ssp"]) as s:
+        with Master(s) as m:
+            dirs = list(m._dirs)
+            assert dirs and all(pathlib.Path(d).is_dir() for d in dirs)
+            first = m.run(stop_time=7.0)[1]
+            second = m.run(stop_time=7.0)[1]
+        assert first == second and len(first) == 101
+        assert not any(pathlib.Path(d).exists() for d in dirs) and m.fmus == {}
+        with pytest.raises(MasterError, match="closed"):
+            m.run(stop_time=7.0)
+        m.close()  # idempotent
+        root = s.root
+    assert not root.exists()
+
+
+@pytest.mark.parametrize("value,call", [(1e9, "fmi2DoStep"), (float("nan"), "fmi2SetReal")])
+def test_a_failed_run_leaves_nothing_behind(built, value, call):
+    """An FMU error during a run -- an initial shaft torque of 1e9 N.m makes
+    the Transmission's first step leave the physical range; a NaN is refused
+    at fmi2SetReal -- raises MasterError naming the FMU and the call (not
+    fmpy's exception); the same master runs again after fmi2Reset; leaving
+    the block frees every instance and removes every extracted folder."""
+    key = "transmission.initial_shaft_torque"
+    with System(built["ClosedLoop12.ssp"]) as s:
+        with Master(s, overrides={key: value}) as m:
+            dirs = list(m._dirs)
+            with pytest.raises(MasterError, match=f"transmission: {call}"):
+                m.run(stop_time=7.0)
+            assert m._state["transmission"] == "failed"
+            m.overrides.clear()
+            assert len(m.run(stop_time=7.0)[1]) == 101  # after fmi2Reset
+        assert not any(pathlib.Path(d).exists() for d in dirs)

@@ -175,36 +175,29 @@ def _simulate(args) -> int:
     from .results import CsvSink
 
     try:
-        system = System(args.ssp, args.ssd)
-    except MasterError as e:
+        with System(args.ssp, args.ssd) as system, \
+                Master(system, step_size=args.step_size, schedule=args.schedule,
+                       logging=args.debug_logging) as m:
+            every = _every(args.output_interval, m.h)
+            if m.h > MAX_QUIET_STEP * (1 + 1e-9):
+                print(f"hm440 simulate: warning: a {1e3 * m.h:g} ms communication step is "
+                      f"coarser than the {1e3 * MAX_QUIET_STEP:g} ms the output shaft mode "
+                      "(160 rad/s) tolerates: shift times and T_S peaks lose accuracy "
+                      "(docs/cosim.md, \"Step size\", has the measured errors)", file=sys.stderr)
+            sink = CsvSink(args.output, m.columns(), every)
+            start = system.start_time or 0.0
+            stop = args.stop_time if args.stop_time is not None else system.stop_time
+            bar = _Bar(int(round((stop - start) / m.h)) if stop else None, "step")
+            try:
+                m.run(stop_time=args.stop_time, sink=sink, progress=lambda t, n, k: bar.to(k))
+            except MasterError as e:
+                bar.close()
+                return _stopped("hm440 simulate", sink, e)
+            bar.close()
+            sink.close()
+    except (MasterError, ValueError) as e:
         print(f"hm440 simulate: {e}", file=sys.stderr)
         return 2
-    try:
-        try:
-            m = Master(system, step_size=args.step_size, schedule=args.schedule,
-                       logging=args.debug_logging)
-            every = _every(args.output_interval, m.h)
-        except (MasterError, ValueError) as e:
-            print(f"hm440 simulate: {e}", file=sys.stderr)
-            return 2
-        if m.h > MAX_QUIET_STEP * (1 + 1e-9):
-            print(f"hm440 simulate: warning: a {1e3 * m.h:g} ms communication step is coarser "
-                  f"than the {1e3 * MAX_QUIET_STEP:g} ms the output shaft mode (160 rad/s) "
-                  "tolerates: shift times and T_S peaks lose accuracy (docs/cosim.md, "
-                  "\"Step size\", has the measured errors)", file=sys.stderr)
-        sink = CsvSink(args.output, m.columns(), every)
-        start = system.start_time or 0.0
-        stop = args.stop_time if args.stop_time is not None else system.stop_time
-        bar = _Bar(int(round((stop - start) / m.h)) if stop else None, "step")
-        try:
-            m.run(stop_time=args.stop_time, sink=sink, progress=lambda t, n, k: bar.to(k))
-        except MasterError as e:
-            bar.close()
-            return _stopped("hm440 simulate", sink, e)
-        bar.close()
-        sink.close()
-    finally:
-        system.close()
     print(f"wrote {args.output} ({sink.rows} rows)")
     return 0
 

@@ -30,6 +30,7 @@ import tempfile
 import zipfile
 
 from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from lxml import etree
 
@@ -122,8 +123,17 @@ class System:
         self._parse()
 
     def close(self):
+        """Remove the extracted package (idempotent)."""
         if self._tmp:
             shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
 
     def _parse(self):
         sysel = self.ssd.find(Q("ssd", "System"))
@@ -258,6 +268,25 @@ class _Batch:
 
 
 class Master:
+    """The FMUs of a :class:`System`, instantiated and owned.
+
+    Use it as a context manager (``with Master(system) as m: m.run()``) or
+    call :meth:`close`: that terminates and frees every instance and removes
+    the extracted FMUs, also after an error.  A failed constructor leaves
+    nothing behind.  :meth:`run` may be called again: the FMUs are reset
+    (fmi2Reset) and the parameters applied anew.
+
+    Schedules.  Both step every FMU from the same communication point t to
+    t + h (the FMUs' doStep calls do not depend on each other); they differ in
+    the exchange at t.  "gauss-seidel" (the default): outputs are read and
+    propagated to inputs in the order of the declared direct feedthrough, so a
+    feedthrough output (the Engine's torque from its request) is read after
+    its inputs were set at t -- ordered propagation, parallel stepping (libcosim
+    calls the stepping part "fixed-step Jacobi"; our name is kept because the
+    CLI and the report use it).  "jacobi": every output is read before any
+    input is set, the plain one-step-delay exchange, as libcosim does it.
+    """
+
     def __init__(self, system: System, step_size: float | None = None,
                  schedule: str = "gauss-seidel", logging: bool = False, overrides=None,
                  batched: bool = True):
@@ -280,6 +309,9 @@ class Master:
         self.md = {}
         self.vars = {}
         self._dirs = []
+        #: instance -> "instantiated", "terminated" or "failed" (the last FMI
+        #: call failed: only fmi2Reset or fmi2FreeInstance are allowed)
+        self._state = {}
         self.messages = _MESSAGES
         try:
             self._load()
@@ -305,6 +337,7 @@ class Master:
                 _ECHO.discard(comp)
             f.instantiate(callbacks=callbacks(), loggingOn=True)
             self.fmus[comp] = f
+            self._state[comp] = "instantiated"
             self.md[comp] = md
             self.vars[comp] = {v.name: v for v in md.modelVariables}
 
@@ -387,24 +420,30 @@ class Master:
     # -- values -------------------------------------------------------------
     def get(self, comp, v):
         f = self.fmus[comp]
-        if v.type == "Real":
-            return f.getReal([v.valueReference])[0]
-        if v.type == "Integer":
-            return f.getInteger([v.valueReference])[0]
-        if v.type == "Boolean":
-            return f.getBoolean([v.valueReference])[0]
-        return f.getString([v.valueReference])[0]
+        try:
+            if v.type == "Real":
+                return f.getReal([v.valueReference])[0]
+            if v.type == "Integer":
+                return f.getInteger([v.valueReference])[0]
+            if v.type == "Boolean":
+                return f.getBoolean([v.valueReference])[0]
+            return f.getString([v.valueReference])[0]
+        except FMICallException as e:
+            self._raise(comp, f"fmi2Get{v.type} of {v.name}", e)
 
     def set(self, comp, v, value):
         f = self.fmus[comp]
-        if v.type == "Real":
-            f.setReal([v.valueReference], [float(value)])
-        elif v.type == "Integer":
-            f.setInteger([v.valueReference], [int(value)])
-        elif v.type == "Boolean":
-            f.setBoolean([v.valueReference], [bool(value)])
-        else:
-            f.setString([v.valueReference], [str(value)])
+        try:
+            if v.type == "Real":
+                f.setReal([v.valueReference], [float(value)])
+            elif v.type == "Integer":
+                f.setInteger([v.valueReference], [int(value)])
+            elif v.type == "Boolean":
+                f.setBoolean([v.valueReference], [bool(value)])
+            else:
+                f.setString([v.valueReference], [str(value)])
+        except FMICallException as e:
+            self._raise(comp, f"fmi2Set{v.type} of {v.name} = {value!r}", e)
 
     def propagate(self, outputs=()) -> dict:
         """Exchange values at a communication point; returns every value read,
@@ -437,6 +476,7 @@ class Master:
 
     # -- batched exchange ------------------------------------------------------
     def _failed(self, comp, call, status):
+        self._state[comp] = "failed"
         why = "; ".join(m for m in self.messages.get(comp, [])[-3:])
         raise MasterError(f"{comp}: {call} returned status {status}" + (f": {why}" if why else ""))
 
@@ -604,12 +644,16 @@ class Master:
         columns = self.columns()
         rows = []
         emit = sink.row if sink is not None else rows.append
+        if not self.fmus:
+            raise MasterError("this master is closed: make a new one")
+        self._reset()
         try:
             for comp, f in self.fmus.items():
-                f.setupExperiment(startTime=t0, stopTime=t_stop)
+                self._call(comp, "fmi2SetupExperiment", f.setupExperiment, startTime=t0,
+                           stopTime=t_stop)
             self.apply_parameters()
-            for f in self.fmus.values():
-                f.enterInitializationMode()
+            for comp, f in self.fmus.items():
+                self._call(comp, "fmi2EnterInitializationMode", f.enterInitializationMode)
             # initialization solves the exchange in dependency order under
             # either schedule (one Jacobi pass would start the FMUs from each
             # other's start values)
@@ -618,8 +662,8 @@ class Master:
                 self.propagate()
             finally:
                 self.schedule = schedule
-            for f in self.fmus.values():
-                f.exitInitializationMode()
+            for comp, f in self.fmus.items():
+                self._call(comp, "fmi2ExitInitializationMode", f.exitInitializationMode)
             next_report = 1.0
             keys = tuple((c, v.name) for c, v in outputs) if record else ()
             exchange = None
@@ -648,36 +692,77 @@ class Master:
                 if progress and t - t0 >= next_report:
                     progress(t, n, k)
                     next_report += 1.0
-        finally:
-            self.close()
+            for comp, f in self.fmus.items():
+                self._call(comp, "fmi2Terminate", f.terminate)
+                self._state[comp] = "terminated"
+        except BaseException:
+            for comp in self.fmus:  # an FMI call raised: its state is unknown
+                if self._state[comp] != "terminated":
+                    self._state[comp] = "failed"
+            raise
         return columns, rows
 
+    def _call(self, comp, name, fn, *args, **kw):
+        """An fmpy call whose failure becomes a MasterError naming the FMU,
+        the call and the FMU's last messages."""
+        try:
+            fn(*args, **kw)
+        except FMICallException as e:
+            self._raise(comp, name, e)
+
+    def _raise(self, comp, name, e):
+        self._state[comp] = "failed"
+        why = "; ".join(self.messages.get(comp, [])[-3:])
+        raise MasterError(f"{comp}: {name} failed ({e})" + (f": {why}" if why else "")) from e
+
+    def _reset(self):
+        """Back to the instantiated state before a (further) run."""
+        for comp, f in self.fmus.items():
+            if self._state[comp] != "instantiated":
+                self._call(comp, "fmi2Reset", f.reset)
+                self._state[comp] = "instantiated"
+
     def close(self):
-        for f in self.fmus.values():
-            try:
-                f.terminate()
-            except Exception:
-                pass
+        """Free every instance and remove the extracted FMUs; idempotent.  Every instance is freed
+        even when one call fails; the failures are then raised together as
+        one MasterError (when no other exception is on its way: see
+        __exit__)."""
+        problems = []
+        for comp, f in self.fmus.items():
+            # fmi2FreeInstance is allowed in every state but a fatal one (FMI
+            # 2.0, 4.2.4): a run that stopped in error is freed without a
+            # fmi2Terminate that its state no longer allows
             try:
                 f.freeInstance()
-            except Exception:
-                pass
+            except Exception as e:  # keep freeing the others
+                problems.append(f"{comp}: fmi2FreeInstance failed: {e}")
         self.fmus = {}
+        self._state = {}
         for d in self._dirs:
             shutil.rmtree(d, ignore_errors=True)
         self._dirs = []
+        if problems:
+            raise MasterError("closing the FMUs: " + "; ".join(problems))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        try:
+            self.close()
+        except MasterError:
+            if exc_type is None:
+                raise  # otherwise the error on its way is the one to report
+        return False
 
 
 def simulate(ssp_path, ssd: str | None = None, stop_time=None, step_size=None,
              schedule="gauss-seidel", progress=None, logging=False, sink=None, overrides=None):
     """Run an SSD of an .ssp with this master; (columns, rows) (rows empty
     with ``sink``: see :meth:`Master.run`)."""
-    system = System(ssp_path, ssd)
-    try:
-        m = Master(system, step_size=step_size, schedule=schedule, logging=logging,
-                   overrides=overrides)
+    with System(ssp_path, ssd) as system, \
+            Master(system, step_size=step_size, schedule=schedule, logging=logging,
+                   overrides=overrides) as m:
         if callable(sink):  # a factory: called with the columns
             sink = sink(m.columns())
         return m.run(stop_time=stop_time, progress=progress, sink=sink)
-    finally:
-        system.close()
