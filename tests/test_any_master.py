@@ -21,7 +21,7 @@ import pytest
 
 from hm440.analysis import Run, closed_loop_metrics, metrics
 from hm440.cosim.masters import COMMAND_DELAY, run_master
-from hm440.thesis import TABLE_4_2_2
+from hm440.thesis import TABLE_4_2_2, describe, within
 from hm440.reference import closed_loop, open_loop
 
 MASTERS = ["ours-gauss-seidel", "ours-jacobi", "libcosim", "ecos"]
@@ -126,11 +126,12 @@ def test_closed_loop_in_every_master(built, master, closed_reference):
     print(f"\n{master}: t1 {m['t1']:.4f} s, end {m['t_end']:.4f} s, |eps1| "
           f"{m['max_abs_eps1_Nm']:.3f} N.m ({100 * m['max_abs_eps1_rel']:.4f} % of T_S), "
           + ", ".join(f"{k} {st[k]:.4f} (thesis {v})" for k, v in TABLE_4_2_2.items()))
-    assert abs(m["t1"] - 7.248) <= 3e-3
-    assert abs(m["t_end"] - 7.548) <= 3e-3
-    for k, v in TABLE_4_2_2.items():
-        assert abs(st[k] / v - 1.0) <= 5e-3, (master, k, st[k], v)
-    assert m["max_abs_eps1_rel"] <= 5e-3
+    checks = [("closed_loop.t1", m["t1"]), ("closed_loop.t_end", m["t_end"])]
+    checks += [(f"closed_loop.table_4_2_2.{k}", st[k]) for k in TABLE_4_2_2]
+    for key, ours in checks:  # the claims of hm440.thesis, as for the reference
+        assert within(key, ours), f"{master}: {describe(key, ours)}"
+    # |eps1| within 0.05 % of T_S: about 3x the worst achieved at 1 ms (0.017 %, Jacobi)
+    assert m["max_abs_eps1_rel"] <= 5e-4, f"{master}: |eps1|/T_S {m['max_abs_eps1_rel']:.4%}"
     assert math.isfinite(m["T_S_peak_to_peak_after_Nm"])
 
 
@@ -143,8 +144,10 @@ def test_closed_loop_at_2_ms(built, schedule):
     m = closed_loop_metrics(_run(built, f"ours-{schedule}", "closed", step=2e-3))
     print(f"\n2 ms {schedule}: t1 {m['t1']:.4f}, end {m['t_end']:.4f}, |eps1| "
           f"{m['max_abs_eps1_Nm']:.2f} N.m ({100 * m['max_abs_eps1_rel']:.3f} %)")
-    assert abs(m["t1"] - 7.248) <= 3e-3 and abs(m["t_end"] - 7.548) <= 3e-3
-    assert m["max_abs_eps1_rel"] <= 5e-3
+    for key, ours in (("closed_loop.t1", m["t1"]), ("closed_loop.t_end", m["t_end"])):
+        assert within(key, ours), describe(key, ours)
+    # within 0.3 % of T_S: about 3x the achieved 0.11 % (Jacobi; Gauss-Seidel 0.05 %)
+    assert m["max_abs_eps1_rel"] <= 3e-3, f"|eps1|/T_S {m['max_abs_eps1_rel']:.4%}"
 
 
 def test_open_loop_needs_no_parameter_set(built):

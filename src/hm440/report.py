@@ -277,7 +277,8 @@ def reproduce(out: pathlib.Path, short: bool = False) -> int:
           f"({100 * mcl['max_abs_eps1_rel']:.3f} % of T_S), |eps2| {mcl['max_abs_eps2_rad_s']:.4f} "
           f"rad/s; co-simulation {mkc['max_abs_eps1_Nm']:.3f} N.m "
           f"({100 * mkc['max_abs_eps1_rel']:.3f} %), {mkc['max_abs_eps2_rad_s']:.4f} rad/s "
-          "(limits 0.5 % and 1 rad/s).\n\n"
+          "(the tests' limits: |eps1| 0.25 % of T_S for both, |eps2| 0.01 rad/s for the "
+          "reference and 0.05 rad/s sampled).\n\n"
         "### Open versus closed loop\n\n" + comp +
         "\n## Figures\n\n" + fig_list + "\n")
     (out / "report.md").write_text(text)
