@@ -12,8 +12,10 @@ def c2_ramp(m, t0, rate=4.0e6, p0=2.0e5, p_max=1.5e6):
     return min(p_max, p0 + rate * (m.t - t0))
 
 
-def run_shift(params, seconds=1.5):
+def run_shift(params, seconds=1.5, h_max=None):
     m = first_gear_powertrain(params)
+    if h_max is not None:
+        m.h_max = h_max
     t0 = m.t
     history = []
     for _ in range(int(round(seconds / 1e-3))):
@@ -114,15 +116,9 @@ def test_energy_balance_over_a_power_on_1_2_shift(shift, params):
 
 def test_shift_converges_with_the_step(params):
     """h = 1 ms and 0.5 ms give the same lock time and clutch energy."""
-    import hm440.models as M
 
     m1, _ = run_shift(params, 1.0)
-    old = M.PowertrainModel.h_max
-    try:
-        M.PowertrainModel.h_max = 0.5e-3
-        m2, _ = run_shift(params, 1.0)
-    finally:
-        M.PowertrainModel.h_max = old
+    m2, _ = run_shift(params, 1.0, h_max=0.5e-3)
     t1 = next(t for t, k in m1.events if "C2" in k)
     t2 = next(t for t, k in m2.events if "C2" in k)
     assert abs(t1 - t2) < 2e-4

@@ -8,7 +8,6 @@ import math
 import numpy as np
 import pytest
 
-import hm440.models as models
 from hm440.analysis import Run, metrics
 from hm440.reference import open_loop
 from hm440.thesis import CLAIMS, TABLE_3_1_ENERGY, describe, within
@@ -16,12 +15,7 @@ from hm440.thesis import CLAIMS, TABLE_3_1_ENERGY, describe, within
 
 
 def _run(h):
-    old = models.PowertrainModel.h_max
-    models.PowertrainModel.h_max = h
-    try:
-        cols, rows, log = open_loop(h=h)
-    finally:
-        models.PowertrainModel.h_max = old
+    cols, rows, log = open_loop(h=h)  # internal steps of at most h (and 1 ms)
     run = Run(cols, rows)
     return run, metrics(run), log
 

@@ -80,9 +80,6 @@ def _reference(args) -> int:
     except ValueError as e:
         print(f"hm440 reference: {e}", file=sys.stderr)
         return 2
-    import hm440.models as models
-
-    models.PowertrainModel.h_max = min(models.H_MAX, args.step_size)
     closed = args.scenario == "closed-loop"
     sink = CsvSink(args.output, CLOSED_LOOP_COLUMNS if closed else COLUMNS, every)
     stop = args.stop_time or (8.5 if closed else None)

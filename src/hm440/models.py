@@ -19,7 +19,7 @@ import copy
 import math
 
 from .integrate import IntegrationError, hybrid_step, substeps
-from .params import DEFAULT, HM440, MPH
+from .params import DEFAULT, HM440, MPH, START_ENGINE_SPEED
 from .physics import planetary as pl
 from .physics.checks import finite, in_range, nonnegative
 from .physics.driveline import DrivelinePhysics
@@ -451,8 +451,8 @@ class EngineModel(_Hybrid, _EngineCore):
     ramped from the step start with the engine acceleration when one is given
     (the engine spins up at 1300 rad/s2 at a tip-in), held when it is 0."""
 
-    def __init__(self, params: HM440 = DEFAULT, speed0: float = 800 * 2 * math.pi / 60,
-                 throttle0: float = 12.0, P_m0: float | None = None, t0: float = 0.0):
+    def __init__(self, params: HM440 = DEFAULT, speed0: float = START_ENGINE_SPEED,
+                 throttle0: float = DEFAULT.open_loop.throttle_warmup, P_m0: float | None = None, t0: float = 0.0):
         self._engine_init(params)
         self.params = params
         self.t = finite("start time", t0)
@@ -549,7 +549,11 @@ class PowertrainModel(_Hybrid, _EngineCore):
 
     def __init__(self, params: HM440 = DEFAULT, w0=None, T_S0: float = 0.0,
                  w_V0: float = 0.0, throttle0: float = 0.0, P_m0: float | None = None,
-                 t0: float = 0.0):
+                 t0: float = 0.0, h_max: float = H_MAX):
+        h_max = finite("internal step h_max", h_max)
+        if h_max <= 0.0:
+            raise ValueError(f"internal step h_max must be positive, got {h_max!r}")
+        self.h_max = h_max  # this model's (not the class's)
         self._engine_init(params)
         self.params = params
         self.trans = TransmissionPhysics(params)

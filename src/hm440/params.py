@@ -17,6 +17,11 @@ import math
 RPM = 2.0 * math.pi / 60.0  #: rad/s per rpm
 MPH = 0.44704  #: m/s per mph
 KPH = 1.0 / 3.6  #: m/s per km/h
+#: deg, the throttle plate fully open (the throttle inputs' and limits' range)
+THROTTLE_FULL = 90.0
+#: rad/s, the engine speed at the open-loop run's start (chapter 3: the car at rest,
+#: the engine at 800 rpm); also the FMUs' default initial speed
+START_ENGINE_SPEED = 800.0 * RPM
 
 
 @dataclass(frozen=True)
@@ -177,7 +182,7 @@ class Engine:
     c_sa2ma: float = -0.05
     spark_advance: float = 15.0  #: nominal, deg BTDC
     air_fuel_ratio: float = 14.6  #: nominal
-    throttle_max: float = 90.0  #: deg
+    throttle_max: float = THROTTLE_FULL  #: deg
     #: ideal torque actuator (torque_request_active): first-order lag and limits,
     #: off by default (lag 0, limits infinite)
     request_lag: float = 0.0
@@ -296,20 +301,6 @@ class HM440:
 DEFAULT = HM440()
 
 
-def flatten(obj, prefix: str = "") -> dict:
-    """Flat {dotted.name: value} view of a parameter dataclass (for FMU
-    parameter tables and reports)."""
-    out = {}
-    for f in fields(obj):
-        value = getattr(obj, f.name)
-        name = f"{prefix}{f.name}"
-        if hasattr(value, "__dataclass_fields__"):
-            out.update(flatten(value, name + "."))
-        else:
-            out[name] = value
-    return out
-
-
 def with_values(obj, values: dict):
     """A copy of a parameter dataclass with dotted names replaced."""
     nested: dict = {}
@@ -341,11 +332,11 @@ _RANGES = [
     ("engine.T_m", 0.0, math.inf, True), ("engine.R_air", 0.0, math.inf, True),
     ("engine.throttle_max_flow", 0.0, math.inf, False), ("engine.eta_", 0.0, math.inf, False),
     ("engine.N_eta_peak", 0.0, math.inf, True), ("engine.delay_", 0.0, math.inf, True),
-    ("engine.throttle_max", 0.0, 90.0, True), ("engine.request_lag", 0.0, math.inf, False),
+    ("engine.throttle_max", 0.0, THROTTLE_FULL, True), ("engine.request_lag", 0.0, math.inf, False),
     ("engine.drag_speed", 0.0, math.inf, True), ("engine.fire_speed", 0.0, math.inf, True),
     ("engine.idle_", 0.0, math.inf, False), ("engine.starter_", 0.0, math.inf, False),
     ("open_loop.p_", 0.0, math.inf, False), ("open_loop.profile", 0.0, math.inf, False),
-    ("open_loop.throttle", 0.0, 90.0, False), ("open_loop.brake_torque", 0.0, math.inf, False),
+    ("open_loop.throttle", 0.0, THROTTLE_FULL, False), ("open_loop.brake_torque", 0.0, math.inf, False),
     ("closed_loop.shift_time", 0.0, math.inf, True), ("closed_loop.phi", 0.0, math.inf, True),
     ("closed_loop.sample_time", 0.0, math.inf, False),
     ("closed_loop.mu_adaptation", 0.0, 1.0, False), ("closed_loop.p_LU", 0.0, math.inf, False),

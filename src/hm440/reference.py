@@ -12,8 +12,8 @@ Results have the columns of a co-simulation: ``time`` and
 from __future__ import annotations
 
 from .control.schedule import OpenLoopController
-from .models import PowertrainModel
-from .params import DEFAULT, HM440, RPM
+from .models import H_MAX, PowertrainModel
+from .params import DEFAULT, HM440, START_ENGINE_SPEED
 from .physics import planetary as pl
 from .physics.gearbox import ELEMENTS
 from .results import ListSink
@@ -52,8 +52,8 @@ def open_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None 
     with ``sink`` (a :class:`hm440.results.CsvSink`) the rows go there as
     they are computed and ``rows`` is empty."""
     ctl = OpenLoopController(params)
-    m = PowertrainModel(params, w0=[800 * RPM, 0.0, 0.0, 0.0, 0.0, 0.0],
-                        throttle0=ctl.throttle(0.0))
+    m = PowertrainModel(params, w0=[START_ENGINE_SPEED, 0.0, 0.0, 0.0, 0.0, 0.0],
+                        throttle0=ctl.throttle(0.0), h_max=min(H_MAX, h))
     meas = {"vehicle_speed_mph": 0.0, **{f"locked_{n}": False for n in ELEMENTS},
             **{f"T_{n}": 0.0 for n in ELEMENTS}}
     cmd = ctl.step(0.0, meas)
@@ -168,14 +168,15 @@ def closed_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float = 8.5
     ctl = ClosedLoop12Controller(params, model_params)
     cls = _ContinuousControl if continuous else PowertrainModel
     kw = {"ctl": ctl} if continuous else {}
-    m = cls(params, w0=st["w"], T_S0=st["T_S"], w_V0=st["w_V"], throttle0=70.0,
+    m = cls(params, w0=st["w"], T_S0=st["T_S"], w_V0=st["w_V"],
+            throttle0=params.open_loop.throttle, h_max=min(H_MAX, h),
             t0=st["t0"], **kw)
     t0 = st["t0"]
     out = m.outputs()
     out.update(locked_C1=True, locked_B12=True, locked_LU=True)  # 1st gear, converter locked
     cmd = ctl.step(t0, out)  # the shift starts at t0
-    m.set_inputs(pressures=cmd["pressures"], throttle=70.0, torque_request=cmd["torque_request"],
-                 request_active=True)
+    m.set_inputs(pressures=cmd["pressures"], throttle=params.open_loop.throttle,
+                 torque_request=cmd["torque_request"], request_active=True)
     m.initialize()
     out_rows = sink if sink is not None else ListSink()
     n = int(round((stop_time - t0) / h))

@@ -6,21 +6,19 @@ and the result CSVs.
 from __future__ import annotations
 
 import json
-import math
 import pathlib
 import time
 
 from . import __version__
 from .analysis import Run, metrics
 from .core_tables import markdown as core_markdown
-from .params import DEFAULT
+from .params import DEFAULT, RPM
 from .plots import open_loop_figures
 from .reference import open_loop
 from .results import write_csv
 from .thesis import TABLE_3_1_ENERGY as TABLE_3_1
 from .thesis import CLAIMS, tolerance_text, within
 
-RPM = 60.0 / (2.0 * math.pi)
 
 
 REASONS = {
@@ -93,7 +91,7 @@ def open_loop_rows(run: Run, m: dict) -> list[dict]:
         rows.append(_claim("open_loop.T_S_peak_1_2", "1-2: T_S peak within 1 s after the end",
                            s12["shaft_torque_peak_Nm"], REASONS["peak"]))
         t1 = s12["end_time"]
-        w_after = run.at("transmission.turbine_speed", t1 + 0.5) * RPM
+        w_after = run.at("transmission.turbine_speed", t1 + 0.5) / RPM
         w_end = s12["turbine_speed_rpm_at_end"]
         rows.append(dict(quantity="1-2: turbine speed at the shift end (thesis: "
                                   "\"approximately 2800\", read off Figure 3.1.1)", thesis=2800.0,

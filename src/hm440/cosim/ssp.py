@@ -17,7 +17,7 @@ import zipfile
 from lxml import etree
 
 from ..fmu import interfaces
-from ..params import RPM
+from ..params import DEFAULT, START_ENGINE_SPEED
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -82,7 +82,6 @@ def connections() -> list[tuple[str, str, str, str]]:
 
 #: scenario parameter sets {ssd: {component: {parameter: value}}}
 def scenarios() -> dict:
-    from ..params import DEFAULT
     from ..reference import closed_loop_start
 
     st = closed_loop_start(DEFAULT)  # Table 4.2.1 as the reference run honours it
@@ -95,13 +94,14 @@ def scenarios() -> dict:
         # sampled at 1 ms: the robustness terms the thesis could leave at zero
         "controller": {"control_mode": 1, **{f"closed_loop.{k}": v
                                              for k, v in SAMPLED_GAINS.items()}},
-        "engine": {"initial_engine_speed": w[0], "initial_throttle": 70.0},
+        "engine": {"initial_engine_speed": w[0], "initial_throttle": DEFAULT.open_loop.throttle},
     }
     # the FMUs' defaults are this scenario: a master that applies no parameter
     # set (Ecos's init() without a name) runs it all the same (a test checks)
     open_ = {
-        "transmission": {"initial_w_P": 800 * RPM, "initial_shaft_torque": 0.0},
-        "engine": {"initial_engine_speed": 800 * RPM, "initial_throttle": 12.0},
+        "transmission": {"initial_w_P": START_ENGINE_SPEED, "initial_shaft_torque": 0.0},
+        "engine": {"initial_engine_speed": START_ENGINE_SPEED,
+                   "initial_throttle": DEFAULT.open_loop.throttle_warmup},
         "controller": {"control_mode": 0, "initial_gear": 1},
         "driveline": {"initial_wheel_speed": 0.0},
     }

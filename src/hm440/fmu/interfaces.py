@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..params import DEFAULT, RPM, flat_items
+from ..params import DEFAULT, MPH, RPM, START_ENGINE_SPEED, THROTTLE_FULL, flat_items
 from ..physics.gearbox import ELEMENTS
 
 
@@ -27,12 +27,12 @@ class Var:
 
 #: min/max of bounded variables (written into modelDescription.xml; the FMUs
 #: also enforce the inputs' and parameters' at run time)
-BOUNDS = {"throttle": (0.0, 90.0), "initial_throttle": (0.0, 90.0),
+BOUNDS = {"throttle": (0.0, THROTTLE_FULL), "initial_throttle": (0.0, THROTTLE_FULL),
           "brake_torque": (0.0, None), "idle_air": (0.0, 1.0),
           "control_mode": (0, 1), "initial_gear": (1, 4), "gear": (-1, 4), "gear_command": (1, 4),
           "tc_mode": (0, 2), "shift_phase": (0, 2)}
 #: display units: {unit: (display unit, factor)} (display = factor x value)
-DISPLAY_UNITS = {"rad/s": ("rpm", 60.0 / (2.0 * 3.141592653589793)), "Pa": ("bar", 1e-5),
+DISPLAY_UNITS = {"rad/s": ("rpm", 1.0 / RPM), "Pa": ("bar", 1e-5),
                  "m/s": ("km/h", 3.6)}
 
 
@@ -49,7 +49,7 @@ UNITS = {
     "rad/s": dict(s=-1, rad=1), "N.m": dict(kg=1, m=2, s=-2), "Pa": dict(kg=1, m=-1, s=-2),
     "kg.m2": dict(kg=1, m=2), "s": dict(s=1), "J": dict(kg=1, m=2, s=-2),
     "deg": dict(rad=1, factor=0.017453292519943295), "1": {}, "m/s": dict(m=1, s=-1),
-    "mph": dict(m=1, s=-1, factor=0.44704), "m/s2": dict(m=1, s=-2),
+    "mph": dict(m=1, s=-1, factor=MPH), "m/s2": dict(m=1, s=-2),
     "N.m/s": dict(kg=1, m=2, s=-3), "N.m/rad": dict(kg=1, m=2, s=-2, rad=-1),
     "kg": dict(kg=1), "m": dict(m=1), "m2": dict(m=2), "m3": dict(m=3), "rad": dict(rad=1),
     "K": dict(K=1), "J/(kg.K)": dict(m=2, s=-2, K=-1), "kg/s": dict(kg=1, s=-1),
@@ -58,7 +58,7 @@ UNITS = {
     "g": dict(kg=1, factor=0.001),
 }
 
-#: units of the core parameters by dotted name (flatten(params)); tuples are
+#: units of the core parameters by dotted name (flat_items(params)); tuples are
 #: expanded to name[1], name[2], ...
 PARAM_UNITS = {
     "inertias.": "kg.m2", "planetary.": "1", ".N": "1", ".R": "m", ".A": "m2", ".theta": "rad",
@@ -139,8 +139,9 @@ ELEMENT_DESC = {"C1": "input clutch", "C2": "second clutch", "C3": "third clutch
                 "LU": "converter lock-up clutch"}
 
 ENGINE = [
-    Var("throttle", "Real", "input", "deg", "throttle angle, 0-90 deg", 12.0),
-    Var("engine_speed", "Real", "input", "rad/s", "engine (crank) speed", 800 * RPM),
+    Var("throttle", "Real", "input", "deg", "throttle angle, 0-90 deg",
+        DEFAULT.open_loop.throttle_warmup),
+    Var("engine_speed", "Real", "input", "rad/s", "engine (crank) speed", START_ENGINE_SPEED),
     Var("engine_acceleration", "Real", "input", "rad/s2",
         "rate of engine_speed over the coming step: the speed is ramped with it from the "
         "step start (0: held)", 0.0),
@@ -168,9 +169,10 @@ ENGINE = [
         "engine not firing: speed below half the firing speed (a stall)",
         depends=("engine_speed",)),
     Var("initial_engine_speed", "Real", "parameter", "rad/s",
-        "engine speed for the initial steady-state manifold pressure", 800 * RPM),
+        "engine speed for the initial steady-state manifold pressure", START_ENGINE_SPEED),
     Var("initial_throttle", "Real", "parameter", "deg",
-        "throttle for the initial steady-state manifold pressure", 12.0),
+        "throttle for the initial steady-state manifold pressure",
+        DEFAULT.open_loop.throttle_warmup),
 ] + parameter_vars(["engine"])
 
 _T_OUT = [
@@ -226,7 +228,7 @@ TRANSMISSION = [
     Var("initial_shaft_torque", "Real", "parameter", "N.m", "initial T_S", 0.0),
 ] + [
     Var(f"initial_{c}", "Real", "parameter", "rad/s", f"initial {c}", s)
-    for c, s in zip(("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR"), (800 * RPM, 0, 0, 0, 0, 0))
+    for c, s in zip(("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR"), (START_ENGINE_SPEED, 0, 0, 0, 0, 0))
 ] + parameter_vars(["inertias", "planetary", "clutches", "friction", "converter"]) + [
     v for v in parameter_vars(["driveline"]) if v.name == "driveline.k"]
 
@@ -298,17 +300,6 @@ CONTROLLER = [
 
 ALL = {"Engine": ENGINE, "Transmission": TRANSMISSION, "Driveline": DRIVELINE,
        "Controller": CONTROLLER}
-
-
-def check_tables():
-    for fmu, table in ALL.items():
-        names = [v.name for v in table]
-        assert len(names) == len(set(names)), f"{fmu}: duplicate variable names"
-        inputs = {v.name for v in table if v.causality == "input"}
-        for v in table:
-            assert v.type != "Real" or v.unit in UNITS, f"{fmu}.{v.name}: unit {v.unit!r}"
-            for d in v.depends:
-                assert d in inputs, f"{fmu}.{v.name} depends on {d}, not an input"
 
 
 def params_from(values: dict):

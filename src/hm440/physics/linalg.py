@@ -31,16 +31,6 @@ def inverse(a, tol: float = 1e-12):
     return [row[n:] for row in m]
 
 
-def matmul(a, b):
-    """Matrix product of lists of rows."""
-    bt = list(zip(*b))
-    return [[sum(x * y for x, y in zip(row, col)) for col in bt] for row in a]
-
-
 def matvec(a, v):
     """Matrix-vector product."""
     return [sum(x * y for x, y in zip(row, v)) for row in a]
-
-
-def transpose(a):
-    return [list(col) for col in zip(*a)]

@@ -49,10 +49,3 @@ def moduli(pl: Planetary) -> dict:
         "E": scaled(1.0 / SI_, [[k, -RI * SR_], [SI_ * RR_, SI_ * SR_]]),
         "F": scaled(1.0 / (RI * SR_), [[k, -SI_], [SR_, -SI_ * SR_]]),
     }
-
-
-def speeds_from_sun_and_carrier(pl: Planetary, w_SI: float, w_CR: float):
-    """(w_SR, w_RR) from the independent pair (w_SI, w_CR), eq. 2.2.2.7."""
-    w_RR = pl.R_SI * w_SI + pl.R_RI * w_CR  # eq. 2.2.2.5
-    w_SR = (w_CR - pl.R_RR * w_RR) / pl.R_SR  # eq. 2.2.2.6
-    return w_SR, w_RR
