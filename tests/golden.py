@@ -24,7 +24,7 @@ MASTER_STOP = {"SystemStructure": 8.0, "ClosedLoop12": None}
 def reference_runs():
     from dataclasses import replace
 
-    from hm440.cosim import ssp
+    from hm440.scenarios import SAMPLED_GAINS
     from hm440.params import DEFAULT
     from hm440.reference import closed_loop, open_loop
 
@@ -32,7 +32,7 @@ def reference_runs():
     yield "open_loop", cols, rows
     cols, rows, _ = closed_loop()
     yield "closed_loop_continuous", cols, rows
-    sampled = replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop, **ssp.SAMPLED_GAINS))
+    sampled = replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop, **SAMPLED_GAINS))
     cols, rows, _ = closed_loop(sampled, continuous=False)
     yield "closed_loop_sampled", cols, rows
 

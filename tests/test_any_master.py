@@ -154,9 +154,10 @@ def test_open_loop_needs_no_parameter_set(built):
     """Ecos's init() without a set name applies no .ssv: the open loop's
     parameter sets only restate the FMUs' defaults, so it runs the same."""
     from hm440.cosim import ssp
+    from hm440.scenarios import parameter_sets
     from hm440.fmu import interfaces
 
-    for comp, values in ssp.scenarios()["SystemStructure"]["params"].items():
+    for comp, values in parameter_sets()["SystemStructure"]["params"].items():
         start = {v.name: v.start for v in interfaces.ALL[ssp.COMPONENTS[comp]]}
         for name, value in values.items():
             assert start[name] == pytest.approx(value), (comp, name)

@@ -12,6 +12,7 @@ from hm440.analysis import Run, closed_loop_metrics
 from hm440.control.plant_model import shift_model_12
 from hm440.control.sliding_mode import ClosedLoop12Controller, sat
 from hm440.cosim import ssp
+from hm440.scenarios import SAMPLED_GAINS
 from hm440.cosim.master import simulate
 from hm440.fmu.build import ROOT, build_all
 from hm440.params import DEFAULT, with_values
@@ -82,7 +83,7 @@ def test_reference_reproduces_tables_4_2_1_and_4_2_2(reference):
 
 def test_cosimulation_reproduces_the_shift(cosim):
     """The same through the four FMUs and our master (ClosedLoop12.ssd),
-    sampled at 1 ms with the robustness terms of ssp.SAMPLED_GAINS, from the
+    sampled at 1 ms with the robustness terms of SAMPLED_GAINS, from the
     same start as the reference (ClosedLoop12's .ssv files come from
     closed_loop_start)."""
     run, m = cosim
@@ -170,7 +171,7 @@ def _plant(nominal, fi, ff, fc=1.0):
 
 
 def _mismatch_run(fi, ff, fc=1.0, estimator=None, p_LU=None, **kw):
-    gains = dict(ssp.SAMPLED_GAINS)
+    gains = dict(SAMPLED_GAINS)
     if estimator is not None:
         gains["mu_adaptation"] = estimator
     if p_LU is not None:
@@ -232,7 +233,7 @@ def test_the_signs_of_the_robust_terms(term, metric):
 
     for ff in (0.9, 1.1):
         good = _mismatch_run(1.0, ff, estimator=0.0)[metric]
-        flipped = dict(ssp.SAMPLED_GAINS, mu_adaptation=0.0)
+        flipped = dict(SAMPLED_GAINS, mu_adaptation=0.0)
         flipped[term] = -flipped[term]
         nominal = replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop, **flipped))
         try:

@@ -15,9 +15,10 @@ from .control.schedule import OpenLoopController
 from .models import H_MAX, PowertrainModel
 from .params import DEFAULT, HM440, START_ENGINE_SPEED
 from .physics import planetary as pl
+from .physics.checks import nonnegative
 from .physics.gearbox import ELEMENTS
 from .results import ListSink
-from .thesis import TABLE_4_2_1
+from .scenarios import closed_loop_start  # noqa: F401  (also hm440.reference's API)
 
 ENGINE_OUT = ("engine_torque", "manifold_pressure")
 TRANSMISSION_OUT = (
@@ -86,22 +87,6 @@ def open_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None 
 
 
 
-def closed_loop_start(params: HM440 = DEFAULT):
-    """The start of section 4.2 from Table 4.2.1.  The table over-determines
-    it (w_T and w_CR are tied by the 1st-gear ratio; dT_S = k (R_D w_CR - w_V)):
-    we honour w_CR, T_S and dT_S, so that w_V = R_D w_CR - dT_S/k = 44.5953
-    (table 44.596, 0.001 % off) and w_T = G_1 w_CR = 369.82 (table 369.71,
-    0.03 % off); the converter is locked, w_P = w_T."""
-    from .physics.gearbox import GEARS, GearboxSolver
-
-    s = GearboxSolver(params)
-    tb = TABLE_4_2_1
-    w = s.kinematic_speeds(GEARS[1], tb["w_CR"] * s.gear_ratio(GEARS[1]))
-    w[0] = w[1]
-    w_V = params.planetary.R_D * tb["w_CR"] - tb["dT_S"] / params.driveline.k
-    return {"t0": tb["t0"], "w": w, "T_S": tb["T_S"], "w_V": w_V}
-
-
 class _ContinuousControl(PowertrainModel):
     """The powertrain with the closed-loop law evaluated at every derivative
     evaluation (no sample-and-hold of engine torque and p_C2)."""
@@ -122,9 +107,11 @@ class _ContinuousControl(PowertrainModel):
                 "turbine_speed": w[pl.T], "w_CR": w[pl.CR], "slip_C2": w[pl.T] - w[pl.RR]}
 
     def _apply(self, t, x, mode):
+        """The law's commands, checked as any input is (finite torque request,
+        non-negative pressure), set for this evaluation."""
         T_eng, p_C2 = self.ctl.law(t, self._meas(t, x, mode))
-        self.torque_request = T_eng
-        self.pressures["C2"] = p_C2
+        self._set_engine_inputs(torque_request=T_eng)
+        self.pressures["C2"] = nonnegative("p_C2 (clutch pressure) from the control law", p_C2)
 
     def derivatives(self, t, x, mode):
         self._apply(t, x, mode)

@@ -17,7 +17,7 @@ import zipfile
 from lxml import etree
 
 from ..fmu import interfaces
-from ..params import DEFAULT, START_ENGINE_SPEED
+from ..scenarios import parameter_sets
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -39,12 +39,6 @@ PARAMETER_SET = "initialValues"
 #: tools that open only SystemStructure.ssd
 PACKAGES = {"HM440.ssp": ("SystemStructure", ("ClosedLoop12",)),
             "ClosedLoop12.ssp": ("ClosedLoop12", ())}
-#: the closed-loop controller's robustness terms when sampled at 1 ms (the
-#: thesis's continuous controller had lambda = eta = 0); see docs/modelling.md
-SAMPLED_GAINS = {"lambda1": 300.0, "eta1": 6.0e6, "phi1": 2.0e4, "lambda2": 100.0,
-                 "eta2": 400.0, "phi2": 4.0, "mu_adaptation": 0.3}
-
-
 def _q(prefix, tag):
     return f"{{{NS[prefix]}}}{tag}"
 
@@ -78,42 +72,6 @@ def connections() -> list[tuple[str, str, str, str]]:
         for q in ("T", "locked", "slip"):
             c.append(("transmission", f"{q}_{n}", "controller", f"{q}_{n}"))
     return c
-
-
-#: scenario parameter sets {ssd: {component: {parameter: value}}}
-def scenarios() -> dict:
-    from ..reference import closed_loop_start
-
-    st = closed_loop_start(DEFAULT)  # Table 4.2.1 as the reference run honours it
-    w = st["w"]
-    closed = {
-        "transmission": {**{f"initial_{c}": v for c, v in
-                            zip(("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR"), w)},
-                         "initial_shaft_torque": st["T_S"]},
-        "driveline": {"initial_wheel_speed": st["w_V"]},
-        # sampled at 1 ms: the robustness terms the thesis could leave at zero
-        "controller": {"control_mode": 1, **{f"closed_loop.{k}": v
-                                             for k, v in SAMPLED_GAINS.items()}},
-        "engine": {"initial_engine_speed": w[0], "initial_throttle": DEFAULT.open_loop.throttle},
-    }
-    # the FMUs' defaults are this scenario: a master that applies no parameter
-    # set (Ecos's init() without a name) runs it all the same (a test checks)
-    open_ = {
-        "transmission": {"initial_w_P": START_ENGINE_SPEED, "initial_shaft_torque": 0.0},
-        "engine": {"initial_engine_speed": START_ENGINE_SPEED,
-                   "initial_throttle": DEFAULT.open_loop.throttle_warmup},
-        "controller": {"control_mode": 0, "initial_gear": 1},
-        "driveline": {"initial_wheel_speed": 0.0},
-    }
-    return {
-        "SystemStructure": {"name": "HM440_OpenLoop", "start": 0.0, "stop": 25.0,
-                            "params": open_,
-                            "description": "Open-loop 1-4 upshifts of thesis chapter 3"},
-        "ClosedLoop12": {"name": "HM440_ClosedLoop12", "start": 6.9, "stop": 8.5,
-                         "params": closed,
-                         "description": "Closed-loop 1-2 shift of thesis section 4.2, from "
-                                        "Table 4.2.1"},
-    }
 
 
 def _connector_type(var) -> tuple[str, dict]:
@@ -152,7 +110,7 @@ def _units(parent, units, prefix):
 
 
 def ssd_document(ssd: str) -> bytes:
-    sc = scenarios()[ssd]
+    sc = parameter_sets()[ssd]
     root = etree.Element(_q("ssd", "SystemStructureDescription"),
                          nsmap={k: NS[k] for k in ("ssd", "ssc", "ssv", "osp", "oms")},
                          version="1.0", name=sc["name"])
@@ -204,7 +162,7 @@ def ssd_document(ssd: str) -> bytes:
 def source_files() -> dict[str, bytes]:
     """{relative path: content} of the ssp/ sources (the .ssd and .ssv files)."""
     out = {}
-    for ssd, sc in scenarios().items():
+    for ssd, sc in parameter_sets().items():
         out[f"{ssd}.ssd"] = ssd_document(ssd)
         for comp, values in sc["params"].items():
             out[f"resources/{ssd}_{comp}.ssv"] = ssv_document(
