@@ -11,7 +11,7 @@ import random
 import pytest
 
 from hm440.params import DEFAULT
-from hm440.physics.gearbox import ELEMENTS, JOINT
+from hm440.physics.elements import CONSTRAINT, ELEMENTS
 from hm440.physics.transmission import Mode, TransmissionPhysics
 
 APPENDIX_III = [set(), {"C1"}, {"C2"}, {"C4"}, {"B12"}, {"BR"}, {"C1", "B12"},
@@ -39,8 +39,8 @@ def _modes(locked):
     slipping elements (-1, 0, +1)."""
     for lu in (False, True):
         lk = frozenset(locked | ({"LU"} if lu else set()))
-        lj = {JOINT.get(n, n) for n in lk}
-        slipping = [n for n in ELEMENTS if JOINT.get(n, n) not in lj]
+        lj = {CONSTRAINT[n] for n in lk}
+        slipping = [n for n in ELEMENTS if CONSTRAINT[n] not in lj]
         for signs in itertools.islice(itertools.product((-1.0, 0.0, 1.0),
                                                         repeat=len(slipping)), 0, None, 7):
             yield Mode(lk, tuple((n, s) for n, s in zip(slipping, signs) if s))

@@ -171,3 +171,27 @@ def test_lockup_projection_preserves_generalized_momentum(params):
         v = null.T @ rng.normal(size=null.shape[0])
         assert v @ M @ w_plus == pytest.approx(v @ M @ w, rel=1e-12)
     assert s.kinetic_energy(list(w_plus)) < s.kinetic_energy(list(w))
+
+
+def test_friction_elements_as_data():
+    """One element list (hm440.physics.elements) for gearbox, mode logic,
+    guards and kernels: C1 and C3 share the w_T = w_SI constraint and one
+    slip row (eq. 2.2.3.6); their sprags carry opposite signs (section 2.2.4:
+    C1 positive torque only, C3 negative only), so a locked C13 is held by
+    C1 for a non-negative reaction and by C3 for a negative one; every other
+    element is a constraint of its own."""
+    from hm440.physics import elements as el
+
+    assert el.ELEMENTS == ("C1", "C2", "C3", "C4", "B12", "BR", "LU")  # the contract's order
+    assert el.MEMBERS["C13"] == ("C1", "C3")
+    for c, members in el.MEMBERS.items():
+        assert len({el.BY_NAME[n].slip_row for n in members}) == 1, c
+    assert el.SPRAG == {"C1": 1.0, "C3": -1.0}
+    assert el.carrier("C13", 5.0) == "C1" and el.carrier("C13", 0.0) == "C1"
+    assert el.carrier("C13", -5.0) == "C3"
+    assert all(el.carrier(n, -1.0) == n for n in ("C2", "C4", "B12", "BR", "LU"))
+    assert el.GEARBOX == ("C1", "C2", "C3", "C4", "B12", "BR")
+    with pytest.raises(ValueError, match="C1 and C3 share one constraint"):
+        from hm440.physics.gearbox import GearboxSolver
+        from hm440.params import DEFAULT
+        GearboxSolver(DEFAULT).solve({"C1", "C3"}, [0.0] * 6)

@@ -6,7 +6,7 @@ _RT = "hm440"  # the build replaces this with the FMU's private copy of the runt
 _slave = importlib.import_module(_RT + ".fmu.slave")
 _schedule = importlib.import_module(_RT + ".control.schedule")
 _sliding = importlib.import_module(_RT + ".control.sliding_mode")
-ELEMENTS = ("C1", "C2", "C3", "C4", "B12", "BR", "LU")
+ELEMENTS = importlib.import_module(_RT + ".physics.elements").ELEMENTS
 
 
 class Controller(_slave.Hm440Slave):

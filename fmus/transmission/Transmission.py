@@ -6,7 +6,7 @@ import importlib
 _RT = "hm440"  # the build replaces this with the FMU's private copy of the runtime
 _slave = importlib.import_module(_RT + ".fmu.slave")
 _models = importlib.import_module(_RT + ".models")
-ELEMENTS = ("C1", "C2", "C3", "C4", "B12", "BR", "LU")
+ELEMENTS = importlib.import_module(_RT + ".physics.elements").ELEMENTS
 
 
 class Transmission(_slave.Hm440Slave):

@@ -7,7 +7,11 @@ import math
 
 import numpy as np
 
-ONCOMING = {1: "C2", 2: "C3", 3: "C4"}
+from .physics.gearbox import UPSHIFTS
+
+#: the on-coming and off-going element of the upshift from gear g (Table 2.2.1)
+ONCOMING = {g: on for g, (on, _) in UPSHIFTS.items()}
+OFFGOING = {g: off for g, (_, off) in UPSHIFTS.items()}
 SHIFT_NAMES = {1: "1-2", 2: "2-3", 3: "3-4"}
 
 
@@ -130,9 +134,6 @@ def resonance(run: Run, shifts: list[dict], second_gear_window=SECOND_GEAR_WINDO
     m = (t >= a) & (t <= b)
     out["second_gear_rad_s"] = oscillation_frequency(t[m], T_S[m])
     return out
-
-
-OFFGOING = {1: "C1", 2: "B12", 3: "C3"}
 
 
 def shift_metrics(run: Run) -> list[dict]:

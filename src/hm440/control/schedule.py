@@ -21,14 +21,11 @@ from __future__ import annotations
 
 from ..params import HM440, MPH
 from ..physics.checks import finite
+from ..physics.elements import ELEMENTS
+from ..physics.gearbox import APPLIED, UPSHIFTS
 
 NONE, TORQUE_PHASE, INERTIA_PHASE = 0, 1, 2
 
-#: (on-coming, off-going) per upshift from gear g
-UPSHIFTS = {1: ("C2", "C1"), 2: ("C3", "B12"), 3: ("C4", "C3")}
-#: elements applied in each gear (Table 2.2.1, sprag-overrunning ones included)
-APPLIED = {1: ("C1", "B12"), 2: ("C1", "C2", "B12"), 3: ("C2", "C3"), 4: ("C2", "C3", "C4")}
-ELEMENTS = ("C1", "C2", "C3", "C4", "B12", "BR", "LU")
 
 
 class SampledController:

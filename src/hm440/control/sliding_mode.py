@@ -35,12 +35,10 @@ import math
 from ..params import HM440
 from ..physics import friction as fr
 from ..physics.checks import finite
+from ..physics.elements import ELEMENTS
 from ..physics.gearbox import GearboxSolver
 from .plant_model import FIRST_LOCKED, shift_model_12
-from .schedule import SampledController
-
-NONE, TORQUE_PHASE, INERTIA_PHASE = 0, 1, 2
-ELEMENTS = ("C1", "C2", "C3", "C4", "B12", "BR", "LU")
+from .schedule import INERTIA_PHASE, NONE, TORQUE_PHASE, SampledController
 
 
 def sat(s: float, phi: float) -> float:

@@ -6,6 +6,7 @@ import math
 
 from ..params import Band, Friction, PlateClutch
 from .checks import finite, nonnegative
+from .elements import SPRAG
 
 
 def mu(slip: float, fr: Friction) -> float:
@@ -54,14 +55,10 @@ def static_capacity(elem, pressure: float, fr: Friction) -> float:
     return p * geometry_factor(elem, fr.mu_static)
 
 
-#: one-way sprags in series with C1 and C3 (section 2.2.4): C1 transmits only
-#: positive torque, C3 only negative.
-SPRAG_SIGN = {"C1": 1.0, "C3": -1.0}
-
-
 def apply_sprag(name: str, torque: float) -> float:
-    """Zero a torque the element's sprag cannot transmit."""
-    s = SPRAG_SIGN.get(name)
+    """Zero a torque the element's sprag cannot transmit (section 2.2.4: the
+    sprags in series with C1 and C3, :data:`.elements.SPRAG`)."""
+    s = SPRAG.get(name)
     if s is not None and torque * s < 0.0:
         return 0.0
     return torque

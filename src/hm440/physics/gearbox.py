@@ -32,39 +32,21 @@ from __future__ import annotations
 
 from ..params import HM440
 from . import planetary as pl
+from .elements import CONSTRAINT, ELEMENTS, GEARBOX, MEMBERS, SPEC
 from .linalg import SingularMatrix, inverse, matvec
 
-ELEMENTS = ("C1", "C2", "C3", "C4", "B12", "BR", "LU")
-#: C1 and C3 are parallel between turbine and input sun: one constraint
-JOINT = {"C1": "C13", "C3": "C13"}
+#: the slip rows d_X of eqs. 2.2.3.3-7, from the element list (:mod:`.elements`)
+SLIP_ROWS = {e.name: list(e.slip_row) for e in SPEC}
 
 
-def slip_row(name: str):
-    """The slip row d_X of element ``name`` (eqs. 2.2.3.3-7)."""
-    d = [0.0] * 6
-    if name in ("C1", "C3"):
-        d[pl.T], d[pl.SI] = 1.0, -1.0  # eq. 2.2.3.6
-    elif name == "C2":
-        d[pl.T], d[pl.RR] = 1.0, -1.0  # eq. 2.2.3.7
-    elif name == "C4":
-        d[pl.SI] = 1.0  # eq. 2.2.3.3
-    elif name == "B12":
-        d[pl.SR] = 1.0  # eq. 2.2.3.4
-    elif name == "BR":
-        d[pl.RR] = 1.0  # eq. 2.2.3.5
-    elif name == "LU":
-        d[pl.P], d[pl.T] = 1.0, -1.0
-    else:
-        raise ValueError(f"unknown friction element {name!r}")
-    return d
+def slip(name: str, w) -> float:
+    """Slip speed of element ``name`` for speeds ``w``, d_X . w, rad/s."""
+    return sum(a * b for a, b in zip(SLIP_ROWS[name], w))
 
 
-SLIP_ROWS = {name: slip_row(name) for name in ELEMENTS}
-
-
-def slips(w):
+def slips(w) -> dict:
     """Slip speed of every element for speeds ``w``, rad/s."""
-    return {name: sum(a * b for a, b in zip(SLIP_ROWS[name], w)) for name in ELEMENTS}
+    return {name: slip(name, w) for name in ELEMENTS}
 
 
 class GearboxSolver:
@@ -84,8 +66,11 @@ class GearboxSolver:
         for n in names:
             if n not in ELEMENTS:
                 raise ValueError(f"unknown friction element {n!r}")
-        if "C1" in names and "C3" in names:
-            raise ValueError("C1 and C3 share one constraint (w_T = w_SI): lock one of them")
+        for c, members in MEMBERS.items():
+            both = [n for n in members if n in names]
+            if len(both) > 1:
+                raise ValueError(f"{' and '.join(both)} share one constraint ({c}): lock one "
+                                 "of them")
         return tuple(names)
 
     def _maps(self, locked):
@@ -214,14 +199,20 @@ GEARS = {
 }
 
 
-def _joint(locked) -> frozenset:
-    return frozenset(JOINT.get(n, n) for n in locked if n != "LU")
+def _constraints(locked) -> frozenset:
+    return frozenset(CONSTRAINT[n] for n in locked if n in GEARBOX)
 
 
-_GEAR_OF = {_joint(s): g for g, s in GEARS.items()}
+#: (on-coming, off-going) element of the upshift from gear g (Table 2.2.1:
+#: the element that each gear adds and the one it releases or overruns)
+UPSHIFTS = {1: ("C2", "C1"), 2: ("C3", "B12"), 3: ("C4", "C3")}
+#: elements applied in each gear (Table 2.2.1, sprag-overrunning ones included)
+APPLIED = {1: ("C1", "B12"), 2: ("C1", "C2", "B12"), 3: ("C2", "C3"), 4: ("C2", "C3", "C4")}
+
+_GEAR_OF = {_constraints(s): g for g, s in GEARS.items()}
 
 
 def gear_of(locked) -> int:
     """Gear for a locked set (LU ignored; C1 and C3 count as the one
     turbine-to-input-sun constraint): 1-4, -1 reverse, 0 between gears."""
-    return _GEAR_OF.get(_joint(locked), 0)
+    return _GEAR_OF.get(_constraints(locked), 0)

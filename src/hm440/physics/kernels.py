@@ -21,7 +21,8 @@ import math
 from ..params import Band, PlateClutch
 from . import planetary as pl
 from . import torque_converter as tc
-from .gearbox import ELEMENTS, JOINT, SLIP_ROWS
+from .elements import CONSTRAINT, ELEMENTS, SPRAG
+from .gearbox import SLIP_ROWS
 
 _W = ("w0", "w1", "w2", "w3", "w4", "w5")
 
@@ -51,8 +52,8 @@ def kernel_source(phys, mode) -> str:
     ``mode``, equal to ``phys.evaluate(w, mode, T_E, T_S, p)``."""
     S_acc, S_rt, key = phys.solver.response(mode.locked)
     fr = phys.friction
-    locked_j = {JOINT.get(n, n) for n in mode.locked}
-    slipping = [n for n in ELEMENTS if JOINT.get(n, n) not in locked_j]
+    locked_c = {CONSTRAINT[n] for n in mode.locked}
+    slipping = [n for n in ELEMENTS if CONSTRAINT[n] not in locked_c]
     R_D = phys.params.planetary.R_D
     L = ["def kernel(w, T_E, T_S, p):",
          "    w0, w1, w2, w3, w4, w5 = w"]
@@ -77,7 +78,7 @@ def kernel_source(phys, mode) -> str:
         else:
             raise TypeError(f"not a friction element: {geom!r}")
         L.append(f"    t_{n} = p[{n!r}] * ({g}) * {math.copysign(1.0, s)!r}")
-        sprag = {"C1": 1.0, "C3": -1.0}.get(n)
+        sprag = SPRAG.get(n)
         if sprag is not None:
             L.append(f"    if t_{n} * {sprag!r} < 0.0:")
             L.append(f"        t_{n} = 0.0")

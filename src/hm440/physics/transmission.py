@@ -16,7 +16,9 @@ from . import friction as fr
 from . import planetary as pl
 from . import torque_converter as tc
 from .checks import nonnegative
-from .gearbox import ELEMENTS, JOINT, SLIP_ROWS, GearboxSolver, gear_of
+from .elements import CONSTRAINT, ELEMENTS, MEMBERS, REPRESENTATIVE, carrier
+from .gearbox import GearboxSolver, gear_of, slips
+from .gearbox import slip as slip_speed
 from .kernels import compile_kernel
 
 PRESSURES = tuple(f"p_{n}" for n in ELEMENTS)
@@ -70,10 +72,10 @@ class TransmissionPhysics:
 
     def friction_torques(self, slip: dict, pressures: dict, mode: Mode) -> dict:
         """Torques of the slipping elements (sprags applied), N.m."""
-        locked_j = {JOINT.get(n, n) for n in mode.locked}
+        locked_c = {CONSTRAINT[n] for n in mode.locked}
         out = {}
         for n in ELEMENTS:
-            if JOINT.get(n, n) in locked_j:
+            if CONSTRAINT[n] in locked_c:
                 continue
             t = fr.element_torque(self.geometry[n], pressures[n], slip[n],
                                   self.friction, mode.sign(n))
@@ -101,7 +103,7 @@ class TransmissionPhysics:
 
     def evaluate_generic(self, w, mode: Mode, T_E: float, T_S: float, pressures: dict):
         """:meth:`evaluate` through the generic solver (the kernels' oracle)."""
-        slip = {n: sum(a * b for a, b in zip(SLIP_ROWS[n], w)) for n in ELEMENTS}
+        slip = slips(w)
         T_P, T_T, tc_mode = tc.torques(self.params.converter, w[pl.P], w[pl.T])
         if "LU" in mode.locked:
             tc_mode = tc.LOCKED
@@ -119,13 +121,11 @@ class TransmissionPhysics:
         return out
 
     # -- mode logic (2.2.4, M4) -------------------------------------------
-    def _joint_label(self, rt: float) -> str:
-        return "C1" if rt >= 0.0 else "C3"
-
     def _violation(self, name: str, rt: float, pressures: dict) -> float:
-        """|RT| / static capacity (> 1: the element breaks away)."""
-        if JOINT.get(name) == "C13":
-            name = self._joint_label(rt)  # the sprag that can carry this sign
+        """|RT| / static capacity (> 1: the element breaks away) of the element
+        that holds ``name``'s constraint with this reaction (of C1 and C3, the
+        one whose sprag can carry its sign)."""
+        name = carrier(CONSTRAINT[name], rt)
         cap = self.capacity(name, pressures[name])
         mag = abs(rt)
         if mag <= 1e-9 + 1e-12 * cap:
@@ -144,36 +144,28 @@ class TransmissionPhysics:
         slips with the sign of its reaction torque.
         """
         eps = self.eps
-        slip = {n: sum(a * b for a, b in zip(SLIP_ROWS[n], w)) for n in ELEMENTS}
+        slip = slips(w)
         signs = {n: s for n, s in mode.signs if abs(slip[n]) <= eps}
+        # a trial set holds one element per constraint, its representative
+        # (the carrier is chosen from the reaction at the end)
         trial: list = []
-        joint_in = False
+        closed: set = set()
         for n in sorted(mode.locked):
-            key = JOINT.get(n, n)
-            if key == "C13":
-                if joint_in:
-                    continue
-                joint_in = True
-                trial.append("C1")
-            else:
-                trial.append(n)
+            key = CONSTRAINT[n]
+            if key not in closed:
+                closed.add(key)
+                trial.append(REPRESENTATIVE[key])
         for n in ELEMENTS:
-            key = JOINT.get(n, n)
-            if key == "C13":
-                if joint_in:
-                    continue
-                can = pressures["C1"] > 0.0 or pressures["C3"] > 0.0
-            else:
-                if n in trial:
-                    continue
-                can = pressures[n] > 0.0
+            key = CONSTRAINT[n]
+            if key in closed:
+                continue
+            can = any(pressures[m] > 0.0 for m in MEMBERS[key])
             near_zero = abs(slip[n]) <= eps
             if can and (near_zero or n in pending or key in pending):
-                cand = trial + ["C1" if key == "C13" else n]
+                cand = trial + [REPRESENTATIVE[key]]
                 if self.solver.is_admissible(cand):
                     trial = cand
-                    if key == "C13":
-                        joint_in = True
+                    closed.add(key)
         while True:
             trial_mode = Mode(frozenset(trial), self._directions(slip, trial, signs))
             # the reactions of the trial set: evaluate's (its kernel's), whose
@@ -188,21 +180,18 @@ class TransmissionPhysics:
                 break
             trial.remove(worst)
             s = 1.0 if rt[worst] >= 0.0 else -1.0
-            if JOINT.get(worst) == "C13":
-                signs["C1"] = signs["C3"] = s
-            else:
-                signs[worst] = s
-        locked = frozenset(self._joint_label(rt[n]) if JOINT.get(n) == "C13" else n
-                           for n in trial)
+            for m in MEMBERS[CONSTRAINT[worst]]:  # all of its elements break away
+                signs[m] = s
+        locked = frozenset(carrier(CONSTRAINT[n], rt[n]) for n in trial)
         return Mode(locked, self._directions(slip, locked, signs))
 
     def _directions(self, slip, locked, breakaway) -> tuple:
         """Friction direction of every slipping element: the sign of its slip,
         or at zero slip its breakaway sign (0: no torque until it slips)."""
-        locked_j = {JOINT.get(n, n) for n in locked}
+        locked_c = {CONSTRAINT[n] for n in locked}
         out = []
         for n in ELEMENTS:
-            if JOINT.get(n, n) in locked_j:
+            if CONSTRAINT[n] in locked_c:
                 continue
             s = slip[n]
             if abs(s) > self.eps:
@@ -213,20 +202,18 @@ class TransmissionPhysics:
 
     def guards(self, w, mode: Mode, pressures: dict) -> dict:
         """Slip of every element that could lock (pressurized, not locked),
-        keyed by element (C13 for the C1/C3 pair).  A slip within numerical
-        zero takes its breakaway sign so a crossing back is still seen."""
-        locked_j = {JOINT.get(n, n) for n in mode.locked}
+        keyed by constraint (C13 for the C1/C3 pair, the element's name for
+        the others).  A slip within numerical zero takes its breakaway sign
+        so a crossing back is still seen."""
+        locked_c = {CONSTRAINT[n] for n in mode.locked}
         out = {}
         for n in ELEMENTS:
-            key = JOINT.get(n, n)
-            if key in locked_j or key in out:
+            key = CONSTRAINT[n]
+            if key in locked_c or key in out:
                 continue
-            if key == "C13":
-                if pressures["C1"] <= 0.0 and pressures["C3"] <= 0.0:
-                    continue
-            elif pressures[n] <= 0.0:
+            if not any(pressures[m] > 0.0 for m in MEMBERS[key]):
                 continue
-            s = sum(a * b for a, b in zip(SLIP_ROWS[n], w))
+            s = slip_speed(n, w)
             if abs(s) <= self.eps:
                 hint = mode.sign(n)
                 if hint == 0.0:
@@ -238,8 +225,8 @@ class TransmissionPhysics:
     def guard_values(self, w, keys) -> dict:
         out = {}
         for key in keys:
-            n = "C1" if key == "C13" else key
-            out[key] = sum(a * b for a, b in zip(SLIP_ROWS[n], w))
+            n = REPRESENTATIVE[key]
+            out[key] = slip_speed(n, w)
         return out
 
     def lock_up(self, w, mode: Mode, T_E, T_S, pressures, keys):
@@ -248,8 +235,8 @@ class TransmissionPhysics:
         are projected onto the new constraints preserving generalized
         momentum.  Returns (w, mode, {element: energy lost in the projection})."""
         new = self.select_mode(w, mode, T_E, T_S, pressures, pending=tuple(keys))
-        old_j = {JOINT.get(n, n) for n in mode.locked}
-        gained = [n for n in new.locked if JOINT.get(n, n) not in old_j]
+        old_c = {CONSTRAINT[n] for n in mode.locked}
+        gained = [n for n in new.locked if CONSTRAINT[n] not in old_c]
         losses = {}
         if gained:
             P = self.solver.projector(new.locked)
