@@ -188,9 +188,13 @@ class ClosedLoop12Controller(SampledController):
         mu rises by 1e-3 per rad/s, and the small carrier inertia turns each
         N.m of T_C2 error into 160 kN.m/s^2 of d2T_S/dt2: holding mu(slip(t))
         over the sample is a bias the thesis's continuous controller did not
-        have."""
+        have.  Continuous (sample time 0): mu at the slip itself.  The
+        result is capped at 4 line pressures."""
         # the sample interval seen (a 2 ms master), else the nominal; 0: continuous
         h = self.cl.sample_time and (self.s["h"] or self.cl.sample_time)
+        if not h:
+            g = fr.geometry_factor(self.C2, fr.mu(slip, self.friction)) * self.s["mu_ratio"]
+            return min(max(T_C2, 0.0) / g, 4.0 * self.p_line)
         w = (1, 4, 2, 4, 1)
         g = 0.0
         for i, wi in enumerate(w):
@@ -198,7 +202,7 @@ class ClosedLoop12Controller(SampledController):
             s_tau = slip + slip_rate * tau + 0.5 * slip_acc * tau * tau
             g += wi * fr.geometry_factor(self.C2, fr.mu(s_tau, self.friction))
         g *= self.s["mu_ratio"] / 12.0
-        return max(T_C2, 0.0) / g
+        return min(max(T_C2, 0.0) / g, 4.0 * self.p_line)
 
     def _update_friction_estimate(self, meas, slip, age=0.0):
         """mu_plant / mu_model from the measured C2 torque under the pressure of
@@ -392,8 +396,8 @@ class ClosedLoop12Controller(SampledController):
         p = {n: 0.0 for n in ELEMENTS}
         p.update(C1=self.p_line, B12=self.p_line, LU=self.cl.p_LU)
         _, rate, acc = self.desired_dw_t(t) if s["phase"] == INERTIA_PHASE else (0, 0, 0)
-        p["C2"] = self.p_line if T_C2 is None else min(
-            self._pressure(T_C2, m["slip_C2"], rate, acc), 4.0 * self.p_line)
+        p["C2"] = (self.p_line if T_C2 is None
+                   else self._pressure(T_C2, m["slip_C2"], rate, acc))
         if not (math.isfinite(T_eng) and math.isfinite(p["C2"])):
             self._warn(t, f"non-finite command (T_eng {T_eng!r}, p_C2 {p['C2']!r}): the last "
                           "commands are kept")
@@ -422,8 +426,7 @@ class ClosedLoop12Controller(SampledController):
             T_eng, T_C2 = self._inertia(t, m)[:2]
         else:
             return s["T_hold"], self.p_line
-        g = fr.geometry_factor(self.C2, fr.mu(m["slip_C2"], self.friction))
-        return T_eng, min(max(T_C2, 0.0) / g, 4.0 * self.p_line)
+        return T_eng, self._pressure(T_C2, m["slip_C2"])  # sample time 0: mu at the slip
 
     def get_state(self) -> dict:
         return copy.deepcopy(self.s)
