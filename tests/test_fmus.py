@@ -377,7 +377,7 @@ def test_fmus_carry_a_private_runtime(fmus):
     for n in NAMES:
         rt = runtime_name(n)
         names = zipfile.ZipFile(fmus[n]).namelist()
-        assert f"resources/{rt}/models.py" in names
+        assert f"resources/{rt}/models/powertrain.py" in names
         assert f"resources/{n}.py" in names
         script = zipfile.ZipFile(fmus[n]).read(f"resources/{n}.py").decode()
         assert f'_RT = "{rt}"' in script

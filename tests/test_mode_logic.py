@@ -3,7 +3,7 @@
 import pytest
 
 from conftest import first_gear_powertrain
-from hm440.models import IX_CONV, IX_E, IX_WE, IX_WL
+from hm440.models.powertrain import IX_CONV, IX_E, IX_WE, IX_WL
 from hm440.physics.gearbox import ELEMENTS
 from hm440.physics.transmission import Mode, TransmissionPhysics
 

@@ -9,31 +9,46 @@ length, the system's event handler runs there (lock-up with a
 momentum-preserving projection), the mode is decided again and the rest of
 the step is taken.
 
-A system provides::
-
-    derivatives(t, x, mode) -> list          dx/dt with the mode frozen
-    select_mode(t, x, mode) -> mode          the mode at a step start
-    guards(t, x, mode) -> {key: value}       sign change => event
-    guard_values(t, x, mode, keys) -> {key: value}
-    on_event(t, x, mode, keys) -> (x, mode)
-    after_step(t, x, mode)                   bookkeeping at each (sub)step end
-
-Standard library only.
+A system provides the protocol :class:`HybridSystem` (the models of
+:mod:`hm440.models` do; the integrator owns it).  Standard library only.
 """
 from __future__ import annotations
 
 import math
+from typing import Protocol
 
 #: the crossing is located to this fraction of a second
 EVENT_TIME_TOL = 1e-13
 MAX_EVENTS_PER_STEP = 64
 
 
+class HybridSystem(Protocol):
+    """What :func:`hybrid_step` needs of a system."""
+
+    def derivatives(self, t: float, x: list, mode) -> list:
+        """dx/dt with the mode frozen."""
+
+    def select_mode(self, t: float, x: list, mode):
+        """The mode at a step start."""
+
+    def guards(self, t: float, x: list, mode) -> dict:
+        """{key: value}: a sign change within the step is an event."""
+
+    def guard_values(self, t: float, x: list, mode, keys) -> dict:
+        """The guards ``keys`` at (t, x)."""
+
+    def on_event(self, t: float, x: list, mode, keys):
+        """(x, mode) after the events ``keys`` at t."""
+
+    def after_step(self, t: float, x: list, mode) -> None:
+        """Bookkeeping at each (sub)step end."""
+
+
 class IntegrationError(RuntimeError):
     """The step could not be completed (non-finite state, event storm)."""
 
 
-def rk4(sys, t: float, x: list, mode, h: float) -> list:
+def rk4(sys: HybridSystem, t: float, x: list, mode, h: float) -> list:
     """One classical fourth-order Runge-Kutta step of length h."""
     k1 = sys.derivatives(t, x, mode)
     x2 = [a + 0.5 * h * b for a, b in zip(x, k1)]
@@ -76,7 +91,7 @@ def _locate(sys, t, x, mode, h, key, g0, g1):
     return hi
 
 
-def hybrid_step(sys, t: float, x: list, mode, h: float):
+def hybrid_step(sys: HybridSystem, t: float, x: list, mode, h: float):
     """Advance the hybrid system by h.  Returns (x, mode, events) with
     events the list of (time, keys) handled inside the step."""
     if not (h > 0.0 and math.isfinite(h)):

@@ -96,7 +96,7 @@ class _ContinuousControl(PowertrainModel):
         self.ctl = ctl
 
     def _meas(self, t, x, mode):
-        from .models import IX_TS, IX_WV
+        from .models.powertrain import IX_TS, IX_WV
 
         w = x[:6]
         T_S, w_V = x[IX_TS], x[IX_WV]

@@ -30,7 +30,7 @@ SRC = pathlib.Path(__file__).resolve().parents[1]  # src/hm440
 ROOT = SRC.parents[1]
 FMU_SCRIPTS = {"Engine": "engine/Engine.py", "Transmission": "transmission/Transmission.py",
                "Driveline": "driveline/Driveline.py", "Controller": "controller/Controller.py"}
-RUNTIME_FILES = ["__init__.py", "params.py", "integrate.py", "models.py", "physics/*.py",
+RUNTIME_FILES = ["__init__.py", "params.py", "integrate.py", "models/*.py", "physics/*.py",
                  "control/*.py", "fmu/__init__.py", "fmu/interfaces.py", "fmu/slave.py",
                  "fmu/bridge.py"]
 C_SOURCE = SRC / "fmu" / "c" / "hm440fmi2.c"

@@ -1,0 +1,85 @@
+"""The stepping driver of every model (M7, M10): RK4 in internal steps of at
+most ``h_max`` (1 ms), the mode decided at each step start, a failed step
+undone."""
+from __future__ import annotations
+
+import math
+
+from ..integrate import IntegrationError, hybrid_step, substeps
+from ..physics import planetary as pl
+from ..physics.checks import finite
+
+H_MAX = 1e-3
+SPEED_NAMES = pl.COORDS  # w_P, w_T, w_SI, w_RR, w_SR, w_CR
+
+
+def speeds(w0) -> list:
+    if isinstance(w0, dict):
+        w = [finite(n, w0.get(n, 0.0)) for n in SPEED_NAMES]
+    else:
+        w = [finite(n, v) for n, v in zip(SPEED_NAMES, w0)]
+        if len(w) != 6:
+            raise ValueError("six initial speeds are needed (w_P, w_T, w_SI, w_RR, w_SR, w_CR)")
+    return w
+
+
+class Hybrid:
+    """The stepping driver every model shares: time ``t``, state vector ``x``,
+    discrete ``mode`` and the fixed-step ``advance(h)`` loop over
+    :func:`hm440.integrate.hybrid_step`.  A model provides the hybrid-system
+    protocol the integrator owns (:class:`hm440.integrate.HybridSystem`).
+    ``mode`` is the model's discrete state: a :class:`Mode` (Transmission),
+    ``stuck`` at rest (Driveline), ``None`` (Engine: none) or
+    ``(Mode, stuck)`` (Powertrain).
+    """
+
+    h_max = H_MAX
+    #: state slots that are speeds (rad/s), checked against SPEED_LIMIT
+    speed_slots: tuple = ()
+    #: |speed| above this (95,000 rpm) is no physical state: the step fails
+    SPEED_LIMIT = 1.0e4
+
+    def advance(self, h: float):
+        """Advance by h (> 0) in internal RK4 steps of at most h_max.  A step
+        that fails (non-finite state, a speed beyond SPEED_LIMIT, an event
+        storm) raises and leaves the model as it was before the call."""
+        h = finite("communication step size", h)
+        if h <= 0.0:
+            raise ValueError(f"communication step size must be positive, got {h!r}")
+        n = substeps(h, self.h_max)
+        hs = h / n
+        t0 = self.t
+        self.t_in = t0  # held inputs (and their ramps) apply from the step start
+        saved = (self.t, list(self.x), self.mode, len(self.events), self._extra_state())
+        try:
+            for i in range(n):
+                t = t0 + i * hs
+                self.x, self.mode, ev = hybrid_step(self, t, self.x, self.mode, hs)
+                self.events.extend(ev)
+            self.t = t0 + h
+            if not all(math.isfinite(v) for v in self.x):
+                raise IntegrationError(f"non-finite state at t = {self.t:.6f} s")
+            for i in self.speed_slots:
+                if abs(self.x[i]) > self.SPEED_LIMIT:
+                    raise IntegrationError(
+                        f"a speed of {self.x[i]:.6g} rad/s at t = {self.t:.6f} s is beyond the "
+                        f"physical limit {self.SPEED_LIMIT:g} rad/s (an input out of all scale?)")
+        except Exception:
+            self.t, self.x, self.mode, n_ev, extra = saved
+            del self.events[n_ev:]
+            self._restore_extra(extra)
+            raise
+
+    def _extra_state(self):
+        """Bookkeeping a failed step must not leave changed (the engine's
+        charge history)."""
+        if hasattr(self, "hist_t"):
+            return (list(self.hist_t), list(self.hist_m))
+        return None
+
+    def _restore_extra(self, extra):
+        if extra is not None:
+            self.hist_t, self.hist_m = extra
+
+    def after_step(self, t, x, mode):
+        pass

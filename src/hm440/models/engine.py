@@ -1,0 +1,90 @@
+"""The Engine FMU's model."""
+from __future__ import annotations
+
+from ..params import DEFAULT, HM440, START_ENGINE_SPEED
+from ..physics.checks import finite, in_range, nonnegative
+from .base import Hybrid
+from .engine_core import EngineCore
+
+
+class EngineModel(Hybrid, EngineCore):
+    """Engine alone: state manifold pressure P_m, the request lag and the
+    work delivered at the crank, int T_E w_E dt.  Input speed over a step:
+    ramped from the step start with the engine acceleration when one is given
+    (the engine spins up at 1300 rad/s2 at a tip-in), held when it is 0."""
+
+    def __init__(self, params: HM440 = DEFAULT, speed0: float = START_ENGINE_SPEED,
+                 throttle0: float = DEFAULT.open_loop.throttle_warmup, P_m0: float | None = None, t0: float = 0.0):
+        self._engine_init(params)
+        self.params = params
+        self.t = finite("start time", t0)
+        self.speed = finite("engine speed", speed0)
+        self.acc = 0.0
+        self.t_in = self.t
+        self.throttle = in_range("throttle", throttle0, 0.0, params.engine.throttle_max)
+        P = self.eng.steady_manifold_pressure(self.throttle, self.speed) if P_m0 is None else P_m0
+        self.x = [nonnegative("manifold pressure", P), 0.0, 0.0, 0.0]
+        self.mode = None
+        self.events = []
+
+    def set_inputs(self, speed=None, acc=None, **kw):
+        if speed is not None:
+            self.speed = finite("engine speed", speed)
+        if acc is not None:
+            self.acc = finite("engine acceleration", acc)
+        self._set_engine_inputs(**kw)
+        self.t_in = self.t  # the inputs apply from now
+
+    def speed_at(self, t) -> float:
+        return self.speed + self.acc * (t - self.t_in)
+
+    def initialize(self):
+        self.x[1] = self.torque_request
+        self.t_in = self.t
+        self._record(self.t, self.x[0], self.speed)
+
+    def derivatives(self, t, x, mode):
+        N = self.speed_at(t)
+        T_E = self._delivered(t, x[0], N, x[1])
+        u = self.eng.idle_opening(x[3], N, self.throttle)
+        return [self.eng.dP_m(max(x[0], 0.0), self.throttle, N, u),
+                self._lag_rate(x[1]), T_E * N, self.eng.idle_rate(x[3], N, self.throttle)]
+
+    def select_mode(self, t, x, mode):
+        return None
+
+    def guards(self, t, x, mode):
+        return {}
+
+    def guard_values(self, t, x, mode, keys):
+        return {}
+
+    def on_event(self, t, x, mode, keys):
+        return x, mode
+
+    def after_step(self, t, x, mode):
+        self._record(t, x[0], self.speed_at(t))
+
+    def outputs(self) -> dict:
+        P_m, N = self.x[0], self.speed_at(self.t)
+        u = self.eng.idle_opening(self.x[3], N, self.throttle)
+        dP = self.eng.dP_m(max(P_m, 0.0), self.throttle, N, u)
+        return {"engine_torque": self._delivered(self.t, P_m, N, self.x[1]),
+                "engine_torque_rate": self._delivered_rate(self.t, P_m, N, self.x[1], dP),
+                "manifold_pressure": P_m,
+                "air_charge": self.eng.charge(P_m, N),
+                "engine_work": self.x[2], "idle_air": u,
+                "stalled": N < 0.5 * self.en.fire_speed}
+
+    def get_state(self) -> dict:
+        return {"t": self.t, "x": list(self.x), "hist_t": list(self.hist_t),
+                "hist_m": list(self.hist_m), "speed": self.speed, "acc": [self.acc, self.t_in],
+                "inputs": [self.throttle, self.spark, self.afr, self.torque_request,
+                           self.request_active, self.start]}
+
+    def set_state(self, s: dict):
+        self.t, self.x, self.speed = s["t"], list(s["x"]), s["speed"]
+        self.acc, self.t_in = s["acc"]
+        self.hist_t, self.hist_m = list(s["hist_t"]), list(s["hist_m"])
+        (self.throttle, self.spark, self.afr, self.torque_request,
+         self.request_active, self.start) = s["inputs"]

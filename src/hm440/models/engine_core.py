@@ -1,0 +1,106 @@
+"""The engine's torque as the Engine FMU and the powertrain deliver it: the
+air path with its induction-to-power delay (the charge history), the
+starter, and the torque request (ideal actuator with lag and limits)."""
+from __future__ import annotations
+
+import bisect
+
+from ..params import HM440
+from ..physics.checks import finite, in_range
+from ..physics.engine import EnginePhysics
+from .base import H_MAX
+
+
+class EngineCore:
+    """Engine torque from the air path, delay history and torque request."""
+
+    def _engine_init(self, params: HM440):
+        self.eng = EnginePhysics(params.engine)
+        self.en = params.engine
+        self.hist_t: list = []
+        self.hist_m: list = []
+        self.throttle = 0.0
+        self.spark = params.engine.spark_advance
+        self.afr = params.engine.air_fuel_ratio
+        self.torque_request = 0.0
+        self.request_active = False
+        self.start = False
+
+    def _record(self, t, P_m, N):
+        self.hist_t.append(t)
+        self.hist_m.append(self.eng.charge(P_m, N))
+        horizon = self.en.delay_angle / self.en.delay_min_speed + 4 * H_MAX
+        cut = bisect.bisect_left(self.hist_t, t - horizon) - 1
+        if cut > 0:
+            del self.hist_t[:cut]
+            del self.hist_m[:cut]
+
+    def _charge_at(self, t_query, P_m, N):
+        """Cylinder charge of the intake event at time t_query (history,
+        linear interpolation; the current charge if t_query is not yet in
+        the history)."""
+        ts = self.hist_t
+        if not ts or t_query >= ts[-1]:
+            return self.eng.charge(P_m, N)
+        i = bisect.bisect_right(ts, t_query)
+        if i == 0:
+            return self.hist_m[0]
+        t0, t1 = ts[i - 1], ts[i]
+        f = (t_query - t0) / (t1 - t0) if t1 > t0 else 1.0
+        return self.hist_m[i - 1] + f * (self.hist_m[i] - self.hist_m[i - 1])
+
+    def _charge_rate_at(self, t_query, P_m, N, dP_m):
+        """d m_a/dt of the intake event at t_query: the slope of the history's
+        segment there (the charge's own rate if t_query is not yet in it)."""
+        ts = self.hist_t
+        if not ts or t_query >= ts[-1]:
+            return self.eng.charge(dP_m, N)  # the charge is linear in P_m
+        i = bisect.bisect_right(ts, t_query)
+        if i == 0 or ts[i] <= ts[i - 1]:
+            return 0.0
+        return (self.hist_m[i] - self.hist_m[i - 1]) / (ts[i] - ts[i - 1])
+
+    def _air_torque(self, t, P_m, N):
+        m_a = self._charge_at(t - self.eng.delay(N), P_m, N)
+        T = self.eng.brake_torque(m_a, N, self.spark, self.afr)
+        return T + self.eng.starter(N) if self.start else T
+
+    def _delivered_rate(self, t, P_m, N, T_lag, dP_m):
+        """d/dt of :meth:`_delivered` with the inputs held (speed included)."""
+        if not self.request_active:
+            dm = self._charge_rate_at(t - self.eng.delay(N), P_m, N, dP_m)
+            return self.eng.torque_per_charge(self.spark) * dm
+        T = T_lag if self.en.request_lag > 0.0 else self.torque_request
+        if not self.en.request_min < T < self.en.request_max:
+            return 0.0
+        return self._lag_rate(T_lag)
+
+    def _delivered(self, t, P_m, N, T_lag):
+        """Engine torque: the air path, or the torque request (ideal actuator,
+        optional lag and limits) when it is active."""
+        if not self.request_active:
+            return self._air_torque(t, P_m, N)
+        T = T_lag if self.en.request_lag > 0.0 else self.torque_request
+        return min(max(T, self.en.request_min), self.en.request_max)
+
+    def _lag_rate(self, T_lag):
+        if self.en.request_lag > 0.0:
+            return (self.torque_request - T_lag) / self.en.request_lag
+        return 0.0
+
+    def _set_engine_inputs(self, throttle=None, spark=None, afr=None,
+                           torque_request=None, request_active=None, start=None):
+        if start is not None:
+            self.start = bool(start)
+        if throttle is not None:
+            self.throttle = in_range("throttle", throttle, 0.0, self.en.throttle_max)
+        if spark is not None:
+            self.spark = finite("spark advance", spark)
+        if afr is not None:
+            self.afr = finite("air-fuel ratio", afr)
+            if self.afr <= 0.0:
+                raise ValueError(f"air-fuel ratio must be positive, got {self.afr!r}")
+        if torque_request is not None:
+            self.torque_request = finite("torque request", torque_request)
+        if request_active is not None:
+            self.request_active = bool(request_active)

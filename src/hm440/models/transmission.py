@@ -1,0 +1,147 @@
+"""The Transmission FMU's model."""
+from __future__ import annotations
+
+from ..params import DEFAULT, HM440
+from ..physics import planetary as pl
+from ..physics.checks import finite
+from ..physics.elements import ELEMENTS
+from ..physics.transmission import Mode, TransmissionPhysics, check_pressures
+from .base import Hybrid, speeds
+from .outputs import dissipation, gearbox_outputs
+
+
+class TransmissionModel(Hybrid):
+    """Converter + HM440 gearbox + engine/pump inertia + output shaft spring.
+
+    State: the six speeds, the clutch heats E_X, the converter loss, the shaft
+    torque T_S (eq. 2.3.3 as dT_S/dt = k (R_D w_CR - w_V)), and the work
+    received from the engine (int T_E w_P dt) and delivered to the vehicle
+    (int T_S w_V dt) through the FMU's two ports.
+
+    Inputs over a step: engine torque T_E and the wheel speed w_V (the
+    vehicle side of the shaft), each ramped from the step start with its rate
+    when one is given (held when it is 0: holding a rising signal lags it by
+    h/2, e.g. the engine's torque at a tip-in, or w_V under 9 rad/s2, which
+    biases dT_S by k dw_V h / 2 = 33 N.m/s), and the seven pressures (held).  The cut at the
+    vehicle puts the stiff shaft mode (160 rad/s) inside this model; only the
+    slow 170 kg.m2 vehicle is sampled (DESIGN.md 4, docs/cosim.md).
+    """
+
+    N_E = len(ELEMENTS)
+    speed_slots = tuple(range(6))
+    IX_CONV = 6 + N_E
+    IX_TS = IX_CONV + 1
+    IX_WE = IX_CONV + 2
+    IX_WS = IX_CONV + 3
+
+    def __init__(self, params: HM440 = DEFAULT, w0=None, t0: float = 0.0,
+                 T_S0: float = 0.0):
+        self.params = params
+        self.phys = TransmissionPhysics(params)
+        self.t = finite("start time", t0)
+        self.x = (speeds(w0 or [0.0] * 6) + [0.0] * (self.N_E + 1)
+                  + [finite("initial shaft torque", T_S0), 0.0, 0.0])
+        self.T_E = 0.0
+        self.dT_E = 0.0
+        self.t_in = self.t  # time the held inputs apply from
+        self.w_V = 0.0
+        self.dw_V = 0.0
+        self.k = params.driveline.k
+        self.R_D = params.planetary.R_D
+        self.pressures = {n: 0.0 for n in ELEMENTS}
+        self.mode = Mode()
+        self.events = []
+
+    # -- inputs --------------------------------------------------------------
+    def set_inputs(self, T_E=None, w_V=None, pressures=None, dT_E=None, dw_V=None):
+        if T_E is not None:
+            self.T_E = finite("engine torque", T_E)
+        if dT_E is not None:
+            self.dT_E = finite("engine torque rate", dT_E)
+        if w_V is not None:
+            self.w_V = finite("wheel speed", w_V)
+        if dw_V is not None:
+            self.dw_V = finite("wheel acceleration", dw_V)
+        self.t_in = self.t  # the inputs apply from now
+        if pressures is not None and pressures != self.pressures:  # unchanged: valid already
+            merged = dict(self.pressures)
+            merged.update(pressures)
+            self.pressures = check_pressures(merged)
+
+    def initialize(self):
+        """Decide the initial mode (elements at zero slip with pressure lock)."""
+        self.t_in = self.t
+        self.mode = self.phys.select_mode(self.x[:6], self.mode, self.T_E, self.x[self.IX_TS],
+                                          self.pressures)
+
+    def engine_torque(self, t) -> float:
+        """T_E over the step: the input ramped with its rate from the step
+        start (rate 0: held)."""
+        return self.T_E + self.dT_E * (t - self.t_in)
+
+    def wheel_speed(self, t) -> float:
+        """w_V over the step: the input ramped with the wheel acceleration
+        from the step start (0: held)."""
+        return self.w_V + self.dw_V * (t - self.t_in)
+
+    # -- hybrid system protocol ---------------------------------------------
+    def derivatives(self, t, x, mode):
+        T_S, T_E, w_V = x[self.IX_TS], self.engine_torque(t), self.wheel_speed(t)
+        acc, info = self.phys.evaluate(x[:6], mode, T_E, T_S, self.pressures)
+        dT_S = self.k * (self.R_D * x[pl.CR] - w_V)  # eq. 2.3.3
+        return acc + dissipation(info, x) + [dT_S, T_E * x[pl.P], T_S * w_V]
+
+    def select_mode(self, t, x, mode):
+        return self.phys.select_mode(x[:6], mode, self.engine_torque(t), x[self.IX_TS],
+                                     self.pressures)
+
+    def guards(self, t, x, mode):
+        return self.phys.guards(x[:6], mode, self.pressures)
+
+    def guard_values(self, t, x, mode, keys):
+        return self.phys.guard_values(x[:6], keys)
+
+    def on_event(self, t, x, mode, keys):
+        w, new, losses = self.phys.lock_up(x[:6], mode, self.engine_torque(t), x[self.IX_TS],
+                                           self.pressures, keys)
+        x = w + x[6:]
+        for n, e in losses.items():
+            x[6 + ELEMENTS.index(n)] += e
+        return x, new
+
+    # -- outputs -----------------------------------------------------------
+    def shaft_torque_rate(self, w_V: float) -> float:
+        """dT_S/dt = k (R_D w_CR - w_V) for the wheel speed w_V given now
+        (eq. 2.3.3; the only output that sees an input set since the step)."""
+        return self.k * (self.R_D * self.x[pl.CR] - finite("wheel speed", w_V))
+
+    def outputs(self) -> dict:
+        """Outputs at the end of the last step, with the inputs held over it."""
+        w, x = self.x[:6], self.x
+        acc, info = self.phys.evaluate(w, self.mode, self.engine_torque(self.t), x[self.IX_TS],
+                                       self.pressures)
+        out = gearbox_outputs(self.phys, self.R_D, w, self.mode, info, x[6:self.IX_CONV])
+        out.update(converter_loss=x[self.IX_CONV], shaft_torque=x[self.IX_TS],
+                   engine_acceleration=acc[pl.P], T_E=self.engine_torque(self.t),
+                   shaft_torque_rate=self.shaft_torque_rate(self.wheel_speed(self.t)),
+                   engine_work=x[self.IX_WE], shaft_work=x[self.IX_WS])
+        return out
+
+    def stored_energy(self) -> float:
+        """Kinetic energy of the six inertias plus the shaft's spring energy, J."""
+        return (self.phys.solver.kinetic_energy(self.x[:6])
+                + 0.5 * self.x[self.IX_TS] ** 2 / self.k)
+
+    # -- state ---------------------------------------------------------------
+    def get_state(self) -> dict:
+        return {"t": self.t, "x": list(self.x), "locked": sorted(self.mode.locked),
+                "signs": [list(s) for s in self.mode.signs],
+                "inputs": [self.T_E, self.dT_E, self.t_in, self.w_V, self.dw_V,
+                           dict(self.pressures)]}
+
+    def set_state(self, s: dict):
+        self.t = s["t"]
+        self.x = list(s["x"])
+        self.mode = Mode(frozenset(s["locked"]), tuple(tuple(v) for v in s["signs"]))
+        self.T_E, self.dT_E, self.t_in, self.w_V, self.dw_V, p = s["inputs"]
+        self.pressures = dict(p)
