@@ -302,7 +302,7 @@ def test_eq_4_2_5_as_corrected_brings_dT_SD_to_zero_in_T():
     The printed T = 2 dT_S(t1) / T_S(t1) is a negative time (-0.032 s) here."""
     _, _, st = closed_loop(DEFAULT)
     c = ClosedLoop12Controller(DEFAULT)
-    c.s.update(st)
+    c.set_state(st)
     t1, T = st["t1"], st["T"]
     tau = np.linspace(0.0, 0.5, 50001)
     d2 = np.array([c.desired_T_S(t1 + x)[2] for x in tau])
@@ -314,3 +314,27 @@ def test_eq_4_2_5_as_corrected_brings_dT_SD_to_zero_in_T():
     flat = [c.desired_T_S(t1 + T + x)[0] for x in (0.0, 0.05, 0.2)]
     assert max(flat) - min(flat) < 1e-9
     assert 2.0 * st["dT_S1"] / st["T_S1"] < 0.0  # the printed form: no time at all
+
+
+def test_decide_is_a_pure_function_of_time_measurements_and_state():
+    """decide(t, meas, age, state) -> (commands, state) leaves the controller
+    as it was: the same call twice gives the same commands; from a state
+    handed in it continues that state; commit makes a decided state the
+    controller's; the typed state refuses a field it does not have."""
+    from hm440.control.sliding_mode import SlidingModeState
+    from hm440.scenarios import closed_loop_start
+
+    st = closed_loop_start(DEFAULT)
+    c = ClosedLoop12Controller(DEFAULT)
+    meas = {"shaft_torque": st["T_S"], "shaft_torque_rate": -121.4, "vehicle_acceleration": 1.0,
+            "turbine_speed": st["w"][1], "w_CR": st["w"][5], "slip_C2": st["w"][1] - st["w"][3]}
+    before = c.get_state()
+    cmd_a, s_a = c.decide(6.9, meas)
+    cmd_b, s_b = c.decide(6.9, meas)
+    assert cmd_a == cmd_b and c.get_state() == before and s_a.phase == 1 and s_a.t0 == 6.9
+    cmd_c, s_c = c.decide(6.901, meas, state=s_a)  # continues the decided state
+    assert s_c.t0 == 6.9 and s_c.t_last == 6.901 and c.get_state() == before
+    c.commit(s_a)
+    assert c.get_state()["t0"] == 6.9
+    with pytest.raises(AttributeError, match="no field"):
+        SlidingModeState().update(phases=1)

@@ -475,7 +475,7 @@ def test_closed_loop_controller_fmu_equals_the_core_and_restores_state(fmus):
         f.f.doStep(t, 1e-3)
         if k >= 200:
             outs.append(f.outputs())
-    assert core.s["phase"] == 2  # the run reached the inertia phase
+    assert core.s.phase == 2  # the run reached the inertia phase
     st = f.f.deSerializeFMUstate(blob)
     f.f.setFMUstate(st)
     rng = np.random.default_rng(5)

@@ -52,6 +52,6 @@ class Controller(_slave.Hm440Slave):
         if getattr(self, "_decision", None) is None:  # not read at this point: decide now
             self._decision = m.decide(self._t, dict(self._u), self._input_age())
         m.commit(self._decision[1])
-        for msg in self._decision[1].get("warn", ()):
+        for msg in m.warnings(self._decision[1]):
             self.log(msg, _slave.Fmi2Status.warning)
         self._decision = None

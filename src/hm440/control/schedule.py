@@ -29,29 +29,44 @@ NONE, TORQUE_PHASE, INERTIA_PHASE = 0, 1, 2
 
 
 class SampledController:
-    """A controller sampled at communication points.  ``step(t, meas, age)``
-    decides and commits; ``decide`` gives the same commands and the state
-    they lead to without changing the controller, and ``commit`` takes that
-    state: the Controller FMU outputs a decision when it is read and commits
-    exactly that one at fmi2DoStep (the commands the master delivered).
+    """A controller sampled at communication points.
 
-    ``age``: how old the measurements are, s (0: taken at t; one
-    communication step in a Jacobi master, where outputs are read before the
-    inputs of the same communication point are set)."""
+    ``decide(t, meas, age, state) -> (commands, state)`` is the control law
+    as a pure function: the commands at t from measurements ``meas`` taken
+    ``age`` seconds earlier (0: at t; one communication step in a Jacobi
+    master, where outputs are read before the inputs of the same
+    communication point are set), starting from ``state`` (default: the
+    controller's own), and the state they lead to; the controller is left
+    as it was.  ``commit(state)`` makes a decided state the controller's:
+    the Controller FMU outputs a decision when it is read and commits exactly
+    that one at fmi2DoStep (the commands the master delivered).
+    ``step(t, meas, age)`` decides and commits at once.
 
-    def decide(self, t: float, meas: dict, age: float = 0.0):
-        saved = self.get_state()
-        try:
-            cmd = self.step(t, meas, age)
-            return cmd, self.get_state()
-        finally:
-            self.set_state(saved)
+    :meth:`_snapshot` / :meth:`_restore` take and put back the state (here
+    as the plain data of get_state / set_state)."""
 
-    def commit(self, state: dict):
+    def _snapshot(self):
+        return self.get_state()
+
+    def _restore(self, state):
         self.set_state(state)
 
-    def peek(self, t: float, meas: dict, age: float = 0.0) -> dict:
-        return self.decide(t, meas, age)[0]
+    def decide(self, t: float, meas: dict, age: float = 0.0, state=None):
+        saved = self._snapshot()
+        try:
+            self._restore(saved if state is None else state)
+            cmd = self.step(t, meas, age)
+            return cmd, self._snapshot()
+        finally:
+            self._restore(saved)
+
+    def commit(self, state):
+        self._restore(state)
+
+    @staticmethod
+    def warnings(state) -> list:
+        """The warnings of the decision that led to ``state``."""
+        return list(state.get("warn", ()))
 
 
 class OpenLoopController(SampledController):

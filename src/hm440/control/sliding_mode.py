@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import copy
 import math
+from dataclasses import asdict, dataclass, field, replace
 
 from ..params import HM440
 from ..physics import friction as fr
@@ -91,6 +92,57 @@ def solve_phase(dw_t1: float, ddw_t1: float, shift_time: float, clip: bool = Fal
     return phi, delta, A
 
 
+@dataclass
+class SlidingModeState:
+    """The 1-2 controller's state (what an FMU state saves), typed: the phase
+    and its instants, the trajectory parameters fixed at t0 and t1, the
+    commands in effect, the friction estimate, the loop-delay estimate, the
+    event log and the last decision's warnings."""
+
+    phase: int = NONE  #: NONE, TORQUE_PHASE, INERTIA_PHASE
+    done: bool = False  #: the shift is over (engine torque held)
+    t0: float | None = None  #: s, the shift command
+    T_S0: float = 0.0  #: N.m, T_S at t0 (eq. 4.2.1)
+    dT_S0: float = 0.0  #: N.m/s, dT_S/dt at t0
+    t1: float | None = None  #: s, the torque phase's end
+    T_S1: float = 0.0  #: N.m, T_S at t1 (eq. 4.2.5)
+    dT_S1: float = 0.0
+    dd1: float = 0.0  #: N.m/s^2, d2T_SD/dt2 at t1
+    T: float = 0.0  #: s, eq. 4.2.5 as corrected
+    phi: float = 0.0  #: rad, eq. 4.2.4
+    delta: float = 0.0  #: s, eq. 4.2.4
+    A: float = 0.0  #: rad/s, eq. 4.2.4's amplitude
+    t_f: float | None = None  #: s, the shift end
+    state_t1: dict | None = None  #: the measurements at t1 (Table 4.2.2)
+    int_e2: float = 0.0  #: the integral of eps2 (eq. 4.1.2.7)
+    e2_last: float = 0.0
+    t_last: float | None = None  #: s, the last decision
+    h: float | None = None  #: s, the sample interval seen
+    T_eng: float = 0.0  #: N.m, the engine torque commanded
+    T_C2: float = 0.0  #: N.m, the C2 torque commanded
+    T_hold: float = 0.0  #: N.m, the engine torque held after the shift
+    mu_ratio: float = 1.0  #: the on-line friction estimate mu_plant / mu_model
+    p_prev: float = 0.0  #: Pa, p_C2 of the last decision
+    p_prev2: float = 0.0  #: Pa, and of the one before
+    hist: list = field(default_factory=list)  #: the last 8 engine torque commands
+    delay_score: list = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    d_T: int = 0  #: the engine path's delay, samples
+    log: list = field(default_factory=list)  #: (t, event)
+    warn: list = field(default_factory=list)  #: the last decision's warnings
+
+    def update(self, **kw):
+        """Set fields by name (an unknown name is an error, not a new key)."""
+        for k, v in kw.items():
+            if k not in self.__dataclass_fields__:
+                raise AttributeError(f"SlidingModeState has no field {k!r}")
+            setattr(self, k, v)
+
+    def copy(self) -> "SlidingModeState":
+        return replace(self, hist=list(self.hist), delay_score=list(self.delay_score),
+                       log=list(self.log), warn=list(self.warn),
+                       state_t1=None if self.state_t1 is None else dict(self.state_t1))
+
+
 class ClosedLoop12Controller(SampledController):
     """The chapter-4 controller, sampled: :meth:`step` takes the measurements
     at t and returns the commands held over the next step."""
@@ -106,41 +158,36 @@ class ClosedLoop12Controller(SampledController):
         self.r = mp.driveline.tire_radius
         self.C2 = mp.clutches.C2
         self.friction = mp.friction
-        self.s = {"phase": NONE, "t0": None, "T_S0": 0.0, "dT_S0": 0.0, "t1": None,
-                  "T_S1": 0.0, "dT_S1": 0.0, "dd1": 0.0, "T": 0.0, "phi": 0.0, "delta": 0.0,
-                  "A": 0.0, "int_e2": 0.0, "t_last": None, "T_eng": 0.0, "T_C2": 0.0,
-                  "t_f": None, "done": False, "T_hold": 0.0, "log": [],
-                  "mu_ratio": 1.0, "p_prev": 0.0, "p_prev2": 0.0, "h": None,
-                  "hist": [], "delay_score": [0.0, 0.0, 0.0], "d_T": 0, "warn": []}
+        self.s = SlidingModeState()
         self.throttle = params.open_loop.throttle  # the driver's 70 deg of section 4.2
 
     # -- desired trajectories ---------------------------------------------
     def desired_T_S(self, t):
         """(T_SD, dT_SD, d2T_SD) of 4.2.1-3 (torque phase) and 4.2.5-7."""
         s = self.s
-        if s["t1"] is None or t < s["t1"]:
-            tau = t - s["t0"]
+        if s.t1 is None or t < s.t1:
+            tau = t - s.t0
             dd = self.cl.ddT_SD
-            return (s["T_S0"] + s["dT_S0"] * tau + 0.5 * dd * tau * tau,
-                    s["dT_S0"] + dd * tau, dd)
-        tau = min(t - s["t1"], s["T"])
-        dd1, T = s["dd1"], s["T"]
+            return (s.T_S0 + s.dT_S0 * tau + 0.5 * dd * tau * tau,
+                    s.dT_S0 + dd * tau, dd)
+        tau = min(t - s.t1, s.T)
+        dd1, T = s.dd1, s.T
         if T <= 0.0:
-            return s["T_S1"] + s["dT_S1"] * (t - s["t1"]), s["dT_S1"], 0.0
-        T_SD = s["T_S1"] + s["dT_S1"] * tau + dd1 * (tau * tau / 2 - tau ** 3 / (6 * T))
-        dT_SD = s["dT_S1"] + dd1 * (tau - tau * tau / (2 * T))
-        d2 = dd1 * (1 - tau / T) if t - s["t1"] < T else 0.0
+            return s.T_S1 + s.dT_S1 * (t - s.t1), s.dT_S1, 0.0
+        T_SD = s.T_S1 + s.dT_S1 * tau + dd1 * (tau * tau / 2 - tau ** 3 / (6 * T))
+        dT_SD = s.dT_S1 + dd1 * (tau - tau * tau / (2 * T))
+        d2 = dd1 * (1 - tau / T) if t - s.t1 < T else 0.0
         return T_SD, dT_SD, d2
 
     def desired_dw_t(self, t):
         """(dw_tD, d/dt, d2/dt2) of eq. 4.2.4."""
         s = self.s
-        theta = math.pi * (t - s["t1"]) / s["delta"] + s["phi"]
+        theta = math.pi * (t - s.t1) / s.delta + s.phi
         if theta >= math.pi:
             return 0.0, 0.0, 0.0
-        w = math.pi / s["delta"]
-        return (0.5 * s["A"] * (1 + math.cos(theta)), -0.5 * s["A"] * math.sin(theta) * w,
-                -0.5 * s["A"] * math.cos(theta) * w * w)
+        w = math.pi / s.delta
+        return (0.5 * s.A * (1 + math.cos(theta)), -0.5 * s.A * math.sin(theta) * w,
+                -0.5 * s.A * math.cos(theta) * w * w)
 
     # -- control laws -----------------------------------------------------
     def _torque_loop(self, t, m):
@@ -154,7 +201,7 @@ class ClosedLoop12Controller(SampledController):
 
     def _first_gear(self, t, m):
         md = self.model
-        T_C2 = self.cl.T_C2_rate * (t - self.s["t0"])
+        T_C2 = self.cl.T_C2_rate * (t - self.s.t0)
         v, T_SD, e1 = self._torque_loop(t, m)
         # eq. 4.1.1.14
         T_eng = (md.a_C2 * T_C2 + md.a_S * self.R_D * m["T_S"] + md.G_1 / self.R_D * v) / md.a_E
@@ -174,7 +221,7 @@ class ClosedLoop12Controller(SampledController):
         dw_tD, ddw_tD, _ = self.desired_dw_t(t)
         dw_t = m["w_T"] - md.G_2 * m["w_CR"]  # eq. 4.1.2.6
         e2 = dw_t - dw_tD  # eq. 4.1.2.8
-        S2 = e2 + self.cl.lambda2 * s["int_e2"]  # eq. 4.1.2.7
+        S2 = e2 + self.cl.lambda2 * s.int_e2  # eq. 4.1.2.7
         dw_CR = md.c_C2 * T_C2 - md.c_S * self.R_D * m["T_S"]  # eq. 4.1.2.2
         # eq. 4.1.2.12
         T_eng = T_C2 + (md.G_2 * dw_CR + ddw_tD - self.cl.lambda2 * e2
@@ -191,9 +238,9 @@ class ClosedLoop12Controller(SampledController):
         have.  Continuous (sample time 0): mu at the slip itself.  The
         result is capped at 4 line pressures."""
         # the sample interval seen (a 2 ms master), else the nominal; 0: continuous
-        h = self.cl.sample_time and (self.s["h"] or self.cl.sample_time)
+        h = self.cl.sample_time and (self.s.h or self.cl.sample_time)
         if not h:
-            g = fr.geometry_factor(self.C2, fr.mu(slip, self.friction)) * self.s["mu_ratio"]
+            g = fr.geometry_factor(self.C2, fr.mu(slip, self.friction)) * self.s.mu_ratio
             return min(max(T_C2, 0.0) / g, 4.0 * self.p_line)
         w = (1, 4, 2, 4, 1)
         g = 0.0
@@ -201,7 +248,7 @@ class ClosedLoop12Controller(SampledController):
             tau = h * i / 4
             s_tau = slip + slip_rate * tau + 0.5 * slip_acc * tau * tau
             g += wi * fr.geometry_factor(self.C2, fr.mu(s_tau, self.friction))
-        g *= self.s["mu_ratio"] / 12.0
+        g *= self.s.mu_ratio / 12.0
         return min(max(T_C2, 0.0) / g, 4.0 * self.p_line)
 
     def _update_friction_estimate(self, meas, slip, age=0.0):
@@ -213,7 +260,7 @@ class ClosedLoop12Controller(SampledController):
         # T_C2 is measured under the pressure held over the step before the
         # measurement: the last command, or the one before it if the
         # measurement is a step old
-        p_prev = self.s["p_prev"] if age <= 0.0 else self.s["p_prev2"]
+        p_prev = self.s.p_prev if age <= 0.0 else self.s.p_prev2
         if (T_meas is None or p_prev <= 1e4 or abs(slip) < 1.0
                 or meas.get("locked_C2", False) or self.cl.mu_adaptation <= 0.0):
             return
@@ -221,13 +268,13 @@ class ClosedLoop12Controller(SampledController):
         if T_model > 1.0 and T_meas > 0.0:
             r = min(max(T_meas / T_model, 0.5), 2.0)
             a = self.cl.mu_adaptation
-            self.s["mu_ratio"] += a * (r - self.s["mu_ratio"])
+            self.s.mu_ratio += a * (r - self.s.mu_ratio)
 
     # -- the sampled controller ---------------------------------------------
     def _rates(self, m, T_eng, T_C2):
         """(dw_T, dw_CR) of the model (4.1.1.13 or 4.1.2.1-2) in the current phase."""
         md = self.model
-        if self.s["phase"] == TORQUE_PHASE:
+        if self.s.phase == TORQUE_PHASE:
             dw_T = md.a_E * T_eng - md.a_C2 * T_C2 - md.a_S * self.R_D * m["T_S"]
             return dw_T, dw_T / md.G_1
         dw_T = md.b_E * (T_eng - T_C2)  # eq. 4.1.2.1
@@ -250,15 +297,15 @@ class ClosedLoop12Controller(SampledController):
     def _T_C2_at(self, t):
         """The C2 torque acting at t: the torque phase's ramp, else the last command."""
         s = self.s
-        if s["phase"] == TORQUE_PHASE:
-            return self.cl.T_C2_rate * max(t - s["t0"], 0.0)
-        return s["T_C2"]
+        if s.phase == TORQUE_PHASE:
+            return self.cl.T_C2_rate * max(t - s.t0, 0.0)
+        return s.T_C2
 
     def _command(self, offset: int) -> float:
         """The engine torque commanded ``offset`` decisions ago (1: the last)."""
-        hist = self.s["hist"]
+        hist = self.s.hist
         if not hist:
-            return self.s["T_eng"]
+            return self.s.T_eng
         return hist[-min(offset, len(hist))]
 
     def _predict(self, m: dict, t: float, age: float, lead: int = 0) -> dict:
@@ -271,11 +318,11 @@ class ClosedLoop12Controller(SampledController):
         Engine FMU) fed to the 380 rad/s shaft-torque loop as if current costs
         the loop its phase margin (unstable at 2 ms)."""
         s = self.s
-        if s["phase"] not in (TORQUE_PHASE, INERTIA_PHASE):
+        if s.phase not in (TORQUE_PHASE, INERTIA_PHASE):
             return m
-        h = s["h"] or self.cl.sample_time
+        h = s.h or self.cl.sample_time
         n_m = int(round(age / h)) if h > 0.0 else 0
-        d = s["d_T"]
+        d = s.d_T
         t_m = t - age
         rest = age - n_m * h  # a measurement age that is not whole samples
         if rest > 0.0:
@@ -292,29 +339,29 @@ class ClosedLoop12Controller(SampledController):
         history that the engine torque the transmission applied (measured
         T_E) matches best, scored with forgetting while the commands vary."""
         s = self.s
-        h = s["h"] or self.cl.sample_time
+        h = s.h or self.cl.sample_time
         T_E = meas.get("T_E")
-        hist = s["hist"]
+        hist = s.hist
         if T_E is None or h <= 0.0 or len(hist) < 5:
             return
         n_m = int(round(age / h))
         if max(hist[-5:]) - min(hist[-5:]) < 1.0:
             return  # constant commands: any delay fits
-        sc = s["delay_score"]
+        sc = s.delay_score
         for d in range(len(sc)):
             j = n_m + 1 + d
             if j <= len(hist):
                 sc[d] = 0.8 * sc[d] + 0.2 * abs(float(T_E) - hist[-j])
         best = min(range(len(sc)), key=lambda d: (sc[d], d))
-        if best != s["d_T"] and sc[best] < 0.5 * sc[s["d_T"]]:
+        if best != s.d_T and sc[best] < 0.5 * sc[s.d_T]:
             if best:
                 self._warn(t, f"the engine torque arrives {best} sample(s) "
                            "after its command: predicting over that delay")
-            s["d_T"] = best
+            s.d_T = best
 
     def _warn(self, t, msg):
-        self.s["warn"].append(f"t = {t:.4f} s: {msg}")
-        self.s["log"].append((t, "warning"))
+        self.s.warn.append(f"t = {t:.4f} s: {msg}")
+        self.s.log.append((t, "warning"))
 
     def _start_inertia_phase(self, t, m):
         """t1: the C1 sprag lets go; the inertia-phase trajectory (4.1.2.13-19,
@@ -322,15 +369,15 @@ class ClosedLoop12Controller(SampledController):
         effect (not from a difference of samples)."""
         s, md = self.s, self.model
         T_SDm, dT_SDm, d2m = self.desired_T_S(t)
-        dw_T1 = self._rates(m, s["T_eng"], s["T_C2"])[0]  # eq. 4.1.1.13, still 1st gear
+        dw_T1 = self._rates(m, s.T_eng, s.T_C2)[0]  # eq. 4.1.1.13, still 1st gear
         dw_t1 = m["w_T"] - md.G_2 * m["w_CR"]
         ddw_t1 = (1 - md.G_2 / md.G_1) * dw_T1
         if dw_t1 <= 0.0:
             self._warn(t, f"turbine already at its 2nd-gear speed at t1 (dw_t = {dw_t1:.3g} "
                           "rad/s): C2 to line pressure, engine torque held")
-            s.update(phase=NONE, done=True, t1=t, t_f=t, T_hold=s["T_eng"])
-            s["log"].append((t, "torque_phase_end"))
-            s["log"].append((t, "end"))
+            s.update(phase=NONE, done=True, t1=t, t_f=t, T_hold=s.T_eng)
+            s.log.append((t, "torque_phase_end"))
+            s.log.append((t, "end"))
             return
         try:
             phi, delta, A = solve_phase(dw_t1, ddw_t1, self.cl.shift_time)
@@ -342,7 +389,7 @@ class ClosedLoop12Controller(SampledController):
                  T=T, phi=phi, delta=delta, A=A, int_e2=0.0,
                  state_t1={"w_T": m["w_T"], "w_CR": m["w_CR"], "T_S": m["T_S"],
                            "dT_S": m["dT_S"], "w_V": m["w_V"]})
-        s["log"].append((t, "torque_phase_end"))
+        s.log.append((t, "torque_phase_end"))
 
     def step(self, t: float, meas: dict, age: float = 0.0) -> dict:
         """Decide at t from ``meas`` taken ``age`` seconds earlier (carried
@@ -360,54 +407,54 @@ class ClosedLoop12Controller(SampledController):
              "slip_C2": finite("slip_C2", meas["slip_C2"]),
              "w_V": float(meas.get("wheel_speed", math.nan))}
         s = self.s
-        s["warn"] = []
-        if s["t_last"] is not None:
-            s["h"] = t - s["t_last"]
+        s.warn = []
+        if s.t_last is not None:
+            s.h = t - s.t_last
         self._estimate_delay(t, meas, age)
-        m_now = self._predict(m, t, age) if (age > 0.0 or s["d_T"]) else m
-        m_lead = self._predict(m, t, age, s["d_T"]) if s["d_T"] else m_now
+        m_now = self._predict(m, t, age) if (age > 0.0 or s.d_T) else m
+        m_lead = self._predict(m, t, age, s.d_T) if s.d_T else m_now
         m = m_now
-        if s["t_last"] is not None:
-            if s["phase"] == INERTIA_PHASE:
-                s["int_e2"] += s["e2_last"] * (t - s["t_last"])
+        if s.t_last is not None:
+            if s.phase == INERTIA_PHASE:
+                s.int_e2 += s.e2_last * (t - s.t_last)
         self._update_friction_estimate(meas, float(meas["slip_C2"]), age)
-        if s["phase"] == NONE and not s["done"]:
+        if s.phase == NONE and not s.done:
             s.update(phase=TORQUE_PHASE, t0=t, T_S0=m["T_S"], dT_S0=m["dT_S"])
-            s["log"].append((t, "command"))
+            s.log.append((t, "command"))
         dw_tD = e2 = 0.0
         T_C2 = None
-        if s["phase"] == TORQUE_PHASE:
+        if s.phase == TORQUE_PHASE:
             T_eng, T_C2, T_SD, e1 = self._first_gear(t, m)
-            if s["d_T"]:  # the engine torque acts d_T samples from now
-                T_eng = self._first_gear(t + s["d_T"] * (s["h"] or 0.0), m_lead)[0]
-            measured_release = t > s["t0"] and not meas.get("locked_C1", True)
+            if s.d_T:  # the engine torque acts d_T samples from now
+                T_eng = self._first_gear(t + s.d_T * (s.h or 0.0), m_lead)[0]
+            measured_release = t > s.t0 and not meas.get("locked_C1", True)
             if self._rt_C1(T_eng, T_C2, m["T_S"]) <= 0.0 or measured_release:
                 self._start_inertia_phase(t, m)
-        if s["phase"] == INERTIA_PHASE:
-            theta = math.pi * (t - s["t1"]) / s["delta"] + s["phi"]
+        if s.phase == INERTIA_PHASE:
+            theta = math.pi * (t - s.t1) / s.delta + s.phi
             if theta >= math.pi:
-                s.update(phase=NONE, done=True, t_f=t, T_hold=s["T_eng"])
-                s["log"].append((t, "end"))
+                s.update(phase=NONE, done=True, t_f=t, T_hold=s.T_eng)
+                s.log.append((t, "end"))
             else:
                 T_eng, T_C2, T_SD, e1, dw_tD, e2 = self._inertia(t, m)
-        if s["phase"] == NONE:  # after the shift: engine torque held, C2 at line pressure
-            T_eng, T_C2 = s["T_hold"], None
+        if s.phase == NONE:  # after the shift: engine torque held, C2 at line pressure
+            T_eng, T_C2 = s.T_hold, None
             T_SD, e1 = m["T_S"], 0.0
         p = {n: 0.0 for n in ELEMENTS}
         p.update(C1=self.p_line, B12=self.p_line, LU=self.cl.p_LU)
-        _, rate, acc = self.desired_dw_t(t) if s["phase"] == INERTIA_PHASE else (0, 0, 0)
+        _, rate, acc = self.desired_dw_t(t) if s.phase == INERTIA_PHASE else (0, 0, 0)
         p["C2"] = (self.p_line if T_C2 is None
                    else self._pressure(T_C2, m["slip_C2"], rate, acc))
         if not (math.isfinite(T_eng) and math.isfinite(p["C2"])):
             self._warn(t, f"non-finite command (T_eng {T_eng!r}, p_C2 {p['C2']!r}): the last "
                           "commands are kept")
-            T_eng, p["C2"], T_C2 = s["T_eng"], s["p_prev"], s["T_C2"]
-        s["T_eng"], s["T_C2"] = T_eng, (T_C2 if T_C2 is not None else s["T_C2"])
-        s["hist"] = (s["hist"] + [T_eng])[-8:]
-        s["t_last"], s["e2_last"] = t, e2
-        s["p_prev2"], s["p_prev"] = s["p_prev"], p["C2"]
-        return {"throttle": self.throttle, "pressures": p, "shift_phase": s["phase"],
-                "gear_command": 2 if s["done"] else 1, "torque_request": T_eng,
+            T_eng, p["C2"], T_C2 = s.T_eng, s.p_prev, s.T_C2
+        s.T_eng, s.T_C2 = T_eng, (T_C2 if T_C2 is not None else s.T_C2)
+        s.hist = (s.hist + [T_eng])[-8:]
+        s.t_last, s.e2_last = t, e2
+        s.p_prev2, s.p_prev = s.p_prev, p["C2"]
+        return {"throttle": self.throttle, "pressures": p, "shift_phase": s.phase,
+                "gear_command": 2 if s.done else 1, "torque_request": T_eng,
                 "torque_request_active": True, "T_SD": T_SD, "dw_tD": dw_tD,
                 "eps1": e1, "eps2": e2}
 
@@ -420,17 +467,37 @@ class ClosedLoop12Controller(SampledController):
         m = {"T_S": meas["shaft_torque"], "dT_S": meas["shaft_torque_rate"],
              "dw_V": meas["vehicle_acceleration"] / self.r, "w_T": meas["turbine_speed"],
              "w_CR": meas["w_CR"], "slip_C2": meas["slip_C2"]}
-        if s["phase"] == TORQUE_PHASE:
+        if s.phase == TORQUE_PHASE:
             T_eng, T_C2, _, _ = self._first_gear(t, m)
-        elif s["phase"] == INERTIA_PHASE:
+        elif s.phase == INERTIA_PHASE:
             T_eng, T_C2 = self._inertia(t, m)[:2]
         else:
-            return s["T_hold"], self.p_line
+            return s.T_hold, self.p_line
         return T_eng, self._pressure(T_C2, m["slip_C2"])  # sample time 0: mu at the slip
 
+    # a decision works on a copy of the typed state (no dict round trip)
+    def decide(self, t: float, meas: dict, age: float = 0.0, state=None):
+        saved = self.s
+        self.s = (saved if state is None else state).copy()
+        try:
+            cmd = self.step(t, meas, age)
+            return cmd, self.s
+        finally:
+            self.s = saved
+
+    def commit(self, state):
+        self.s = state.copy()
+
+    @staticmethod
+    def warnings(state) -> list:
+        return list(state.warn)
+
     def get_state(self) -> dict:
-        return copy.deepcopy(self.s)
+        """The state as plain data (an FMU state serializes it)."""
+        return asdict(self.s)
 
     def set_state(self, st: dict):
-        self.s = copy.deepcopy(st)
-        self.s["log"] = [tuple(e) for e in self.s["log"]]
+        s = SlidingModeState()
+        s.update(**copy.deepcopy(dict(st)))
+        s.log = [tuple(e) for e in s.log]
+        self.s = s
