@@ -100,26 +100,11 @@ def test_step_size(params, h):
 
 def test_non_finite_state_is_an_error_not_a_quiet_nan(params):
     """A runaway that produces a non-finite state stops with an error."""
-    from hm440.integrate import IntegrationError, hybrid_step
+    from hm440.integrate import Continuous, IntegrationError, hybrid_step
 
-    class Runaway:
+    class Runaway(Continuous):
         def derivatives(self, t, x, mode):
             return [x[0] ** 2 * 1e300]
-
-        def select_mode(self, t, x, mode):
-            return None
-
-        def guards(self, t, x, mode):
-            return {}
-
-        def guard_values(self, t, x, mode, keys):
-            return {}
-
-        def on_event(self, t, x, mode, keys):
-            return x, mode
-
-        def after_step(self, t, x, mode):
-            pass
 
     with pytest.raises(IntegrationError, match="non-finite"):
         hybrid_step(Runaway(), 0.0, [1e10], None, 1e-3)

@@ -44,6 +44,26 @@ class HybridSystem(Protocol):
         """Bookkeeping at each (sub)step end."""
 
 
+class Continuous:
+    """The discrete half of :class:`HybridSystem` for a system without modes
+    or events (the engine alone): mode None, no guards."""
+
+    def select_mode(self, t, x, mode):
+        return None
+
+    def guards(self, t, x, mode):
+        return {}
+
+    def guard_values(self, t, x, mode, keys):
+        return {}
+
+    def on_event(self, t, x, mode, keys):
+        return x, mode
+
+    def after_step(self, t, x, mode):
+        pass
+
+
 class IntegrationError(RuntimeError):
     """The step could not be completed (non-finite state, event storm)."""
 

@@ -3,11 +3,12 @@ from __future__ import annotations
 
 from ..params import DEFAULT, HM440, START_ENGINE_SPEED
 from ..physics.checks import finite, in_range, nonnegative
+from ..integrate import Continuous
 from .base import Hybrid
 from .engine_core import EngineCore
 
 
-class EngineModel(Hybrid, EngineCore):
+class EngineModel(Hybrid, EngineCore, Continuous):
     """Engine alone: state manifold pressure P_m, the request lag and the
     work delivered at the crank, int T_E w_E dt.  Input speed over a step:
     ramped from the step start with the engine acceleration when one is given
@@ -49,18 +50,6 @@ class EngineModel(Hybrid, EngineCore):
         u = self.eng.idle_opening(x[3], N, self.throttle)
         return [self.eng.dP_m(max(x[0], 0.0), self.throttle, N, u),
                 self._lag_rate(x[1]), T_E * N, self.eng.idle_rate(x[3], N, self.throttle)]
-
-    def select_mode(self, t, x, mode):
-        return None
-
-    def guards(self, t, x, mode):
-        return {}
-
-    def guard_values(self, t, x, mode, keys):
-        return {}
-
-    def on_event(self, t, x, mode, keys):
-        return x, mode
 
     def after_step(self, t, x, mode):
         self._record(t, x[0], self.speed_at(t))
