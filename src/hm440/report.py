@@ -9,8 +9,11 @@ import json
 import pathlib
 import time
 
+import numpy as np
+from fmpy.validation import validate_fmu
+
 from . import __version__
-from .analysis import Run, metrics
+from .analysis import Run, closed_loop_metrics, jerk, metrics
 from .core_tables import markdown as core_markdown
 from .params import DEFAULT, RPM
 from .plots import open_loop_figures
@@ -142,12 +145,137 @@ def _cosim_table(ref_m, cs_m, label) -> str:
     return "\n".join(lines) + "\n"
 
 
-def reproduce(out: pathlib.Path, short: bool = False) -> int:
-    import numpy as np
-    from fmpy.validation import validate_fmu
+#: the report's fixed text, by section (str.format templates)
+TEMPLATES = {
+    "header": (
+        "# HM440 reproduction report\n\n"
+        "hm440 {version}; generated in {seconds:.0f} s{shortened}.  Thesis: *Modelling and "
+        "Control of an Automatic Transmission* (Hydramatic 440).  Rows marked **no** miss the "
+        "thesis value by more than the test tolerance; the reason follows the table.\n\n"),
+    "fmus": "## FMUs and SSP (`fmus/`, `HM440.ssp`)\n\n{table}",
+    "core": "\n## Physics core (chapter 2, section 3.1, section 4.1 coefficients)\n\n{table}",
+    "open_loop": (
+        "\n## Open-loop 1-4 upshifts (chapter 3), reference run\n\n"
+        "Scenario: rest, 800 rpm, C1+B12, 12 deg for 3 s then 70 deg, upshifts at 32.3, "
+        "52.8, 70.5 mph; h = 1 ms; {n_rows} rows in `open_loop_reference.csv`.\n\n"
+        "{claims}"
+        "\n### Shift metrics (metrics.json)\n\n"
+        "| shift | command (s) | torque phase end (s) | end (s) | E (kJ) | v at command (mph) |"
+        " w_T at end (rpm) | T_S at end (N.m) | T_S peak (N.m) |\n"
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|\n"
+        "{shifts}"
+        "\n### Co-simulation (four FMUs, `SystemStructure.ssd`, our master) against the "
+        "reference\n\n{cosim}"),
+    "shift_row": (
+        "| {shift} | {command_time:.3f} | {torque_phase_end_time:.3f} | {end_time:.3f} | "
+        "{E_kJ:.2f} | {vehicle_speed_mph_at_command:.2f} | {turbine_speed_rpm_at_end:.0f} | "
+        "{shaft_torque_at_end_Nm:.0f} | {shaft_torque_peak_Nm:.0f} |\n"),
+    "rms": "\nRMS T_S difference over the run: {rms:.2f} N.m, {pct:.3f} % of its {peak:.0f} N.m "
+           "peak.\n",
+    "masters": "\n### The same SSPs in other masters and at 2 ms\n\n{table}",
+    "closed_loop": (
+        "\n## Closed-loop 1-2 shift (chapter 4)\n\n"
+        "Start from Table 4.2.1 (w_CR, T_S, dT_S honoured; w_V and w_T derived), converter "
+        "locked.  Reference: the control law evaluated continuously, lambda = eta = 0 as in "
+        "the thesis.  Co-simulation: `ClosedLoop12.ssd`, the Controller FMU sampled at 1 ms "
+        "with robustness terms (docs/modelling.md).\n\n"
+        "{claims}"
+        "\nLargest tracking errors: reference |eps1| {r_eps1:.3f} N.m ({r_eps1_pct:.3f} % of "
+        "T_S), |eps2| {r_eps2:.4f} rad/s; co-simulation {c_eps1:.3f} N.m ({c_eps1_pct:.3f} %), "
+        "{c_eps2:.4f} rad/s (the tests' limits: |eps1| 0.25 % of T_S for both, |eps2| 0.01 "
+        "rad/s for the reference and 0.05 rad/s sampled).\n\n"
+        "### Open versus closed loop\n\n{comparison}"),
+    "comparison": (
+        "| | open loop (reference) | closed loop (reference) | closed loop (co-simulation) |\n"
+        "|---|---:|---:|---:|\n"
+        "| shift time, command to end (s) | {ol_time:.3f} | {cl_time:.3f} | {cs_time:.3f} |\n"
+        "| C2 clutch energy over the shift (kJ) | {ol_E:.2f} | {cl_E:.2f} | {cs_E:.2f} |\n"
+        "| T_S peak-to-peak, 0.5 s after the end (N.m) | {ol_ptp:.0f} | {cl_ptp:.1f} | "
+        "{cs_ptp:.1f} |\n"
+        "| largest T_S in the shift and 1 s after (N.m) | {ol_peak:.0f} | {cl_peak:.0f} | "
+        "{cs_peak:.0f} |\n"
+        "| largest jerk magnitude (m/s^3) | {ol_jerk:.1f} | {cl_jerk:.1f} | {cs_jerk:.1f} |\n"),
+    "figures": "\n## Figures\n\n{items}\n",
+}
 
-    from .analysis import closed_loop_metrics, jerk
+
+def fmu_section(fmus) -> str:
+    """The FMUs' sizes and fmpy validation, the SSP files' XSD validity."""
     from .cosim import ssp
+
+    fmu_lines = []
+    for f in fmus:
+        problems = validate_fmu(str(f))
+        fmu_lines.append(f"| `{f.name}` | {f.stat().st_size // 1024} KiB | "
+                         + ("no problem" if not problems else "; ".join(problems)) + " |")
+    ssd_lines = [f"| `{rel}` | " + ("valid" if not ssp.validate(data, rel[-3:]) else "INVALID")
+                 + " |" for rel, data in ssp.source_files().items()]
+    table = ("| FMU | size | fmpy validate |\n|---|---:|---|\n" + "\n".join(fmu_lines)
+             + "\n\n| SSP file | SSP 1.0 XSD |\n|---|---|\n" + "\n".join(ssd_lines) + "\n")
+    return TEMPLATES["fmus"].format(table=table)
+
+
+def open_loop_section(run: Run, n_rows: int, m: dict, cosim_text: str) -> str:
+    """Chapter 3: the claims, the shift metrics, the co-simulation."""
+    shifts = "".join(TEMPLATES["shift_row"].format(E_kJ=x["clutch_energy_J"] / 1e3, **x)
+                     for x in m["shifts"])
+    return TEMPLATES["open_loop"].format(n_rows=n_rows, claims=rows_markdown(open_loop_rows(run, m)),
+                                         shifts=shifts, cosim=cosim_text)
+
+
+def cosim_section(run: Run, m: dict, cs: Run, mcs: dict, any_master) -> tuple[str, float]:
+    """The co-simulation against the reference, the other masters; and the
+    RMS T_S difference."""
+    from .cosim import masters
+
+    n = min(len(cs.t), len(run.t))
+    d = cs["transmission.shaft_torque"][:n] - run["transmission.shaft_torque"][:n]
+    rms = float(np.sqrt(np.mean(d * d)))
+    peak = float(np.max(np.abs(run["transmission.shaft_torque"][:n])))
+    text = (_cosim_table(m, mcs, "co-simulation")
+            + TEMPLATES["rms"].format(rms=rms, pct=100 * rms / peak, peak=peak)
+            + TEMPLATES["masters"].format(table=masters.markdown(any_master)))
+    return text, rms
+
+
+def comparison_table(run: Run, s12: dict, cl: Run, mcl: dict, kcs: Run, mkc: dict) -> str:
+    """Open versus closed loop: shift time, C2 energy, T_S after the shift, jerk."""
+    ot = run.t
+    after = (ot >= s12["end_time"]) & (ot <= s12["end_time"] + 0.5)
+    win = (ot >= s12["command_time"]) & (ot <= s12["end_time"] + 1.0)
+
+    def energy(r, mm):
+        return (r.at("transmission.E_C2", mm["t_lock_C2"]) - r.at("transmission.E_C2", mm["t0"])) / 1e3
+
+    return TEMPLATES["comparison"].format(
+        ol_time=s12["end_time"] - s12["command_time"], cl_time=mcl["t_end"] - mcl["t0"],
+        cs_time=mkc["t_end"] - mkc["t0"],
+        ol_E=s12["clutch_energy_J"] / 1e3, cl_E=energy(cl, mcl), cs_E=energy(kcs, mkc),
+        ol_ptp=np.ptp(run["transmission.shaft_torque"][after]),
+        cl_ptp=mcl["T_S_peak_to_peak_after_Nm"], cs_ptp=mkc["T_S_peak_to_peak_after_Nm"],
+        ol_peak=run["transmission.shaft_torque"][win].max(),
+        cl_peak=cl["transmission.shaft_torque"].max(), cs_peak=kcs["transmission.shaft_torque"].max(),
+        ol_jerk=np.abs(jerk(run)[win]).max(), cl_jerk=np.abs(jerk(cl)).max(),
+        cs_jerk=np.abs(jerk(kcs)).max())
+
+
+def closed_loop_section(mcl: dict, mkc: dict, comparison: str) -> str:
+    """Chapter 4: the claims for the reference and the co-simulation, the
+    tracking errors, open versus closed loop."""
+    return TEMPLATES["closed_loop"].format(
+        claims=rows_markdown(closed_loop_rows(mcl, "reference")
+                             + closed_loop_rows(mkc, "co-simulation")),
+        r_eps1=mcl["max_abs_eps1_Nm"], r_eps1_pct=100 * mcl["max_abs_eps1_rel"],
+        r_eps2=mcl["max_abs_eps2_rad_s"], c_eps1=mkc["max_abs_eps1_Nm"],
+        c_eps1_pct=100 * mkc["max_abs_eps1_rel"], c_eps2=mkc["max_abs_eps2_rad_s"],
+        comparison=comparison)
+
+
+def reproduce(out: pathlib.Path, short: bool = False) -> int:
+    """The whole reproduction into ``out``: FMUs and SSPs, the reference and
+    co-simulated runs of chapters 3 and 4 (and the other masters), the CSVs,
+    metrics.json, the figures and report.md."""
+    from .cosim import masters, ssp
     from .cosim.master import simulate
     from .fmu.build import ROOT, build_all
     from .plots import closed_loop_figures
@@ -163,16 +291,8 @@ def reproduce(out: pathlib.Path, short: bool = False) -> int:
 
     step(1, "building and validating the FMUs and the SSP")
     fmus = build_all(out / "fmus", progress=lambda m: print("   " + m, flush=True))
-    fmu_lines = []
-    for f in fmus:
-        problems = validate_fmu(str(f))
-        fmu_lines.append(f"| `{f.name}` | {f.stat().st_size // 1024} KiB | "
-                         + ("no problem" if not problems else "; ".join(problems)) + " |")
+    fmu_text = fmu_section(fmus)
     pkg, pkg_closed = ssp.package_all(out, ROOT / "ssp", out / "fmus")
-    ssd_lines = [f"| `{rel}` | " + ("valid" if not ssp.validate(data, rel[-3:]) else "INVALID")
-                 + " |" for rel, data in ssp.source_files().items()]
-    fmu_table = ("| FMU | size | fmpy validate |\n|---|---:|---|\n" + "\n".join(fmu_lines)
-                 + "\n\n| SSP file | SSP 1.0 XSD |\n|---|---|\n" + "\n".join(ssd_lines) + "\n")
     step(2, "physics core tables")
     core = core_markdown(DEFAULT)
     step(3, "open-loop reference run (chapter 3)" + (", to 8 s" if short else ""))
@@ -187,20 +307,11 @@ def reproduce(out: pathlib.Path, short: bool = False) -> int:
     write_csv(out / "open_loop_cosim.csv", cc, cr)
     cs = Run(cc, cr)
     mcs = metrics(cs)
-    n = min(len(cs.t), len(run.t))
-    d = cs["transmission.shaft_torque"][:n] - run["transmission.shaft_torque"][:n]
-    rms = float(np.sqrt(np.mean(d * d)))
-    peak = float(np.max(np.abs(run["transmission.shaft_torque"][:n])))
-    cosim_text = (_cosim_table(m, mcs, "co-simulation")
-                  + f"\nRMS T_S difference over the run: {rms:.2f} N.m, {100 * rms / peak:.3f} % "
-                  f"of its {peak:.0f} N.m peak.\n")
-    from .cosim import masters
-
-    chosen = masters.MASTERS if not short else [m for m in masters.MASTERS if m[0] == "ours, Jacobi"]
+    chosen = masters.MASTERS if not short else [x for x in masters.MASTERS
+                                                if x[0] == "ours, Jacobi"]
     any_master = masters.compare(pkg, pkg_closed, run, m, chosen,
                                  progress=lambda name: print(f"      {name}", flush=True))
-    cosim_text += ("\n### The same SSPs in other masters and at 2 ms\n\n"
-                   + masters.markdown(any_master))
+    cosim_text, rms = cosim_section(run, m, cs, mcs, any_master)
     step(5, "closed-loop 1-2 shift (chapter 4): reference and co-simulation")
     clc, clr, clst = closed_loop(DEFAULT)
     write_csv(out / "closed_loop_reference.csv", clc, clr)
@@ -220,65 +331,14 @@ def reproduce(out: pathlib.Path, short: bool = False) -> int:
                             "rms_shaft_torque_difference_Nm": rms}
     m["masters"] = any_master
     (out / "metrics.json").write_text(json.dumps(m, indent=2))
-    ol_rows = open_loop_rows(run, m)
-    s12 = m["shifts"][0]
-    ot = run.t
-    after = (ot >= s12["end_time"]) & (ot <= s12["end_time"] + 0.5)
-    win_ol = (ot >= s12["command_time"]) & (ot <= s12["end_time"] + 1.0)
-    comp = (
-        "| | open loop (reference) | closed loop (reference) | closed loop (co-simulation) |\n"
-        "|---|---:|---:|---:|\n"
-        f"| shift time, command to end (s) | {s12['end_time'] - s12['command_time']:.3f} | "
-        f"{mcl['t_end'] - mcl['t0']:.3f} | {mkc['t_end'] - mkc['t0']:.3f} |\n"
-        f"| C2 clutch energy over the shift (kJ) | {s12['clutch_energy_J'] / 1e3:.2f} | "
-        f"{(cl.at('transmission.E_C2', mcl['t_lock_C2']) - cl.at('transmission.E_C2', mcl['t0'])) / 1e3:.2f} | "
-        f"{(kcs.at('transmission.E_C2', mkc['t_lock_C2']) - kcs.at('transmission.E_C2', mkc['t0'])) / 1e3:.2f} |\n"
-        f"| T_S peak-to-peak, 0.5 s after the end (N.m) | "
-        f"{np.ptp(run['transmission.shaft_torque'][after]):.0f} | "
-        f"{mcl['T_S_peak_to_peak_after_Nm']:.1f} | {mkc['T_S_peak_to_peak_after_Nm']:.1f} |\n"
-        f"| largest T_S in the shift and 1 s after (N.m) | "
-        f"{run['transmission.shaft_torque'][win_ol].max():.0f} | "
-        f"{cl['transmission.shaft_torque'].max():.0f} | {kcs['transmission.shaft_torque'].max():.0f} |\n"
-        f"| largest jerk magnitude (m/s^3) | {np.abs(jerk(run)[win_ol]).max():.1f} | "
-        f"{np.abs(jerk(cl)).max():.1f} | {np.abs(jerk(kcs)).max():.1f} |\n")
-    fig_list = "\n".join(f"* [{f.name}](figures/{f.name})" for f in figs)
-    text = (
-        "# HM440 reproduction report\n\n"
-        f"hm440 {__version__}; generated in {time.time() - t_start:.0f} s"
-        + (" (shortened scenario)" if short else "") + ".  Thesis: *Modelling and Control of "
-        "an Automatic Transmission* (Hydramatic 440).  Rows marked **no** miss the thesis "
-        "value by more than the test tolerance; the reason follows the table.\n\n"
-        "## FMUs and SSP (`fmus/`, `HM440.ssp`)\n\n" + fmu_table +
-        "\n## Physics core (chapter 2, section 3.1, section 4.1 coefficients)\n\n" + core +
-        "\n## Open-loop 1-4 upshifts (chapter 3), reference run\n\n"
-        f"Scenario: rest, 800 rpm, C1+B12, 12 deg for 3 s then 70 deg, upshifts at 32.3, "
-        f"52.8, 70.5 mph; h = 1 ms; {len(rows)} rows in `open_loop_reference.csv`.\n\n"
-        + rows_markdown(ol_rows) +
-        "\n### Shift metrics (metrics.json)\n\n"
-        "| shift | command (s) | torque phase end (s) | end (s) | E (kJ) | v at command (mph) |"
-        " w_T at end (rpm) | T_S at end (N.m) | T_S peak (N.m) |\n"
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|\n"
-        + "".join(f"| {x['shift']} | {x['command_time']:.3f} | {x['torque_phase_end_time']:.3f} | "
-                  f"{x['end_time']:.3f} | {x['clutch_energy_J'] / 1e3:.2f} | "
-                  f"{x['vehicle_speed_mph_at_command']:.2f} | {x['turbine_speed_rpm_at_end']:.0f} | "
-                  f"{x['shaft_torque_at_end_Nm']:.0f} | {x['shaft_torque_peak_Nm']:.0f} |\n"
-                  for x in m["shifts"])
-        + "\n### Co-simulation (four FMUs, `SystemStructure.ssd`, our master) against the "
-          "reference\n\n" + cosim_text +
-        "\n## Closed-loop 1-2 shift (chapter 4)\n\n"
-        "Start from Table 4.2.1 (w_CR, T_S, dT_S honoured; w_V and w_T derived), converter "
-        "locked.  Reference: the control law evaluated continuously, lambda = eta = 0 as in "
-        "the thesis.  Co-simulation: `ClosedLoop12.ssd`, the Controller FMU sampled at 1 ms "
-        "with robustness terms (docs/modelling.md).\n\n"
-        + rows_markdown(closed_loop_rows(mcl, "reference") + closed_loop_rows(mkc, "co-simulation"))
-        + f"\nLargest tracking errors: reference |eps1| {mcl['max_abs_eps1_Nm']:.3f} N.m "
-          f"({100 * mcl['max_abs_eps1_rel']:.3f} % of T_S), |eps2| {mcl['max_abs_eps2_rad_s']:.4f} "
-          f"rad/s; co-simulation {mkc['max_abs_eps1_Nm']:.3f} N.m "
-          f"({100 * mkc['max_abs_eps1_rel']:.3f} %), {mkc['max_abs_eps2_rad_s']:.4f} rad/s "
-          "(the tests' limits: |eps1| 0.25 % of T_S for both, |eps2| 0.01 rad/s for the "
-          "reference and 0.05 rad/s sampled).\n\n"
-        "### Open versus closed loop\n\n" + comp +
-        "\n## Figures\n\n" + fig_list + "\n")
+    text = (TEMPLATES["header"].format(version=__version__, seconds=time.time() - t_start,
+                                       shortened=" (shortened scenario)" if short else "")
+            + fmu_text + TEMPLATES["core"].format(table=core)
+            + open_loop_section(run, len(rows), m, cosim_text)
+            + closed_loop_section(mcl, mkc, comparison_table(run, m["shifts"][0], cl, mcl,
+                                                             kcs, mkc))
+            + TEMPLATES["figures"].format(items="\n".join(f"* [{f.name}](figures/{f.name})"
+                                                          for f in figs)))
     (out / "report.md").write_text(text)
     print(text)
     print(f"wrote {out / 'report.md'}, {out / 'metrics.json'}, {len(figs)} figures "
