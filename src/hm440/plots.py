@@ -2,13 +2,10 @@
 text; these show our runs with the same quantities and units)."""
 from __future__ import annotations
 
-import math
 import pathlib
 
-
 from .analysis import Run, jerk
-
-RPM_PER_RADS = 60.0 / (2.0 * math.pi)
+from .params import RPM
 
 
 def _plt():
@@ -38,8 +35,48 @@ def _save(fig, path):
     return path
 
 
+#: Figures 3.2-3.6, the 1-4 run: (file, title, y label, [(label, column, scale)])
+RUN_FIGURES = [
+    ("fig_3_2_speeds.png", "Figure 3.2: engine and turbine speed", "speed (rpm)",
+     [("engine (pump)", "transmission.engine_speed", 1 / RPM),
+      ("turbine", "transmission.turbine_speed", 1 / RPM)]),
+    ("fig_3_3_engine_pump_torque.png", "Figure 3.3: engine and pump torque", "torque (N.m)",
+     [("engine", "engine.engine_torque", 1.0), ("pump", "transmission.pump_torque", 1.0)]),
+    ("fig_3_4_pump_turbine_torque.png", "Figure 3.4: pump and turbine torque", "torque (N.m)",
+     [("pump", "transmission.pump_torque", 1.0), ("turbine", "transmission.turbine_torque", 1.0)]),
+    ("fig_3_5_shaft_torque.png", "Figure 3.5: output shaft torque", "T_S (N.m)",
+     [("T_S", "transmission.shaft_torque", 1.0)]),
+    ("fig_3_6_vehicle_acceleration.png", "Figure 3.6: vehicle acceleration",
+     "acceleration (m/s^2)", [("a", "driveline.vehicle_acceleration", 1.0)]),
+]
+#: Figures 3.1.1-3.1.8, the 1-2 shift: (number, title, y label, series, file stem)
+SHIFT_FIGURES = [
+    (1, "engine and turbine speed", "speed (rpm)",
+     [("engine", "transmission.engine_speed", 1 / RPM),
+      ("turbine", "transmission.turbine_speed", 1 / RPM)], "speeds"),
+    (2, "engine and pump torque", "torque (N.m)",
+     [("engine", "engine.engine_torque", 1.0), ("pump", "transmission.pump_torque", 1.0),
+      ("turbine", "transmission.turbine_torque", 1.0)], "torques"),
+    (3, "clutch torques", "torque (N.m)",
+     [("T_C1 (input, off-going)", "transmission.T_C1", 1.0),
+      ("T_C2 (second, on-coming)", "transmission.T_C2", 1.0)], "clutch_torques"),
+    (4, "output shaft torque", "T_S (N.m)", [("T_S", "transmission.shaft_torque", 1.0)],
+     "shaft_torque"),
+    (5, "vehicle acceleration", "acceleration (m/s^2)",
+     [("a", "driveline.vehicle_acceleration", 1.0)], "acceleration"),
+    (6, "turbine speed and w_RR = 1.57 w_CR", "speed (rad/s)",
+     [("w_T", "transmission.turbine_speed", 1.0), ("w_RR", "transmission.w_RR", 1.0)],
+     "slip_c2"),
+    (7, "shaft torque rate", "dT_S/dt (N.m/s)",
+     [("dT_S/dt", "transmission.shaft_torque_rate", 1.0)], "shaft_torque_rate"),
+    (8, "shaft torque", "T_S (N.m)", [("T_S", "transmission.shaft_torque", 1.0)],
+     "shaft_torque_b"),
+]
+
+
 def open_loop_figures(run: Run, shifts: list[dict], out_dir) -> list[pathlib.Path]:
-    """Figures 3.2-3.6 (the 1-4 run) and 3.1.1-3.1.8 (the 1-2 shift)."""
+    """Figures 3.2-3.6 (the 1-4 run) and 3.1.1-3.1.8 (the 1-2 shift), from
+    RUN_FIGURES and SHIFT_FIGURES, and the 1-2 shift's jerk."""
     plt = _plt()
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -53,77 +90,31 @@ def open_loop_figures(run: Run, shifts: list[dict], out_dir) -> list[pathlib.Pat
                 if window is None or window[0] <= x <= window[1]:
                     ax.axvline(x, color="grey", ls=style, lw=0.8)
 
-    fig, ax = _fig(plt, "Figure 3.2: engine and turbine speed", "speed (rpm)")
-    ax.plot(t, run["transmission.engine_speed"] * RPM_PER_RADS, label="engine (pump)")
-    ax.plot(t, run["transmission.turbine_speed"] * RPM_PER_RADS, label="turbine")
-    marks(ax)
-    ax.legend()
-    files.append(_save(fig, out / "fig_3_2_speeds.png"))
+    def figure(path, title, ylabel, series, m=slice(None), window=None):
+        fig, ax = _fig(plt, title, ylabel)
+        for label, y in series:
+            ax.plot(t[m], y[m], label=label)
+        marks(ax, window)
+        if len(series) > 1:
+            ax.legend()
+        files.append(_save(fig, path))
 
-    fig, ax = _fig(plt, "Figure 3.3: engine and pump torque", "torque (N.m)")
-    ax.plot(t, run["engine.engine_torque"], label="engine")
-    ax.plot(t, run["transmission.pump_torque"], label="pump")
-    marks(ax)
-    ax.legend()
-    files.append(_save(fig, out / "fig_3_3_engine_pump_torque.png"))
+    def columns(series):
+        return [(label, run[col] * scale if scale != 1.0 else run[col])
+                for label, col, scale in series]
 
-    fig, ax = _fig(plt, "Figure 3.4: pump and turbine torque", "torque (N.m)")
-    ax.plot(t, run["transmission.pump_torque"], label="pump")
-    ax.plot(t, run["transmission.turbine_torque"], label="turbine")
-    marks(ax)
-    ax.legend()
-    files.append(_save(fig, out / "fig_3_4_pump_turbine_torque.png"))
-
-    fig, ax = _fig(plt, "Figure 3.5: output shaft torque", "T_S (N.m)")
-    ax.plot(t, run["transmission.shaft_torque"])
-    marks(ax)
-    files.append(_save(fig, out / "fig_3_5_shaft_torque.png"))
-
-    fig, ax = _fig(plt, "Figure 3.6: vehicle acceleration", "acceleration (m/s^2)")
-    ax.plot(t, run["driveline.vehicle_acceleration"])
-    marks(ax)
-    files.append(_save(fig, out / "fig_3_6_vehicle_acceleration.png"))
-
+    for name, title, ylabel, series in RUN_FIGURES:
+        figure(out / name, title, ylabel, columns(series))
     if not shifts:
         return files
     s = shifts[0]
     w = (s["command_time"] - 0.2, s["end_time"] + 1.0)
     m = (t >= w[0]) & (t <= w[1])
-    tt = t[m]
-
-    def detail(num, title, ylabel, series, name):
-        fig, ax = _fig(plt, f"Figure 3.1.{num}: {title} (1-2 shift)", ylabel)
-        for label, y in series:
-            ax.plot(tt, y[m], label=label)
-        marks(ax, w)
-        if len(series) > 1:
-            ax.legend()
-        files.append(_save(fig, out / f"fig_3_1_{num}_{name}.png"))
-
-    detail(1, "engine and turbine speed", "speed (rpm)",
-           [("engine", run["transmission.engine_speed"] * RPM_PER_RADS),
-            ("turbine", run["transmission.turbine_speed"] * RPM_PER_RADS)], "speeds")
-    detail(2, "engine and pump torque", "torque (N.m)",
-           [("engine", run["engine.engine_torque"]), ("pump", run["transmission.pump_torque"]),
-            ("turbine", run["transmission.turbine_torque"])], "torques")
-    detail(3, "clutch torques", "torque (N.m)",
-           [("T_C1 (input, off-going)", run["transmission.T_C1"]),
-            ("T_C2 (second, on-coming)", run["transmission.T_C2"])], "clutch_torques")
-    detail(4, "output shaft torque", "T_S (N.m)", [("T_S", run["transmission.shaft_torque"])],
-           "shaft_torque")
-    detail(5, "vehicle acceleration", "acceleration (m/s^2)",
-           [("a", run["driveline.vehicle_acceleration"])], "acceleration")
-    detail(6, "turbine speed and w_RR = 1.57 w_CR", "speed (rad/s)",
-           [("w_T", run["transmission.turbine_speed"]), ("w_RR", run["transmission.w_RR"])],
-           "slip_c2")
-    detail(7, "shaft torque rate", "dT_S/dt (N.m/s)",
-           [("dT_S/dt", run["transmission.shaft_torque_rate"])], "shaft_torque_rate")
-    detail(8, "shaft torque", "T_S (N.m)", [("T_S", run["transmission.shaft_torque"])],
-           "shaft_torque_b")
-    fig, ax = _fig(plt, "1-2 shift: vehicle jerk", "jerk (m/s^3)")
-    ax.plot(tt, jerk(run)[m])
-    marks(ax, w)
-    files.append(_save(fig, out / "fig_1_2_jerk.png"))
+    for num, title, ylabel, series, stem in SHIFT_FIGURES:
+        figure(out / f"fig_3_1_{num}_{stem}.png", f"Figure 3.1.{num}: {title} (1-2 shift)",
+               ylabel, columns(series), m, w)
+    figure(out / "fig_1_2_jerk.png", "1-2 shift: vehicle jerk", "jerk (m/s^3)",
+           [("jerk", jerk(run))], m, w)
     return files
 
 
