@@ -132,20 +132,12 @@ class TransmissionPhysics:
             return 0.0
         return math.inf if cap == 0.0 else mag / cap
 
-    def select_mode(self, w, mode: Mode, T_E: float, T_S: float, pressures: dict,
-                    pending=()) -> Mode:
-        """The consistent locked set at a step start.
-
-        A locked element stays locked while |RT| <= static capacity; a
-        slipping element at zero slip (or named in ``pending``: its slip just
-        crossed zero) is tried locked.  Elements whose test fails are
-        released one at a time, worst first, recomputing the reactions each
-        time (several elements may change at once); a released element
-        slips with the sign of its reaction torque.
-        """
+    def _candidates(self, slip, mode: Mode, pressures: dict, pending) -> list:
+        """The trial locked set of :meth:`select_mode`: one element per
+        constraint (its representative): the locked ones, and every
+        pressurized one at zero slip (or named in ``pending``) that keeps the
+        set admissible."""
         eps = self.eps
-        slip = slips(w)
-        signs = {n: s for n, s in mode.signs if abs(slip[n]) <= eps}
         # a trial set holds one element per constraint, its representative
         # (the carrier is chosen from the reaction at the end)
         trial: list = []
@@ -166,6 +158,22 @@ class TransmissionPhysics:
                 if self.solver.is_admissible(cand):
                     trial = cand
                     closed.add(key)
+        return trial
+
+    def select_mode(self, w, mode: Mode, T_E: float, T_S: float, pressures: dict,
+                    pending=()) -> Mode:
+        """The consistent locked set at a step start.
+
+        A locked element stays locked while |RT| <= static capacity; a
+        slipping element at zero slip (or named in ``pending``: its slip just
+        crossed zero) is tried locked.  Elements whose test fails are
+        released one at a time, worst first, recomputing the reactions each
+        time (several elements may change at once); a released element
+        slips with the sign of its reaction torque.
+        """
+        slip = slips(w)
+        signs = {n: s for n, s in mode.signs if abs(slip[n]) <= self.eps}
+        trial = self._candidates(slip, mode, pressures, pending)
         while True:
             trial_mode = Mode(frozenset(trial), self._directions(slip, trial, signs))
             # the reactions of the trial set: evaluate's (its kernel's), whose
