@@ -61,10 +61,7 @@ class DrivelineModel(Hybrid):
     def guards(self, t, x, mode):
         if mode:
             return {}
-        w = x[0]
-        if abs(w) <= self.phys.eps:
-            w = math.copysign(self.phys.eps, self.shaft_torque(t))
-        return {"w_V": w}
+        return {"w_V": self.phys.stop_guard(x[0], self.shaft_torque(t))}
 
     def guard_values(self, t, x, mode, keys):
         return {"w_V": x[0]}

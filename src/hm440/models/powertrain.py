@@ -101,10 +101,7 @@ class PowertrainModel(Hybrid, EngineCore):
     def guards(self, t, x, mode):
         g = self.trans.guards(x[:6], mode[0], self.pressures)
         if not mode[1]:
-            w = x[IX_WV]
-            if abs(w) <= self.drive.eps:
-                w = math.copysign(self.drive.eps, x[IX_TS])
-            g["w_V"] = w
+            g["w_V"] = self.drive.stop_guard(x[IX_WV], x[IX_TS])
         return g
 
     def guard_values(self, t, x, mode, keys):

@@ -28,6 +28,14 @@ class DrivelinePhysics:
         v_kph = abs(w_V) * self.dl.tire_radius * 3.6
         return (self.dl.load_c0 + self.dl.load_c2 * v_kph * v_kph) * self.dl.tire_radius
 
+    def stop_guard(self, w_V: float, T_S: float) -> float:
+        """The guard whose zero is the car coming to rest: w_V, or at
+        numerical zero a speed of the shaft torque's sign (so a crossing back
+        is still seen)."""
+        if abs(w_V) <= self.eps:
+            return math.copysign(self.eps, T_S)
+        return w_V
+
     def is_stuck(self, w_V: float, T_S: float, brake: float = 0.0) -> bool:
         """At rest and the shaft torque within the static road load (plus the
         service brake's torque, ours: not in the thesis)."""
