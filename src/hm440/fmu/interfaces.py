@@ -272,26 +272,25 @@ CONTROLLER = [
         "N.m" if n.startswith("T_") else _C_UNITS[n], f"measured {n}", 0.0)
     for n in _C_IN
 ] + [
-    Var("throttle", "Real", "output", "deg", "driver throttle", depends=tuple(_C_IN)),
-] + [Var(p, "Real", "output", "Pa", f"{ELEMENT_DESC[p[2:]]} pressure command",
-         depends=tuple(_C_IN)) for p in P] + [
-    Var("torque_request", "Real", "output", "N.m", "engine torque request (closed loop)",
-        depends=tuple(_C_IN)),
-    Var("torque_request_active", "Boolean", "output", "", "engine torque request active",
-        depends=tuple(_C_IN)),
-    Var("shift_phase", "Integer", "output", "", "0 none, 1 torque phase, 2 inertia phase",
-        depends=tuple(_C_IN)),
+    Var(name, typ, "output", unit, desc, depends=tuple(_C_IN))  # every decision reads them all
+    for name, typ, unit, desc in [
+        ("throttle", "Real", "deg", "driver throttle")]
+    + [(p, "Real", "Pa", f"{ELEMENT_DESC[p[2:]]} pressure command") for p in P]
+    + [("torque_request", "Real", "N.m", "engine torque request (closed loop)"),
+       ("torque_request_active", "Boolean", "", "engine torque request active"),
+       ("shift_phase", "Integer", "", "0 none, 1 torque phase, 2 inertia phase")]
+] + [
     Var("brake_torque", "Real", "output", "N.m",
         "driver's service brake command (a function of time only: no feedthrough)"),
-    Var("gear_command", "Integer", "output", "", "gear the controller is in or shifting from",
-        depends=tuple(_C_IN)),
-    Var("T_SD", "Real", "output", "N.m", "desired shaft torque (closed loop)", depends=tuple(_C_IN)),
-    Var("dw_tD", "Real", "output", "rad/s", "desired turbine speed change (closed loop)",
-        depends=tuple(_C_IN)),
-    Var("eps1", "Real", "output", "N.m", "shaft torque tracking error (closed loop)",
-        depends=tuple(_C_IN)),
-    Var("eps2", "Real", "output", "rad/s", "turbine speed tracking error (closed loop)",
-        depends=tuple(_C_IN)),
+] + [
+    Var(name, typ, "output", unit, desc, depends=tuple(_C_IN))
+    for name, typ, unit, desc in [
+        ("gear_command", "Integer", "", "gear the controller is in or shifting from"),
+        ("T_SD", "Real", "N.m", "desired shaft torque (closed loop)"),
+        ("dw_tD", "Real", "rad/s", "desired turbine speed change (closed loop)"),
+        ("eps1", "Real", "N.m", "shaft torque tracking error (closed loop)"),
+        ("eps2", "Real", "rad/s", "turbine speed tracking error (closed loop)")]
+] + [
     Var("control_mode", "Integer", "parameter", "",
         "0 open loop (chapter 3), 1 sliding-mode 1-2 shift from the start time (chapter 4)", 0),
     Var("initial_gear", "Integer", "parameter", "", "gear at start", 1),
