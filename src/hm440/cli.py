@@ -127,6 +127,20 @@ def _reproduce(args) -> int:
     return reproduce(pathlib.Path(args.out), short=args.short)
 
 
+def _sweep(args) -> int:
+    from .sweep import SpecError, run_sweep
+
+    try:
+        r = run_sweep(args.spec, args.out, scheduler=args.scheduler, workers=args.workers,
+                      csv=args.csv)
+    except (SpecError, OSError) as e:
+        print(f"hm440 sweep: {e}", file=sys.stderr)
+        return 2
+    print(f"{r['cases']} cases: {r['ran']} run, {r['skipped']} already done, {r['failed']} "
+          f"failed; {args.out}/results.parquet, summary.md, plots/ ({r['wall_s']:.0f} s)")
+    return 0
+
+
 def _tables(args) -> int:
     from .core_tables import markdown
 
@@ -255,6 +269,15 @@ def main(argv=None) -> int:
                    help="record every this many seconds (a multiple of the step; default: "
                         "every step)")
     p.set_defaults(func=_simulate)
+    p = sub.add_parser("sweep", help="a parametric study of an SSP on dask (see studies/)")
+    p.add_argument("spec", help="the study, a TOML file (hm440.sweep documents it)")
+    p.add_argument("--out", required=True, help="study folder (re-run: finished cases skipped)")
+    p.add_argument("--scheduler", default=None,
+                   help="address of a running dask scheduler (default: a LocalCluster)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="LocalCluster worker processes (default: the CPU count)")
+    p.add_argument("--csv", action="store_true", help="also write results.csv")
+    p.set_defaults(func=_sweep)
     args = ap.parse_args(argv)
     t0 = time.time()
     rc = args.func(args)

@@ -1,0 +1,466 @@
+"""Parametric studies on dask.distributed (chapter 5's robust-gain and
+actuator studies): many co-simulations of one SSD with FMU parameters
+varied, one case per task, every finished case on disk as it arrives.
+
+A study is a TOML file::
+
+    ssp = "ClosedLoop12.ssp"     # relative to the spec file, absolute, or
+                                 # "builtin:ClosedLoop12.ssp" (built into DIR/package)
+    ssd = "ClosedLoop12"         # optional: the package's default SSD
+    stop_time = 8.5              # optional: the SSD's DefaultExperiment
+    timeout = 300                # s of wall time per case (optional)
+    kind = "closed_loop"         # metrics family: closed_loop, open_loop, auto (default)
+    metrics = ["max_abs_eps1_rel", "t_end"]   # keys of metrics.json (flattened)
+
+    [sampling]
+    method = "grid"              # grid | list | lhs | monte_carlo
+    n = 16                       # cases, for lhs and monte_carlo
+    seed = 1
+
+    [parameters]                 # any FMU parameter, "component.name"
+    "transmission.friction.mu_0" = {scale = [0.9, 1.0, 1.1]}     # x nominal
+    "controller.closed_loop.eta1" = {values = [3e6, 6e6]}        # absolute
+    "transmission.inertias.I_T" = {scale_uniform = [0.95, 1.05]} # lhs / mc
+    "controller.closed_loop.phi1" = {uniform = [1e4, 3e4]}       # or normal = [m, sd]
+    # one axis for several parameters: each "also" parameter takes the same
+    # factor of its own nominal (scale kinds) or the same value
+    "transmission.friction.mu_0" = {scale = [0.9, 1.1], also = ["transmission.friction.mu_1"]}
+
+The nominal of a parameter is the SSP's bound value, else the FMU's start
+value.  Each case runs our master (:func:`hm440.cosim.master.simulate`) in a
+dask worker process; a failing case (FMU error, time-out, a worker that
+dies) is recorded with its error and the study goes on.  ``DIR`` receives
+``spec.toml`` and ``study.json`` (the spec and the package version),
+``cases/<id>.parquet`` (one row per finished case: parameters, metrics,
+status, error, wall time; written as it arrives), ``results.parquet`` (and
+``results.csv`` on request), ``summary.md`` and ``plots/``.  Running the same
+spec into the same DIR again skips the finished cases (resume).
+"""
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import pathlib
+import time
+import tomllib
+
+METHODS = ("grid", "list", "lhs", "monte_carlo")
+#: ``ssp = "builtin:ClosedLoop12.ssp"``: the package this hm440 builds, made
+#: once into DIR/package/ (so a shipped study needs nothing else)
+BUILTIN = "builtin:"
+BUILTIN_PACKAGES = ("HM440.ssp", "ClosedLoop12.ssp")
+FIXED = ("values", "scale")
+RANDOM = ("uniform", "normal", "scale_uniform")
+
+
+class SpecError(ValueError):
+    """The study spec is not usable (named in the message)."""
+
+
+# -- the spec ------------------------------------------------------------------
+def load_spec(path) -> dict:
+    """The spec as a dict with ``ssp`` resolved against the spec's folder;
+    SpecError for anything missing or malformed."""
+    path = pathlib.Path(path)
+    try:
+        spec = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as e:
+        raise SpecError(f"{path}: {e}") from None
+    spec["_text"] = path.read_text()
+    if "ssp" not in spec:
+        raise SpecError(f"{path}: no ssp = \"...\" (the package to run)")
+    if not str(spec["ssp"]).startswith(BUILTIN):
+        ssp = pathlib.Path(spec["ssp"])
+        spec["ssp"] = str(ssp if ssp.is_absolute() else (path.parent / ssp).resolve())
+    elif spec["ssp"][len(BUILTIN):] not in BUILTIN_PACKAGES:
+        raise SpecError(f"ssp {spec['ssp']!r}: the built-in packages are "
+                        + ", ".join(BUILTIN + n for n in BUILTIN_PACKAGES))
+    sampling = spec.setdefault("sampling", {})
+    method = sampling.setdefault("method", "grid")
+    if method not in METHODS:
+        raise SpecError(f"sampling.method {method!r}: one of {', '.join(METHODS)}")
+    params = spec.get("parameters") or {}
+    if not params:
+        raise SpecError(f"{path}: no [parameters] to vary")
+    for key, entry in params.items():
+        for k in (key, *entry.get("also", ())):
+            if not k.partition(".")[2]:
+                raise SpecError(f"parameter {k!r}: name it component.name")
+        unknown = set(entry) - {*FIXED, *RANDOM, "also"}
+        if unknown:
+            raise SpecError(f"parameter {key!r}: unknown {', '.join(sorted(unknown))}")
+        kinds = [k for k in (*FIXED, *RANDOM) if k in entry]
+        if len(kinds) != 1:
+            raise SpecError(f"parameter {key!r}: give exactly one of "
+                            f"{', '.join(FIXED + RANDOM)}, got {sorted(entry)}")
+        wanted = FIXED if method in ("grid", "list") else RANDOM
+        if kinds[0] not in wanted:
+            raise SpecError(f"parameter {key!r}: {kinds[0]} does not fit sampling {method!r} "
+                            f"(use {' or '.join(wanted)})")
+    if method in ("lhs", "monte_carlo") and not (isinstance(sampling.get("n"), int)
+                                                 and sampling["n"] > 0):
+        raise SpecError(f"sampling.n must be a positive integer for {method}")
+    if method == "list":
+        lengths = {len(next(iter(e.values()))) for e in params.values()}
+        if len(lengths) != 1:
+            raise SpecError(f"sampling 'list': every parameter needs as many values "
+                            f"(got lengths {sorted(lengths)})")
+    spec.setdefault("metrics", [])
+    if not spec["metrics"]:
+        raise SpecError(f"{path}: no metrics = [...] to collect (keys of metrics.json)")
+    spec.setdefault("timeout", 600.0)
+    spec.setdefault("kind", "auto")
+    if spec["kind"] not in ("auto", "closed_loop", "open_loop"):
+        raise SpecError(f"kind {spec['kind']!r}: auto, closed_loop or open_loop")
+    return spec
+
+
+def nominal_values(spec) -> dict:
+    """{parameter: nominal value} for the spec's parameters: the SSD's bound
+    value (component level, then system level), else the FMU's start."""
+    from fmpy import read_model_description
+
+    from .cosim.master import System
+
+    out = {}
+    keys = [k for key, e in spec["parameters"].items() for k in (key, *e.get("also", ()))]
+    with System(spec["ssp"], spec.get("ssd")) as system:
+        starts = {}
+        for key in keys:
+            comp, _, name = key.partition(".")
+            if comp not in system.components:
+                raise SpecError(f"parameter {key!r}: no component {comp!r} in the SSD "
+                                f"(it has {', '.join(system.components)})")
+            if comp not in starts:
+                md = read_model_description(str(system.fmu_path(comp)))
+                starts[comp] = {v.name: v for v in md.modelVariables}
+            v = starts[comp].get(name)
+            if v is None or v.causality != "parameter":
+                raise SpecError(f"parameter {key!r}: {comp} has no parameter {name!r}")
+            value = float(v.start) if v.start is not None else math.nan
+            for b in system.components[comp]["bindings"]:
+                if name in b:
+                    value = float(b[name][1])
+            for b in system.system_bindings:
+                if key in b:
+                    value = float(b[key][1])
+            out[key] = value
+    return out
+
+
+def cases(spec, nominal: dict | None = None) -> list[dict]:
+    """Every case of the study: [{parameter: value}] in a fixed order (the
+    same spec gives the same cases: seeded), with the "also" parameters of
+    each axis set alongside."""
+    nominal = nominal if nominal is not None else nominal_values(spec)
+    for key, e in spec["parameters"].items():
+        if any(k in e for k in ("scale", "scale_uniform")) and not nominal[key]:
+            raise SpecError(f"parameter {key!r}: a scale of a zero nominal; give values")
+    out = []
+    for case in _axes(spec, nominal):
+        full = dict(case)
+        for key, e in spec["parameters"].items():
+            relative = any(k in e for k in ("scale", "scale_uniform"))
+            for k in e.get("also", ()):
+                full[k] = (case[key] / nominal[key] * nominal[k]) if relative else case[key]
+        out.append(full)
+    return out
+
+
+def _axes(spec, nominal: dict) -> list[dict]:
+    """The cases' values of the spec's own parameters (its axes)."""
+    import numpy as np
+
+    params = spec["parameters"]
+    keys = list(params)
+    s = spec["sampling"]
+    method = s["method"]
+
+    def fixed(key):
+        e = params[key]
+        if "values" in e:
+            return [float(v) for v in e["values"]]
+        return [float(f) * nominal[key] for f in e["scale"]]
+
+    if method == "grid":
+        return [dict(zip(keys, combo)) for combo in itertools.product(*(fixed(k) for k in keys))]
+    if method == "list":
+        return [dict(zip(keys, combo)) for combo in zip(*(fixed(k) for k in keys))]
+    n, seed = s["n"], s.get("seed", 0)
+    if method == "lhs":
+        from scipy.stats import qmc
+
+        u = qmc.LatinHypercube(d=len(keys), seed=seed).random(n)
+    else:
+        u = np.random.default_rng(seed).random((n, len(keys)))
+    out = []
+    for row in u:
+        case = {}
+        for k, q in zip(keys, row):
+            e = params[k]
+            if "uniform" in e:
+                lo, hi = e["uniform"]
+                case[k] = lo + q * (hi - lo)
+            elif "scale_uniform" in e:
+                lo, hi = e["scale_uniform"]
+                case[k] = nominal[k] * (lo + q * (hi - lo))
+            else:
+                from scipy.stats import norm
+
+                m, sd = e["normal"]
+                case[k] = float(norm.ppf(q, loc=m, scale=sd))
+            case[k] = float(case[k])
+        out.append(case)
+    return out
+
+
+def case_id(params: dict) -> str:
+    """A stable name of a case (its parameters' values)."""
+    text = json.dumps(sorted(params.items()), separators=(",", ":"))
+    return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+# -- one case -----------------------------------------------------------------------
+def _flat(d, prefix="") -> dict:
+    out = {}
+    for k, v in d.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat(v, name + "."))
+        elif isinstance(v, list) and v and isinstance(v[0], dict) and "shift" in v[0]:
+            for s in v:  # metrics.json "shifts": by shift name
+                out.update(_flat({x: y for x, y in s.items() if x != "shift"},
+                                 f"{name}.{s['shift']}."))
+        elif isinstance(v, (int, float, bool)) or v is None:
+            out[name] = math.nan if v is None else float(v)
+    return out
+
+
+def case_metrics(cols, rows, kind: str = "auto") -> dict:
+    """metrics.json's quantities of one run, flattened ("shifts.1-2.end_time",
+    "max_abs_eps1_rel"): ``kind`` "closed_loop" (the closed-loop metrics),
+    "open_loop" (the shift metrics) or "auto" (closed loop when the
+    controller planned a T_SD)."""
+    import numpy as np
+
+    from .analysis import Run, closed_loop_metrics, metrics
+
+    run = Run(cols, rows)
+    if kind == "auto":
+        closed = "controller.T_SD" in cols and bool(np.any(run["controller.T_SD"] != 0.0))
+        kind = "closed_loop" if closed else "open_loop"
+    if kind == "closed_loop":
+        return _flat(closed_loop_metrics(run))
+    return _flat(metrics(run))
+
+
+def run_case(ssp: str, ssd: str | None, stop_time, params: dict, timeout: float,
+             metric_names=(), kind: str = "auto") -> dict:
+    """One case in this process: {parameters..., metrics..., status, error,
+    wall_s}.  Never raises for a failing simulation: the error is recorded."""
+    from .cosim.master import simulate
+
+    t0 = time.monotonic()
+    row = {"case": case_id(params), **params}
+    deadline = t0 + float(timeout)
+
+    def watch(t, n, k):
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"time-out: {timeout:g} s of wall time at t = {t:.3f} s")
+
+    try:
+        cols, rows = simulate(ssp, ssd=ssd, stop_time=stop_time, overrides=params,
+                              progress=watch)
+        got = case_metrics(cols, rows, kind)
+        names = metric_names or sorted(got)
+        missing = [m for m in names if m not in got]
+        if missing:
+            raise KeyError(f"no metric {', '.join(missing)} (have e.g. {', '.join(sorted(got)[:8])})")
+        row.update({m: got[m] for m in names})
+        row.update(status="ok", error="")
+    except Exception as e:  # recorded, the study goes on
+        row.update({m: math.nan for m in metric_names})
+        row.update(status="error", error=f"{type(e).__name__}: {e}")
+    row["wall_s"] = time.monotonic() - t0
+    return row
+
+
+# -- the study ----------------------------------------------------------------------
+def _write_row(path: pathlib.Path, row: dict):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tmp = path.with_suffix(".tmp")
+    pq.write_table(pa.Table.from_pylist([row]), tmp)
+    tmp.replace(path)  # a case file is complete or absent
+
+
+def read_results(out_dir) -> list[dict]:
+    """Every finished case in ``out_dir`` (the case files), in case-id order."""
+    import pyarrow.parquet as pq
+
+    files = sorted((pathlib.Path(out_dir) / "cases").glob("*.parquet"))
+    return [pq.read_table(f).to_pylist()[0] for f in files]
+
+
+def _prepare(spec, out: pathlib.Path):
+    """The study folder: spec.toml and study.json written, or checked against
+    the spec when resuming."""
+    from . import __version__
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "cases").mkdir(exist_ok=True)
+    stored = out / "spec.toml"
+    if stored.exists() and stored.read_text() != spec["_text"]:
+        raise SpecError(f"{out} holds another study's results (its spec.toml differs): "
+                        "use a new folder")
+    stored.write_text(spec["_text"])
+    if spec["ssp"].startswith(BUILTIN):
+        name = spec["ssp"][len(BUILTIN):]
+        pkg = out / "package" / name
+        if not pkg.exists():
+            from .cosim import ssp
+            from .fmu.build import ROOT, build_all
+
+            build_all(out / "package" / "fmus", progress=lambda *a: None)
+            ssp.package_all(out / "package", ROOT / "ssp", out / "package" / "fmus")
+        spec["ssp"] = str(pkg)
+    meta = {"hm440": __version__, "ssp": spec["ssp"], "ssd": spec.get("ssd"),
+            "spec_sha1": hashlib.sha1(spec["_text"].encode()).hexdigest()}
+    (out / "study.json").write_text(json.dumps(meta, indent=2))
+
+
+def run_sweep(spec_path, out_dir, scheduler: str | None = None, workers: int | None = None,
+              csv: bool = False, progress: bool = True, plots: bool = True) -> dict:
+    """Run (or resume) the study of ``spec_path`` into ``out_dir``: on the
+    dask scheduler at ``scheduler``, else on a LocalCluster of ``workers``
+    processes (default: the CPU count), one thread each.  Returns a summary
+    {cases, ran, skipped, failed, wall_s}."""
+    from dask.distributed import Client, LocalCluster, as_completed
+    from tqdm import tqdm
+
+    t_start = time.monotonic()
+    if workers is not None and workers < 1:
+        raise SpecError(f"workers must be at least 1, got {workers}")
+    spec = load_spec(spec_path)
+    out = pathlib.Path(out_dir)
+    _prepare(spec, out)
+    all_cases = cases(spec)
+    done = {p.stem for p in (out / "cases").glob("*.parquet")}
+    todo = [c for c in all_cases if case_id(c) not in done]
+    args = (spec["ssp"], spec.get("ssd"), spec.get("stop_time"))
+    failed = 0
+    if todo:
+        cluster = None
+        if scheduler:
+            client = Client(scheduler)
+        else:
+            import os
+
+            n = workers or os.cpu_count() or 1
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=40)
+            client = Client(cluster)
+        try:
+            futures = {client.submit(run_case, *args, c, spec["timeout"],
+                                     tuple(spec["metrics"]), spec["kind"], pure=False): c
+                       for c in todo}
+            bar = tqdm(total=len(todo), unit="case", disable=not progress)
+            for fut in as_completed(futures):
+                params = futures[fut]
+                try:
+                    row = fut.result()
+                except Exception as e:  # the worker died or the task was lost
+                    row = {"case": case_id(params), **params,
+                           **{m: math.nan for m in spec["metrics"]},
+                           "status": "error", "error": f"{type(e).__name__}: {e}",
+                           "wall_s": math.nan}
+                failed += row["status"] != "ok"
+                _write_row(out / "cases" / f"{row['case']}.parquet", row)
+                bar.update(1)
+            bar.close()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    rows = read_results(out)
+    _combine(rows, out, csv)
+    if plots:
+        study_plots(rows, list(spec["parameters"]), spec["metrics"], out / "plots")
+    (out / "summary.md").write_text(summary_markdown(rows, list(spec["parameters"]),
+                                                     spec["metrics"]))
+    return {"cases": len(all_cases), "ran": len(todo), "skipped": len(all_cases) - len(todo),
+            "failed": sum(r["status"] != "ok" for r in rows), "wall_s": time.monotonic() - t_start}
+
+
+def _combine(rows, out: pathlib.Path, csv: bool):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    if not rows:
+        return
+    table = pa.Table.from_pylist(rows)
+    pq.write_table(table, out / "results.parquet")
+    if csv:
+        import pyarrow.csv as pcsv
+
+        pcsv.write_csv(table, out / "results.csv")
+
+
+def summary_markdown(rows, params, metrics) -> str:
+    """Cases, failures, and each metric's quantiles over the study (the
+    robustness envelope)."""
+    import numpy as np
+
+    ok = [r for r in rows if r["status"] == "ok"]
+    lines = [f"# Study: {len(rows)} cases, {len(rows) - len(ok)} failed\n",
+             "Varied: " + ", ".join(f"`{p}`" for p in params) + "\n",
+             "| metric | min | 5 % | median | 95 % | max |", "|---|---:|---:|---:|---:|---:|"]
+    for m in metrics:
+        v = np.array([r[m] for r in ok], dtype=float)
+        v = v[np.isfinite(v)]
+        if v.size:
+            q = np.quantile(v, [0.0, 0.05, 0.5, 0.95, 1.0])
+            lines.append(f"| {m} | " + " | ".join(f"{x:.6g}" for x in q) + " |")
+    bad = [r for r in rows if r["status"] != "ok"]
+    if bad:
+        lines += ["", "Failed cases:", ""]
+        lines += [f"* `{r['case']}`: {r['error']}" for r in bad[:20]]
+    return "\n".join(lines) + "\n"
+
+
+def study_plots(rows, params, metrics, out_dir) -> list[pathlib.Path]:
+    """Each metric against each varied parameter (failed cases marked on
+    the axis), and the envelope: each metric's distribution over the study."""
+    import numpy as np
+
+    from .plots import _fig, _plt, _save
+
+    plt = _plt()
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = []
+    ok = [r for r in rows if r["status"] == "ok"]
+    bad = [r for r in rows if r["status"] != "ok"]
+    for m in metrics:
+        for p in params:
+            fig, ax = _fig(plt, f"{m} against {p}", m, xlabel=p)
+            ax.plot([r[p] for r in ok], [r[m] for r in ok], "o", ms=4, label="completed")
+            if bad:
+                ax.plot([r[p] for r in bad], [np.nan] * len(bad), "x")
+                for r in bad:
+                    ax.axvline(r[p], color="red", lw=0.6, alpha=0.5)
+            files.append(_save(fig, out / f"{_safe(m)}__{_safe(p)}.png"))
+        v = np.array([r[m] for r in ok], dtype=float)
+        v = v[np.isfinite(v)]
+        if v.size:
+            fig, ax = _fig(plt, f"envelope of {m} over {len(v)} cases", m, xlabel="")
+            ax.boxplot(v, whis=(5, 95))
+            files.append(_save(fig, out / f"envelope__{_safe(m)}.png"))
+    return files
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
