@@ -139,3 +139,18 @@ def test_the_shipped_studies_are_valid():
     for f in files:
         spec = sweep.load_spec(f)
         assert spec["ssp"].startswith(sweep.BUILTIN) and spec["metrics"]
+
+
+def test_small_versions_for_reproduce(tmp_path):
+    """hm440 reproduce --studies runs the shipped studies cut to 8 cases (the
+    sampled ones; a grid as it is), from the same seed."""
+    import pathlib
+
+    root = pathlib.Path(__file__).resolve().parents[1] / "studies"
+    small = sweep.load_spec(sweep.small_version(root / "robust_gains.toml", tmp_path / "rg.toml"))
+    full = sweep.load_spec(root / "robust_gains.toml")
+    assert small["sampling"]["n"] == 8 < full["sampling"]["n"]
+    assert small["sampling"]["seed"] == full["sampling"]["seed"]
+    assert small["parameters"] == full["parameters"] and small["metrics"] == full["metrics"]
+    grid = sweep.load_spec(sweep.small_version(root / "actuators.toml", tmp_path / "a.toml"))
+    assert grid["parameters"] == sweep.load_spec(root / "actuators.toml")["parameters"]

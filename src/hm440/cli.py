@@ -124,7 +124,7 @@ def _report(args) -> int:
 def _reproduce(args) -> int:
     from .report import reproduce
 
-    return reproduce(pathlib.Path(args.out), short=args.short)
+    return reproduce(pathlib.Path(args.out), short=args.short, studies=args.studies)
 
 
 def _sweep(args) -> int:
@@ -245,6 +245,8 @@ def main(argv=None) -> int:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--short", action="store_true",
                    help="shortened scenario (up to 1 s after the 1-2 shift), for tests")
+    p.add_argument("--studies", action="store_true",
+                   help="also run small versions of studies/*.toml (hm440 sweep, dask)")
     p.set_defaults(func=_reproduce)
     p = sub.add_parser("tables", help="print the physics-core comparison with the thesis")
     p.set_defaults(func=_tables)

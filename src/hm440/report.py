@@ -196,7 +196,28 @@ TEMPLATES = {
         "{cs_peak:.0f} |\n"
         "| largest jerk magnitude (m/s^3) | {ol_jerk:.1f} | {cl_jerk:.1f} | {cs_jerk:.1f} |\n"),
     "figures": "\n## Figures\n\n{items}\n",
+    "studies": ("\n## Studies (small versions of `studies/*.toml`, `hm440 reproduce --studies`)\n\n"
+                "{items}"),
+    "study": "### `{name}` ({cases} cases, {failed} failed; `studies/{name}/`)\n\n{table}\n",
 }
+
+
+def studies_section(out: pathlib.Path, workers: int | None = None) -> str:
+    """Run the shipped studies' small versions into out/studies/ (hm440.sweep)
+    and tabulate their envelopes."""
+    from .fmu.build import ROOT
+    from .sweep import read_results, run_sweep, small_version, summary_markdown, load_spec
+
+    items = []
+    for f in sorted((ROOT / "studies").glob("*.toml")):
+        small = small_version(f, out / "studies" / f"{f.stem}.toml")
+        r = run_sweep(small, out / "studies" / f.stem, workers=workers)
+        spec = load_spec(small)
+        table = summary_markdown(read_results(out / "studies" / f.stem), list(spec["parameters"]),
+                                 spec["metrics"]).split("\n", 2)[2]
+        items.append(TEMPLATES["study"].format(name=f.stem, cases=r["cases"], failed=r["failed"],
+                                               table=table))
+    return TEMPLATES["studies"].format(items="\n".join(items))
 
 
 def fmu_section(fmus) -> str:
@@ -271,10 +292,11 @@ def closed_loop_section(mcl: dict, mkc: dict, comparison: str) -> str:
         comparison=comparison)
 
 
-def reproduce(out: pathlib.Path, short: bool = False) -> int:
+def reproduce(out: pathlib.Path, short: bool = False, studies: bool = False) -> int:
     """The whole reproduction into ``out``: FMUs and SSPs, the reference and
     co-simulated runs of chapters 3 and 4 (and the other masters), the CSVs,
-    metrics.json, the figures and report.md."""
+    metrics.json, the figures and report.md; with ``studies`` the shipped
+    studies' small versions too (a dask LocalCluster)."""
     from .cosim import masters, ssp
     from .cosim.master import simulate
     from .fmu.build import ROOT, build_all
@@ -283,7 +305,7 @@ def reproduce(out: pathlib.Path, short: bool = False) -> int:
 
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.time()
-    steps = 7
+    steps = 8 if studies else 7
     stop = 8.0 if short else None
 
     def step(i, msg):
@@ -331,12 +353,17 @@ def reproduce(out: pathlib.Path, short: bool = False) -> int:
                             "rms_shaft_torque_difference_Nm": rms}
     m["masters"] = any_master
     (out / "metrics.json").write_text(json.dumps(m, indent=2))
+    study_text = ""
+    if studies:
+        step(8, "studies (small versions of studies/*.toml on a dask LocalCluster)")
+        study_text = studies_section(out)
     text = (TEMPLATES["header"].format(version=__version__, seconds=time.time() - t_start,
                                        shortened=" (shortened scenario)" if short else "")
             + fmu_text + TEMPLATES["core"].format(table=core)
             + open_loop_section(run, len(rows), m, cosim_text)
             + closed_loop_section(mcl, mkc, comparison_table(run, m["shifts"][0], cl, mcl,
                                                              kcs, mkc))
+            + study_text
             + TEMPLATES["figures"].format(items="\n".join(f"* [{f.name}](figures/{f.name})"
                                                           for f in figs)))
     (out / "report.md").write_text(text)

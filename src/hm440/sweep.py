@@ -60,6 +60,25 @@ class SpecError(ValueError):
 
 
 # -- the spec ------------------------------------------------------------------
+def small_version(spec_path, out_path, n: int = 8) -> pathlib.Path:
+    """A small copy of a study for ``hm440 reproduce --studies``: sampled
+    studies cut to ``n`` cases (same seed), grids as they are; the copy
+    resolves its package against the original's folder."""
+    path = pathlib.Path(spec_path)
+    text = path.read_text()
+    spec = tomllib.loads(text)
+    if spec.get("sampling", {}).get("method") in ("lhs", "monte_carlo"):
+        import re
+
+        text = re.sub(r"(?m)^n\s*=\s*\d+", f"n = {n}", text)
+    if not str(spec["ssp"]).startswith(BUILTIN) and not pathlib.Path(spec["ssp"]).is_absolute():
+        text = text.replace(f'"{spec["ssp"]}"', f'"{(path.parent / spec["ssp"]).resolve()}"', 1)
+    out = pathlib.Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    return out
+
+
 def load_spec(path) -> dict:
     """The spec as a dict with ``ssp`` resolved against the spec's folder;
     SpecError for anything missing or malformed."""
