@@ -154,3 +154,12 @@ def test_small_versions_for_reproduce(tmp_path):
     assert small["parameters"] == full["parameters"] and small["metrics"] == full["metrics"]
     grid = sweep.load_spec(sweep.small_version(root / "actuators.toml", tmp_path / "a.toml"))
     assert grid["parameters"] == sweep.load_spec(root / "actuators.toml")["parameters"]
+
+
+def test_a_case_over_its_time_out_is_recorded(built, tmp_path):
+    """timeout is wall time per case, checked once per simulated second: a
+    case that exceeds it stops there with a time-out error."""
+    row = sweep.run_case(str(built["ClosedLoop12.ssp"]), None, 8.1,
+                         {"controller.closed_loop.eta1": 6e6}, 1e-6, tuple(METRICS))
+    assert row["status"] == "error" and "time-out" in row["error"], row["error"]
+    assert math.isnan(row["t_end"])
