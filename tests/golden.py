@@ -65,13 +65,18 @@ def write(out: pathlib.Path):
 
 def compare(name: str, cols, rows, golden) -> list[str]:
     """Differences from the golden file, one line per column that moved by
-    more than 1e-12 of its scale (max |value| over the run, at least 1)."""
+    more than 1e-12 of its scale (max |value| over the run, at least 1).
+    Columns added since (an interface extended) are not compared; a golden
+    column that is gone is a difference."""
     c, a = table(cols, rows)
     gc, ga = golden[f"{name}.columns"], golden[f"{name}.values"]
-    if list(c) != list(gc):
-        return [f"{name}: columns differ: {sorted(set(c) ^ set(gc))}"]
-    if a.shape != ga.shape:
+    gone = sorted(set(gc) - set(c))
+    if gone:
+        return [f"{name}: columns gone: {gone}"]
+    if a.shape[0] != ga.shape[0]:
         return [f"{name}: {a.shape[0]} sampled rows, golden {ga.shape[0]}"]
+    index = {col: j for j, col in enumerate(c)}
+    c, a = gc, a[:, [index[col] for col in gc]]
     bad = []
     for j, col in enumerate(c):
         scale = max(1.0, float(np.nanmax(np.abs(ga[:, j]))))

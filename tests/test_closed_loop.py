@@ -338,3 +338,21 @@ def test_decide_is_a_pure_function_of_time_measurements_and_state():
     assert c.get_state()["t0"] == 6.9
     with pytest.raises(AttributeError, match="no field"):
         SlidingModeState().update(phases=1)
+
+
+def test_the_thesis_plan_is_not_realizable_by_this_engine():
+    """Issue 16: the thesis's 1-2 controller asks for 362 N.m at 3770 rpm
+    where this engine's air path gives 216 N.m.  With the realizable actuator
+    (engine.actuator = "realizable") the delivered torque never exceeds the
+    air path's (216 N.m), the requests wind up (thousands of N.m) and the
+    shift does not track (|eps1| far above 100 % of T_S): pinned until the
+    engine-limited trajectory of issue 16 plans within the limits (then this
+    test is to be replaced by that trajectory's criteria)."""
+    p = with_values(replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop, **SAMPLED_GAINS)),
+                    {"engine.actuator": "realizable"})
+    cols, rows, st = closed_loop(p, continuous=False)
+    run = Run(cols, rows)
+    m = closed_loop_metrics(run, st)
+    assert run["engine.engine_torque"].max() < 217.0
+    assert run["controller.torque_request"].max() > 1000.0
+    assert m["max_abs_eps1_rel"] > 1.0

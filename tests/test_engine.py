@@ -70,3 +70,89 @@ def test_torque_request_is_the_ideal_actuator(params):
     assert m.outputs()["engine_torque"] == 123.4
     m.set_inputs(request_active=False)
     assert m.outputs()["engine_torque"] != 123.4
+
+
+def _realizable(params, **kw):
+    from hm440.params import with_values
+
+    return with_values(params, {"engine.actuator": "realizable",
+                                **{f"engine.{k}": v for k, v in kw.items()}})
+
+
+def test_the_realizable_actuator_delivers_only_what_the_engine_can(params):
+    """Issue 16, item 1.  At 3770 rpm and 70 deg (the closed-loop 1-2 shift's
+    start) the sliding-mode controller asks for 362 N.m; the engine's
+    full-throttle curve gives 215.5 N.m there.  Realizable: the delivered
+    torque is the air path's (the steady 70 deg torque once the manifold has
+    settled), flagged; the ideal actuator delivers the 362 N.m."""
+    N = 3770 * RPM
+    ideal = EngineModel(params, speed0=N, throttle0=70.0)
+    real = EngineModel(_realizable(params), speed0=N, throttle0=70.0)
+    for m in (ideal, real):
+        m.set_inputs(torque_request=362.0, request_active=True)
+        m.initialize()
+        for _ in range(200):
+            m.advance(1e-3)
+    assert ideal.outputs()["engine_torque"] == 362.0 and not ideal.outputs()["request_limited"]
+    out = real.outputs()
+    ceiling = EnginePhysics(params.engine).steady_torque(70.0, N)
+    full = EnginePhysics(params.engine).steady_torque(90.0, N)
+    assert out["engine_torque"] == out["torque_max"]
+    assert out["engine_torque"] == pytest.approx(ceiling, rel=1e-3), (out, ceiling)
+    assert out["engine_torque"] < full < 362.0 and out["request_limited"]
+
+
+def test_spark_retard_cuts_the_combustion_torque_to_its_floor_through_a_lag(params):
+    """A request below the floor gets the floor: the air path's torque with
+    its combustion part cut to retard_min_fraction (0.5; the friction and
+    pumping part stays); a request inside the range is reached through the
+    first-order lag retard_lag (5 ms): 63 % in one lag, within 0.1 % after
+    seven."""
+    N = 3000 * RPM
+    m = EngineModel(_realizable(params), speed0=N, throttle0=70.0)
+    m.set_inputs(torque_request=0.0, request_active=True)
+    m.initialize()
+    for _ in range(100):
+        m.advance(1e-3)
+    out = m.outputs()
+    motoring = EnginePhysics(params.engine).brake_torque(0.0, N, 15.0, 14.6)
+    T_air = out["torque_max"]
+    assert motoring < 0.0 < T_air
+    assert out["torque_min"] == pytest.approx(T_air - 0.5 * (T_air - motoring), rel=1e-12)
+    assert out["engine_torque"] == out["torque_min"] and out["request_limited"]
+    target = 0.5 * (out["torque_min"] + T_air)
+    T0 = m.x[1]  # the lag state, at the floor's side of the range
+    m.set_inputs(torque_request=target)
+    T = []
+    for _ in range(40):
+        m.advance(1e-3)
+        T.append(m.outputs()["engine_torque"])
+    lag = params.engine.retard_lag
+    frac = [(x - T0) / (target - T0) for x in T]
+    assert frac[int(round(lag / 1e-3)) - 1] == pytest.approx(1 - math.exp(-1), abs=0.02)
+    assert abs(frac[int(round(7 * lag / 1e-3)) - 1] - 1.0) < 1e-3
+    assert not m.outputs()["request_limited"]
+
+
+def test_an_unknown_actuator_is_refused(params):
+    from hm440.params import check, with_values
+
+    with pytest.raises(ValueError, match="engine.actuator = 'magic': must be one of ideal"):
+        check(with_values(params, {"engine.actuator": "magic"}))
+    assert check(_realizable(params)).engine.actuator == "realizable"
+
+
+def test_the_engine_fmu_flags_a_request_it_cannot_deliver(built):
+    """The Engine FMU alone (fmpy), realizable actuator, a 1000 N.m request at
+    3000 rpm: engine_torque is torque_max, never the request, and
+    request_limited is set."""
+    from fmpy import simulate_fmu
+
+    r = simulate_fmu(str(built["fmus"] / "Engine.fmu"), stop_time=0.3, step_size=1e-3,
+                     start_values={"engine.actuator": "realizable", "torque_request": 1000.0,
+                                   "torque_request_active": True, "engine_speed": 3000 * RPM,
+                                   "throttle": 70.0, "initial_engine_speed": 3000 * RPM,
+                                   "initial_throttle": 70.0},
+                     output=["engine_torque", "torque_max", "request_limited"])
+    assert (r["engine_torque"] == r["torque_max"]).all()
+    assert r["engine_torque"].max() < 300.0 and r["request_limited"].all()

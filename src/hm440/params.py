@@ -183,11 +183,28 @@ class Engine:
     spark_advance: float = 15.0  #: nominal, deg BTDC
     air_fuel_ratio: float = 14.6  #: nominal
     throttle_max: float = THROTTLE_FULL  #: deg
-    #: ideal torque actuator (torque_request_active): first-order lag and limits,
-    #: off by default (lag 0, limits infinite)
+    #: the torque request's actuator (torque_request_active): "ideal" (the
+    #: thesis's section 4: any request is delivered, through request_lag and
+    #: request_min/max) or "realizable" (ours, issue 16: only what the engine
+    #: can do now: at most the air path's torque at the driver's throttle and
+    #: nominal spark (manifold dynamics and the induction delay included; the
+    #: full-throttle curve is its ceiling), at least that torque with its
+    #: combustion part cut to retard_min_fraction by spark retard, reached
+    #: through the lag retard_lag; the ECU does not open the throttle beyond
+    #: the driver's)
+    actuator: str = "ideal"
+    #: ideal actuator: first-order lag and limits, off by default (lag 0,
+    #: limits infinite); request_min/max also bound the realizable actuator
     request_lag: float = 0.0
     request_min: float = -math.inf
     request_max: float = math.inf
+    #: realizable actuator, ours: spark retard alone takes the combustion
+    #: torque down to about half its MBT value before combustion degrades
+    #: (fuel cut-off, which goes further, is not modelled) ...
+    retard_min_fraction: float = 0.5
+    #: ... within the next firing: 120 deg of crank for six cylinders, 5 ms at
+    #: 4000 rpm, s
+    retard_lag: float = 0.005
     # -- standstill, idle and start (ours; not in the thesis, whose engine
     #    never leaves 650-6000 rpm): see docs/modelling.md, M8 --------------
     #: the regression's air-free part (friction and pumping, -37 N.m at
@@ -333,6 +350,7 @@ _RANGES = [
     ("engine.throttle_max_flow", 0.0, math.inf, False), ("engine.eta_", 0.0, math.inf, False),
     ("engine.N_eta_peak", 0.0, math.inf, True), ("engine.delay_", 0.0, math.inf, True),
     ("engine.throttle_max", 0.0, THROTTLE_FULL, True), ("engine.request_lag", 0.0, math.inf, False),
+    ("engine.retard_min_fraction", 0.0, 1.0, False), ("engine.retard_lag", 0.0, math.inf, False),
     ("engine.drag_speed", 0.0, math.inf, True), ("engine.fire_speed", 0.0, math.inf, True),
     ("engine.idle_", 0.0, math.inf, False), ("engine.starter_", 0.0, math.inf, False),
     ("open_loop.p_", 0.0, math.inf, False), ("open_loop.profile", 0.0, math.inf, False),
@@ -342,6 +360,7 @@ _RANGES = [
     ("closed_loop.mu_adaptation", 0.0, 1.0, False), ("closed_loop.p_LU", 0.0, math.inf, False),
 ]
 THROTTLE_MODELS = ("cho_hedrick", "crossley_cook")
+ACTUATORS = ("ideal", "realizable")
 
 
 def flat_items(obj, prefix=""):
@@ -369,6 +388,8 @@ def check(p: HM440) -> HM440:
         if isinstance(v, str):
             if name == "engine.throttle_model" and v not in THROTTLE_MODELS:
                 problems.append(f"{name} = {v!r}: must be one of {', '.join(THROTTLE_MODELS)}")
+            if name == "engine.actuator" and v not in ACTUATORS:
+                problems.append(f"{name} = {v!r}: must be one of {', '.join(ACTUATORS)}")
             continue
         if isinstance(v, float) and math.isnan(v):
             problems.append(f"{name} = nan: must be a number")

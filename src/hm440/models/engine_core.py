@@ -65,27 +65,59 @@ class EngineCore:
         T = self.eng.brake_torque(m_a, N, self.spark, self.afr)
         return T + self.eng.starter(N) if self.start else T
 
+    def _air_rate(self, t, P_m, N, dP_m):
+        dm = self._charge_rate_at(t - self.eng.delay(N), P_m, N, dP_m)
+        return self.eng.torque_per_charge(self.spark) * dm
+
+    def _lag(self) -> float:
+        """The request path's lag: request_lag (ideal) or retard_lag (realizable)."""
+        return self.en.retard_lag if self.en.actuator == "realizable" else self.en.request_lag
+
+    def torque_range(self, t, P_m, N) -> tuple[float, float]:
+        """(T_min, T_max): what the realizable actuator can deliver now.  T_max
+        the air path's torque (driver's throttle, nominal spark); T_min the
+        same with its combustion part cut to retard_min_fraction (the
+        friction and pumping part stays)."""
+        T_air = self._air_torque(t, P_m, N)
+        motoring = self.eng.brake_torque(0.0, N, self.spark, self.afr)
+        combustion = max(T_air - motoring, 0.0)
+        return T_air - (1.0 - self.en.retard_min_fraction) * combustion, T_air
+
+    def _requested(self, T_lag) -> float:
+        T = T_lag if self._lag() > 0.0 else self.torque_request
+        return min(max(T, self.en.request_min), self.en.request_max)
+
     def _delivered_rate(self, t, P_m, N, T_lag, dP_m):
         """d/dt of :meth:`_delivered` with the inputs held (speed included)."""
         if not self.request_active:
-            dm = self._charge_rate_at(t - self.eng.delay(N), P_m, N, dP_m)
-            return self.eng.torque_per_charge(self.spark) * dm
-        T = T_lag if self.en.request_lag > 0.0 else self.torque_request
+            return self._air_rate(t, P_m, N, dP_m)
+        T = T_lag if self._lag() > 0.0 else self.torque_request
         if not self.en.request_min < T < self.en.request_max:
             return 0.0
+        if self.en.actuator == "realizable":
+            lo, hi = self.torque_range(t, P_m, N)
+            if T >= hi:
+                return self._air_rate(t, P_m, N, dP_m)
+            if T <= lo:
+                return self.en.retard_min_fraction * self._air_rate(t, P_m, N, dP_m)
         return self._lag_rate(T_lag)
 
     def _delivered(self, t, P_m, N, T_lag):
-        """Engine torque: the air path, or the torque request (ideal actuator,
-        optional lag and limits) when it is active."""
+        """Engine torque: the air path, or the torque request when it is active
+        (ideal: any value, optional lag and limits; realizable: within
+        :meth:`torque_range`)."""
         if not self.request_active:
             return self._air_torque(t, P_m, N)
-        T = T_lag if self.en.request_lag > 0.0 else self.torque_request
-        return min(max(T, self.en.request_min), self.en.request_max)
+        T = self._requested(T_lag)
+        if self.en.actuator == "realizable":
+            lo, hi = self.torque_range(t, P_m, N)
+            return min(max(T, lo), hi)
+        return T
 
     def _lag_rate(self, T_lag):
-        if self.en.request_lag > 0.0:
-            return (self.torque_request - T_lag) / self.en.request_lag
+        lag = self._lag()
+        if lag > 0.0:
+            return (self.torque_request - T_lag) / lag
         return 0.0
 
     def _set_engine_inputs(self, throttle=None, spark=None, afr=None,
