@@ -180,3 +180,27 @@ def test_reading_outputs_changes_nothing(built):
             cols, rows = m.run(stop_time=3.2)
             return rows
     assert run(1) == run(3)
+
+
+@pytest.mark.parametrize("schedule,step,delay,limit", [
+    ("gauss-seidel", 1e-3, 3e-3, 5e-4), ("jacobi", 1e-3, 3e-3, 5e-4),
+    ("gauss-seidel", 2e-3, 3e-3, 1.5e-3), ("jacobi", 2e-3, 3e-3, 3.5e-3)])
+def test_delay_margin(built, schedule, step, delay, limit):
+    """Issue 16, item 4: a command delay (engine.request_delay: the engine
+    receives the torque request that much later) of up to 3 ms at 1 ms and
+    2 ms communication steps: the controller estimates the engine path's
+    delay (0-5 samples) and predicts over it with its command histories;
+    the shift completes with |eps1| within about 3x what is achieved (0.012,
+    0.017, 0.048, 0.114 % of T_S; Jacobi at 2 ms: measurements a step old and
+    the engine torque a further step late through the Engine FMU, 8 ms of
+    loop delay in all); no output is NaN."""
+    from hm440.cosim.master import simulate
+
+    cols, rows = simulate(built["ClosedLoop12.ssp"], step_size=step, schedule=schedule,
+                          overrides={"engine.engine.request_delay": delay})
+    run = Run(cols, rows)
+    m = closed_loop_metrics(run)
+    assert all(math.isfinite(x) for row in rows for x in row)
+    assert within("closed_loop.t_end", m["t_end"]) or abs(m["t_end"] - 7.550) <= 1e-3
+    assert m["max_abs_eps1_rel"] <= limit, f"|eps1|/T_S {m['max_abs_eps1_rel']:.4%}"
+

@@ -271,15 +271,18 @@ def test_an_open_converter_is_outside_the_design():
     assert m["max_abs_eps1_rel"] > 0.3, m["max_abs_eps1_rel"]
 
 
-@pytest.mark.parametrize("known,limit", [(True, 5e-4), (False, None)])
-def test_one_sample_of_measurement_delay(known, limit):
-    """Beyond the thesis: the controller sees the plant one 1 ms sample late.
-    Told the measurements' age it carries them forward with its model
-    (_predict) and |eps1| stays within 0.05 % of T_S (achieved 0.016 %);
-    not told, the 380 rad/s T_S loop loses phase and |eps1| reaches 5.0 %
-    (so the corner changes the answer and the compensation is what removes
-    it).  Two samples and more: issue 16 (delay margin)."""
-    m = _mismatch_run(1.0, 1.0, measurement_delay=1, delay_known=known)
+@pytest.mark.parametrize("delay,known,limit", [(1, True, 5e-4), (2, True, 1e-3),
+                                               (3, True, 1e-2), (1, False, None)])
+def test_measurement_delay(delay, known, limit):
+    """Beyond the thesis: the controller sees the plant 1-3 samples (1 ms)
+    late.  Told the measurements' age it carries them forward with its model
+    and the engine and C2 commands in effect then (_predict, its command
+    histories) and the friction estimate pairs the measured C2 torque with
+    the pressure it was measured under: |eps1| within about 3x the achieved
+    (0.016, 0.028, 0.33 % of T_S); not told, one sample costs the 380 rad/s
+    T_S loop its phase and |eps1| reaches 5.0 % (so the corner changes the
+    answer and the compensation is what removes it)."""
+    m = _mismatch_run(1.0, 1.0, measurement_delay=delay, delay_known=known)
     assert m["t_end"] > m["t1"] > m["t0"]
     if known:
         assert m["max_abs_eps1_rel"] <= limit, f"|eps1|/T_S {m['max_abs_eps1_rel']:.4%}"

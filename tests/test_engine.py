@@ -156,3 +156,29 @@ def test_the_engine_fmu_flags_a_request_it_cannot_deliver(built):
                      output=["engine_torque", "torque_max", "request_limited"])
     assert (r["engine_torque"] == r["torque_max"]).all()
     assert r["engine_torque"].max() < 300.0 and r["request_limited"].all()
+
+
+def test_a_delayed_torque_request_acts_after_its_delay(params):
+    """engine.request_delay: a request set at t acts from the first step
+    start at or after t + delay (here 3 ms at 1 ms steps); a saved state
+    carries the pending requests."""
+    from hm440.params import with_values
+
+    m = EngineModel(with_values(params, {"engine.request_delay": 0.003}), speed0=3000 * RPM,
+                    throttle0=70.0)
+    m.set_inputs(torque_request=100.0, request_active=True)
+    m.initialize()
+    m.advance(1e-3)
+    m.set_inputs(torque_request=150.0)  # at t = 1 ms
+    seen = []
+    for _ in range(5):
+        m.advance(1e-3)
+        if len(seen) == 1:
+            saved = m.get_state()
+        seen.append(m.outputs()["engine_torque"])
+    assert seen == [100.0, 100.0, 150.0, 150.0, 150.0]  # acts over the step from t = 4 ms
+    m2 = EngineModel(with_values(params, {"engine.request_delay": 0.003}), speed0=3000 * RPM,
+                     throttle0=70.0)
+    m2.set_state(saved)  # at t = 3 ms, the 150 N.m still pending
+    m2.advance(1e-3)
+    assert m2.outputs()["engine_torque"] == 150.0

@@ -205,6 +205,10 @@ class Engine:
     #: ... within the next firing: 120 deg of crank for six cylinders, 5 ms at
     #: 4000 rpm, s
     retard_lag: float = 0.005
+    #: s, a transport delay of the torque request (a bus or ECU delay; ours,
+    #: for delay-margin studies; 0: none): the request acts this long after it
+    #: is set, whole communication steps at a time
+    request_delay: float = 0.0
     # -- standstill, idle and start (ours; not in the thesis, whose engine
     #    never leaves 650-6000 rpm): see docs/modelling.md, M8 --------------
     #: the regression's air-free part (friction and pumping, -37 N.m at
@@ -351,6 +355,7 @@ _RANGES = [
     ("engine.N_eta_peak", 0.0, math.inf, True), ("engine.delay_", 0.0, math.inf, True),
     ("engine.throttle_max", 0.0, THROTTLE_FULL, True), ("engine.request_lag", 0.0, math.inf, False),
     ("engine.retard_min_fraction", 0.0, 1.0, False), ("engine.retard_lag", 0.0, math.inf, False),
+    ("engine.request_delay", 0.0, 1.0, False),
     ("engine.drag_speed", 0.0, math.inf, True), ("engine.fire_speed", 0.0, math.inf, True),
     ("engine.idle_", 0.0, math.inf, False), ("engine.starter_", 0.0, math.inf, False),
     ("open_loop.p_", 0.0, math.inf, False), ("open_loop.profile", 0.0, math.inf, False),

@@ -124,8 +124,11 @@ class SlidingModeState:
     mu_ratio: float = 1.0  #: the on-line friction estimate mu_plant / mu_model
     p_prev: float = 0.0  #: Pa, p_C2 of the last decision
     p_prev2: float = 0.0  #: Pa, and of the one before
+    hist_p: list = field(default_factory=list)  #: Pa, the last 8 p_C2 commands
     hist: list = field(default_factory=list)  #: the last 8 engine torque commands
-    delay_score: list = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    hist_C2: list = field(default_factory=list)  #: and the C2 torques they came with
+    #: the engine path's delay score for 0-5 samples (_estimate_delay)
+    delay_score: list = field(default_factory=lambda: [0.0] * 6)
     d_T: int = 0  #: the engine path's delay, samples
     log: list = field(default_factory=list)  #: (t, event)
     warn: list = field(default_factory=list)  #: the last decision's warnings
@@ -138,7 +141,9 @@ class SlidingModeState:
             setattr(self, k, v)
 
     def copy(self) -> "SlidingModeState":
-        return replace(self, hist=list(self.hist), delay_score=list(self.delay_score),
+        return replace(self, hist=list(self.hist), hist_C2=list(self.hist_C2),
+                       hist_p=list(self.hist_p),
+                       delay_score=list(self.delay_score),
                        log=list(self.log), warn=list(self.warn),
                        state_t1=None if self.state_t1 is None else dict(self.state_t1))
 
@@ -260,7 +265,13 @@ class ClosedLoop12Controller(SampledController):
         # T_C2 is measured under the pressure held over the step before the
         # measurement: the last command, or the one before it if the
         # measurement is a step old
-        p_prev = self.s.p_prev if age <= 0.0 else self.s.p_prev2
+        h = self.s.h or self.cl.sample_time
+        n_m = int(round(age / h)) if h > 0.0 else 0
+        if n_m <= 1:  # the last command, or the one before it if a step old
+            p_prev = self.s.p_prev if age <= 0.0 else self.s.p_prev2
+        else:  # older: the command held over the step before the measurement
+            hp = self.s.hist_p
+            p_prev = hp[-(n_m + 1)] if len(hp) > n_m else 0.0
         if (T_meas is None or p_prev <= 1e4 or abs(slip) < 1.0
                 or meas.get("locked_C2", False) or self.cl.mu_adaptation <= 0.0):
             return
@@ -301,6 +312,14 @@ class ClosedLoop12Controller(SampledController):
             return self.cl.T_C2_rate * max(t - s.t0, 0.0)
         return s.T_C2
 
+    def _C2_command(self, offset: int, t: float) -> float:
+        """The C2 torque commanded ``offset`` decisions ago (1: the last), in
+        effect from then for a sample; before the history, :meth:`_T_C2_at`."""
+        hist = self.s.hist_C2
+        if offset > len(hist):
+            return self._T_C2_at(t)
+        return hist[-offset]
+
     def _command(self, offset: int) -> float:
         """The engine torque commanded ``offset`` decisions ago (1: the last)."""
         hist = self.s.hist
@@ -326,10 +345,12 @@ class ClosedLoop12Controller(SampledController):
         t_m = t - age
         rest = age - n_m * h  # a measurement age that is not whole samples
         if rest > 0.0:
-            m = self._advance(m, rest, self._command(n_m + d + 1), self._T_C2_at(t_m))
+            m = self._advance(m, rest, self._command(n_m + d + 1),
+                              self._C2_command(n_m + 1, t_m))
             t_m += rest
-        for i in range(n_m):  # the past: measured instant to now
-            m = self._advance(m, h, self._command(n_m - i + d), self._T_C2_at(t_m + i * h))
+        for i in range(n_m):  # the past: measured instant to now, the commands then
+            m = self._advance(m, h, self._command(n_m - i + d),
+                              self._C2_command(n_m - i, t_m + i * h))
         for i in range(lead):  # the future: commands already on their way
             m = self._advance(m, h, self._command(d - i), self._T_C2_at(t + i * h))
         return m
@@ -451,8 +472,10 @@ class ClosedLoop12Controller(SampledController):
             T_eng, p["C2"], T_C2 = s.T_eng, s.p_prev, s.T_C2
         s.T_eng, s.T_C2 = T_eng, (T_C2 if T_C2 is not None else s.T_C2)
         s.hist = (s.hist + [T_eng])[-8:]
+        s.hist_C2 = (s.hist_C2 + [s.T_C2])[-8:]
         s.t_last, s.e2_last = t, e2
         s.p_prev2, s.p_prev = s.p_prev, p["C2"]
+        s.hist_p = (s.hist_p + [p["C2"]])[-8:]
         return {"throttle": self.throttle, "pressures": p, "shift_phase": s.phase,
                 "gear_command": 2 if s.done else 1, "torque_request": T_eng,
                 "torque_request_active": True, "T_SD": T_SD, "dw_tD": dw_tD,

@@ -69,7 +69,7 @@ PARAM_UNITS = {
     "engine.R_air": "J/(kg.K)", "engine.throttle_max_flow": "kg/s", "engine.N_eta_peak": "rad/s",
     "engine.delay_angle": "rad", "engine.delay_min_speed": "rad/s", "engine.spark_advance": "deg",
     "engine.throttle_max": "deg", "engine.request_lag": "s", "engine.request_min": "N.m",
-    "engine.request_max": "N.m", "engine.retard_lag": "s", "engine.drag_speed": "rad/s", "engine.fire_speed": "rad/s",
+    "engine.request_max": "N.m", "engine.retard_lag": "s", "engine.request_delay": "s", "engine.drag_speed": "rad/s", "engine.fire_speed": "rad/s",
     "engine.idle_speed": "rad/s", "engine.idle_max_flow": "kg/s", "engine.idle_kp": "s/rad",
     "engine.idle_ki": "1/rad", "engine.idle_throttle": "deg", "engine.starter_torque": "N.m", "engine.starter_speed": "rad/s",
     "engine.": "1",

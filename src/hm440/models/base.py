@@ -57,6 +57,8 @@ class Hybrid:
                 self.x, self.mode, ev = hybrid_step(self, t, self.x, self.mode, hs)
                 self.events.extend(ev)
             self.t = t0 + h
+            if self._after_advance is not None:  # delayed inputs that take effect now
+                self._after_advance()
             if not all(math.isfinite(v) for v in self.x):
                 raise IntegrationError(f"non-finite state at t = {self.t:.6f} s")
             for i in self.speed_slots:
@@ -72,14 +74,19 @@ class Hybrid:
 
     def _extra_state(self):
         """Bookkeeping a failed step must not leave changed (the engine's
-        charge history)."""
+        charge history and delayed request)."""
         if hasattr(self, "hist_t"):
-            return (list(self.hist_t), list(self.hist_m))
+            return (list(self.hist_t), list(self.hist_m), self.torque_request,
+                    list(self.req_hist))
         return None
 
     def _restore_extra(self, extra):
         if extra is not None:
-            self.hist_t, self.hist_m = extra
+            self.hist_t, self.hist_m, self.torque_request, self.req_hist = extra
+
+    @property
+    def _after_advance(self):
+        return getattr(self, "after_advance", None)
 
     def after_step(self, t, x, mode):
         pass

@@ -73,7 +73,8 @@ class EngineModel(Hybrid, EngineCore, Continuous):
         return {"t": self.t, "x": list(self.x), "hist_t": list(self.hist_t),
                 "hist_m": list(self.hist_m), "speed": self.speed, "acc": [self.acc, self.t_in],
                 "inputs": [self.throttle, self.spark, self.afr, self.torque_request,
-                           self.request_active, self.start]}
+                           self.request_active, self.start],
+                "req_hist": [list(e) for e in self.req_hist]}
 
     def set_state(self, s: dict):
         self.t, self.x, self.speed = s["t"], list(s["x"]), s["speed"]
@@ -81,3 +82,4 @@ class EngineModel(Hybrid, EngineCore, Continuous):
         self.hist_t, self.hist_m = list(s["hist_t"]), list(s["hist_m"])
         (self.throttle, self.spark, self.afr, self.torque_request,
          self.request_active, self.start) = s["inputs"]
+        self.req_hist = [tuple(e) for e in s.get("req_hist", ())]

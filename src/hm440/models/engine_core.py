@@ -22,9 +22,29 @@ class EngineCore:
         self.throttle = 0.0
         self.spark = params.engine.spark_advance
         self.afr = params.engine.air_fuel_ratio
-        self.torque_request = 0.0
+        self.torque_request = 0.0  # the request in effect (request_delay after it was set)
+        self.req_hist: list = []  # (time set, value) while request_delay > 0
         self.request_active = False
         self.start = False
+
+    def _request_at(self, t) -> float:
+        """The request in effect at t: the last one set at or before
+        t - request_delay (the first one before that)."""
+        h = self.req_hist
+        t_q = t - self.en.request_delay + 1e-9
+        for ts, v in reversed(h):
+            if ts <= t_q:
+                return v
+        return h[0][1] if h else self.torque_request
+
+    def after_advance(self):
+        """At each communication point: the delayed request in effect from now
+        (held over the coming step, read by the outputs at this point)."""
+        if self.en.request_delay > 0.0 and self.req_hist:
+            self.torque_request = self._request_at(self.t)
+            cut = self.t - self.en.request_delay - 1.0
+            while len(self.req_hist) > 1 and self.req_hist[1][0] < cut:
+                del self.req_hist[0]
 
     def _record(self, t, P_m, N):
         self.hist_t.append(t)
@@ -133,6 +153,15 @@ class EngineCore:
             if self.afr <= 0.0:
                 raise ValueError(f"air-fuel ratio must be positive, got {self.afr!r}")
         if torque_request is not None:
-            self.torque_request = finite("torque request", torque_request)
+            v = finite("torque request", torque_request)
+            if self.en.request_delay > 0.0:
+                t = self.t
+                if self.req_hist and self.req_hist[-1][0] == t:
+                    self.req_hist[-1] = (t, v)
+                else:
+                    self.req_hist.append((t, v))
+                self.torque_request = self._request_at(t)
+            else:
+                self.torque_request = v
         if request_active is not None:
             self.request_active = bool(request_active)

@@ -161,7 +161,8 @@ class PowertrainModel(Hybrid, EngineCore):
             "hist_t": self.hist_t, "hist_m": self.hist_m, "pressures": self.pressures,
             "brake": self.brake,
             "inputs": [self.throttle, self.spark, self.afr, self.torque_request,
-                       self.request_active, self.start]})
+                       self.request_active, self.start],
+            "req_hist": [list(e) for e in self.req_hist]})
 
     def set_state(self, s: dict):
         s = copy.deepcopy(s)
@@ -172,3 +173,4 @@ class PowertrainModel(Hybrid, EngineCore):
         self.brake = s["brake"]
         (self.throttle, self.spark, self.afr, self.torque_request,
          self.request_active, self.start) = s["inputs"]
+        self.req_hist = [tuple(e) for e in s.get("req_hist", ())]
