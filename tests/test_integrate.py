@@ -89,6 +89,28 @@ def test_runtime_code_is_standard_library_only():
             assert mod != "hm440", f"{f.name}: absolute import of hm440"
 
 
+def test_runtime_code_imports_its_modules_at_load_time():
+    """No import inside a function of a module the file does not import at
+    its top: an FMU loaded twice in one process (a sweep's worker, a master
+    run twice) shares its runtime package in sys.modules with the first,
+    whose unzip folder may be gone, so a module imported late would be
+    looked for there (found by a run with the observer on)."""
+    files = []
+    for item in RUNTIME:
+        p = SRC / item
+        files += sorted(p.rglob("*.py")) if p.is_dir() else [p]
+    for f in files:
+        tree = ast.parse(f.read_text())
+        top = {(n.module, n.level) for n in tree.body if isinstance(n, ast.ImportFrom)}
+        top |= {(a.name, 0) for n in tree.body if isinstance(n, ast.Import) for a in n.names}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.FunctionDef):
+                for sub in ast.walk(node):
+                    if isinstance(sub, ast.ImportFrom) and sub.level:
+                        assert (sub.module, sub.level) in top, (
+                            f"{f.relative_to(SRC)}:{sub.lineno} imports .{sub.module} late")
+
+
 @pytest.mark.parametrize("name", ["slave.py", "bridge.py"])
 def test_fmu_slave_imports_only_stdlib_and_pythonfmu(name):
     """fmu/slave.py and fmu/bridge.py run inside the FMU next to the

@@ -302,6 +302,17 @@ class ClosedLoop:
     sample_time: float = 1e-3
     #: 0-1, filter gain of the on-line friction estimate (0: off, the thesis)
     mu_adaptation: float = 0.0
+    #: issue 16 (ours): T_S and dT_S/dt from a shaft-torque observer on speed
+    #: pickups (w_CR, w_V) instead of ideal torque sensors (the thesis)
+    observer: bool = False
+    #: the pickups: teeth per revolution, the edge timer's resolution (a 1 MHz
+    #: capture timer), Gaussian edge-time jitter (0: none), s; seed
+    pickup_teeth: int = 60
+    pickup_resolution: float = 1e-6
+    pickup_jitter: float = 0.0
+    pickup_seed: int = 1
+    #: 1/s, the observer's double error pole (carrier and shaft)
+    observer_pole: float = 200.0
 
 
 @dataclass(frozen=True)
@@ -363,6 +374,9 @@ _RANGES = [
     ("closed_loop.shift_time", 0.0, math.inf, True), ("closed_loop.phi", 0.0, math.inf, True),
     ("closed_loop.sample_time", 0.0, math.inf, False),
     ("closed_loop.mu_adaptation", 0.0, 1.0, False), ("closed_loop.p_LU", 0.0, math.inf, False),
+    ("closed_loop.pickup_teeth", 1, 100000, False), ("closed_loop.pickup_resolution", 0.0, 1.0, True),
+    ("closed_loop.pickup_jitter", 0.0, 1.0, False), ("closed_loop.pickup_seed", 0, 2**31, False),
+    ("closed_loop.observer_pole", 0.0, math.inf, True),
 ]
 THROTTLE_MODELS = ("cho_hedrick", "crossley_cook")
 ACTUATORS = ("ideal", "realizable")

@@ -36,8 +36,10 @@ from dataclasses import asdict, dataclass, field, replace
 from ..params import HM440
 from ..physics import friction as fr
 from ..physics.checks import finite
+from ..physics.driveline import DrivelinePhysics
 from ..physics.elements import ELEMENTS
 from ..physics.gearbox import GearboxSolver
+from .observer import ShaftTorqueObserver, SpeedPickup
 from .plant_model import FIRST_LOCKED, shift_model_12
 from .schedule import INERTIA_PHASE, NONE, TORQUE_PHASE, SampledController
 
@@ -130,6 +132,10 @@ class SlidingModeState:
     #: the engine path's delay score for 0-5 samples (_estimate_delay)
     delay_score: list = field(default_factory=lambda: [0.0] * 6)
     d_T: int = 0  #: the engine path's delay, samples
+    #: the shaft-torque observer's estimate [w_CR, T_S, w_V] and its pickups'
+    #: states (closed_loop.observer; None without it)
+    obs_x: list | None = None
+    pickups: dict | None = None
     log: list = field(default_factory=list)  #: (t, event)
     warn: list = field(default_factory=list)  #: the last decision's warnings
 
@@ -142,6 +148,8 @@ class SlidingModeState:
 
     def copy(self) -> "SlidingModeState":
         return replace(self, hist=list(self.hist), hist_C2=list(self.hist_C2),
+                       obs_x=None if self.obs_x is None else list(self.obs_x),
+                       pickups=None if self.pickups is None else copy.deepcopy(self.pickups),
                        hist_p=list(self.hist_p),
                        delay_score=list(self.delay_score),
                        log=list(self.log), warn=list(self.warn),
@@ -165,6 +173,18 @@ class ClosedLoop12Controller(SampledController):
         self.friction = mp.friction
         self.s = SlidingModeState()
         self.throttle = params.open_loop.throttle  # the driver's 70 deg of section 4.2
+        self.observer = None
+        if self.cl.observer:
+            cl = self.cl
+            self.pickup = SpeedPickup(cl.pickup_teeth, cl.pickup_resolution, cl.pickup_jitter,
+                                      cl.pickup_seed)
+            self.pickup_V = SpeedPickup(cl.pickup_teeth, cl.pickup_resolution, cl.pickup_jitter,
+                                        cl.pickup_seed + 1)
+            self.road = DrivelinePhysics(mp.driveline)
+            md = self.model
+            self.g = {TORQUE_PHASE: md.a_S * self.R_D / md.G_1, INERTIA_PHASE: md.c_S * self.R_D}
+            self.observer = ShaftTorqueObserver(self.k, self.R_D, self.road.I_V,
+                                                self.g[TORQUE_PHASE], cl.observer_pole)
 
     # -- desired trajectories ---------------------------------------------
     def desired_T_S(self, t):
@@ -355,6 +375,38 @@ class ClosedLoop12Controller(SampledController):
             m = self._advance(m, h, self._command(d - i), self._T_C2_at(t + i * h))
         return m
 
+    def _observe(self, t: float, m: dict) -> tuple[float, float]:
+        """T_S and dT_S/dt from the shaft-torque observer on the speed pickups
+        (closed_loop.observer): the pickups measure w_CR and w_V at t; the
+        estimate is carried over the last sample with the model and the
+        commands in effect, then corrected.  At the first decision the
+        estimate starts from the plant (the observer has run through the
+        steady drive before the shift)."""
+        s, ob = self.s, self.observer
+        if s.pickups is None:
+            s.pickups = {"w_CR": self.pickup.new_state(), "w_V": self.pickup_V.new_state()}
+        y_CR = self.pickup.update(s.pickups["w_CR"], t, m["w_CR"])
+        y_V = self.pickup_V.update(s.pickups["w_V"], t, m["w_V"])
+        if s.obs_x is None or s.t_last is None:
+            s.obs_x = [m["w_CR"], m["T_S"], m["w_V"]]
+            return m["T_S"], m["dT_S"]
+        h = t - s.t_last
+        phase = INERTIA_PHASE if s.phase == INERTIA_PHASE else TORQUE_PHASE
+        # the same T_S correction per rad/s of carrier speed error in both
+        # phases (p^2/g fixed): the torque phase's weak coupling (the whole
+        # 1st-gear drivetrain on the carrier) gets the slower pole
+        g = self.g[phase]
+        ob.set_gains(g, self.cl.observer_pole * math.sqrt(g / self.g[INERTIA_PHASE]))
+        x = s.obs_x
+        dw_CR = self._rates({"T_S": x[1]}, self._command(1 + s.d_T), s.T_C2)[1]
+        T_L = self.road.load_magnitude(x[2])
+        # a pickup's speed is the mean over its last tooth period: carried to t
+        # with the estimate's accelerations
+        y_CR += dw_CR * self.pickup.age(s.pickups["w_CR"], t)
+        y_V += (x[1] - T_L) / self.road.I_V * self.pickup_V.age(s.pickups["w_V"], t)
+        s.obs_x = ob.step(x, h, dw_CR, T_L, y_CR, y_V)
+        return s.obs_x[1], ob.rate(s.obs_x)
+
     def _estimate_delay(self, t: float, meas: dict, age: float):
         """d_T, the engine path's delay in samples: the offset in the command
         history that the engine torque the transmission applied (measured
@@ -431,6 +483,8 @@ class ClosedLoop12Controller(SampledController):
         s.warn = []
         if s.t_last is not None:
             s.h = t - s.t_last
+        if self.observer is not None:
+            m["T_S"], m["dT_S"] = self._observe(t, m)
         self._estimate_delay(t, meas, age)
         m_now = self._predict(m, t, age) if (age > 0.0 or s.d_T) else m
         m_lead = self._predict(m, t, age, s.d_T) if s.d_T else m_now

@@ -80,6 +80,9 @@ PARAM_UNITS = {
     "closed_loop.lambda": "1/s", "closed_loop.eta1": "N.m/s2", "closed_loop.phi1": "N.m/s",
     "closed_loop.eta2": "rad/s2", "closed_loop.phi2": "rad/s", "closed_loop.p_LU": "Pa",
     "closed_loop.sample_time": "s", "closed_loop.mu_adaptation": "1",
+    "closed_loop.observer": "", "closed_loop.pickup_teeth": "1", "closed_loop.pickup_seed": "1",
+    "closed_loop.pickup_resolution": "s", "closed_loop.pickup_jitter": "s",
+    "closed_loop.observer_pole": "1/s",
 }
 UNITS["N.m/(rad/s)2"] = dict(kg=1, m=2, rad=-2)
 UNITS["1/s"] = dict(s=-1)
