@@ -127,7 +127,7 @@ class SlidingModeState:
     p_prev: float = 0.0  #: Pa, p_C2 of the last decision
     p_prev2: float = 0.0  #: Pa, and of the one before
     hist_p: list = field(default_factory=list)  #: Pa, the last 8 p_C2 commands
-    hist: list = field(default_factory=list)  #: the last 8 engine torque commands
+    hist: list = field(default_factory=list)  #: the last 12 engine torque commands
     hist_C2: list = field(default_factory=list)  #: and the C2 torques they came with
     #: the engine path's delay score for 0-5 samples (_estimate_delay)
     delay_score: list = field(default_factory=lambda: [0.0] * 6)
@@ -421,11 +421,15 @@ class ClosedLoop12Controller(SampledController):
         if max(hist[-5:]) - min(hist[-5:]) < 1.0:
             return  # constant commands: any delay fits
         sc = s.delay_score
-        for d in range(len(sc)):
-            j = n_m + 1 + d
-            if j <= len(hist):
-                sc[d] = 0.8 * sc[d] + 0.2 * abs(float(T_E) - hist[-j])
-        best = min(range(len(sc)), key=lambda d: (sc[d], d))
+        scored = [d for d in range(len(sc)) if n_m + 1 + d <= len(hist)]  # offsets held
+        for d in scored:
+            sc[d] = 0.8 * sc[d] + 0.2 * abs(float(T_E) - hist[-(n_m + 1 + d)])
+        best = min(scored, key=lambda d: (sc[d], d))
+        # a delay is taken only where the engine torque matches the command
+        # history to 10 % of the commands (a T_E that matches no offset, e.g.
+        # an unconnected input, changes nothing)
+        if sc[best] > 0.1 * max(abs(x) for x in hist[-5:]):
+            return
         if best != s.d_T and sc[best] < 0.5 * sc[s.d_T]:
             if best:
                 self._warn(t, f"the engine torque arrives {best} sample(s) "
@@ -525,7 +529,7 @@ class ClosedLoop12Controller(SampledController):
                           "commands are kept")
             T_eng, p["C2"], T_C2 = s.T_eng, s.p_prev, s.T_C2
         s.T_eng, s.T_C2 = T_eng, (T_C2 if T_C2 is not None else s.T_C2)
-        s.hist = (s.hist + [T_eng])[-8:]
+        s.hist = (s.hist + [T_eng])[-12:]
         s.hist_C2 = (s.hist_C2 + [s.T_C2])[-8:]
         s.t_last, s.e2_last = t, e2
         s.p_prev2, s.p_prev = s.p_prev, p["C2"]
