@@ -184,7 +184,8 @@ def closed_loop_metrics(run: Run, ctl_state: dict | None = None) -> dict:
     """metrics.json ``closed_loop``: t0, t1, t_end (the controller's shift end,
     from which the engine torque is held; the thesis's 7.548 s), t_lock_C2,
     phi, Delta,
-    the state at t1, the largest tracking errors, and the post-shift T_S
+    the state at t1, the largest tracking errors (as the controller sees them,
+    and the plant's T_S against T_SD), and the post-shift T_S
     flatness (peak-to-peak over 0.5 s after the end, relative to its mean)."""
     t = run.t
     ph = run["controller.shift_phase"]
@@ -211,6 +212,11 @@ def closed_loop_metrics(run: Run, ctl_state: dict | None = None) -> dict:
         "max_abs_eps2_rad_s": float(np.max(np.abs(run["controller.eps2"][active]))),
         "max_abs_eps1_rel": float(np.max(np.abs(run["controller.eps1"][active])
                                          / np.abs(run["transmission.shaft_torque"][active]))),
+        # the plant's T_S against the controller's T_SD: eps1 as the controller
+        # sees it is against its measured (or observed) T_S
+        "max_abs_eps1_true_rel": float(np.max(np.abs(
+            (run["transmission.shaft_torque"][active] - run["controller.T_SD"][active])
+            / run["transmission.shaft_torque"][active]))),
         "T_S_peak_to_peak_after_Nm": float(np.ptp(T_after)) if len(T_after) else math.nan,
         "T_S_mean_after_Nm": float(np.mean(T_after)) if len(T_after) else math.nan,
         "max_engine_torque_step_Nm": float(np.max(np.abs(np.diff(

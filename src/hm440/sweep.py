@@ -158,15 +158,24 @@ def nominal_values(spec) -> dict:
             v = starts[comp].get(name)
             if v is None or v.causality != "parameter":
                 raise SpecError(f"parameter {key!r}: {comp} has no parameter {name!r}")
-            value = float(v.start) if v.start is not None else math.nan
+            value = _number(v.start)
             for b in system.components[comp]["bindings"]:
                 if name in b:
-                    value = float(b[name][1])
+                    value = _number(b[name][1])
             for b in system.system_bindings:
                 if key in b:
-                    value = float(b[key][1])
+                    value = _number(b[key][1])
             out[key] = value
     return out
+
+
+def _number(x) -> float:
+    """A parameter's value as a number (Booleans as 0/1; None: NaN)."""
+    if x is None:
+        return math.nan
+    if isinstance(x, str) and x.lower() in ("true", "false"):
+        return 1.0 if x.lower() == "true" else 0.0
+    return float(x)
 
 
 def cases(spec, nominal: dict | None = None) -> list[dict]:
