@@ -195,3 +195,45 @@ def test_friction_elements_as_data():
         from hm440.physics.gearbox import GearboxSolver
         from hm440.params import DEFAULT
         GearboxSolver(DEFAULT).solve({"C1", "C3"}, [0.0] * 6)
+
+
+def test_clutch_valves_rate_limit_and_quantize_the_pressures(params):
+    """params.Valves (ours): each pressure follows its command at most rate h
+    per step, in steps of resolution; ideal valves (the default) give the
+    command itself."""
+    import math
+
+    from hm440.params import Valves
+    from hm440.physics.transmission import valve_pressures
+
+    cmd = {"C2": 1.234e6, "C1": 0.0}
+    assert valve_pressures({"C2": 0.0}, cmd, 1e-3, Valves()) == cmd
+    v = Valves(rate=1e7, resolution=5e4)
+    p = valve_pressures({"C2": 1.0e6, "C1": 2e4}, cmd, 1e-3, v)
+    assert p["C2"] == 1.0e6 + 1e4  # rate-limited: 10 kPa in 1 ms
+    assert p["C1"] == 1e4  # towards 0 at the same rate
+    assert valve_pressures(cmd, cmd, math.inf, v)["C2"] == 1.25e6  # quantized to 50 kPa
+
+
+def test_slow_valves_spoil_the_closed_loop_shift(params):
+    """A 5 MPa/s valve cannot follow the sliding-mode controller's p_C2 in the
+    inertia phase: the plant's |eps1| grows from 0.012 % to 5.4 % of T_S
+    (a 10 MPa/s valve changes nothing); a 50 kPa resolution costs 0.2 %."""
+    from dataclasses import replace
+
+    from hm440.analysis import Run, closed_loop_metrics
+    from hm440.params import with_values
+    from hm440.reference import closed_loop
+    from hm440.scenarios import SAMPLED_GAINS
+
+    base = replace(params, closed_loop=replace(params.closed_loop, **SAMPLED_GAINS))
+
+    def eps(**v):
+        c, r, st = closed_loop(with_values(base, {f"valves.{k}": x for k, x in v.items()}),
+                               continuous=False)
+        return closed_loop_metrics(Run(c, r), st)["max_abs_eps1_true_rel"]
+    ideal = eps()
+    assert ideal < 3e-4
+    assert eps(rate=1e7) == pytest.approx(ideal, rel=1e-6)
+    assert 0.02 < eps(rate=5e6) < 0.1
+    assert 1e-3 < eps(resolution=5e4) < 5e-3

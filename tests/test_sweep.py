@@ -72,17 +72,20 @@ def test_another_spec_into_the_same_folder_is_refused(study, tmp_path, built):
 
 
 def test_a_failing_case_is_recorded_and_the_study_goes_on(built, tmp_path):
-    """An engine torque lag of 50 ms makes the shift diverge (the Transmission
-    refuses a speed beyond its physical limit): that case is recorded with
-    the FMU's error, the other completes."""
+    """A case the FMUs refuse (a negative static friction coefficient: the
+    Transmission FMU's parameter check fails its initialization) is recorded
+    with the FMU's error; the other case completes and the study goes on."""
     spec = _spec(tmp_path, built["ClosedLoop12.ssp"],
-                 '"engine.engine.request_lag" = {values = [0.0, 0.05]}', stop=8.5)
+                 '"transmission.friction.mu_static" = {values = [0.1545, -1.0]}', stop=8.1)
     r = sweep.run_sweep(spec, tmp_path / "out", workers=2, progress=False, plots=False)
     assert r["failed"] == 1 and r["ran"] == 2
-    rows = {row["engine.engine.request_lag"]: row for row in sweep.read_results(tmp_path / "out")}
-    assert rows[0.0]["status"] == "ok" and rows[0.0]["error"] == ""
-    assert rows[0.05]["status"] == "error" and "transmission: fmi2DoStep" in rows[0.05]["error"]
-    assert math.isnan(rows[0.05]["max_abs_eps1_rel"])
+    rows = {row["transmission.friction.mu_static"]: row
+            for row in sweep.read_results(tmp_path / "out")}
+    assert rows[0.1545]["status"] == "ok" and rows[0.1545]["error"] == ""
+    bad = rows[-1.0]
+    assert bad["status"] == "error" and "transmission" in bad["error"], bad["error"]
+    assert "friction.mu_static" in bad["error"]
+    assert math.isnan(bad["max_abs_eps1_rel"])
     assert "Failed cases" in (tmp_path / "out" / "summary.md").read_text()
 
 

@@ -316,6 +316,17 @@ class ClosedLoop:
 
 
 @dataclass(frozen=True)
+class Valves:
+    """The clutch-pressure valves (ours, issue 18's actuator study; the thesis
+    applies every commanded pressure at once): each element's pressure follows
+    its command at most ``rate`` Pa/s, in steps of ``resolution`` Pa (a
+    solenoid valve's pressure control resolution).  Ideal by default."""
+
+    rate: float = math.inf  #: Pa/s
+    resolution: float = 0.0  #: Pa
+
+
+@dataclass(frozen=True)
 class HM440:
     """The whole parameter set."""
 
@@ -328,6 +339,7 @@ class HM440:
     engine: Engine = field(default_factory=Engine)
     open_loop: OpenLoop = field(default_factory=OpenLoop)
     closed_loop: ClosedLoop = field(default_factory=ClosedLoop)
+    valves: Valves = field(default_factory=Valves)
 
 
 DEFAULT = HM440()
@@ -377,6 +389,7 @@ _RANGES = [
     ("closed_loop.pickup_teeth", 1, 100000, False), ("closed_loop.pickup_resolution", 0.0, 1.0, True),
     ("closed_loop.pickup_jitter", 0.0, 1.0, False), ("closed_loop.pickup_seed", 0, 2**31, False),
     ("closed_loop.observer_pole", 0.0, math.inf, True),
+    ("valves.rate", 0.0, math.inf, True), ("valves.resolution", 0.0, math.inf, False),
 ]
 THROTTLE_MODELS = ("cho_hedrick", "crossley_cook")
 ACTUATORS = ("ideal", "realizable")

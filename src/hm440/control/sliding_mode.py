@@ -425,11 +425,13 @@ class ClosedLoop12Controller(SampledController):
         for d in scored:
             sc[d] = 0.8 * sc[d] + 0.2 * abs(float(T_E) - hist[-(n_m + 1 + d)])
         best = min(scored, key=lambda d: (sc[d], d))
-        # a delay is taken only where the engine torque matches the command
-        # history to 10 % of the commands (a T_E that matches no offset, e.g.
-        # an unconnected input, changes nothing)
-        if sc[best] > 0.1 * max(abs(x) for x in hist[-5:]):
-            return
+        # an engine torque that is a delayed copy of the commands (matched to
+        # 1e-6 of them: a transport delay, a master's one-step lag) sets the
+        # delay, up to 5 samples; one that follows them through a lag is
+        # approximated by at most 2 samples (predicting a 5 ms lag as a 5-sample
+        # delay costs |eps1| 62 % of T_S; as 2 samples, 0.012 %)
+        if sc[best] > 1e-6 * max(abs(x) for x in hist[-5:]):
+            best = min((d for d in scored if d <= 2), key=lambda d: (sc[d], d))
         if best != s.d_T and sc[best] < 0.5 * sc[s.d_T]:
             if best:
                 self._warn(t, f"the engine torque arrives {best} sample(s) "

@@ -83,6 +83,7 @@ PARAM_UNITS = {
     "closed_loop.observer": "", "closed_loop.pickup_teeth": "1", "closed_loop.pickup_seed": "1",
     "closed_loop.pickup_resolution": "s", "closed_loop.pickup_jitter": "s",
     "closed_loop.observer_pole": "1/s",
+    "valves.rate": "Pa/s", "valves.resolution": "Pa",
 }
 UNITS["N.m/(rad/s)2"] = dict(kg=1, m=2, rad=-2)
 UNITS["1/s"] = dict(s=-1)
@@ -244,7 +245,7 @@ TRANSMISSION = [
 ] + [
     Var(f"initial_{c}", "Real", "parameter", "rad/s", f"initial {c}", s)
     for c, s in zip(("w_P", "w_T", "w_SI", "w_RR", "w_SR", "w_CR"), (START_ENGINE_SPEED, 0, 0, 0, 0, 0))
-] + parameter_vars(["inertias", "planetary", "clutches", "friction", "converter"]) + [
+] + parameter_vars(["inertias", "planetary", "clutches", "friction", "converter", "valves"]) + [
     v for v in parameter_vars(["driveline"]) if v.name == "driveline.k"]
 
 DRIVELINE = [

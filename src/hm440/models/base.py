@@ -52,6 +52,8 @@ class Hybrid:
         self.t_in = t0  # held inputs (and their ramps) apply from the step start
         saved = (self.t, list(self.x), self.mode, len(self.events), self._extra_state())
         try:
+            if self._before_advance is not None:  # the held inputs over this step
+                self._before_advance(h)
             for i in range(n):
                 t = t0 + i * hs
                 self.x, self.mode, ev = hybrid_step(self, t, self.x, self.mode, hs)
@@ -75,14 +77,22 @@ class Hybrid:
     def _extra_state(self):
         """Bookkeeping a failed step must not leave changed (the engine's
         charge history and delayed request)."""
+        engine = None
         if hasattr(self, "hist_t"):
-            return (list(self.hist_t), list(self.hist_m), self.torque_request,
-                    list(self.req_hist))
-        return None
+            engine = (list(self.hist_t), list(self.hist_m), self.torque_request,
+                      list(self.req_hist))
+        return engine, getattr(self, "pressures", None)
 
     def _restore_extra(self, extra):
-        if extra is not None:
-            self.hist_t, self.hist_m, self.torque_request, self.req_hist = extra
+        engine, pressures = extra
+        if engine is not None:
+            self.hist_t, self.hist_m, self.torque_request, self.req_hist = engine
+        if pressures is not None:
+            self.pressures = pressures
+
+    @property
+    def _before_advance(self):
+        return getattr(self, "before_advance", None)
 
     @property
     def _after_advance(self):

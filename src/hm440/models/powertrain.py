@@ -10,7 +10,7 @@ from ..physics import planetary as pl
 from ..physics.checks import finite, in_range, nonnegative
 from ..physics.driveline import DrivelinePhysics
 from ..physics.elements import ELEMENTS
-from ..physics.transmission import Mode, TransmissionPhysics, check_pressures
+from ..physics.transmission import Mode, TransmissionPhysics, check_pressures, valve_pressures
 from .base import H_MAX, Hybrid, speeds
 from .engine_core import EngineCore
 from .outputs import dissipation, gearbox_outputs, vehicle_outputs
@@ -54,22 +54,35 @@ class PowertrainModel(Hybrid, EngineCore):
         P = self.eng.steady_manifold_pressure(self.throttle, w[pl.P]) if P_m0 is None else P_m0
         self.x = w + [finite("initial shaft torque", T_S0), finite("initial wheel speed", w_V0),
                       nonnegative("manifold pressure", P), 0.0] + [0.0] * (len(ELEMENTS) + 4)
-        self.pressures = {n: 0.0 for n in ELEMENTS}
+        self.pressures = {n: 0.0 for n in ELEMENTS}  # applied
+        self.p_cmd = self.pressures  # commanded (the same with ideal valves)
+        v = params.valves
+        self.ideal_valves = v.rate == math.inf and v.resolution == 0.0
         self.brake = 0.0
         self.direction = 1.0
         self.mode = (Mode(), False)
         self.events = []
 
     def set_inputs(self, pressures=None, brake=None, **kw):
-        if pressures is not None and pressures != self.pressures:  # unchanged: valid already
-            merged = dict(self.pressures)
+        if pressures is not None and pressures != self.p_cmd:  # unchanged: valid already
+            merged = dict(self.p_cmd)
             merged.update(pressures)
-            self.pressures = check_pressures(merged)
+            self.p_cmd = check_pressures(merged)
+            if self.ideal_valves:
+                self.pressures = self.p_cmd
         if brake is not None:
             self.brake = nonnegative("brake torque", brake)
         self._set_engine_inputs(**kw)
 
+    def before_advance(self, h: float):
+        """At a step start: the applied pressures through the valves (held
+        over the step)."""
+        if not self.ideal_valves:
+            self.pressures = valve_pressures(self.pressures, self.p_cmd, h, self.params.valves)
+
     def initialize(self):
+        if not self.ideal_valves:  # the valves have settled on the commands before the start
+            self.pressures = valve_pressures(self.p_cmd, self.p_cmd, math.inf, self.params.valves)
         self.x[IX_LAG] = self.torque_request
         self._record(self.t, self.x[IX_PM], self.x[pl.P])
         self.mode = self.select_mode(self.t, self.x, self.mode)
@@ -159,6 +172,7 @@ class PowertrainModel(Hybrid, EngineCore):
             "t": self.t, "x": self.x, "locked": sorted(tm.locked),
             "signs": [list(s) for s in tm.signs], "stuck": stuck,
             "hist_t": self.hist_t, "hist_m": self.hist_m, "pressures": self.pressures,
+            "p_cmd": self.p_cmd,
             "brake": self.brake,
             "inputs": [self.throttle, self.spark, self.afr, self.torque_request,
                        self.request_active, self.start],
@@ -170,6 +184,7 @@ class PowertrainModel(Hybrid, EngineCore):
         self.mode = (Mode(frozenset(s["locked"]), tuple(tuple(v) for v in s["signs"])),
                      s["stuck"])
         self.hist_t, self.hist_m, self.pressures = s["hist_t"], s["hist_m"], s["pressures"]
+        self.p_cmd = self.pressures if self.ideal_valves else s.get("p_cmd", self.pressures)
         self.brake = s["brake"]
         (self.throttle, self.spark, self.afr, self.torque_request,
          self.request_active, self.start) = s["inputs"]

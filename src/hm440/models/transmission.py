@@ -1,11 +1,13 @@
 """The Transmission FMU's model."""
 from __future__ import annotations
 
+import math
+
 from ..params import DEFAULT, HM440
 from ..physics import planetary as pl
 from ..physics.checks import finite
 from ..physics.elements import ELEMENTS
-from ..physics.transmission import Mode, TransmissionPhysics, check_pressures
+from ..physics.transmission import Mode, TransmissionPhysics, check_pressures, valve_pressures
 from .base import Hybrid, speeds
 from .outputs import dissipation, gearbox_outputs
 
@@ -48,7 +50,10 @@ class TransmissionModel(Hybrid):
         self.dw_V = 0.0
         self.k = params.driveline.k
         self.R_D = params.planetary.R_D
-        self.pressures = {n: 0.0 for n in ELEMENTS}
+        self.pressures = {n: 0.0 for n in ELEMENTS}  # applied
+        self.p_cmd = self.pressures  # commanded (the same with ideal valves)
+        v = params.valves
+        self.ideal_valves = v.rate == math.inf and v.resolution == 0.0
         self.mode = Mode()
         self.events = []
 
@@ -63,13 +68,23 @@ class TransmissionModel(Hybrid):
         if dw_V is not None:
             self.dw_V = finite("wheel acceleration", dw_V)
         self.t_in = self.t  # the inputs apply from now
-        if pressures is not None and pressures != self.pressures:  # unchanged: valid already
-            merged = dict(self.pressures)
+        if pressures is not None and pressures != self.p_cmd:  # unchanged: valid already
+            merged = dict(self.p_cmd)
             merged.update(pressures)
-            self.pressures = check_pressures(merged)
+            self.p_cmd = check_pressures(merged)
+            if self.ideal_valves:
+                self.pressures = self.p_cmd
+
+    def before_advance(self, h: float):
+        """At a step start: the applied pressures through the valves (held
+        over the step)."""
+        if not self.ideal_valves:
+            self.pressures = valve_pressures(self.pressures, self.p_cmd, h, self.params.valves)
 
     def initialize(self):
         """Decide the initial mode (elements at zero slip with pressure lock)."""
+        if not self.ideal_valves:  # the valves have settled on the commands before the start
+            self.pressures = valve_pressures(self.p_cmd, self.p_cmd, math.inf, self.params.valves)
         self.t_in = self.t
         self.mode = self.phys.select_mode(self.x[:6], self.mode, self.T_E, self.x[self.IX_TS],
                                           self.pressures)
@@ -137,7 +152,7 @@ class TransmissionModel(Hybrid):
         return {"t": self.t, "x": list(self.x), "locked": sorted(self.mode.locked),
                 "signs": [list(s) for s in self.mode.signs],
                 "inputs": [self.T_E, self.dT_E, self.t_in, self.w_V, self.dw_V,
-                           dict(self.pressures)]}
+                           dict(self.pressures)], "p_cmd": dict(self.p_cmd)}
 
     def set_state(self, s: dict):
         self.t = s["t"]
@@ -145,3 +160,4 @@ class TransmissionModel(Hybrid):
         self.mode = Mode(frozenset(s["locked"]), tuple(tuple(v) for v in s["signs"]))
         self.T_E, self.dT_E, self.t_in, self.w_V, self.dw_V, p = s["inputs"]
         self.pressures = dict(p)
+        self.p_cmd = self.pressures if self.ideal_valves else dict(s.get("p_cmd", p))

@@ -53,6 +53,20 @@ def check_pressures(pressures: dict) -> dict:
     return out
 
 
+def valve_pressures(applied: dict, command: dict, h: float, valves) -> dict:
+    """The pressures over a step of h: each element's command rounded to the
+    valves' resolution, approached from the applied pressure at most
+    valves.rate h (params.Valves; ideal valves give the command)."""
+    out = {}
+    res, dp = valves.resolution, valves.rate * h
+    for n, p in command.items():
+        if res > 0.0:
+            p = round(p / res) * res
+        a = applied.get(n, 0.0)
+        out[n] = min(max(p, a - dp), a + dp) if dp < math.inf else p
+    return out
+
+
 class TransmissionPhysics:
     """Torque converter + HM440 gearbox + engine/pump inertia (2.2.3-2.2.5)."""
 
