@@ -15,7 +15,8 @@ Every model integrates with RK4 in internal steps of at most ``h_max``
 One file per model: :mod:`.transmission`, :mod:`.driveline`, :mod:`.engine`,
 :mod:`.powertrain`; the stepping driver in :mod:`.base`, the contract's output
 names in :mod:`.outputs`, the engine's delivered torque (delay buffer,
-request) in :mod:`.engine_core`.
+request) in :mod:`.engine_core`, the clutch pressures through the valves in
+:mod:`.clutch_pressures`.
 """
 from .base import H_MAX, SPEED_NAMES, Hybrid
 from .driveline import DrivelineModel

@@ -10,8 +10,9 @@ from ..physics import planetary as pl
 from ..physics.checks import finite, in_range, nonnegative
 from ..physics.driveline import DrivelinePhysics
 from ..physics.elements import ELEMENTS
-from ..physics.transmission import Mode, TransmissionPhysics, check_pressures, valve_pressures
+from ..physics.transmission import Mode, TransmissionPhysics
 from .base import H_MAX, Hybrid, speeds
+from .clutch_pressures import ClutchPressures
 from .engine_core import EngineCore
 from .outputs import dissipation, gearbox_outputs, vehicle_outputs
 
@@ -24,7 +25,7 @@ IX_WL = IX_CONV + 2
 IX_IDLE = IX_CONV + 3
 
 
-class PowertrainModel(Hybrid, EngineCore):
+class PowertrainModel(Hybrid, EngineCore, ClutchPressures):
     """Engine + transmission + driveline in one state vector.
 
     x = (w_P, w_T, w_SI, w_RR, w_SR, w_CR, T_S, w_V, P_m, T_lag,
@@ -54,35 +55,20 @@ class PowertrainModel(Hybrid, EngineCore):
         P = self.eng.steady_manifold_pressure(self.throttle, w[pl.P]) if P_m0 is None else P_m0
         self.x = w + [finite("initial shaft torque", T_S0), finite("initial wheel speed", w_V0),
                       nonnegative("manifold pressure", P), 0.0] + [0.0] * (len(ELEMENTS) + 4)
-        self.pressures = {n: 0.0 for n in ELEMENTS}  # applied
-        self.p_cmd = self.pressures  # commanded (the same with ideal valves)
-        v = params.valves
-        self.ideal_valves = v.rate == math.inf and v.resolution == 0.0
+        self._init_pressures(params)
         self.brake = 0.0
         self.direction = 1.0
         self.mode = (Mode(), False)
         self.events = []
 
     def set_inputs(self, pressures=None, brake=None, **kw):
-        if pressures is not None and pressures != self.p_cmd:  # unchanged: valid already
-            merged = dict(self.p_cmd)
-            merged.update(pressures)
-            self.p_cmd = check_pressures(merged)
-            if self.ideal_valves:
-                self.pressures = self.p_cmd
+        self._set_pressures(pressures)
         if brake is not None:
             self.brake = nonnegative("brake torque", brake)
         self._set_engine_inputs(**kw)
 
-    def before_advance(self, h: float):
-        """At a step start: the applied pressures through the valves (held
-        over the step)."""
-        if not self.ideal_valves:
-            self.pressures = valve_pressures(self.pressures, self.p_cmd, h, self.params.valves)
-
     def initialize(self):
-        if not self.ideal_valves:  # the valves have settled on the commands before the start
-            self.pressures = valve_pressures(self.p_cmd, self.p_cmd, math.inf, self.params.valves)
+        self._settle_valves()
         self.x[IX_LAG] = self.torque_request
         self._record(self.t, self.x[IX_PM], self.x[pl.P])
         self.mode = self.select_mode(self.t, self.x, self.mode)

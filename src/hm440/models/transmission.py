@@ -1,18 +1,18 @@
 """The Transmission FMU's model."""
 from __future__ import annotations
 
-import math
 
 from ..params import DEFAULT, HM440
 from ..physics import planetary as pl
 from ..physics.checks import finite
 from ..physics.elements import ELEMENTS
-from ..physics.transmission import Mode, TransmissionPhysics, check_pressures, valve_pressures
+from ..physics.transmission import Mode, TransmissionPhysics
 from .base import Hybrid, speeds
+from .clutch_pressures import ClutchPressures
 from .outputs import dissipation, gearbox_outputs
 
 
-class TransmissionModel(Hybrid):
+class TransmissionModel(Hybrid, ClutchPressures):
     """Converter + HM440 gearbox + engine/pump inertia + output shaft spring.
 
     State: the six speeds, the clutch heats E_X, the converter loss, the shaft
@@ -50,10 +50,7 @@ class TransmissionModel(Hybrid):
         self.dw_V = 0.0
         self.k = params.driveline.k
         self.R_D = params.planetary.R_D
-        self.pressures = {n: 0.0 for n in ELEMENTS}  # applied
-        self.p_cmd = self.pressures  # commanded (the same with ideal valves)
-        v = params.valves
-        self.ideal_valves = v.rate == math.inf and v.resolution == 0.0
+        self._init_pressures(params)
         self.mode = Mode()
         self.events = []
 
@@ -68,23 +65,11 @@ class TransmissionModel(Hybrid):
         if dw_V is not None:
             self.dw_V = finite("wheel acceleration", dw_V)
         self.t_in = self.t  # the inputs apply from now
-        if pressures is not None and pressures != self.p_cmd:  # unchanged: valid already
-            merged = dict(self.p_cmd)
-            merged.update(pressures)
-            self.p_cmd = check_pressures(merged)
-            if self.ideal_valves:
-                self.pressures = self.p_cmd
-
-    def before_advance(self, h: float):
-        """At a step start: the applied pressures through the valves (held
-        over the step)."""
-        if not self.ideal_valves:
-            self.pressures = valve_pressures(self.pressures, self.p_cmd, h, self.params.valves)
+        self._set_pressures(pressures)
 
     def initialize(self):
         """Decide the initial mode (elements at zero slip with pressure lock)."""
-        if not self.ideal_valves:  # the valves have settled on the commands before the start
-            self.pressures = valve_pressures(self.p_cmd, self.p_cmd, math.inf, self.params.valves)
+        self._settle_valves()
         self.t_in = self.t
         self.mode = self.phys.select_mode(self.x[:6], self.mode, self.T_E, self.x[self.IX_TS],
                                           self.pressures)
