@@ -84,10 +84,11 @@ def load_spec(path) -> dict:
     SpecError for anything missing or malformed."""
     path = pathlib.Path(path)
     try:
-        spec = tomllib.loads(path.read_text())
+        text = path.read_text()
+        spec = tomllib.loads(text)
     except (OSError, tomllib.TOMLDecodeError) as e:
         raise SpecError(f"{path}: {e}") from None
-    spec["_text"] = path.read_text()
+    spec["_text"] = text
     if "ssp" not in spec:
         raise SpecError(f"{path}: no ssp = \"...\" (the package to run)")
     if not str(spec["ssp"]).startswith(BUILTIN):

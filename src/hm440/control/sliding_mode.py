@@ -124,8 +124,6 @@ class SlidingModeState:
     T_C2: float = 0.0  #: N.m, the C2 torque commanded
     T_hold: float = 0.0  #: N.m, the engine torque held after the shift
     mu_ratio: float = 1.0  #: the on-line friction estimate mu_plant / mu_model
-    p_prev: float = 0.0  #: Pa, p_C2 of the last decision
-    p_prev2: float = 0.0  #: Pa, and of the one before
     hist_p: list = field(default_factory=list)  #: Pa, the last 8 p_C2 commands
     hist: list = field(default_factory=list)  #: the last 12 engine torque commands
     hist_C2: list = field(default_factory=list)  #: and the C2 torques they came with
@@ -283,15 +281,12 @@ class ClosedLoop12Controller(SampledController):
         sampling cannot carry).  Filtered; only while C2 slips."""
         T_meas = meas.get("T_C2")
         # T_C2 is measured under the pressure held over the step before the
-        # measurement: the last command, or the one before it if the
-        # measurement is a step old
+        # measurement: the last command, the one before it if the measurement
+        # is a step old (or less), and so on
         h = self.s.h or self.cl.sample_time
-        n_m = int(round(age / h)) if h > 0.0 else 0
-        if n_m <= 1:  # the last command, or the one before it if a step old
-            p_prev = self.s.p_prev if age <= 0.0 else self.s.p_prev2
-        else:  # older: the command held over the step before the measurement
-            hp = self.s.hist_p
-            p_prev = hp[-(n_m + 1)] if len(hp) > n_m else 0.0
+        k = max(int(round(age / h)) if h > 0.0 else 0, 1) if age > 0.0 else 0
+        hp = self.s.hist_p
+        p_prev = hp[-(k + 1)] if len(hp) > k else 0.0
         if (T_meas is None or p_prev <= 1e4 or abs(slip) < 1.0
                 or meas.get("locked_C2", False) or self.cl.mu_adaptation <= 0.0):
             return
@@ -529,12 +524,11 @@ class ClosedLoop12Controller(SampledController):
         if not (math.isfinite(T_eng) and math.isfinite(p["C2"])):
             self._warn(t, f"non-finite command (T_eng {T_eng!r}, p_C2 {p['C2']!r}): the last "
                           "commands are kept")
-            T_eng, p["C2"], T_C2 = s.T_eng, s.p_prev, s.T_C2
+            T_eng, p["C2"], T_C2 = s.T_eng, (s.hist_p[-1] if s.hist_p else 0.0), s.T_C2
         s.T_eng, s.T_C2 = T_eng, (T_C2 if T_C2 is not None else s.T_C2)
         s.hist = (s.hist + [T_eng])[-12:]
         s.hist_C2 = (s.hist_C2 + [s.T_C2])[-8:]
         s.t_last, s.e2_last = t, e2
-        s.p_prev2, s.p_prev = s.p_prev, p["C2"]
         s.hist_p = (s.hist_p + [p["C2"]])[-8:]
         return {"throttle": self.throttle, "pressures": p, "shift_phase": s.phase,
                 "gear_command": 2 if s.done else 1, "torque_request": T_eng,

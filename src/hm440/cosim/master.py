@@ -429,7 +429,7 @@ class Master:
                 return f.getBoolean([v.valueReference])[0]
             return f.getString([v.valueReference])[0]
         except FMICallException as e:
-            self._raise(comp, f"fmi2Get{v.type} of {v.name}", e)
+            self._failed(comp, f"fmi2Get{v.type} of {v.name}", None, e)
 
     def set(self, comp, v, value):
         f = self.fmus[comp]
@@ -443,7 +443,7 @@ class Master:
             else:
                 f.setString([v.valueReference], [str(value)])
         except FMICallException as e:
-            self._raise(comp, f"fmi2Set{v.type} of {v.name} = {value!r}", e)
+            self._failed(comp, f"fmi2Set{v.type} of {v.name} = {value!r}", None, e)
 
     def propagate(self, outputs=()) -> dict:
         """Exchange values at a communication point; returns every value read,
@@ -475,10 +475,14 @@ class Master:
         return values
 
     # -- batched exchange ------------------------------------------------------
-    def _failed(self, comp, call, status):
+    def _failed(self, comp, call, status, cause=None):
+        """Raise the MasterError of a failed FMI call: the FMU, the call, its
+        status (or fmpy's exception ``cause``) and the FMU's last messages;
+        the FMU is in error from here."""
         self._state[comp] = "failed"
-        why = "; ".join(m for m in self.messages.get(comp, [])[-3:])
-        raise MasterError(f"{comp}: {call} returned status {status}" + (f": {why}" if why else ""))
+        why = "; ".join(self.messages.get(comp, [])[-3:])
+        what = f"returned status {status}" if cause is None else f"failed ({cause})"
+        raise MasterError(f"{comp}: {call} {what}" + (f": {why}" if why else "")) from cause
 
     def _group(self, kind, items):
         """[(key, source)] -> one _Batch per FMU and type (in first-seen order)."""
@@ -708,12 +712,7 @@ class Master:
         try:
             fn(*args, **kw)
         except FMICallException as e:
-            self._raise(comp, name, e)
-
-    def _raise(self, comp, name, e):
-        self._state[comp] = "failed"
-        why = "; ".join(self.messages.get(comp, [])[-3:])
-        raise MasterError(f"{comp}: {name} failed ({e})" + (f": {why}" if why else "")) from e
+            self._failed(comp, name, None, e)
 
     def _reset(self):
         """Back to the instantiated state before a (further) run."""

@@ -52,15 +52,17 @@ class Hybrid:
         self.t_in = t0  # held inputs (and their ramps) apply from the step start
         saved = (self.t, list(self.x), self.mode, len(self.events), self._extra_state())
         try:
-            if self._before_advance is not None:  # the held inputs over this step
-                self._before_advance(h)
+            before = getattr(self, "before_advance", None)  # the held inputs over this step
+            if before is not None:
+                before(h)
             for i in range(n):
                 t = t0 + i * hs
                 self.x, self.mode, ev = hybrid_step(self, t, self.x, self.mode, hs)
                 self.events.extend(ev)
             self.t = t0 + h
-            if self._after_advance is not None:  # delayed inputs that take effect now
-                self._after_advance()
+            after = getattr(self, "after_advance", None)  # delayed inputs that take effect now
+            if after is not None:
+                after()
             if not all(math.isfinite(v) for v in self.x):
                 raise IntegrationError(f"non-finite state at t = {self.t:.6f} s")
             for i in self.speed_slots:
@@ -89,14 +91,6 @@ class Hybrid:
             self.hist_t, self.hist_m, self.torque_request, self.req_hist = engine
         if pressures is not None:
             self.pressures = pressures
-
-    @property
-    def _before_advance(self):
-        return getattr(self, "before_advance", None)
-
-    @property
-    def _after_advance(self):
-        return getattr(self, "after_advance", None)
 
     def after_step(self, t, x, mode):
         pass
