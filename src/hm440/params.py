@@ -313,6 +313,23 @@ class ClosedLoop:
     pickup_seed: int = 1
     #: 1/s, the observer's double error pole (carrier and shaft)
     observer_pole: float = 200.0
+    #: the 1-2 shaft-torque trajectory: "thesis" (section 4.2: the engine
+    #: torque rises in the torque phase to hold T_S up; needs an ideal engine
+    #: actuator) or "engine_limited" (issue 16, the plan of thesis 4.4 within
+    #: the engine's torque_min/torque_max: engine at its air-path torque in the
+    #: torque phase while C2 shapes T_S; the inertia phase as long as spark
+    #: retard needs to pull the engine down; T_S ends at what the engine gives
+    #: in 2nd gear, with its slope)
+    trajectory: str = "thesis"
+    #: engine_limited: the torque phase's T_SD aims this fraction of T_S's
+    #: fall beyond the handover (C1's reaction zero), so that it crosses it
+    #: (ours)
+    handover_overshoot: float = 0.05
+    #: engine_limited: N.m, the planned engine torque stays this far above the
+    #: retard floor torque_min at t1 (room for the feedback terms; ours)
+    retard_margin: float = 15.0
+    #: engine_limited: s, the longest inertia phase planned (ours)
+    max_shift_time: float = 1.5
 
 
 @dataclass(frozen=True)
@@ -389,10 +406,17 @@ _RANGES = [
     ("closed_loop.pickup_teeth", 1, 100000, False), ("closed_loop.pickup_resolution", 0.0, 1.0, True),
     ("closed_loop.pickup_jitter", 0.0, 1.0, False), ("closed_loop.pickup_seed", 0, 2**31, False),
     ("closed_loop.observer_pole", 0.0, math.inf, True),
+    ("closed_loop.handover_overshoot", 0.0, 1.0, False),
+    ("closed_loop.retard_margin", 0.0, math.inf, False),
+    ("closed_loop.max_shift_time", 0.0, math.inf, True),
     ("valves.rate", 0.0, math.inf, True), ("valves.resolution", 0.0, math.inf, False),
 ]
 THROTTLE_MODELS = ("cho_hedrick", "crossley_cook")
 ACTUATORS = ("ideal", "realizable")
+TRAJECTORIES = ("thesis", "engine_limited")
+#: the string parameters and the values each may take
+CHOICES = {"engine.throttle_model": THROTTLE_MODELS, "engine.actuator": ACTUATORS,
+           "closed_loop.trajectory": TRAJECTORIES}
 
 
 def flat_items(obj, prefix=""):
@@ -418,10 +442,8 @@ def check(p: HM440) -> HM440:
     problems = []
     for name, v in flat_items(p):
         if isinstance(v, str):
-            if name == "engine.throttle_model" and v not in THROTTLE_MODELS:
-                problems.append(f"{name} = {v!r}: must be one of {', '.join(THROTTLE_MODELS)}")
-            if name == "engine.actuator" and v not in ACTUATORS:
-                problems.append(f"{name} = {v!r}: must be one of {', '.join(ACTUATORS)}")
+            if name in CHOICES and v not in CHOICES[name]:
+                problems.append(f"{name} = {v!r}: must be one of {', '.join(CHOICES[name])}")
             continue
         if isinstance(v, float) and math.isnan(v):
             problems.append(f"{name} = nan: must be a number")

@@ -96,15 +96,18 @@ class _ContinuousControl(PowertrainModel):
         self.ctl = ctl
 
     def _meas(self, t, x, mode):
-        from .models.powertrain import IX_TS, IX_WV
+        from .models.powertrain import IX_PM, IX_TS, IX_WV
 
         w = x[:6]
         T_S, w_V = x[IX_TS], x[IX_WV]
         dT, dw, _ = self.drive.derivatives(T_S, w_V, self.params.planetary.R_D * w[pl.CR],
                                            mode[1])
-        return {"shaft_torque": T_S, "shaft_torque_rate": dT,
-                "vehicle_acceleration": dw * self.params.driveline.tire_radius,
-                "turbine_speed": w[pl.T], "w_CR": w[pl.CR], "slip_C2": w[pl.T] - w[pl.RR]}
+        m = {"shaft_torque": T_S, "shaft_torque_rate": dT, "wheel_speed": w_V,
+             "vehicle_acceleration": dw * self.params.driveline.tire_radius,
+             "turbine_speed": w[pl.T], "w_CR": w[pl.CR], "slip_C2": w[pl.T] - w[pl.RR]}
+        if self.ctl.engine_limited:  # the engine's limits now
+            m["torque_min"], m["torque_max"] = self.torque_range(t, x[IX_PM], w[pl.P])
+        return m
 
     def _apply(self, t, x, mode):
         """The law's commands, checked as any input is (finite torque request,
@@ -163,7 +166,7 @@ def closed_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float = 8.5
     out.update(locked_C1=True, locked_B12=True, locked_LU=True)  # 1st gear, converter locked
     cmd = ctl.step(t0, out)  # the shift starts at t0
     m.set_inputs(pressures=cmd["pressures"], throttle=params.open_loop.throttle,
-                 torque_request=cmd["torque_request"], request_active=True)
+                 torque_request=cmd["torque_request"], request_active=cmd["torque_request_active"])
     m.initialize()
     out_rows = sink if sink is not None else ListSink()
     n = int(round((stop_time - t0) / h))
@@ -184,7 +187,7 @@ def closed_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float = 8.5
         if k == n:
             break
         m.set_inputs(pressures=cmd["pressures"], torque_request=cmd["torque_request"],
-                     request_active=True)
+                     request_active=cmd["torque_request_active"])
         m.advance(h)
         if progress and k % 1000 == 0:
             progress(t, 0)

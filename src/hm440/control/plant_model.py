@@ -11,6 +11,11 @@ and the inertia phase (C1 sprag overrunning, C2 slipping; eqs. 4.1.2.1-2)::
     dw_T/dt  = b_E (T_eng - T_C2)
     dw_CR/dt = c_C2 T_C2 - c_S R_D T_S
 
+and, beyond the thesis, second gear with C2 locked (the state after the
+shift, for the engine-limited trajectory's end torque)::
+
+    dw_CR/dt = d_E T_eng - d_S R_D T_S,   w_T = G_2 w_CR
+
 The thesis prints the coefficients (4.8558, 2.2498, 1.6624; 4.9593, 42.7438,
 27.2663).  Here they are the sensitivities of the generic solver
 (:mod:`hm440.physics.gearbox`) for those locked sets, so the controller and the
@@ -26,6 +31,7 @@ from ..physics.gearbox import GEARS, SLIP_ROWS, GearboxSolver
 
 FIRST_LOCKED = frozenset({"C1", "B12", "LU"})
 INERTIA_PHASE_LOCKED = frozenset({"B12", "LU"})
+SECOND_LOCKED = frozenset({"C2", "B12", "LU"})
 
 
 @dataclass(frozen=True)
@@ -38,6 +44,8 @@ class ShiftModel12:
     b_E: float  #: eq. 4.1.2.1, 4.9593
     c_C2: float  #: eq. 4.1.2.2, 42.7438
     c_S: float  #: eq. 4.1.2.2, 27.2663
+    d_E: float = 0.0  #: 2nd gear, C2 locked (ours): dw_CR/dt per N.m of T_eng
+    d_S: float = 0.0  #: 2nd gear, C2 locked (ours): -dw_CR/dt per N.m of R_D T_S
 
 
 def _sensitivity(solver: GearboxSolver, locked, coord: int):
@@ -57,6 +65,7 @@ def shift_model_12(params: HM440, solver: GearboxSolver | None = None) -> ShiftM
     e1, c1, s1 = _sensitivity(solver, FIRST_LOCKED, pl.T)
     e2, _, _ = _sensitivity(solver, INERTIA_PHASE_LOCKED, pl.T)
     _, c2, s2 = _sensitivity(solver, INERTIA_PHASE_LOCKED, pl.CR)
+    e3, _, s3 = _sensitivity(solver, SECOND_LOCKED, pl.CR)
     return ShiftModel12(
         G_1=solver.gear_ratio(GEARS[1]), G_2=solver.gear_ratio(GEARS[2]),
-        a_E=e1, a_C2=-c1, a_S=-s1, b_E=e2, c_C2=c2, c_S=-s2)
+        a_E=e1, a_C2=-c1, a_S=-s1, b_E=e2, c_C2=c2, c_S=-s2, d_E=e3, d_S=-s3)

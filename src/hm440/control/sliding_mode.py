@@ -37,6 +37,7 @@ from ..params import HM440
 from ..physics import friction as fr
 from ..physics.checks import finite
 from ..physics.driveline import DrivelinePhysics
+from ..physics.engine import EnginePhysics
 from ..physics.elements import ELEMENTS
 from ..physics.gearbox import GearboxSolver
 from .observer import ShaftTorqueObserver, SpeedPickup
@@ -47,6 +48,30 @@ from .schedule import INERTIA_PHASE, NONE, TORQUE_PHASE, SampledController
 def sat(s: float, phi: float) -> float:
     """Sat of eq. 4.1.1.8 with the boundary layer phi."""
     return s / phi if abs(s) < phi else math.copysign(1.0, s)
+
+
+def quintic(y0, dy0, ddy0, y1, dy1, ddy1, D):
+    """Coefficients c0..c5 of y(tau) = sum c_i tau^i that meets value, slope
+    and curvature at tau = 0 and tau = D (the engine-limited inertia phase's
+    T_SD; ours)."""
+    c0, c1, c2 = y0, dy0, 0.5 * ddy0
+    h = y1 - (c0 + c1 * D + c2 * D * D)
+    hd = dy1 - (c1 + 2.0 * c2 * D)
+    hdd = ddy1 - 2.0 * c2
+    c3 = (20.0 * h - 8.0 * hd * D + hdd * D * D) / (2.0 * D ** 3)
+    c4 = (-30.0 * h + 14.0 * hd * D - 2.0 * hdd * D * D) / (2.0 * D ** 4)
+    c5 = (12.0 * h - 6.0 * hd * D + hdd * D * D) / (2.0 * D ** 5)
+    return [c0, c1, c2, c3, c4, c5]
+
+
+def poly3(c, tau):
+    """(y, dy/dtau, d2y/dtau2) of the polynomial sum c_i tau^i."""
+    y = dy = ddy = 0.0
+    for i in range(len(c) - 1, -1, -1):
+        ddy = ddy * tau + 2.0 * dy
+        dy = dy * tau + y
+        y = y * tau + c[i]
+    return y, dy, ddy
 
 
 class PhaseError(ValueError):
@@ -130,6 +155,21 @@ class SlidingModeState:
     #: the engine path's delay score for 0-5 samples (_estimate_delay)
     delay_score: list = field(default_factory=lambda: [0.0] * 6)
     d_T: int = 0  #: the engine path's delay, samples
+    #: the engine-limited trajectory (closed_loop.trajectory): the torque
+    #: phase's quintic T_SD in (t - t0) and its duration, s; the handover's
+    #: C2 torque and T_S, N.m; the inertia phase's quintic in (t - t1), its
+    #: duration D, s; the engine torque expected after the shift and T_S's
+    #: end value and slope
+    plan_tp: list = field(default_factory=list)
+    D_tp: float = 0.0
+    T_C2_h: float = 0.0
+    T_S_h: float = 0.0
+    plan: list = field(default_factory=list)
+    D: float = 0.0
+    T_E_after: float = 0.0
+    T_S_end: float = 0.0
+    dT_S_end: float = 0.0
+    n_clipped: int = 0  #: decisions whose engine torque the limits cut
     #: the shaft-torque observer's estimate [w_CR, T_S, w_V] and its pickups'
     #: states (closed_loop.observer; None without it)
     obs_x: list | None = None
@@ -146,6 +186,7 @@ class SlidingModeState:
 
     def copy(self) -> "SlidingModeState":
         return replace(self, hist=list(self.hist), hist_C2=list(self.hist_C2),
+                       plan=list(self.plan), plan_tp=list(self.plan_tp),
                        obs_x=None if self.obs_x is None else list(self.obs_x),
                        pickups=None if self.pickups is None else copy.deepcopy(self.pickups),
                        hist_p=list(self.hist_p),
@@ -171,6 +212,11 @@ class ClosedLoop12Controller(SampledController):
         self.friction = mp.friction
         self.s = SlidingModeState()
         self.throttle = params.open_loop.throttle  # the driver's 70 deg of section 4.2
+        self.road = DrivelinePhysics(mp.driveline)
+        self.I_V = self.road.I_V
+        self.engine = EnginePhysics(mp.engine)  # the engine-limited plan's torque map
+        self.engine_limited = self.cl.trajectory == "engine_limited"
+        self.retard_fraction = mp.engine.retard_min_fraction
         self.observer = None
         if self.cl.observer:
             cl = self.cl
@@ -178,7 +224,6 @@ class ClosedLoop12Controller(SampledController):
                                       cl.pickup_seed)
             self.pickup_V = SpeedPickup(cl.pickup_teeth, cl.pickup_resolution, cl.pickup_jitter,
                                         cl.pickup_seed + 1)
-            self.road = DrivelinePhysics(mp.driveline)
             md = self.model
             self.g = {TORQUE_PHASE: md.a_S * self.R_D / md.G_1, INERTIA_PHASE: md.c_S * self.R_D}
             self.observer = ShaftTorqueObserver(self.k, self.R_D, self.road.I_V,
@@ -188,6 +233,8 @@ class ClosedLoop12Controller(SampledController):
     def desired_T_S(self, t):
         """(T_SD, dT_SD, d2T_SD) of 4.2.1-3 (torque phase) and 4.2.5-7."""
         s = self.s
+        if self.engine_limited:
+            return self._desired_T_S_limited(t)
         if s.t1 is None or t < s.t1:
             tau = t - s.t0
             dd = self.cl.ddT_SD
@@ -201,6 +248,99 @@ class ClosedLoop12Controller(SampledController):
         dT_SD = s.dT_S1 + dd1 * (tau - tau * tau / (2 * T))
         d2 = dd1 * (1 - tau / T) if t - s.t1 < T else 0.0
         return T_SD, dT_SD, d2
+
+    def _desired_T_S_limited(self, t):
+        """The engine-limited T_SD (ours, after thesis 4.4): in each phase a
+        quintic in the time since its start, planned at t0
+        (:meth:`_plan_torque_phase`) and at t1 (:meth:`_plan_inertia`),
+        continued beyond its end with its end slope."""
+        s = self.s
+        if s.t1 is None or t < s.t1:
+            c, D, tau = s.plan_tp, s.D_tp, t - s.t0
+        else:
+            c, D, tau = s.plan, s.D, t - s.t1
+        if tau >= D:
+            y, dy, _ = poly3(c, D)
+            return y + dy * (tau - D), dy, 0.0
+        return poly3(c, tau)
+
+    def _T_S_first(self, T_eng, T_C2, T_L):
+        """Quasi-static T_S in 1st gear, C2 slipping: the shaft spring's
+        torque when its rate holds (R_D dw_CR = dw_V; eq. 4.1.1.13 with eq.
+        2.3.4, I_V dw_V = T_S - T_L)."""
+        md, R = self.model, self.R_D
+        return ((R / md.G_1 * (md.a_E * T_eng - md.a_C2 * T_C2) + T_L / self.I_V)
+                / (R * R * md.a_S / md.G_1 + 1.0 / self.I_V))
+
+    def _T_S_second(self, T_eng, T_L):
+        """Quasi-static T_S in 2nd gear, C2 locked (dw_CR = d_E T_eng -
+        d_S R_D T_S, :mod:`hm440.control.plant_model`): the engine torque
+        after the shift times the 2nd-gear ratio, less what accelerates the
+        drivetrain's inertia with the car."""
+        md, R = self.model, self.R_D
+        return (R * md.d_E * T_eng + T_L / self.I_V) / (R * R * md.d_S + 1.0 / self.I_V)
+
+    def _plan_inertia(self, t, m, dw_t1, ddw_t1, d2_1):
+        """The engine-limited inertia phase planned at t1 (ours, after thesis
+        4.4): T_SD a quintic from T_S's value, slope and the torque phase's
+        curvature at t1 to the end torque T_S_end = the quasi-static 2nd-gear
+        T_S under the engine torque after the shift, with the slope that
+        torque's change with engine speed gives (curvature zero); dw_tD of
+        eq. 4.2.4 over the duration D.  D is the shortest from shift_time up
+        (10 ms steps, at most max_shift_time) whose planned engine torque
+        (eq. 4.1.2.12 with the plan's T_C2 of eq. 4.1.2.3, errors zero) stays
+        retard_margin above torque_min at t1: spark retard alone pulls the
+        engine down.  The engine torque after the shift is its air-path
+        torque at t1 (torque_max) moved along the steady-state map
+        (:meth:`EnginePhysics.steady_torque` at the driver's throttle) to the
+        2nd-gear speed at the end.  Returns (D, phi, Delta, A)."""
+        md, R, s, cl = self.model, self.R_D, self.s, self.cl
+        w_V1 = m["w_V"]
+        T_L1 = self.road.load_magnitude(w_V1)
+        N1 = m["w_T"]
+        T_map1 = self.engine.steady_torque(self.throttle, N1)
+        f = self.retard_fraction
+
+        def ceiling(N):  # the air path's torque at N: torque_max at t1 moved along the map
+            return m["T_max"] + self.engine.steady_torque(self.throttle, N) - T_map1
+
+        D = cl.shift_time
+        while True:
+            phi, delta, A = solve_phase(dw_t1, ddw_t1, D, clip=True)
+            w_V_end = w_V1 + D * (m["T_S"] - T_L1) / self.I_V
+            N_end = md.G_2 * w_V_end / R
+            T_E_after = ceiling(N_end)
+            T_L_end = self.road.load_magnitude(w_V_end)
+            T_S_end = self._T_S_second(T_E_after, T_L_end)
+            dN = md.G_2 * (T_S_end - T_L_end) / (self.I_V * R)
+            dTdN = 0.5 * (ceiling(N_end + 1.0) - ceiling(N_end - 1.0))
+            dT_S_end = self._T_S_second(dTdN * dN, 0.0) - self._T_S_second(0.0, 0.0)
+            plan = quintic(m["T_S"], m["dT_S"], d2_1, T_S_end, dT_S_end, 0.0, D)
+            low = high = -math.inf  # the plan's worst excess below the floor, above the ceiling
+            for i in range(41):
+                tau = D * i / 40
+                T_SD, _, d2 = poly3(plan, tau)
+                v = (T_SD - T_L1) / self.I_V + d2 / self.k
+                T_C2 = (md.c_S * R * T_SD + v / R) / md.c_C2  # eq. 4.1.2.3
+                theta = math.pi * tau / delta + phi
+                dw_tD = 0.5 * A * (1.0 + math.cos(theta))
+                ddw_tD = -0.5 * A * math.sin(theta) * math.pi / delta
+                T_eng = T_C2 + (md.G_2 * v / R + ddw_tD) / md.b_E  # eq. 4.1.2.12
+                hi = ceiling(md.G_2 * (w_V1 + tau * (T_SD - T_L1) / self.I_V) / R + dw_tD)
+                lo = m["T_min"] + f * (hi - m["T_max"]) + cl.retard_margin
+                low, high = max(low, lo - T_eng), max(high, T_eng - hi)
+            # the engine is at its ceiling at t1 (the torque phase gives all it
+            # has): the plan starts there, to the model's rounding (1 N.m)
+            if (low <= 0.0 and high <= 1.0) or D >= cl.max_shift_time:
+                break
+            D = min(D + 0.01, cl.max_shift_time)
+        if low > 0.0 or high > 1.0:
+            self._warn(t, f"no inertia phase up to max_shift_time = {cl.max_shift_time} s keeps "
+                          f"the planned engine torque within the engine's limits ({low:.1f} N.m "
+                          f"below its floor, {high:.1f} N.m above its ceiling): the feedback "
+                          "will be cut at the limits")
+        s.update(plan=plan, D=D, T_E_after=T_E_after, T_S_end=T_S_end, dT_S_end=dT_S_end)
+        return D, phi, delta, A
 
     def desired_dw_t(self, t):
         """(dw_tD, d/dt, d2/dt2) of eq. 4.2.4."""
@@ -224,11 +364,74 @@ class ClosedLoop12Controller(SampledController):
 
     def _first_gear(self, t, m):
         md = self.model
+        if self.engine_limited:
+            return self._first_gear_limited(t, m)
         T_C2 = self.cl.T_C2_rate * (t - self.s.t0)
         v, T_SD, e1 = self._torque_loop(t, m)
         # eq. 4.1.1.14
         T_eng = (md.a_C2 * T_C2 + md.a_S * self.R_D * m["T_S"] + md.G_1 / self.R_D * v) / md.a_E
         return T_eng, T_C2, T_SD, e1
+
+    def _first_gear_limited(self, t, m):
+        """Engine-limited torque phase (ours, after thesis 4.4): the engine
+        cannot raise its torque, so it gives its air-path torque (torque_max)
+        and C2 is the actuator of the T_S loop: eq. 4.1.1.14 solved for T_C2,
+        T_C2 = (a_E T_eng - a_S R_D T_S - (G_1/R_D) v) / a_C2, at least 0."""
+        md = self.model
+        T_eng = m["T_max"]
+        v, T_SD, e1 = self._torque_loop(t, m)
+        T_C2 = (md.a_E * T_eng - md.a_S * self.R_D * m["T_S"] - md.G_1 / self.R_D * v) / md.a_C2
+        return T_eng, max(T_C2, 0.0), T_SD, e1
+
+    def _plan_torque_phase(self, t, m):
+        """The engine-limited torque phase planned at t0 (ours, after thesis
+        4.4): the engine cannot raise its torque, so T_S falls from its 1st-
+        to its 2nd-gear level while C2 takes the load over.  The handover is
+        where C1's reaction reaches zero with T_S quasi-static (R_D dw_CR =
+        dw_V) under the engine's air-path torque at t0: T_C2* by bisection on
+        the solver's reaction, T_S* its T_S.  T_SD is a quintic from T_S's
+        value and slope at t0 (curvature 0) to T_S* less handover_overshoot of
+        the fall, with a tenth of the mean slope and zero curvature, over
+        T_C2* / T_C2_rate (the thesis's ramp time to the same C2 torque): the
+        fall crosses the handover, and T_C2 rises without a corner."""
+        s, cl = self.s, self.cl
+        T_e = m["T_max"]
+        T_L = self.road.load_magnitude(m["w_V"])
+
+        def reaction(T_C2):
+            return self._rt_C1(T_e, T_C2, self._T_S_first(T_e, T_C2, T_L))
+
+        lo, hi = 0.0, 50.0 * max(T_e, 1.0)
+        if reaction(lo) <= 0.0 or reaction(hi) > 0.0:
+            raise ValueError(f"no C2 torque hands the engine's {T_e:.1f} N.m over from C1 "
+                             "(is the 1-2 shift starting in 1st gear with C1 holding?)")
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if reaction(mid) > 0.0:
+                lo = mid
+            else:
+                hi = mid
+        T_C2_h = 0.5 * (lo + hi)
+        T_S_h = self._T_S_first(T_e, T_C2_h, T_L)
+        D = T_C2_h / cl.T_C2_rate
+        fall = m["T_S"] - T_S_h
+        target = T_S_h - cl.handover_overshoot * fall
+        s.update(plan_tp=quintic(m["T_S"], m["dT_S"], 0.0, target,
+                                 -0.1 * (m["T_S"] - target) / D, 0.0, D),
+                 D_tp=D, T_C2_h=T_C2_h, T_S_h=T_S_h)
+
+    def _within_limits(self, t, T_eng, m):
+        """The engine-limited commands stay within what the engine can do now
+        (torque_min, torque_max as measured): a law asking beyond is cut there
+        (counted, a warning at the first)."""
+        lo, hi = m["T_min"], m["T_max"]
+        if lo <= T_eng <= hi:
+            return T_eng
+        if not self.s.n_clipped:
+            self._warn(t, f"engine torque {T_eng:.1f} N.m outside the engine's "
+                          f"[{lo:.1f}, {hi:.1f}] N.m: cut to the limit")
+        self.s.n_clipped += 1
+        return min(max(T_eng, lo), hi)
 
     def _rt_C1(self, T_eng, T_C2, T_S):
         """C1's reaction in 1st gear (converter locked) for these torques."""
@@ -453,11 +656,16 @@ class ClosedLoop12Controller(SampledController):
             s.log.append((t, "torque_phase_end"))
             s.log.append((t, "end"))
             return
-        try:
-            phi, delta, A = solve_phase(dw_t1, ddw_t1, self.cl.shift_time)
-        except PhaseError as e:
-            phi, delta, A = solve_phase(dw_t1, ddw_t1, self.cl.shift_time, clip=True)
-            self._warn(t, f"{e}; phi = {phi:.4f} rad (the steepest start) instead")
+        if self.engine_limited:
+            # T_SD's curvature restarts at 0 (the torque phase's levelling-off
+            # would carry into an overshoot)
+            _, phi, delta, A = self._plan_inertia(t, m, dw_t1, ddw_t1, 0.0)
+        else:
+            try:
+                phi, delta, A = solve_phase(dw_t1, ddw_t1, self.cl.shift_time)
+            except PhaseError as e:
+                phi, delta, A = solve_phase(dw_t1, ddw_t1, self.cl.shift_time, clip=True)
+                self._warn(t, f"{e}; phi = {phi:.4f} rad (the steepest start) instead")
         T = -2.0 * m["dT_S"] / d2m if d2m != 0.0 else 0.0  # eq. 4.2.5 as corrected
         s.update(phase=INERTIA_PHASE, t1=t, T_S1=m["T_S"], dT_S1=m["dT_S"], dd1=d2m,
                  T=T, phi=phi, delta=delta, A=A, int_e2=0.0,
@@ -480,6 +688,8 @@ class ClosedLoop12Controller(SampledController):
              "w_CR": finite("w_CR", meas["w_CR"]),
              "slip_C2": finite("slip_C2", meas["slip_C2"]),
              "w_V": float(meas.get("wheel_speed", math.nan))}
+        if self.engine_limited:
+            self._limits(meas, m)
         s = self.s
         s.warn = []
         if s.t_last is not None:
@@ -496,12 +706,14 @@ class ClosedLoop12Controller(SampledController):
         self._update_friction_estimate(meas, float(meas["slip_C2"]), age)
         if s.phase == NONE and not s.done:
             s.update(phase=TORQUE_PHASE, t0=t, T_S0=m["T_S"], dT_S0=m["dT_S"])
+            if self.engine_limited:
+                self._plan_torque_phase(t, m)
             s.log.append((t, "command"))
         dw_tD = e2 = 0.0
         T_C2 = None
         if s.phase == TORQUE_PHASE:
             T_eng, T_C2, T_SD, e1 = self._first_gear(t, m)
-            if s.d_T:  # the engine torque acts d_T samples from now
+            if s.d_T and not self.engine_limited:  # the engine torque acts d_T samples from now
                 T_eng = self._first_gear(t + s.d_T * (s.h or 0.0), m_lead)[0]
             measured_release = t > s.t0 and not meas.get("locked_C1", True)
             if self._rt_C1(T_eng, T_C2, m["T_S"]) <= 0.0 or measured_release:
@@ -513,8 +725,11 @@ class ClosedLoop12Controller(SampledController):
                 s.log.append((t, "end"))
             else:
                 T_eng, T_C2, T_SD, e1, dw_tD, e2 = self._inertia(t, m)
+                if self.engine_limited:
+                    T_eng = self._within_limits(t, T_eng, m)
         if s.phase == NONE:  # after the shift: engine torque held, C2 at line pressure
-            T_eng, T_C2 = s.T_hold, None
+            # (engine-limited: the engine's air-path torque, its own again)
+            T_eng, T_C2 = (m["T_max"] if self.engine_limited else s.T_hold), None
             T_SD, e1 = m["T_S"], 0.0
         p = {n: 0.0 for n in ELEMENTS}
         p.update(C1=self.p_line, B12=self.p_line, LU=self.cl.p_LU)
@@ -532,8 +747,27 @@ class ClosedLoop12Controller(SampledController):
         s.hist_p = (s.hist_p + [p["C2"]])[-8:]
         return {"throttle": self.throttle, "pressures": p, "shift_phase": s.phase,
                 "gear_command": 2 if s.done else 1, "torque_request": T_eng,
-                "torque_request_active": True, "T_SD": T_SD, "dw_tD": dw_tD,
+                # engine-limited: the engine's own torque (its air path) but in
+                # the inertia phase, where the request retards it
+                "torque_request_active": not self.engine_limited or s.phase == INERTIA_PHASE,
+                "T_SD": T_SD, "dw_tD": dw_tD,
                 "eps1": e1, "eps2": e2}
+
+    @staticmethod
+    def _limits(meas: dict, m: dict):
+        """The engine's limits (its torque_min, torque_max outputs) into m;
+        the engine-limited trajectory cannot plan without them."""
+        hint = ("(connect the Engine FMU's torque_max and torque_min to the controller's "
+                "inputs)")
+        if "torque_max" not in meas or "torque_min" not in meas:
+            raise ValueError(f"the engine-limited trajectory needs the engine's torque limits "
+                             f"{hint}")
+        lo, hi = finite("torque_min", meas["torque_min"]), finite("torque_max", meas["torque_max"])
+        if not hi > lo:
+            raise ValueError(
+                f"the engine-limited trajectory needs the engine's torque limits with "
+                f"torque_max > torque_min {hint}, got torque_min {lo!r}, torque_max {hi!r}")
+        m["T_min"], m["T_max"] = lo, hi
 
     def law(self, t: float, meas: dict):
         """(T_eng, p_C2) of the current phase for measurements ``meas`` at t,
@@ -544,12 +778,16 @@ class ClosedLoop12Controller(SampledController):
         m = {"T_S": meas["shaft_torque"], "dT_S": meas["shaft_torque_rate"],
              "dw_V": meas["vehicle_acceleration"] / self.r, "w_T": meas["turbine_speed"],
              "w_CR": meas["w_CR"], "slip_C2": meas["slip_C2"]}
+        if self.engine_limited:
+            self._limits(meas, m)
         if s.phase == TORQUE_PHASE:
             T_eng, T_C2, _, _ = self._first_gear(t, m)
         elif s.phase == INERTIA_PHASE:
             T_eng, T_C2 = self._inertia(t, m)[:2]
+            if self.engine_limited:
+                T_eng = min(max(T_eng, m["T_min"]), m["T_max"])
         else:
-            return s.T_hold, self.p_line
+            return (m["T_max"] if self.engine_limited else s.T_hold), self.p_line
         return T_eng, self._pressure(T_C2, m["slip_C2"])  # sample time 0: mu at the slip
 
     # a decision works on a copy of the typed state (no dict round trip)

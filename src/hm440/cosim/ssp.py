@@ -63,6 +63,8 @@ def connections() -> list[tuple[str, str, str, str]]:
     c += [("driveline", "vehicle_speed_mph", "controller", "vehicle_speed_mph"),
           ("transmission", "turbine_speed", "controller", "turbine_speed"),
           ("transmission", "T_E", "controller", "T_E"),
+          ("engine", "torque_max", "controller", "torque_max"),
+          ("engine", "torque_min", "controller", "torque_min"),
           ("transmission", "w_CR", "controller", "w_CR"),
           ("driveline", "wheel_speed", "controller", "wheel_speed"),
           ("transmission", "shaft_torque", "controller", "shaft_torque"),

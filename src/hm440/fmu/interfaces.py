@@ -82,7 +82,8 @@ PARAM_UNITS = {
     "closed_loop.sample_time": "s", "closed_loop.mu_adaptation": "1",
     "closed_loop.observer": "", "closed_loop.pickup_teeth": "1", "closed_loop.pickup_seed": "1",
     "closed_loop.pickup_resolution": "s", "closed_loop.pickup_jitter": "s",
-    "closed_loop.observer_pole": "1/s",
+    "closed_loop.observer_pole": "1/s", "closed_loop.handover_overshoot": "1",
+    "closed_loop.retard_margin": "N.m", "closed_loop.max_shift_time": "s",
     "valves.rate": "Pa/s", "valves.resolution": "Pa",
 }
 UNITS["N.m/(rad/s)2"] = dict(kg=1, m=2, rad=-2)
@@ -274,18 +275,23 @@ DRIVELINE = [
 ] + [v for v in parameter_vars(["driveline"]) if v.name != "driveline.k"]
 
 _C_IN = (["vehicle_speed_mph", "turbine_speed", "w_CR", "wheel_speed", "shaft_torque",
-          "shaft_torque_rate", "vehicle_acceleration", "T_E"]
+          "shaft_torque_rate", "vehicle_acceleration", "T_E", "torque_max", "torque_min"]
          + [f"T_{n}" for n in ELEMENTS] + [f"locked_{n}" for n in ELEMENTS]
          + [f"slip_{n}" for n in ELEMENTS])
 _C_UNITS = {"vehicle_speed_mph": "mph", "turbine_speed": "rad/s", "w_CR": "rad/s",
             "wheel_speed": "rad/s", "shaft_torque": "N.m", "shaft_torque_rate": "N.m/s",
-            "T_E": "N.m",
+            "T_E": "N.m", "torque_max": "N.m", "torque_min": "N.m",
             "vehicle_acceleration": "m/s2"}
+_C_DESC = {
+    "torque_max": "the engine's torque_max now (closed_loop.trajectory = engine_limited plans "
+                  "within it; unused otherwise)",
+    "torque_min": "the engine's torque_min now (the spark-retard floor of the engine-limited "
+                  "trajectory; unused otherwise)"}
 CONTROLLER = [
     Var(n, "Boolean", "input", "", f"measured: {ELEMENT_DESC[n[7:]]} locked", False)
     if n.startswith("locked_") else
     Var(n, "Real", "input", "rad/s" if n.startswith("slip_") else
-        "N.m" if n.startswith("T_") else _C_UNITS[n], f"measured {n}", 0.0)
+        "N.m" if n.startswith("T_") else _C_UNITS[n], _C_DESC.get(n, f"measured {n}"), 0.0)
     for n in _C_IN
 ] + [
     Var(name, typ, "output", unit, desc, depends=tuple(_C_IN))  # every decision reads them all

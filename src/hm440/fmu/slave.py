@@ -185,7 +185,10 @@ class Hm440Slave(Fmi2Slave):
     def _output(self, name):
         """An output's value.  Reading never changes the model's state, time
         or held inputs of a step already taken."""
-        if name in self._live and self._phase == "run":
+        # (the explicitly live ones in initialization too: a master may read
+        # them before it has set the inputs a decision needs)
+        if name in self._live and (self._phase == "run" or (
+                name in self.live_outputs and self._phase != "instantiated")):
             try:
                 return self.live_output(self._ensure_model(), name, self._u)
             except (ValueError, ArithmeticError) as e:
