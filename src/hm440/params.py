@@ -325,11 +325,15 @@ class ClosedLoop:
     #: fall beyond the handover (C1's reaction zero), so that it crosses it
     #: (ours)
     handover_overshoot: float = 0.05
-    #: engine_limited: N.m, the planned engine torque stays this far above the
-    #: retard floor torque_min at t1 (room for the feedback terms; ours)
-    retard_margin: float = 15.0
+    #: engine_limited: the planned engine torque stays this fraction of the
+    #: retard range (torque_max - torque_min at t1) above the floor (room for
+    #: the feedback terms; ours)
+    retard_margin: float = 0.1
+    #: engine_limited: s, the shortest torque phase planned (at part throttle
+    #: the C2 ramp reaches the handover in a few ms; ours)
+    min_torque_phase: float = 0.1
     #: engine_limited: s, the longest inertia phase planned (ours)
-    max_shift_time: float = 1.5
+    max_shift_time: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -407,7 +411,8 @@ _RANGES = [
     ("closed_loop.pickup_jitter", 0.0, 1.0, False), ("closed_loop.pickup_seed", 0, 2**31, False),
     ("closed_loop.observer_pole", 0.0, math.inf, True),
     ("closed_loop.handover_overshoot", 0.0, 1.0, False),
-    ("closed_loop.retard_margin", 0.0, math.inf, False),
+    ("closed_loop.retard_margin", 0.0, 1.0, False),
+    ("closed_loop.min_torque_phase", 0.0, math.inf, False),
     ("closed_loop.max_shift_time", 0.0, math.inf, True),
     ("valves.rate", 0.0, math.inf, True), ("valves.resolution", 0.0, math.inf, False),
 ]

@@ -48,10 +48,12 @@ def _row(t, out, cmd):
 
 def open_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None = None,
               after_last_shift: float = 3.0, max_time: float = 60.0, progress=None,
-              sink=None):
+              sink=None, on_step=None):
     """Run the chapter-3 scenario.  Returns (columns, rows, controller log);
     with ``sink`` (a :class:`hm440.results.CsvSink`) the rows go there as
-    they are computed and ``rows`` is empty."""
+    they are computed and ``rows`` is empty.  ``on_step(t, model, ctl)``,
+    called after each decision (before the step), ends the run by
+    returning True."""
     ctl = OpenLoopController(params)
     m = PowertrainModel(params, w0=[START_ENGINE_SPEED, 0.0, 0.0, 0.0, 0.0, 0.0],
                         throttle0=ctl.throttle(0.0), h_max=min(H_MAX, h))
@@ -73,7 +75,7 @@ def open_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None 
         if stop_time is None and ctl.gear == 4 and ctl.phase == 0:
             t_end4 = next(e[0] for e in ctl.log if e[1] == "end" and e[2] == 3)
             n_stop = min(n_stop, int(round((t_end4 + after_last_shift) / h)))
-        if k >= n_stop:
+        if k >= n_stop or (on_step is not None and on_step(t, m, ctl)):
             break
         m.set_inputs(pressures=cmd["pressures"], throttle=cmd["throttle"],
                      brake=cmd["brake_torque"])
@@ -85,6 +87,36 @@ def open_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None 
     return list(COLUMNS), getattr(out_rows, "rows_list", []), ctl.log
 
 
+
+
+def open_loop_12(params: HM440 = DEFAULT, after: float = 1.5):
+    """The chapter-3 run (at ``params.open_loop.throttle`` after the warm-up)
+    until ``after`` seconds past its 1-2 shift's end, and the closed loop's
+    start from its own state at its 1-2 command (issue 16: not Table
+    4.2.1's): w_T, w_CR (1st gear), T_S and w_V as they are; the converter
+    locked as section 4.1 assumes, the pump brought to the turbine's speed
+    (the open loop's converter still slips there: the engine speed steps
+    down by that slip at t0).  Returns (columns, rows, start)."""
+    from .physics.gearbox import GEARS, GearboxSolver
+
+    found: dict = {}
+
+    def hook(t, m, ctl):
+        if not found and any(e[1] == "command" and e[2] == 1 for e in ctl.log):
+            from .models.powertrain import IX_TS, IX_WV
+
+            w_CR = m.x[pl.CR]
+            w = GearboxSolver(params).kinematic_speeds(GEARS[1], w_CR * GearboxSolver(
+                params).gear_ratio(GEARS[1]))
+            w[0] = w[1]
+            found.update(t0=t, w=w, T_S=m.x[IX_TS], w_V=m.x[IX_WV], w_P_open=m.x[pl.P])
+        ends = [e[0] for e in ctl.log if e[1] == "end" and e[2] == 1]
+        return bool(ends) and t >= ends[0] + after
+
+    cols, rows, _ = open_loop(params, on_step=hook)
+    if not found:
+        raise ValueError("the open loop made no 1-2 shift")
+    return cols, rows, found
 
 
 class _ContinuousControl(PowertrainModel):
@@ -125,12 +157,17 @@ class _ContinuousControl(PowertrainModel):
         return super().select_mode(t, x, mode)
 
 
-CLOSED_LOOP_COLUMNS = list(COLUMNS) + [f"controller.{v}" for v in CLOSED_LOOP_OUT]
+#: the engine's limits beside the commands (the engine-limited trajectory)
+CLOSED_LOOP_ENGINE = ("torque_max", "torque_min")
+CLOSED_LOOP_COLUMNS = (list(COLUMNS) + [f"controller.{v}" for v in CLOSED_LOOP_OUT]
+                       + ["controller.torque_request_active"]
+                       + [f"engine.{v}" for v in CLOSED_LOOP_ENGINE])
 
 
 def closed_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float = 8.5,
                 model_params: HM440 | None = None, continuous: bool = True, progress=None,
-                sink=None, measurement_delay: int = 0, delay_known: bool = True):
+                sink=None, measurement_delay: int = 0, delay_known: bool = True,
+                start: dict | None = None):
     """Section 4.2: the sliding-mode 1-2 shift from Table 4.2.1 to stop_time.
 
     ``continuous``: the control law is evaluated at every RK4 stage, as in the
@@ -141,8 +178,10 @@ def closed_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float = 8.5
     (robustness studies).  ``measurement_delay``: the controller sees the
     plant's outputs that many samples late (sampled only; beyond the thesis,
     a sensor or bus delay; the first samples repeat the start), told to the
-    controller as the measurements' age when ``delay_known``.  Returns
-    (columns, rows, controller state)."""
+    controller as the measurements' age when ``delay_known``.  ``start``:
+    the state at t0 ({t0, w, T_S, w_V}; default Table 4.2.1's,
+    :func:`closed_loop_start`; :func:`open_loop_12` gives the open loop's
+    own).  Returns (columns, rows, controller state)."""
     from dataclasses import replace
 
     from .control.sliding_mode import ClosedLoop12Controller
@@ -152,7 +191,7 @@ def closed_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float = 8.5
                          f"got {measurement_delay!r}")
     if measurement_delay and continuous:
         raise ValueError("measurement_delay needs the sampled controller (continuous=False)")
-    st = closed_loop_start(params)
+    st = start if start is not None else closed_loop_start(params)
     if continuous:
         params = replace(params, closed_loop=replace(params.closed_loop, sample_time=0.0))
     ctl = ClosedLoop12Controller(params, model_params)
@@ -183,7 +222,9 @@ def closed_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float = 8.5
                 cmd = ctl.step(t, out)
         elif continuous:
             cmd = dict(cmd, torque_request=out["engine_torque"])
-        out_rows.row(_row(t, out, cmd) + [float(cmd[v]) for v in CLOSED_LOOP_OUT])
+        out_rows.row(_row(t, out, cmd) + [float(cmd[v]) for v in CLOSED_LOOP_OUT]
+                     + [float(cmd["torque_request_active"])]
+                     + [out[v] for v in CLOSED_LOOP_ENGINE])
         if k == n:
             break
         m.set_inputs(pressures=cmd["pressures"], torque_request=cmd["torque_request"],

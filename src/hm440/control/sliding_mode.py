@@ -64,6 +64,17 @@ def quintic(y0, dy0, ddy0, y1, dy1, ddy1, D):
     return [c0, c1, c2, c3, c4, c5]
 
 
+def _progress(tau, phi, delta, A, dw_t1):
+    """(g, dg/dtau, d2g/dtau2) of g = 1 - dw_tD/dw_t1, the fraction of the
+    slip dw_t1 removed tau after t1 along eq. 4.2.4 (0 at t1, 1 at the end)."""
+    theta = math.pi * tau / delta + phi
+    if theta >= math.pi:
+        return 1.0, 0.0, 0.0
+    k = math.pi / delta
+    a = 0.5 * A / dw_t1
+    return 1.0 - a * (1.0 + math.cos(theta)), a * math.sin(theta) * k, a * math.cos(theta) * k * k
+
+
 def poly3(c, tau):
     """(y, dy/dtau, d2y/dtau2) of the polynomial sum c_i tau^i."""
     y = dy = ddy = 0.0
@@ -166,6 +177,7 @@ class SlidingModeState:
     T_S_h: float = 0.0
     plan: list = field(default_factory=list)
     D: float = 0.0
+    dw_t1: float = 0.0  #: rad/s, the slip w_T - G_2 w_CR at t1
     T_E_after: float = 0.0
     T_S_end: float = 0.0
     dT_S_end: float = 0.0
@@ -250,19 +262,28 @@ class ClosedLoop12Controller(SampledController):
         return T_SD, dT_SD, d2
 
     def _desired_T_S_limited(self, t):
-        """The engine-limited T_SD (ours, after thesis 4.4): in each phase a
-        quintic in the time since its start, planned at t0
-        (:meth:`_plan_torque_phase`) and at t1 (:meth:`_plan_inertia`),
+        """The engine-limited T_SD (ours, after thesis 4.4), planned at t0
+        (:meth:`_plan_torque_phase`: a quintic) and at t1
+        (:meth:`_plan_inertia`: from T_S1 to T_S_end in step with the slip
+        removed, T_S1 + (T_S_end - T_S1) g(t) with g = 1 - dw_tD/dw_t(t1) of
+        eq. 4.2.4 (the engine's torque rises as its speed falls), plus a
+        quintic that vanishes at both ends and matches T_S's slope and
+        curvature at t1 and the end slope with zero curvature); each
         continued beyond its end with its end slope."""
         s = self.s
         if s.t1 is None or t < s.t1:
-            c, D, tau = s.plan_tp, s.D_tp, t - s.t0
-        else:
-            c, D, tau = s.plan, s.D, t - s.t1
-        if tau >= D:
-            y, dy, _ = poly3(c, D)
-            return y + dy * (tau - D), dy, 0.0
-        return poly3(c, tau)
+            tau = t - s.t0
+            if tau >= s.D_tp:
+                y, dy, _ = poly3(s.plan_tp, s.D_tp)
+                return y + dy * (tau - s.D_tp), dy, 0.0
+            return poly3(s.plan_tp, tau)
+        tau = t - s.t1
+        if tau >= s.D:
+            return s.T_S_end + s.dT_S_end * (tau - s.D), s.dT_S_end, 0.0
+        g = _progress(tau, s.phi, s.delta, s.A, s.dw_t1)
+        e = poly3(s.plan, tau)
+        dS = s.T_S_end - s.T_S1
+        return s.T_S1 + dS * g[0] + e[0], dS * g[1] + e[1], dS * g[2] + e[2]
 
     def _T_S_first(self, T_eng, T_C2, T_L):
         """Quasi-static T_S in 1st gear, C2 slipping: the shaft spring's
@@ -289,17 +310,20 @@ class ClosedLoop12Controller(SampledController):
         eq. 4.2.4 over the duration D.  D is the shortest from shift_time up
         (10 ms steps, at most max_shift_time) whose planned engine torque
         (eq. 4.1.2.12 with the plan's T_C2 of eq. 4.1.2.3, errors zero) stays
-        retard_margin above torque_min at t1: spark retard alone pulls the
+        below the air path's torque at the planned speed and retard_margin of
+        the retard range above the floor there: spark retard alone pulls the
         engine down.  The engine torque after the shift is its air-path
         torque at t1 (torque_max) moved along the steady-state map
         (:meth:`EnginePhysics.steady_torque` at the driver's throttle) to the
         2nd-gear speed at the end.  Returns (D, phi, Delta, A)."""
         md, R, s, cl = self.model, self.R_D, self.s, self.cl
+        s.update(t1=t)
         w_V1 = m["w_V"]
         T_L1 = self.road.load_magnitude(w_V1)
         N1 = m["w_T"]
         T_map1 = self.engine.steady_torque(self.throttle, N1)
         f = self.retard_fraction
+        margin = cl.retard_margin * (m["T_max"] - m["T_min"])
 
         def ceiling(N):  # the air path's torque at N: torque_max at t1 moved along the map
             return m["T_max"] + self.engine.steady_torque(self.throttle, N) - T_map1
@@ -307,27 +331,38 @@ class ClosedLoop12Controller(SampledController):
         D = cl.shift_time
         while True:
             phi, delta, A = solve_phase(dw_t1, ddw_t1, D, clip=True)
-            w_V_end = w_V1 + D * (m["T_S"] - T_L1) / self.I_V
-            N_end = md.G_2 * w_V_end / R
-            T_E_after = ceiling(N_end)
-            T_L_end = self.road.load_magnitude(w_V_end)
-            T_S_end = self._T_S_second(T_E_after, T_L_end)
+            T_S_end = m["T_S"]
+            for _ in range(3):  # the car's speed at the end under T_S's mean over the phase
+                w_V_end = w_V1 + D * (0.5 * (m["T_S"] + T_S_end) - T_L1) / self.I_V
+                N_end = md.G_2 * w_V_end / R
+                T_E_after = ceiling(N_end)
+                T_L_end = self.road.load_magnitude(w_V_end)
+                T_S_end = self._T_S_second(T_E_after, T_L_end)
             dN = md.G_2 * (T_S_end - T_L_end) / (self.I_V * R)
             dTdN = 0.5 * (ceiling(N_end + 1.0) - ceiling(N_end - 1.0))
             dT_S_end = self._T_S_second(dTdN * dN, 0.0) - self._T_S_second(0.0, 0.0)
-            plan = quintic(m["T_S"], m["dT_S"], d2_1, T_S_end, dT_S_end, 0.0, D)
+            dS = T_S_end - m["T_S"]
+            g0, g1 = _progress(0.0, phi, delta, A, dw_t1), _progress(D, phi, delta, A, dw_t1)
+            plan = quintic(0.0, m["dT_S"] - dS * g0[1], d2_1 - dS * g0[2],
+                           0.0, dT_S_end - dS * g1[1], -dS * g1[2], D)
+            s.update(dw_t1=dw_t1, T_S1=m["T_S"], T_S_end=T_S_end, dT_S_end=dT_S_end, plan=plan,
+                     D=D, phi=phi, delta=delta, A=A)
             low = high = -math.inf  # the plan's worst excess below the floor, above the ceiling
+            w_V, T_prev = w_V1, m["T_S"]
             for i in range(41):
                 tau = D * i / 40
-                T_SD, _, d2 = poly3(plan, tau)
+                T_SD, _, d2 = self._desired_T_S_limited(s.t1 + tau)
+                w_V += 0.5 * (T_SD + T_prev) * D / 40 / self.I_V if i else 0.0
+                w_V -= T_L1 * D / 40 / self.I_V if i else 0.0
+                T_prev = T_SD
                 v = (T_SD - T_L1) / self.I_V + d2 / self.k
                 T_C2 = (md.c_S * R * T_SD + v / R) / md.c_C2  # eq. 4.1.2.3
                 theta = math.pi * tau / delta + phi
                 dw_tD = 0.5 * A * (1.0 + math.cos(theta))
                 ddw_tD = -0.5 * A * math.sin(theta) * math.pi / delta
                 T_eng = T_C2 + (md.G_2 * v / R + ddw_tD) / md.b_E  # eq. 4.1.2.12
-                hi = ceiling(md.G_2 * (w_V1 + tau * (T_SD - T_L1) / self.I_V) / R + dw_tD)
-                lo = m["T_min"] + f * (hi - m["T_max"]) + cl.retard_margin
+                hi = ceiling(md.G_2 * w_V / R + dw_tD)
+                lo = m["T_min"] + f * (hi - m["T_max"]) + margin
                 low, high = max(low, lo - T_eng), max(high, T_eng - hi)
             # the engine is at its ceiling at t1 (the torque phase gives all it
             # has): the plan starts there, to the model's rounding (1 N.m)
@@ -339,7 +374,7 @@ class ClosedLoop12Controller(SampledController):
                           f"the planned engine torque within the engine's limits ({low:.1f} N.m "
                           f"below its floor, {high:.1f} N.m above its ceiling): the feedback "
                           "will be cut at the limits")
-        s.update(plan=plan, D=D, T_E_after=T_E_after, T_S_end=T_S_end, dT_S_end=dT_S_end)
+        s.update(T_E_after=T_E_after)
         return D, phi, delta, A
 
     def desired_dw_t(self, t):
@@ -413,7 +448,7 @@ class ClosedLoop12Controller(SampledController):
                 hi = mid
         T_C2_h = 0.5 * (lo + hi)
         T_S_h = self._T_S_first(T_e, T_C2_h, T_L)
-        D = T_C2_h / cl.T_C2_rate
+        D = max(T_C2_h / cl.T_C2_rate, cl.min_torque_phase)
         fall = m["T_S"] - T_S_h
         target = T_S_h - cl.handover_overshoot * fall
         s.update(plan_tp=quintic(m["T_S"], m["dT_S"], 0.0, target,

@@ -83,7 +83,8 @@ PARAM_UNITS = {
     "closed_loop.observer": "", "closed_loop.pickup_teeth": "1", "closed_loop.pickup_seed": "1",
     "closed_loop.pickup_resolution": "s", "closed_loop.pickup_jitter": "s",
     "closed_loop.observer_pole": "1/s", "closed_loop.handover_overshoot": "1",
-    "closed_loop.retard_margin": "N.m", "closed_loop.max_shift_time": "s",
+    "closed_loop.retard_margin": "1", "closed_loop.max_shift_time": "s",
+    "closed_loop.min_torque_phase": "s",
     "valves.rate": "Pa/s", "valves.resolution": "Pa",
 }
 UNITS["N.m/(rad/s)2"] = dict(kg=1, m=2, rad=-2)
