@@ -169,3 +169,36 @@ def closed_loop_figures(cl: Run, ol: Run, ol_shift: dict, out_dir,
     fig("fig_compare_jerk.png", "1-2 shift: vehicle jerk (time from the shift command)",
         "jerk (m/s^3)", [("open loop", ot[m], jerk(ol)[m]), ("closed loop", ct, jerk(cl))])
     return files
+
+
+def realizable_figures(results: dict, throttle: float, out_dir) -> list[pathlib.Path]:
+    """Issue 16: the 1-2 shift at ``throttle`` (:func:`hm440.realizable.runs`),
+    open loop and the closed-loop variants aligned at the 1-2 command: shaft
+    torque, engine torque with the engine's limits, C2 slip."""
+    from .realizable import VARIANTS
+
+    plt = _plt()
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ol, s12 = results["open"]
+    t0 = s12["command_time"]
+    runs = [("open loop", ol)] + [(label, results[label][0]) for label, _ in VARIANTS]
+    tag = f"{throttle:.0f}deg"
+    files = []
+    for col, name, ylabel in (("transmission.shaft_torque", "shaft_torque", "T_S (N.m)"),
+                              ("transmission.slip_C2", "slip_C2", "C2 slip (rad/s)"),
+                              ("engine.engine_torque", "engine_torque", "engine torque (N.m)")):
+        f, ax = _fig(plt, f"1-2 shift at {throttle:.0f} deg: {ylabel}", ylabel,
+                     "time since the 1-2 command (s)")
+        for label, run in runs:
+            m = (run.t >= t0 - 0.1) & (run.t <= t0 + 2.0)
+            ax.plot(run.t[m] - t0, run[col][m], label=label)
+        if col == "engine.engine_torque":
+            run = results[VARIANTS[1][0]][0]
+            m = (run.t >= t0) & (run.t <= t0 + 2.0)
+            for lim in ("torque_max", "torque_min"):
+                ax.plot(run.t[m] - t0, run[f"engine.{lim}"][m], "k--", lw=0.8,
+                        label=f"engine's {lim} (engine-limited run)")
+        ax.legend(fontsize=7)
+        files.append(_save(f, out / f"fig_realizable_12_{tag}_{name}.png"))
+    return files

@@ -196,6 +196,24 @@ TEMPLATES = {
         "{cs_peak:.0f} |\n"
         "| largest jerk magnitude (m/s^3) | {ol_jerk:.1f} | {cl_jerk:.1f} | {cs_jerk:.1f} |\n"),
     "figures": "\n## Figures\n\n{items}\n",
+    "realizable": (
+        "\n## The 1-2 shift this engine can make (issue 16)\n\n"
+        "The thesis's closed loop raises the engine torque in the torque phase beyond what "
+        "the engine's air path gives (its ideal actuator delivers any request).  The "
+        "engine-limited trajectory (closed_loop.trajectory = engine_limited, with "
+        "engine.actuator = realizable) plans within the engine's torque_min/torque_max "
+        "(thesis 4.4): the engine at its air-path torque in the torque phase while C2 "
+        "shapes T_S (it falls to the 2nd-gear level: the dip no engine torque can fill), "
+        "spark retard alone pulling the engine down in an inertia phase as long as that "
+        "needs, T_S ending at the engine's 2nd-gear torque with its slope.  Each run "
+        "starts from the open-loop run's own state at its 1-2 command (the converter "
+        "locked there, as section 4.1 assumes); all sampled at 1 ms; C2 energy from the "
+        "command to C2's lock; the engine's limit is its air-path torque at the peak.\n"
+        "{items}"),
+    "realizable_throttle": (
+        "\n### {throttle:.0f} deg\n\n"
+        "Start t0 = {t0:.3f} s: w_T = {w_T:.1f} rad/s, T_S = {T_S:.1f} N.m (the open loop's "
+        "pump at {w_P:.1f} rad/s, its converter slipping).\n\n{table}"),
     "studies": ("\n## Studies (small versions of `studies/*.toml`, `hm440 reproduce --studies`)\n\n"
                 "{items}"),
     "study": "### `{name}` ({cases} cases, {failed} failed; `studies/{name}/`)\n\n{table}\n",
@@ -292,6 +310,27 @@ def closed_loop_section(mcl: dict, mkc: dict, comparison: str) -> str:
         comparison=comparison)
 
 
+def realizable_section(fig_dir) -> tuple[str, dict, list]:
+    """Issue 16's table and figures: the 1-2 shift at 70 and 30 deg from the
+    open loop's own state, open loop against the thesis's closed loop (ideal
+    engine actuator) and the engine-limited ones (realizable engine, without
+    and with the shaft-torque observer)."""
+    from . import realizable
+    from .plots import realizable_figures
+
+    parts, metrics_, figs = [], {}, []
+    for th in realizable.THROTTLES:
+        res = realizable.runs(th)
+        text, rows = realizable.table(res)
+        st = res["start"]
+        parts.append(TEMPLATES["realizable_throttle"].format(
+            throttle=th, t0=st["t0"], w_T=st["w"][1], T_S=st["T_S"], w_P=st["w_P_open"],
+            table=text))
+        metrics_[f"{th:.0f}deg"] = rows
+        figs += realizable_figures(res, th, fig_dir)
+    return TEMPLATES["realizable"].format(items="".join(parts)), metrics_, figs
+
+
 def reproduce(out: pathlib.Path, short: bool = False, studies: bool = False) -> int:
     """The whole reproduction into ``out``: FMUs and SSPs, the reference and
     co-simulated runs of chapters 3 and 4 (and the other masters), the CSVs,
@@ -343,15 +382,18 @@ def reproduce(out: pathlib.Path, short: bool = False, studies: bool = False) -> 
     write_csv(out / "closed_loop_cosim.csv", kc, kr)
     kcs = Run(kc, kr)
     mkc = closed_loop_metrics(kcs)
-    step(6, "figures")
+    step(6, "the 1-2 shift this engine can make (issue 16), from the open loop's own state; "
+            "figures")
+    real_text, real_m, real_figs = realizable_section(out / "figures")
     figs = open_loop_figures(run, m["shifts"], out / "figures")
-    figs += closed_loop_figures(cl, run, m["shifts"][0], out / "figures", kcs)
+    figs += closed_loop_figures(cl, run, m["shifts"][0], out / "figures", kcs) + real_figs
     step(7, "report")
     m["closed_loop"] = mcl
     m["closed_loop_cosim"] = mkc
     m["open_loop_cosim"] = {"shifts": mcs["shifts"], "resonance": mcs["resonance"],
                             "rms_shaft_torque_difference_Nm": rms}
     m["masters"] = any_master
+    m["realizable_12"] = real_m
     (out / "metrics.json").write_text(json.dumps(m, indent=2))
     study_text = ""
     if studies:
@@ -363,6 +405,7 @@ def reproduce(out: pathlib.Path, short: bool = False, studies: bool = False) -> 
             + open_loop_section(run, len(rows), m, cosim_text)
             + closed_loop_section(mcl, mkc, comparison_table(run, m["shifts"][0], cl, mcl,
                                                              kcs, mkc))
+            + real_text
             + study_text
             + TEMPLATES["figures"].format(items="\n".join(f"* [{f.name}](figures/{f.name})"
                                                           for f in figs)))
