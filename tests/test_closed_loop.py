@@ -348,9 +348,9 @@ def test_the_thesis_plan_is_not_realizable_by_this_engine():
     where this engine's air path gives 216 N.m.  With the realizable actuator
     (engine.actuator = "realizable") the delivered torque never exceeds the
     air path's (216 N.m), the requests wind up (thousands of N.m) and the
-    shift does not track (|eps1| far above 100 % of T_S): pinned until the
-    engine-limited trajectory of issue 16 plans within the limits (then this
-    test is to be replaced by that trajectory's criteria)."""
+    shift does not track (|eps1| far above 100 % of T_S).  The thesis's
+    trajectory needs the ideal actuator; the engine-limited one
+    (tests/test_engine_limited.py) plans within the limits."""
     p = with_values(replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop, **SAMPLED_GAINS)),
                     {"engine.actuator": "realizable"})
     cols, rows, st = closed_loop(p, continuous=False)

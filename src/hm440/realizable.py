@@ -49,24 +49,27 @@ def row(run: Run, t0: float, t1: float, t_lock: float) -> dict:
     """Shift time (command to C2's lock), C2 energy, peak |jerk| to 0.5 s
     after the lock, T_S's dip in the torque phase (T_S at the command less
     its least before t1), the peak engine torque and the engine's limit
-    there (its air-path torque)."""
+    at the peak active request (its air-path torque)."""
     t = run.t
     win = (t >= t0) & (t <= t_lock)
     tp = (t >= t0) & (t <= t1)
     jw = (t >= t0) & (t <= t_lock + 0.5)
     T_E = run["engine.engine_torque"]
-    i = int(np.argmax(np.where(win, T_E, -np.inf)))
-    limit = (float(run["engine.torque_max"][i]) if "engine.torque_max" in run.columns
-             else float(T_E[i]))  # the open loop runs on its air path
-    req = (float(np.max(run["controller.torque_request"][win]))
-           if "controller.torque_request" in run.columns else float(T_E[i]))
+    if "controller.torque_request" in run.columns:  # the peak active request, the limit there
+        act = win & (run["controller.torque_request_active"] > 0.5)
+        act = act if act.any() else win
+        i = int(np.argmax(np.where(act, run["controller.torque_request"], -np.inf)))
+        req, limit = float(run["controller.torque_request"][i]), float(run["engine.torque_max"][i])
+    else:  # the open loop runs on its air path: its torque is the limit
+        i = int(np.argmax(np.where(win, T_E, -np.inf)))
+        req = limit = float(T_E[i])
     T_S = run["transmission.shaft_torque"]
     return {"shift_time_s": t_lock - t0,
             "C2_energy_kJ": (run.at("transmission.E_C2", t_lock)
                              - run.at("transmission.E_C2", t0)) / 1e3,
             "peak_jerk_m_s3": float(np.max(np.abs(jerk(run)[jw]))),
             "T_S_dip_Nm": float(run.at("transmission.shaft_torque", t0) - np.min(T_S[tp])),
-            "peak_engine_torque_Nm": float(T_E[i]), "peak_request_Nm": req,
+            "peak_engine_torque_Nm": float(np.max(T_E[win])), "peak_request_Nm": req,
             "engine_limit_Nm": limit}
 
 
