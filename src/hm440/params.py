@@ -337,6 +337,25 @@ class ClosedLoop:
 
 
 @dataclass(frozen=True)
+class ShiftMap:
+    """The closed-loop upshifts' shift map (issue 17; ours but the 70 deg
+    points, which are chapter 3's 32.3, 52.8 and 70.5 mph): the vehicle
+    speed of each upshift against throttle, linear between the points, so
+    that part throttle and a tip-out shift where drivers expect (earlier the
+    lighter the throttle)."""
+
+    throttle: tuple = (0.0, 20.0, 45.0, 70.0, 90.0)  #: deg
+    speeds_12: tuple = (12.0, 15.0, 22.0, 32.3, 34.0)  #: mph
+    speeds_23: tuple = (20.0, 25.0, 36.0, 52.8, 56.0)  #: mph
+    speeds_34: tuple = (28.0, 35.0, 49.0, 70.5, 75.0)  #: mph
+    #: the converter's lock-up clutch is applied from this fraction of the
+    #: 1-2 speed (section 4.1's controller needs it locked) ...
+    lockup_fraction: float = 0.8
+    #: ... ramped to closed_loop.p_LU over this time, s
+    lockup_ramp: float = 0.5
+
+
+@dataclass(frozen=True)
 class Valves:
     """The clutch-pressure valves (ours, issue 18's actuator study; the thesis
     applies every commanded pressure at once): each element's pressure follows
@@ -361,6 +380,7 @@ class HM440:
     open_loop: OpenLoop = field(default_factory=OpenLoop)
     closed_loop: ClosedLoop = field(default_factory=ClosedLoop)
     valves: Valves = field(default_factory=Valves)
+    shift_map: ShiftMap = field(default_factory=ShiftMap)
 
 
 DEFAULT = HM440()

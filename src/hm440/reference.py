@@ -31,6 +31,8 @@ DRIVELINE_OUT = ("wheel_speed", "vehicle_speed", "vehicle_speed_mph", "vehicle_a
 CONTROLLER_OUT = ("throttle",) + tuple(f"p_{n}" for n in ELEMENTS) + ("shift_phase",
                                                                      "brake_torque")
 CLOSED_LOOP_OUT = ("torque_request", "T_SD", "dw_tD", "eps1", "eps2")
+#: the engine's limits beside the commands (the engine-limited trajectory)
+CLOSED_LOOP_ENGINE = ("torque_max", "torque_min")
 
 COLUMNS = (["time"] + [f"engine.{v}" for v in ENGINE_OUT]
            + [f"transmission.{v}" for v in TRANSMISSION_OUT]
@@ -87,6 +89,52 @@ def open_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None 
     return list(COLUMNS), getattr(out_rows, "rows_list", []), ctl.log
 
 
+
+
+UPSHIFT_COLUMNS = (list(COLUMNS) + [f"controller.{v}" for v in CLOSED_LOOP_OUT]
+                   + ["controller.torque_request_active", "controller.gear_command"]
+                   + [f"engine.{v}" for v in CLOSED_LOOP_ENGINE])
+
+
+def closed_loop_upshifts(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None = None,
+                         after_last_shift: float = 3.0, max_time: float = 60.0,
+                         model_params: HM440 | None = None, sink=None):
+    """Issue 17: the chapter-3 drive (from rest, the driver's throttle of
+    ``params.open_loop``, tip-out included) with every upshift under the
+    engine-limited sliding-mode controllers (:class:`ClosedLoopUpshifts`;
+    the shift map of ``params.shift_map``), sampled every h.  The engine's
+    actuator is ``params.engine.actuator`` (the realizable one is meant).
+    Until ``after_last_shift`` past the 3-4 shift's end (or stop_time).
+    Returns (columns, rows, controller state)."""
+    from .control.upshift import ClosedLoopUpshifts
+
+    ctl = ClosedLoopUpshifts(params, model_params)
+    m = PowertrainModel(params, w0=[START_ENGINE_SPEED, 0.0, 0.0, 0.0, 0.0, 0.0],
+                        throttle0=ctl.driver.throttle(0.0), h_max=min(H_MAX, h))
+    m.set_inputs(pressures={n: 0.0 for n in ELEMENTS}, throttle=ctl.driver.throttle(0.0))
+    m.initialize()
+    out_rows = sink if sink is not None else ListSink()
+    t_stop = stop_time if stop_time is not None else max_time
+    n_stop = int(round(t_stop / h))
+    k = 0
+    while True:
+        t = k * h
+        out = m.outputs()
+        cmd = ctl.step(t, out)
+        out_rows.row(_row(t, out, cmd) + [float(cmd[v]) for v in CLOSED_LOOP_OUT]
+                     + [float(cmd["torque_request_active"]), float(cmd["gear_command"])]
+                     + [out[v] for v in CLOSED_LOOP_ENGINE])
+        if stop_time is None and ctl.gear == 4:
+            t_end = next(e[0] for e in ctl.log if e[1] == "end" and e[2] == 3)
+            n_stop = min(n_stop, int(round((t_end + after_last_shift) / h)))
+        if k >= n_stop:
+            break
+        m.set_inputs(pressures=cmd["pressures"], throttle=cmd["throttle"],
+                     brake=cmd["brake_torque"], torque_request=cmd["torque_request"],
+                     request_active=cmd["torque_request_active"])
+        m.advance(h)
+        k += 1
+    return list(UPSHIFT_COLUMNS), getattr(out_rows, "rows_list", []), ctl.get_state()
 
 
 def open_loop_12(params: HM440 = DEFAULT, after: float = 1.5):
@@ -157,8 +205,6 @@ class _ContinuousControl(PowertrainModel):
         return super().select_mode(t, x, mode)
 
 
-#: the engine's limits beside the commands (the engine-limited trajectory)
-CLOSED_LOOP_ENGINE = ("torque_max", "torque_min")
 CLOSED_LOOP_COLUMNS = (list(COLUMNS) + [f"controller.{v}" for v in CLOSED_LOOP_OUT]
                        + ["controller.torque_request_active"]
                        + [f"engine.{v}" for v in CLOSED_LOOP_ENGINE])

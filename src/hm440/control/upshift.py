@@ -1,0 +1,583 @@
+"""Engine-limited sliding-mode control of every upshift (issue 17; ours,
+the structure of thesis chapter 4 and the engine-limited trajectory of
+thesis 4.4 carried from the 1-2 shift to the 2-3 and 3-4 shifts).
+
+The converter is locked (section 4.1).  Shift g -> g+1 (on-coming element
+``on``, off-going ``off``, :data:`hm440.physics.gearbox.UPSHIFTS`):
+
+* torque phase, gear g's elements locked and ``on`` slipping: the engine
+  gives its air-path torque (it cannot raise it) and the on-coming torque
+  T_on shapes T_S (the carrier equation solved for T_on, as eq. 4.1.1.14 for
+  T_eng); it ends when the off-going element's reaction, predicted by the
+  solver for the commands, reaches zero (a sprag overruns; the 2-3 shift's
+  1-2 band has none: it is vented then, the moment its torque is zero, so
+  neither a flare (released early) nor a tie-up (held late));
+* inertia phase, the off-going element released: T_eng and T_on together
+  keep T_S on T_SD and the on-coming slip on the cosine of eq. 4.2.4 (a 2x2
+  solve of the carrier and slip equations; for the 1-2 shift it is eqs.
+  4.1.2.3 and 4.1.2.12); the duration is the shortest that keeps the
+  planned engine torque within the engine's limits (spark retard alone
+  pulls the engine down); T_S ends at the quasi-static torque of gear g+1
+  under the engine's torque there.
+
+Every coefficient is a sensitivity of the gearbox solver for the locked sets
+involved (never typed in).  The T_S trajectories and the phase plan are those
+of :class:`hm440.control.sliding_mode.ClosedLoop12Controller`'s engine-limited
+mode, written for any shift.  Standard library only.
+"""
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import asdict, dataclass, field, replace
+
+from ..params import HM440
+from ..physics import friction as fr
+from ..physics import planetary as pl
+from ..physics.checks import finite
+from ..physics.driveline import DrivelinePhysics
+from ..physics.elements import ELEMENTS, SPRAG
+from ..physics.engine import EnginePhysics
+from ..physics.gearbox import APPLIED, GEARS, SLIP_ROWS, UPSHIFTS, GearboxSolver
+from .schedule import INERTIA_PHASE, NONE, TORQUE_PHASE, OpenLoopController, SampledController
+from .sliding_mode import _progress, poly3, quintic, sat, solve_phase
+
+
+def _coefficients(solver, locked, row, on, sign):
+    """(d/dT_eng, d/dT_on, d/d(R_D T_S)) of the acceleration functional
+    row . dw/dt with ``locked`` locked and ``on`` slipping with friction torque
+    sign * T_on (T_on >= 0, against its slip)."""
+    S, _, _ = solver.response(locked)
+
+    def col(j):
+        return sum(row[i] * S[i][j] for i in range(6))
+
+    d = SLIP_ROWS[on]
+    return col(pl.P), -sign * sum(col(j) * d[j] for j in range(6)), -col(pl.CR)
+
+
+def _unit(i):
+    r = [0.0] * 6
+    r[i] = 1.0
+    return tuple(r)
+
+
+@dataclass(frozen=True)
+class UpshiftModel:
+    """The controller's model of one upshift, from the gearbox solver:
+    each triple (e, o, s) gives a rate as e T_eng + o T_on + s R_D T_S."""
+
+    shift: int  #: g of g -> g+1
+    on: str
+    off: str
+    sign: float  #: the on-coming slip's sign in gear g (its torque opposes it)
+    G_from: float  #: w_T / w_CR in gear g
+    G_to: float  #: in gear g+1
+    #: w_T = G_to w_CR + kappa slip_on in the inertia phase (2 degrees of freedom)
+    kappa: float
+    tp_CR: tuple  #: dw_CR/dt, torque phase (gear g locked, on slipping)
+    tp_slip: tuple  #: d slip_on/dt, torque phase
+    ip_CR: tuple  #: dw_CR/dt, inertia phase (off released)
+    ip_slip: tuple  #: d slip_on/dt, inertia phase
+    next_CR: tuple  #: dw_CR/dt in gear g+1 (o unused)
+    tp_locked: frozenset
+    ip_locked: frozenset
+
+
+def upshift_model(params: HM440, shift: int, solver: GearboxSolver | None = None) -> UpshiftModel:
+    """The coefficients of shift ``shift`` -> ``shift`` + 1, converter locked."""
+    solver = solver or GearboxSolver(params)
+    on, off = UPSHIFTS[shift]
+    tp = frozenset(GEARS[shift] | {"LU"}) if off in GEARS[shift] else None
+    if tp is None:  # 3rd gear's C13 constraint is held by C3 (GEARS lists it)
+        raise ValueError(f"{off} is not locked in gear {shift}")
+    ip = frozenset(tp - {off})
+    nxt = frozenset(GEARS[shift + 1] | {"LU"})
+    w = solver.kinematic_speeds(GEARS[shift], 1.0)
+    slip_g = sum(a * b for a, b in zip(SLIP_ROWS[on], w))  # slip_on / w_T in gear g
+    sign = 1.0 if slip_g > 0 else -1.0
+    G_from, G_to = solver.gear_ratio(GEARS[shift]), solver.gear_ratio(GEARS[shift + 1])
+    CR, slip = _unit(pl.CR), SLIP_ROWS[on]
+    return UpshiftModel(
+        shift=shift, on=on, off=off, sign=sign, G_from=G_from, G_to=G_to,
+        kappa=(G_from - G_to) / (slip_g * G_from),
+        tp_CR=_coefficients(solver, tp, CR, on, sign),
+        tp_slip=_coefficients(solver, tp, slip, on, sign),
+        ip_CR=_coefficients(solver, ip, CR, on, sign),
+        ip_slip=_coefficients(solver, ip, slip, on, sign),
+        next_CR=_coefficients(solver, nxt, CR, on, sign),
+        tp_locked=tp, ip_locked=ip)
+
+
+def _rate(c, T_eng, T_on, RT_S):
+    return c[0] * T_eng + c[1] * T_on + c[2] * RT_S
+
+
+@dataclass
+class UpshiftState:
+    """One upshift's controller state (plain data: an FMU state saves it)."""
+
+    phase: int = NONE
+    done: bool = False
+    t0: float | None = None
+    t1: float | None = None
+    t_f: float | None = None
+    T_S0: float = 0.0
+    dT_S0: float = 0.0
+    sign0: float = 1.0  #: the off-going reaction's sign at t0
+    plan_tp: list = field(default_factory=list)
+    D_tp: float = 0.0
+    T_on_h: float = 0.0
+    T_S_h: float = 0.0
+    T_S1: float = 0.0
+    x1: float = 0.0  #: the on-coming slip's magnitude at t1
+    plan: list = field(default_factory=list)
+    D: float = 0.0
+    phi: float = 0.0
+    delta: float = 0.0
+    A: float = 0.0
+    T_S_end: float = 0.0
+    dT_S_end: float = 0.0
+    T_E_after: float = 0.0
+    int_e2: float = 0.0
+    e2_last: float = 0.0
+    t_last: float | None = None
+    h: float | None = None
+    T_eng: float = 0.0
+    T_on: float = 0.0
+    mu_ratio: float = 1.0
+    hist_p: list = field(default_factory=list)
+    n_clipped: int = 0
+    log: list = field(default_factory=list)
+    warn: list = field(default_factory=list)
+
+    def copy(self) -> "UpshiftState":
+        return replace(self, plan_tp=list(self.plan_tp), plan=list(self.plan),
+                       hist_p=list(self.hist_p), log=list(self.log), warn=list(self.warn))
+
+
+class UpshiftController:
+    """The engine-limited sliding-mode controller of one upshift.
+    :meth:`step` takes the measurements at t (the Controller FMU's inputs:
+    shaft_torque, shaft_torque_rate, vehicle_acceleration, turbine_speed,
+    w_CR, wheel_speed, slip_X, T_X, locked_X, torque_max, torque_min) and
+    returns the engine torque request (None: the engine's air path) and the
+    on-coming and off-going pressures, or None for those once the shift is
+    over."""
+
+    def __init__(self, params: HM440, shift: int, model_params: HM440 | None = None):
+        mp = model_params or params
+        self.cl = params.closed_loop
+        self.p_line = params.open_loop.p_line
+        self.solver = GearboxSolver(mp)
+        self.model = upshift_model(mp, shift, self.solver)
+        self.R_D = mp.planetary.R_D
+        self.k = mp.driveline.k
+        self.r = mp.driveline.tire_radius
+        self.elem = getattr(mp.clutches, self.model.on)
+        self.friction = mp.friction
+        self.road = DrivelinePhysics(mp.driveline)
+        self.I_V = self.road.I_V
+        self.engine = EnginePhysics(mp.engine)
+        self.retard_fraction = mp.engine.retard_min_fraction
+        self.s = UpshiftState()
+
+    # -- quasi-static shaft torques ------------------------------------------
+    def _T_S_qs(self, c, T_eng, T_on, T_L):
+        """T_S with its rate held (R_D dw_CR = dw_V, I_V dw_V = T_S - T_L)
+        for dw_CR = e T_eng + o T_on + s R_D T_S."""
+        R = self.R_D
+        return (R * (c[0] * T_eng + c[1] * T_on) + T_L / self.I_V) / (1.0 / self.I_V - R * R * c[2])
+
+    def _reaction(self, T_eng, T_on, T_S):
+        """The off-going element's reaction in gear g for these torques."""
+        md = self.model
+        Q = self.solver.generalized_forces(T_eng, 0.0, 0.0, T_S, {md.on: md.sign * T_on})
+        _, rt = self.solver.solve(md.tp_locked, Q)
+        return rt[md.off]
+
+    # -- the plans -------------------------------------------------------------
+    def _plan_torque_phase(self, m):
+        """As ClosedLoop12Controller._plan_torque_phase, for this shift: the
+        handover T_on* (off-going reaction zero, T_S quasi-static under the
+        engine's air-path torque), T_SD a quintic to just beyond it."""
+        s, cl, md = self.s, self.cl, self.model
+        T_e = m["T_max"]
+        T_L = self.road.load_magnitude(m["w_V"])
+
+        def holds(T_on):
+            return self._reaction(T_e, T_on, self._T_S_qs(md.tp_CR, T_e, T_on, T_L)) * s.sign0 > 0.0
+
+        lo, hi = 0.0, 50.0 * max(abs(T_e), 1.0)
+        if not holds(lo) or holds(hi):
+            raise ValueError(f"no {md.on} torque hands the engine's {T_e:.1f} N.m over from "
+                             f"{md.off} (is the shift starting in gear {md.shift}?)")
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if holds(mid):
+                lo = mid
+            else:
+                hi = mid
+        T_on_h = 0.5 * (lo + hi)
+        T_S_h = self._T_S_qs(md.tp_CR, T_e, T_on_h, T_L)
+        D = max(T_on_h / cl.T_C2_rate, cl.min_torque_phase)
+        target = T_S_h - cl.handover_overshoot * (m["T_S"] - T_S_h)
+        s.plan_tp = quintic(m["T_S"], m["dT_S"], 0.0, target, -0.1 * (m["T_S"] - target) / D,
+                            0.0, D)
+        s.D_tp, s.T_on_h, s.T_S_h = D, T_on_h, T_S_h
+
+    def desired_T_S(self, t):
+        s = self.s
+        if s.t1 is None or t < s.t1:
+            tau = t - s.t0
+            if tau >= s.D_tp:
+                y, dy, _ = poly3(s.plan_tp, s.D_tp)
+                return y + dy * (tau - s.D_tp), dy, 0.0
+            return poly3(s.plan_tp, tau)
+        tau = t - s.t1
+        if tau >= s.D:
+            return s.T_S_end + s.dT_S_end * (tau - s.D), s.dT_S_end, 0.0
+        g = _progress(tau, s.phi, s.delta, s.A, s.x1)
+        e = poly3(s.plan, tau)
+        dS = s.T_S_end - s.T_S1
+        return s.T_S1 + dS * g[0] + e[0], dS * g[1] + e[1], dS * g[2] + e[2]
+
+    def desired_slip(self, t):
+        """(slip_D, d/dt) of eq. 4.2.4 for the on-coming slip (signed)."""
+        s, sg = self.s, self.model.sign
+        theta = math.pi * (t - s.t1) / s.delta + s.phi
+        if theta >= math.pi:
+            return 0.0, 0.0
+        return (sg * 0.5 * s.A * (1 + math.cos(theta)),
+                -sg * 0.5 * s.A * math.sin(theta) * math.pi / s.delta)
+
+    def _inertia_torques(self, T_SD, v, dslip, T_S):
+        """(T_eng, T_on) that give R_D dw_CR = v and d slip/dt = dslip at T_S
+        (the inertia phase's two equations)."""
+        md, R = self.model, self.R_D
+        a, b, c = md.ip_CR
+        d, e, f = md.ip_slip
+        r1 = v / R - c * R * T_S
+        r2 = dslip - f * R * T_S
+        det = a * e - b * d
+        return (r1 * e - b * r2) / det, (a * r2 - d * r1) / det
+
+    def _plan_inertia(self, t, m, x1, dx1):
+        """As ClosedLoop12Controller._plan_inertia, for this shift."""
+        md, R, s, cl = self.model, self.R_D, self.s, self.cl
+        s.t1 = t
+        w_V1 = m["w_V"]
+        T_L1 = self.road.load_magnitude(w_V1)
+        T_map1 = self.engine.steady_torque(m["throttle"], m["w_T"])
+        f = self.retard_fraction
+        margin = cl.retard_margin * (m["T_max"] - m["T_min"])
+
+        def ceiling(N):
+            return m["T_max"] + self.engine.steady_torque(m["throttle"], N) - T_map1
+
+        D = cl.shift_time
+        while True:
+            phi, delta, A = solve_phase(x1, dx1, D, clip=True)
+            T_S_end = m["T_S"]
+            for _ in range(3):
+                w_V_end = w_V1 + D * (0.5 * (m["T_S"] + T_S_end) - T_L1) / self.I_V
+                T_E_after = ceiling(md.G_to * w_V_end / R)
+                T_L_end = self.road.load_magnitude(w_V_end)
+                T_S_end = self._T_S_qs(md.next_CR, T_E_after, 0.0, T_L_end)
+            N_end = md.G_to * w_V_end / R
+            dN = md.G_to * (T_S_end - T_L_end) / (self.I_V * R)
+            dTdN = 0.5 * (ceiling(N_end + 1.0) - ceiling(N_end - 1.0))
+            dT_S_end = (self._T_S_qs(md.next_CR, dTdN * dN, 0.0, 0.0)
+                        - self._T_S_qs(md.next_CR, 0.0, 0.0, 0.0))
+            dS = T_S_end - m["T_S"]
+            g0, g1 = _progress(0.0, phi, delta, A, x1), _progress(D, phi, delta, A, x1)
+            s.plan = quintic(0.0, m["dT_S"] - dS * g0[1], -dS * g0[2],
+                             0.0, dT_S_end - dS * g1[1], -dS * g1[2], D)
+            s.x1, s.T_S1, s.T_S_end, s.dT_S_end = x1, m["T_S"], T_S_end, dT_S_end
+            s.D, s.phi, s.delta, s.A = D, phi, delta, A
+            low = high = -math.inf
+            w_V, T_prev = w_V1, m["T_S"]
+            for i in range(41):
+                tau = D * i / 40
+                T_SD, _, d2 = self.desired_T_S(t + tau)
+                if i:
+                    w_V += (0.5 * (T_SD + T_prev) - T_L1) * D / 40 / self.I_V
+                T_prev = T_SD
+                v = (T_SD - T_L1) / self.I_V + d2 / self.k
+                slip_D, dslip_D = self.desired_slip(t + tau)
+                T_eng, _ = self._inertia_torques(T_SD, v, dslip_D, T_SD)
+                hi = ceiling(md.G_to * w_V / R + md.kappa * slip_D)
+                lo = m["T_min"] + f * (hi - m["T_max"]) + margin
+                low, high = max(low, lo - T_eng), max(high, T_eng - hi)
+            if (low <= 0.0 and high <= 1.0) or D >= cl.max_shift_time:
+                break
+            D = min(D + 0.01, cl.max_shift_time)
+        if low > 0.0 or high > 1.0:
+            self._warn(t, f"{md.shift}-{md.shift + 1}: no inertia phase up to max_shift_time "
+                          f"keeps the planned engine torque within the engine's limits "
+                          f"({low:.1f} N.m below, {high:.1f} N.m above): cut at the limits")
+        s.T_E_after = T_E_after
+
+    # -- the laws ------------------------------------------------------------------
+    def _torque_loop(self, t, m):
+        T_SD, dT_SD, d2 = self.desired_T_S(t)
+        e1 = m["T_S"] - T_SD
+        de1 = m["dT_S"] - dT_SD
+        S1 = de1 + self.cl.lambda1 * e1
+        v = m["dw_V"] + (d2 - self.cl.lambda1 * de1 - self.cl.eta1 * sat(S1, self.cl.phi1)) / self.k
+        return v, T_SD, e1
+
+    def _pressure(self, T_on, slip, slip_rate):
+        """The on-coming pressure for T_on: mu averaged over the coming sample
+        along slip + slip_rate tau (Simpson), the friction estimate applied;
+        at most 4 line pressures."""
+        h = self.cl.sample_time and (self.s.h or self.cl.sample_time)
+        g = 0.0
+        for i, wi in enumerate((1, 4, 2, 4, 1)):
+            tau = (h or 0.0) * i / 4
+            g += wi * fr.geometry_factor(self.elem, fr.mu(slip + slip_rate * tau, self.friction))
+        g *= self.s.mu_ratio / 12.0
+        return min(max(T_on, 0.0) / g, 4.0 * self.p_line)
+
+    def _update_friction_estimate(self, meas, slip):
+        """mu_plant / mu_model from the on-coming's measured torque under the
+        last pressure (as ClosedLoop12Controller's), only while it slips."""
+        s, md = self.s, self.model
+        T_meas = meas.get(f"T_{md.on}")
+        p_prev = s.hist_p[-1] if s.hist_p else 0.0
+        if (T_meas is None or p_prev <= 1e4 or abs(slip) < 1.0
+                or meas.get(f"locked_{md.on}", False) or self.cl.mu_adaptation <= 0.0):
+            return
+        T_model = p_prev * fr.geometry_factor(self.elem, fr.mu(slip, self.friction))
+        T_abs = abs(float(T_meas))
+        if T_model > 1.0 and T_abs > 0.0:
+            ratio = min(max(T_abs / T_model, 0.5), 2.0)
+            s.mu_ratio += self.cl.mu_adaptation * (ratio - s.mu_ratio)
+
+    def _within(self, t, T_eng, m):
+        lo, hi = m["T_min"], m["T_max"]
+        if lo <= T_eng <= hi:
+            return T_eng
+        if not self.s.n_clipped:
+            self._warn(t, f"{self.model.shift}-{self.model.shift + 1}: engine torque "
+                          f"{T_eng:.1f} N.m outside [{lo:.1f}, {hi:.1f}] N.m: cut to the limit")
+        self.s.n_clipped += 1
+        return min(max(T_eng, lo), hi)
+
+    def _warn(self, t, msg):
+        self.s.warn.append(f"t = {t:.4f} s: {msg}")
+        self.s.log.append((t, "warning"))
+
+    def step(self, t: float, m: dict, meas: dict) -> dict:
+        """Decide at t.  ``m``: the measurements as the sliding-mode 1-2
+        controller parses them (T_S, dT_S, dw_V, w_T, w_CR, w_V, T_max, T_min,
+        throttle) plus slip (the on-coming's).  Returns {"T_eng": request or
+        None (air path), "p_on": pressure or None (line), "p_off": pressure or
+        None (as in gear g), "phase", "T_SD", "e1", "e2", "slip_D"}."""
+        s, md = self.s, self.model
+        s.warn = []
+        if s.t_last is not None:
+            s.h = t - s.t_last
+            if s.phase == INERTIA_PHASE:
+                s.int_e2 += s.e2_last * (t - s.t_last)
+        slip = m["slip"]
+        self._update_friction_estimate(meas, slip)
+        if s.phase == NONE and not s.done:
+            s.phase, s.t0, s.T_S0, s.dT_S0 = TORQUE_PHASE, t, m["T_S"], m["dT_S"]
+            T_off = float(meas.get(f"T_{md.off}", 0.0))
+            s.sign0 = SPRAG.get(md.off) or (1.0 if T_off >= 0.0 else -1.0)
+            self._plan_torque_phase(m)
+            s.log.append((t, "command"))
+        T_eng, T_on, e2, slip_D, dslip_D = None, None, 0.0, 0.0, 0.0
+        T_SD, e1 = m["T_S"], 0.0
+        p_off = None
+        if s.phase == TORQUE_PHASE:
+            v, T_SD, e1 = self._torque_loop(t, m)
+            T_e = m["T_max"]
+            a, b, c = md.tp_CR
+            T_on = max((v / self.R_D - a * T_e - c * self.R_D * m["T_S"]) / b, 0.0)
+            released = t > s.t0 and not meas.get(f"locked_{md.off}", True)
+            if self._reaction(T_e, T_on, m["T_S"]) * s.sign0 <= 0.0 or released:
+                dslip = _rate(md.tp_slip, T_e, T_on, self.R_D * m["T_S"])
+                x1 = md.sign * slip
+                if x1 <= 0.0:
+                    self._warn(t, f"{md.on} already synchronous at the handover: locked")
+                    s.phase, s.done, s.t1, s.t_f = NONE, True, t, t
+                    s.log += [(t, "torque_phase_end"), (t, "end")]
+                else:
+                    self._plan_inertia(t, m, x1, md.sign * dslip)
+                    s.phase, s.int_e2 = INERTIA_PHASE, 0.0
+                    s.log.append((t, "torque_phase_end"))
+        if s.phase == INERTIA_PHASE:
+            theta = math.pi * (t - s.t1) / s.delta + s.phi
+            if theta >= math.pi:
+                s.phase, s.done, s.t_f = NONE, True, t
+                s.log.append((t, "end"))
+            else:
+                v, T_SD, e1 = self._torque_loop(t, m)
+                slip_D, dslip_D = self.desired_slip(t)
+                e2 = slip - slip_D
+                S2 = e2 + self.cl.lambda2 * s.int_e2
+                u2 = dslip_D - self.cl.lambda2 * e2 - self.cl.eta2 * sat(S2, self.cl.phi2)
+                T_eng, T_on = self._inertia_torques(T_SD, v, u2, m["T_S"])
+                T_on = max(T_on, 0.0)
+                T_eng = self._within(t, T_eng, m)
+            # a band without a sprag is vented the moment its torque is zero (no
+            # tie-up, no flare); a sprag's clutch stays applied, overrunning
+            p_off = None if md.off in SPRAG else 0.0
+        if s.phase == NONE:
+            T_eng, T_on = None, None
+            p_off = None if (md.off in SPRAG or not s.done) else 0.0
+        p_on = None
+        if T_on is not None:
+            p_on = self._pressure(T_on, slip, dslip_D)
+            s.T_on = T_on
+        if T_eng is not None:
+            s.T_eng = T_eng
+        s.hist_p = (s.hist_p + [p_on if p_on is not None else self.p_line])[-4:]
+        s.t_last, s.e2_last = t, e2
+        return {"T_eng": T_eng, "p_on": p_on, "p_off": p_off, "phase": s.phase,
+                "T_SD": T_SD, "e1": e1, "e2": e2, "slip_D": slip_D}
+
+
+def measurements(meas: dict, r: float) -> dict:
+    """The controller's view of the FMU inputs (checked finite)."""
+    return {"T_S": finite("shaft_torque", meas["shaft_torque"]),
+            "dT_S": finite("shaft_torque_rate", meas["shaft_torque_rate"]),
+            "dw_V": finite("vehicle_acceleration", meas["vehicle_acceleration"]) / r,
+            "w_T": finite("turbine_speed", meas["turbine_speed"]),
+            "w_CR": finite("w_CR", meas["w_CR"]),
+            "w_V": finite("wheel_speed", meas["wheel_speed"])}
+
+
+def _interp(x, xs, ys):
+    if x <= xs[0]:
+        return ys[0]
+    for i in range(1, len(xs)):
+        if x <= xs[i]:
+            f = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
+            return ys[i - 1] + f * (ys[i] - ys[i - 1])
+    return ys[-1]
+
+
+class ClosedLoopUpshifts(SampledController):
+    """Closed-loop 1-2-3-4 upshifts (issue 17): the driver of the open loop
+    (OpenLoop's throttle profile, tip-out included), a shift map (upshift
+    speed against throttle, :class:`hm440.params.ShiftMap`), the converter
+    locked before the first shift (lock-up applied from lockup_fraction of
+    the 1-2 speed, ramped), and each upshift under an
+    :class:`UpshiftController` with the realizable engine's limits.  An
+    upshift starts only with the converter locked."""
+
+    def __init__(self, params: HM440, model_params: HM440 | None = None):
+        self.params, self.model_params = params, model_params
+        self.ol, self.map, self.cl = params.open_loop, params.shift_map, params.closed_loop
+        self.r = params.driveline.tire_radius
+        self.driver = OpenLoopController(params)
+        self.gear = 1
+        self.up: UpshiftController | None = None
+        self.t_lockup: float | None = None  #: s, when the lock-up was applied
+        self.t_done: float | None = None
+        self.log: list = []  # (time, event, gear)
+        self.warn: list = []
+
+    def shift_speed(self, gear: int, throttle: float) -> float:
+        """mph: the upshift from ``gear`` at ``throttle`` (the map)."""
+        speeds = (self.map.speeds_12, self.map.speeds_23, self.map.speeds_34)[gear - 1]
+        return _interp(throttle, self.map.throttle, speeds)
+
+    def step(self, t: float, meas: dict, age: float = 0.0) -> dict:
+        t = finite("time", t)
+        v = finite("vehicle_speed_mph", meas["vehicle_speed_mph"])
+        theta = self.driver.throttle(t)
+        self.warn = []
+        g = self.gear
+        if self.t_lockup is None and (g > 1 or v >= self.map.lockup_fraction
+                                      * self.shift_speed(1, theta)):
+            self.t_lockup = t
+            self.log.append((t, "lockup", g))
+        cmd_up = None
+        if self.up is None and g < 4 and v >= self.shift_speed(g, theta) and meas.get(
+                "locked_LU", False):
+            self.up = UpshiftController(self.params, g, self.model_params)
+            self.t_done = None
+            self.log.append((t, "command", g))
+        if self.up is not None:
+            on = self.up.model.on
+            m = measurements(meas, self.r)
+            m["slip"] = finite(f"slip_{on}", meas[f"slip_{on}"])
+            m["throttle"] = theta
+            lo = finite("torque_min", meas.get("torque_min", math.nan))
+            hi = finite("torque_max", meas.get("torque_max", math.nan))
+            if not hi > lo:
+                raise ValueError("the closed-loop upshifts need the engine's torque limits "
+                                 "(connect the Engine FMU's torque_max and torque_min), got "
+                                 f"torque_min {lo!r}, torque_max {hi!r}")
+            m["T_min"], m["T_max"] = lo, hi
+            cmd_up = self.up.step(t, m, meas)
+            self.warn += self.up.s.warn
+            for e in self.up.s.warn:
+                self.log.append((t, "warning", g))
+            if self.up.s.done:
+                if self.t_done is None:
+                    self.t_done = t
+                    self.log.append((t, "end", g))
+                if meas.get(f"locked_{on}", False) or t - self.t_done > 0.2:
+                    self.gear = g + 1
+                    self.log.append((t, "gear", g + 1))
+                    self.up, cmd_up = None, None
+        g_p = self.gear if self.up is None else g
+        p = {n: 0.0 for n in ELEMENTS}
+        for n in APPLIED[g_p]:
+            p[n] = self.ol.p_line_C4 if n == "C4" else self.ol.p_line
+        if self.t_lockup is not None:
+            p["LU"] = self.cl.p_LU * min((t - self.t_lockup) / self.map.lockup_ramp, 1.0) \
+                if self.map.lockup_ramp > 0 else self.cl.p_LU
+        phase = NONE
+        T_req, active = float(meas.get("torque_max", 0.0)), False
+        out = {"T_SD": 0.0, "eps1": 0.0, "eps2": 0.0, "dw_tD": 0.0}
+        if self.up is not None:
+            md = self.up.model
+            if md.shift == 2:
+                p["C1"] = 0.0  # not applied in 3rd (Table 2.2.1); shares C3's constraint
+            p[md.on] = (self.ol.p_line_C4 if md.on == "C4" else self.ol.p_line) \
+                if cmd_up is None or cmd_up["p_on"] is None else cmd_up["p_on"]
+            if cmd_up is not None:
+                if cmd_up["p_off"] is not None:
+                    p[md.off] = cmd_up["p_off"]
+                phase = cmd_up["phase"]
+                if cmd_up["T_eng"] is not None:
+                    T_req, active = cmd_up["T_eng"], True
+                out = {"T_SD": cmd_up["T_SD"], "eps1": cmd_up["e1"], "eps2": cmd_up["e2"],
+                       "dw_tD": cmd_up["slip_D"]}
+            elif self.up.s.done and md.off not in SPRAG:
+                p[md.off] = 0.0
+        return {"throttle": theta, "pressures": p, "shift_phase": phase,
+                "gear_command": g, "torque_request": T_req, "torque_request_active": active,
+                "brake_torque": self.driver.brake(t), **out}
+
+    def brake(self, t: float) -> float:
+        return self.driver.brake(t)
+
+    def get_state(self) -> dict:
+        return {"gear": self.gear, "t_lockup": self.t_lockup, "t_done": self.t_done,
+                "log": [list(e) for e in self.log], "warn": list(self.warn),
+                "up": None if self.up is None else (self.up.model.shift,
+                                                    asdict(self.up.s))}
+
+    def set_state(self, st: dict):
+        self.gear, self.t_lockup, self.t_done = st["gear"], st["t_lockup"], st["t_done"]
+        self.log = [tuple(e) for e in st["log"]]
+        self.warn = list(st.get("warn", ()))
+        if st["up"] is None:
+            self.up = None
+        else:
+            shift, s = st["up"]
+            if self.up is None or self.up.model.shift != shift:
+                self.up = UpshiftController(self.params, shift, self.model_params)
+            u = UpshiftState(**copy.deepcopy(s))
+            u.log = [tuple(e) for e in u.log]
+            self.up.s = u
+
+
+__all__ = ["ClosedLoopUpshifts", "UpshiftController", "UpshiftModel", "upshift_model"]
