@@ -1,11 +1,13 @@
 """Controller FMU: throttle schedule, shift schedule, open-loop pressure
-profiles (chapter 3) and the sliding-mode 1-2 shift (chapter 4)."""
+profiles (chapter 3), the sliding-mode 1-2 shift (chapter 4) and every
+upshift closed loop (issue 17)."""
 import importlib
 
 _RT = "hm440"  # the build replaces this with the FMU's private copy of the runtime
 _slave = importlib.import_module(_RT + ".fmu.slave")
 _schedule = importlib.import_module(_RT + ".control.schedule")
 _sliding = importlib.import_module(_RT + ".control.sliding_mode")
+_upshift = importlib.import_module(_RT + ".control.upshift")
 ELEMENTS = importlib.import_module(_RT + ".physics.elements").ELEMENTS
 
 
@@ -20,8 +22,10 @@ class Controller(_slave.Hm440Slave):
     def make_model(self, params, p):
         if p["control_mode"] == 1:
             return _sliding.ClosedLoop12Controller(params)
+        if p["control_mode"] == 2:
+            return _upshift.ClosedLoopUpshifts(params)
         if p["control_mode"] != 0:
-            raise ValueError(f"control_mode must be 0 or 1, got {p['control_mode']}")
+            raise ValueError(f"control_mode must be 0, 1 or 2, got {p['control_mode']}")
         return _schedule.OpenLoopController(params, gear=p["initial_gear"])
 
     def apply_inputs(self, m, u):

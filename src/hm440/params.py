@@ -353,6 +353,12 @@ class ShiftMap:
     lockup_fraction: float = 0.8
     #: ... ramped to closed_loop.p_LU over this time, s
     lockup_ramp: float = 0.5
+    #: between shifts, with the converter locked: the engine's torque is cut
+    #: by spark retard by this much per N.m/s of rising shaft torque (an
+    #: anti-jerk damper: the locked driveline's surge mode has no damping but
+    #: the road's, and a swinging T_S at a shift command is a T_SD the
+    #: controller cannot follow), N.m s/N.m (0: off)
+    surge_damping: float = 0.004
 
 
 @dataclass(frozen=True)
@@ -434,6 +440,7 @@ _RANGES = [
     ("closed_loop.retard_margin", 0.0, 1.0, False),
     ("closed_loop.min_torque_phase", 0.0, math.inf, False),
     ("closed_loop.max_shift_time", 0.0, math.inf, True),
+    ("shift_map.", 0.0, math.inf, False),
     ("valves.rate", 0.0, math.inf, True), ("valves.resolution", 0.0, math.inf, False),
 ]
 THROTTLE_MODELS = ("cho_hedrick", "crossley_cook")

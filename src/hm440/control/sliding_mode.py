@@ -301,7 +301,7 @@ class ClosedLoop12Controller(SampledController):
         md, R = self.model, self.R_D
         return (R * md.d_E * T_eng + T_L / self.I_V) / (R * R * md.d_S + 1.0 / self.I_V)
 
-    def _plan_inertia(self, t, m, dw_t1, ddw_t1, d2_1):
+    def _plan_inertia(self, t, m, dw_t1, ddw_t1, d2_1, T1, dT1):
         """The engine-limited inertia phase planned at t1 (ours, after thesis
         4.4): T_SD a quintic from T_S's value, slope and the torque phase's
         curvature at t1 to the end torque T_S_end = the quasi-static 2nd-gear
@@ -341,11 +341,11 @@ class ClosedLoop12Controller(SampledController):
             dN = md.G_2 * (T_S_end - T_L_end) / (self.I_V * R)
             dTdN = 0.5 * (ceiling(N_end + 1.0) - ceiling(N_end - 1.0))
             dT_S_end = self._T_S_second(dTdN * dN, 0.0) - self._T_S_second(0.0, 0.0)
-            dS = T_S_end - m["T_S"]
+            dS = T_S_end - T1
             g0, g1 = _progress(0.0, phi, delta, A, dw_t1), _progress(D, phi, delta, A, dw_t1)
-            plan = quintic(0.0, m["dT_S"] - dS * g0[1], d2_1 - dS * g0[2],
+            plan = quintic(0.0, dT1 - dS * g0[1], d2_1 - dS * g0[2],
                            0.0, dT_S_end - dS * g1[1], -dS * g1[2], D)
-            s.update(dw_t1=dw_t1, T_S1=m["T_S"], T_S_end=T_S_end, dT_S_end=dT_S_end, plan=plan,
+            s.update(dw_t1=dw_t1, T_S1=T1, T_S_end=T_S_end, dT_S_end=dT_S_end, plan=plan,
                      D=D, phi=phi, delta=delta, A=A)
             low = high = -math.inf  # the plan's worst excess below the floor, above the ceiling
             w_V, T_prev = w_V1, m["T_S"]
@@ -694,7 +694,7 @@ class ClosedLoop12Controller(SampledController):
         if self.engine_limited:
             # T_SD's curvature restarts at 0 (the torque phase's levelling-off
             # would carry into an overshoot)
-            _, phi, delta, A = self._plan_inertia(t, m, dw_t1, ddw_t1, 0.0)
+            _, phi, delta, A = self._plan_inertia(t, m, dw_t1, ddw_t1, 0.0, T_SDm, dT_SDm)
         else:
             try:
                 phi, delta, A = solve_phase(dw_t1, ddw_t1, self.cl.shift_time)
@@ -702,7 +702,8 @@ class ClosedLoop12Controller(SampledController):
                 phi, delta, A = solve_phase(dw_t1, ddw_t1, self.cl.shift_time, clip=True)
                 self._warn(t, f"{e}; phi = {phi:.4f} rad (the steepest start) instead")
         T = -2.0 * m["dT_S"] / d2m if d2m != 0.0 else 0.0  # eq. 4.2.5 as corrected
-        s.update(phase=INERTIA_PHASE, t1=t, T_S1=m["T_S"], dT_S1=m["dT_S"], dd1=d2m,
+        T_S1 = T_SDm if self.engine_limited else m["T_S"]
+        s.update(phase=INERTIA_PHASE, t1=t, T_S1=T_S1, dT_S1=m["dT_S"], dd1=d2m,
                  T=T, phi=phi, delta=delta, A=A, int_e2=0.0,
                  state_t1={"w_T": m["w_T"], "w_CR": m["w_CR"], "T_S": m["T_S"],
                            "dT_S": m["dT_S"], "w_V": m["w_V"]})

@@ -222,8 +222,8 @@ class UpshiftController:
         T_S_h = self._T_S_qs(md.tp_CR, T_e, T_on_h, T_L)
         D = max(T_on_h / cl.T_C2_rate, cl.min_torque_phase)
         target = T_S_h - cl.handover_overshoot * (m["T_S"] - T_S_h)
-        s.plan_tp = quintic(m["T_S"], m["dT_S"], 0.0, target, -0.1 * (m["T_S"] - target) / D,
-                            0.0, D)
+        s.plan_tp = quintic(m["T_S"], m["dT_S"], 0.0, target,
+                            -0.1 * (m["T_S"] - target) / D, 0.0, D)
         s.D_tp, s.T_on_h, s.T_S_h = D, T_on_h, T_S_h
 
     def desired_T_S(self, t):
@@ -265,6 +265,9 @@ class UpshiftController:
     def _plan_inertia(self, t, m, x1, dx1):
         """As ClosedLoop12Controller._plan_inertia, for this shift."""
         md, R, s, cl = self.model, self.R_D, self.s, self.cl
+        # the plan continues the torque phase's T_SD (value and slope): a
+        # tracking error at t1 stays an error for the feedback, not a new plan
+        T1, dT1, _ = self.desired_T_S(t)
         s.t1 = t
         w_V1 = m["w_V"]
         T_L1 = self.road.load_magnitude(w_V1)
@@ -289,14 +292,14 @@ class UpshiftController:
             dTdN = 0.5 * (ceiling(N_end + 1.0) - ceiling(N_end - 1.0))
             dT_S_end = (self._T_S_qs(md.next_CR, dTdN * dN, 0.0, 0.0)
                         - self._T_S_qs(md.next_CR, 0.0, 0.0, 0.0))
-            dS = T_S_end - m["T_S"]
+            dS = T_S_end - T1
             g0, g1 = _progress(0.0, phi, delta, A, x1), _progress(D, phi, delta, A, x1)
-            s.plan = quintic(0.0, m["dT_S"] - dS * g0[1], -dS * g0[2],
+            s.plan = quintic(0.0, dT1 - dS * g0[1], -dS * g0[2],
                              0.0, dT_S_end - dS * g1[1], -dS * g1[2], D)
-            s.x1, s.T_S1, s.T_S_end, s.dT_S_end = x1, m["T_S"], T_S_end, dT_S_end
+            s.x1, s.T_S1, s.T_S_end, s.dT_S_end = x1, T1, T_S_end, dT_S_end
             s.D, s.phi, s.delta, s.A = D, phi, delta, A
             low = high = -math.inf
-            w_V, T_prev = w_V1, m["T_S"]
+            w_V, T_prev = w_V1, T1
             for i in range(41):
                 tau = D * i / 40
                 T_SD, _, d2 = self.desired_T_S(t + tau)
@@ -368,7 +371,30 @@ class UpshiftController:
         self.s.warn.append(f"t = {t:.4f} s: {msg}")
         self.s.log.append((t, "warning"))
 
-    def step(self, t: float, m: dict, meas: dict) -> dict:
+    def _predict(self, m: dict, meas: dict, age: float) -> dict:
+        """The measurements, ``age`` seconds old (a Jacobi master's step),
+        carried forward to now with the model of the phase: the engine
+        torque the transmission measured (T_E), the on-coming torque last
+        commanded (second order in age for T_S)."""
+        s, md, R = self.s, self.model, self.R_D
+        if age <= 0.0 or s.phase not in (TORQUE_PHASE, INERTIA_PHASE):
+            return m
+        T_e = float(meas.get("T_E", s.T_eng))
+        cCR, cslip = (md.tp_CR, md.tp_slip) if s.phase == TORQUE_PHASE else (md.ip_CR, md.ip_slip)
+        dw_CR = _rate(cCR, T_e, s.T_on, R * m["T_S"])
+        dslip = _rate(cslip, T_e, s.T_on, R * m["T_S"])
+        ddT_S = self.k * (R * dw_CR - m["dw_V"])
+        p = dict(m)
+        p["T_S"] = m["T_S"] + age * (m["dT_S"] + 0.5 * age * ddT_S)
+        p["dT_S"] = m["dT_S"] + age * ddT_S
+        p["w_CR"] = m["w_CR"] + age * dw_CR
+        p["slip"] = m["slip"] + age * dslip
+        p["w_T"] = (md.G_from * p["w_CR"] if s.phase == TORQUE_PHASE
+                    else md.G_to * p["w_CR"] + md.kappa * p["slip"])
+        p["w_V"] = m["w_V"] + age * m["dw_V"]
+        return p
+
+    def step(self, t: float, m: dict, meas: dict, age: float = 0.0) -> dict:
         """Decide at t.  ``m``: the measurements as the sliding-mode 1-2
         controller parses them (T_S, dT_S, dw_V, w_T, w_CR, w_V, T_max, T_min,
         throttle) plus slip (the on-coming's).  Returns {"T_eng": request or
@@ -380,8 +406,9 @@ class UpshiftController:
             s.h = t - s.t_last
             if s.phase == INERTIA_PHASE:
                 s.int_e2 += s.e2_last * (t - s.t_last)
+        self._update_friction_estimate(meas, m["slip"])
+        m = self._predict(m, meas, age)
         slip = m["slip"]
-        self._update_friction_estimate(meas, slip)
         if s.phase == NONE and not s.done:
             s.phase, s.t0, s.T_S0, s.dT_S0 = TORQUE_PHASE, t, m["T_S"], m["dT_S"]
             T_off = float(meas.get(f"T_{md.off}", 0.0))
@@ -514,7 +541,7 @@ class ClosedLoopUpshifts(SampledController):
                                  "(connect the Engine FMU's torque_max and torque_min), got "
                                  f"torque_min {lo!r}, torque_max {hi!r}")
             m["T_min"], m["T_max"] = lo, hi
-            cmd_up = self.up.step(t, m, meas)
+            cmd_up = self.up.step(t, m, meas, age)
             self.warn += self.up.s.warn
             for e in self.up.s.warn:
                 self.log.append((t, "warning", g))
@@ -535,6 +562,13 @@ class ClosedLoopUpshifts(SampledController):
                 if self.map.lockup_ramp > 0 else self.cl.p_LU
         phase = NONE
         T_req, active = float(meas.get("torque_max", 0.0)), False
+        if self.up is None and meas.get("locked_LU", False) and self.map.surge_damping > 0.0:
+            # the anti-jerk damper (ShiftMap.surge_damping): retard on a rising T_S
+            dT_S = finite("shaft_torque_rate", meas["shaft_torque_rate"])
+            lo = float(meas.get("torque_min", T_req))
+            cut = self.map.surge_damping * max(dT_S, 0.0)
+            if cut > 0.0 and T_req > lo:
+                T_req, active = max(T_req - cut, lo), True
         out = {"T_SD": 0.0, "eps1": 0.0, "eps2": 0.0, "dw_tD": 0.0}
         if self.up is not None:
             md = self.up.model

@@ -3,11 +3,11 @@ closed-loop 1-2 start of section 4.2), the parameter sets (.ssv) and the
 .ssp package; reading and XSD validation with lxml.
 
 Layout of ``HM440.ssp``: ``SystemStructure.ssd`` (open loop) and
-``ClosedLoop12.ssd`` at the root; ``resources/`` holds the four FMUs and one
+``ClosedLoop12.ssd`` and ``ClosedLoopUpshifts.ssd`` (issue 17) at the root; ``resources/`` holds the four FMUs and one
 .ssv per component and scenario, bound at component level (libcosim applies
 only those), all with the one set name ``initialValues`` (Ecos applies sets by
-name).  ``ClosedLoop12.ssp`` has the closed loop as its SystemStructure.ssd,
-for tools that open only that name (Ecos).
+name).  ``ClosedLoop12.ssp`` and ``ClosedLoopUpshifts.ssp`` have those as
+their SystemStructure.ssd, for tools that open only that name (Ecos).
 """
 from __future__ import annotations
 
@@ -37,8 +37,9 @@ PARAMETER_SET = "initialValues"
 #: the packages ``hm440 build`` writes: {file: (SSD as SystemStructure.ssd,
 #: other SSDs at the root)}; HM440.ssp keeps both, ClosedLoop12.ssp is for
 #: tools that open only SystemStructure.ssd
-PACKAGES = {"HM440.ssp": ("SystemStructure", ("ClosedLoop12",)),
-            "ClosedLoop12.ssp": ("ClosedLoop12", ())}
+PACKAGES = {"HM440.ssp": ("SystemStructure", ("ClosedLoop12", "ClosedLoopUpshifts")),
+            "ClosedLoop12.ssp": ("ClosedLoop12", ()),
+            "ClosedLoopUpshifts.ssp": ("ClosedLoopUpshifts", ())}
 def _q(prefix, tag):
     return f"{{{NS[prefix]}}}{tag}"
 

@@ -29,7 +29,7 @@ class Var:
 #: also enforce the inputs' and parameters' at run time)
 BOUNDS = {"throttle": (0.0, THROTTLE_FULL), "initial_throttle": (0.0, THROTTLE_FULL),
           "brake_torque": (0.0, None), "idle_air": (0.0, 1.0),
-          "control_mode": (0, 1), "initial_gear": (1, 4), "gear": (-1, 4), "gear_command": (1, 4),
+          "control_mode": (0, 2), "initial_gear": (1, 4), "gear": (-1, 4), "gear_command": (1, 4),
           "tc_mode": (0, 2), "shift_phase": (0, 2)}
 #: display units: {unit: (display unit, factor)} (display = factor x value)
 DISPLAY_UNITS = {"rad/s": ("rpm", 1.0 / RPM), "Pa": ("bar", 1e-5),
@@ -86,6 +86,8 @@ PARAM_UNITS = {
     "closed_loop.retard_margin": "1", "closed_loop.max_shift_time": "s",
     "closed_loop.min_torque_phase": "s",
     "valves.rate": "Pa/s", "valves.resolution": "Pa",
+    "shift_map.throttle": "deg", "shift_map.speeds_": "mph", "shift_map.lockup_fraction": "1",
+    "shift_map.lockup_ramp": "s", "shift_map.surge_damping": "s",
 }
 UNITS["N.m/(rad/s)2"] = dict(kg=1, m=2, rad=-2)
 UNITS["1/s"] = dict(s=-1)
@@ -315,9 +317,11 @@ CONTROLLER = [
         ("eps2", "Real", "rad/s", "turbine speed tracking error (closed loop)")]
 ] + [
     Var("control_mode", "Integer", "parameter", "",
-        "0 open loop (chapter 3), 1 sliding-mode 1-2 shift from the start time (chapter 4)", 0),
+        "0 open loop (chapter 3), 1 sliding-mode 1-2 shift from the start time (chapter 4), "
+        "2 every upshift closed loop (engine-limited, shift map; issue 17)", 0),
     Var("initial_gear", "Integer", "parameter", "", "gear at start", 1),
-] + parameter_vars(["open_loop", "closed_loop", "inertias", "planetary", "clutches", "friction",
+] + parameter_vars(["open_loop", "closed_loop", "shift_map", "inertias", "planetary", "clutches",
+                    "friction",
                     "driveline"])
 
 ALL = {"Engine": ENGINE, "Transmission": TRANSMISSION, "Driveline": DRIVELINE,
