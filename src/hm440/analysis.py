@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from .params import DEFAULT, RPM
 from .physics.gearbox import UPSHIFTS
 
 #: the on-coming and off-going element of the upshift from gear g (Table 2.2.1)
@@ -167,6 +168,49 @@ def shift_metrics(run: Run) -> list[dict]:
             "shaft_torque_at_end_Nm": run.at("transmission.shaft_torque", t1),
             "shaft_torque_peak_Nm": float(np.max(run["transmission.shaft_torque"][after])),
         })
+    return out
+
+
+#: issue 17's limits (ours): the turbine never more than this above its
+#: synchronous speed of the gear being left (a flare: the off-going element
+#: let go before the on-coming one carries the torque), rpm ...
+FLARE_LIMIT_RPM = 50.0
+#: ... and the off-going element never holds more than this against its
+#: reaction's direction at the command while the on-coming one slips (a
+#: tie-up: both elements holding, fighting each other), N.m
+TIE_UP_LIMIT_NM = 20.0
+
+
+def upshift_quality(run: Run, shifts: list[dict] | None = None) -> list[dict]:
+    """Per upshift (:func:`shift_metrics`, open or closed loop): shift time
+    (command to the on-coming's lock), on-coming energy, peak |jerk| from
+    the command to 0.5 s after the lock, T_S peak-to-peak over 0.5 s after
+    the lock, the flare (the turbine's most above G_g w_CR, gear g's
+    synchronous speed, rpm) and the tie-up (the off-going element's most
+    torque against its reaction's sign at the command while it is locked,
+    N.m)."""
+    from .physics.gearbox import GEARS, GearboxSolver
+
+    solver = GearboxSolver(DEFAULT)
+    shifts = shift_metrics(run) if shifts is None else shifts
+    t, j = run.t, jerk(run)
+    out = []
+    for k, sh in enumerate(shifts, start=1):
+        t0, te = sh["command_time"], sh["end_time"]
+        w = (t >= t0) & (t <= te)
+        G = solver.gear_ratio(GEARS[k])
+        flare = np.max(run["transmission.turbine_speed"][w] - G * run["transmission.w_CR"][w])
+        off = OFFGOING[k]
+        T_off = run[f"transmission.T_{off}"][w]
+        sign0 = 1.0 if T_off[0] >= 0 else -1.0
+        held = run[f"transmission.locked_{off}"][w] > 0.5
+        tie = float(np.max(np.where(held, -sign0 * T_off, 0.0))) if held.any() else 0.0
+        after = (t >= te) & (t <= te + 0.5)
+        out.append({"shift": sh["shift"], "shift_time_s": te - t0,
+                    "oncoming_energy_kJ": sh["clutch_energy_J"] / 1e3,
+                    "peak_jerk_m_s3": float(np.max(np.abs(j[(t >= t0) & (t <= te + 0.5)]))),
+                    "T_S_peak_to_peak_after_Nm": float(np.ptp(run["transmission.shaft_torque"][after])),
+                    "flare_rpm": float(max(flare, 0.0) / RPM), "tie_up_Nm": max(tie, 0.0)})
     return out
 
 

@@ -359,6 +359,16 @@ class ShiftMap:
     #: the road's, and a swinging T_S at a shift command is a T_SD the
     #: controller cannot follow), N.m s/N.m (0: off)
     surge_damping: float = 0.004
+    #: an upshift starts only once the converter has been locked this long
+    #: (its lock-up shock, a tip-out's torque drop damped first), s ...
+    settle_time: float = 0.3
+    #: ... and with |dT_S/dt| below this (the driveline's surge settled: a
+    #: T_S swinging at the command gives a T_SD the controller cannot
+    #: follow with the one-sided authority it has), N.m/s
+    settle_rate: float = 2000.0
+    #: the open-loop controller shifts by this map too (for comparisons;
+    #: default off: chapter 3's fixed points open_loop.upshift_mph)
+    in_open_loop: bool = False
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,20 @@ NONE, TORQUE_PHASE, INERTIA_PHASE = 0, 1, 2
 
 
 
+def map_speed(shift_map, gear: int, throttle: float) -> float:
+    """mph: the upshift from ``gear`` at ``throttle`` on the shift map
+    (:class:`hm440.params.ShiftMap`, linear between its points)."""
+    xs = shift_map.throttle
+    ys = (shift_map.speeds_12, shift_map.speeds_23, shift_map.speeds_34)[gear - 1]
+    if throttle <= xs[0]:
+        return ys[0]
+    for i in range(1, len(xs)):
+        if throttle <= xs[i]:
+            f = (throttle - xs[i - 1]) / (xs[i] - xs[i - 1])
+            return ys[i - 1] + f * (ys[i] - ys[i - 1])
+    return ys[-1]
+
+
 class SampledController:
     """A controller sampled at communication points.
 
@@ -74,6 +88,7 @@ class OpenLoopController(SampledController):
 
     def __init__(self, params: HM440, gear: int = 1):
         self.ol = params.open_loop
+        self.map = params.shift_map
         self.gear = gear
         self.phase = NONE
         self.shift_start = None
@@ -83,6 +98,13 @@ class OpenLoopController(SampledController):
 
     def _profile(self, g):
         return {1: self.ol.profile_12, 2: self.ol.profile_23, 3: self.ol.profile_34}[g]
+
+    def shift_speed(self, g: int, t: float) -> float:
+        """mph: chapter 3's fixed point of upshift g, or with
+        shift_map.in_open_loop the map's at the throttle now (issue 17)."""
+        if self.map.in_open_loop:
+            return map_speed(self.map, g, self.throttle(t))
+        return self.ol.upshift_mph[g - 1]
 
     def throttle(self, t: float) -> float:
         """The driver: throttle_warmup, from t_warmup throttle, from t_tip_out
@@ -104,7 +126,7 @@ class OpenLoopController(SampledController):
             v += finite("measurement age", age) * finite(
                 "vehicle_acceleration", meas.get("vehicle_acceleration", 0.0)) / MPH
         g = self.gear
-        if self.phase == NONE and g in UPSHIFTS and v >= self.ol.upshift_mph[g - 1]:
+        if self.phase == NONE and g in UPSHIFTS and v >= self.shift_speed(g, t):
             self.phase, self.shift_start = TORQUE_PHASE, t
             self.released = {"C1"} if g == 2 else set()
             on, off = UPSHIFTS[g]

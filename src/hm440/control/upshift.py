@@ -39,7 +39,8 @@ from ..physics.driveline import DrivelinePhysics
 from ..physics.elements import ELEMENTS, SPRAG
 from ..physics.engine import EnginePhysics
 from ..physics.gearbox import APPLIED, GEARS, SLIP_ROWS, UPSHIFTS, GearboxSolver
-from .schedule import INERTIA_PHASE, NONE, TORQUE_PHASE, OpenLoopController, SampledController
+from .schedule import (INERTIA_PHASE, NONE, TORQUE_PHASE, OpenLoopController, SampledController,
+                       map_speed)
 from .sliding_mode import _progress, poly3, quintic, sat, solve_phase
 
 
@@ -477,16 +478,6 @@ def measurements(meas: dict, r: float) -> dict:
             "w_V": finite("wheel_speed", meas["wheel_speed"])}
 
 
-def _interp(x, xs, ys):
-    if x <= xs[0]:
-        return ys[0]
-    for i in range(1, len(xs)):
-        if x <= xs[i]:
-            f = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
-            return ys[i - 1] + f * (ys[i] - ys[i - 1])
-    return ys[-1]
-
-
 class ClosedLoopUpshifts(SampledController):
     """Closed-loop 1-2-3-4 upshifts (issue 17): the driver of the open loop
     (OpenLoop's throttle profile, tip-out included), a shift map (upshift
@@ -494,7 +485,8 @@ class ClosedLoopUpshifts(SampledController):
     locked before the first shift (lock-up applied from lockup_fraction of
     the 1-2 speed, ramped), and each upshift under an
     :class:`UpshiftController` with the realizable engine's limits.  An
-    upshift starts only with the converter locked."""
+    upshift starts only once the converter has been locked settle_time;
+    between shifts the surge damper retards the engine on a rising T_S."""
 
     def __init__(self, params: HM440, model_params: HM440 | None = None):
         self.params, self.model_params = params, model_params
@@ -505,13 +497,14 @@ class ClosedLoopUpshifts(SampledController):
         self.up: UpshiftController | None = None
         self.t_lockup: float | None = None  #: s, when the lock-up was applied
         self.t_done: float | None = None
+        #: s, since when the converter is locked and T_S's rate below settle_rate
+        self.t_locked: float | None = None
         self.log: list = []  # (time, event, gear)
         self.warn: list = []
 
     def shift_speed(self, gear: int, throttle: float) -> float:
         """mph: the upshift from ``gear`` at ``throttle`` (the map)."""
-        speeds = (self.map.speeds_12, self.map.speeds_23, self.map.speeds_34)[gear - 1]
-        return _interp(throttle, self.map.throttle, speeds)
+        return map_speed(self.map, gear, throttle)
 
     def step(self, t: float, meas: dict, age: float = 0.0) -> dict:
         t = finite("time", t)
@@ -524,8 +517,17 @@ class ClosedLoopUpshifts(SampledController):
             self.t_lockup = t
             self.log.append((t, "lockup", g))
         cmd_up = None
-        if self.up is None and g < 4 and v >= self.shift_speed(g, theta) and meas.get(
-                "locked_LU", False):
+        calm = meas.get("locked_LU", False) and abs(
+            finite("shaft_torque_rate", meas["shaft_torque_rate"])) <= self.map.settle_rate
+        if calm:
+            if self.t_locked is None:
+                self.t_locked = t
+        else:
+            self.t_locked = None
+        # settled: converter locked and T_S's rate below settle_rate throughout
+        # the last settle_time
+        settled = self.t_locked is not None and t - self.t_locked >= self.map.settle_time - 1e-9
+        if self.up is None and g < 4 and v >= self.shift_speed(g, theta) and settled:
             self.up = UpshiftController(self.params, g, self.model_params)
             self.t_done = None
             self.log.append((t, "command", g))
@@ -595,12 +597,14 @@ class ClosedLoopUpshifts(SampledController):
 
     def get_state(self) -> dict:
         return {"gear": self.gear, "t_lockup": self.t_lockup, "t_done": self.t_done,
+                "t_locked": self.t_locked,
                 "log": [list(e) for e in self.log], "warn": list(self.warn),
                 "up": None if self.up is None else (self.up.model.shift,
                                                     asdict(self.up.s))}
 
     def set_state(self, st: dict):
         self.gear, self.t_lockup, self.t_done = st["gear"], st["t_lockup"], st["t_done"]
+        self.t_locked = st["t_locked"]
         self.log = [tuple(e) for e in st["log"]]
         self.warn = list(st.get("warn", ()))
         if st["up"] is None:

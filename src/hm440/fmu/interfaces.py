@@ -88,6 +88,8 @@ PARAM_UNITS = {
     "valves.rate": "Pa/s", "valves.resolution": "Pa",
     "shift_map.throttle": "deg", "shift_map.speeds_": "mph", "shift_map.lockup_fraction": "1",
     "shift_map.lockup_ramp": "s", "shift_map.surge_damping": "s",
+    "shift_map.settle_time": "s", "shift_map.settle_rate": "N.m/s",
+    "shift_map.in_open_loop": "",
 }
 UNITS["N.m/(rad/s)2"] = dict(kg=1, m=2, rad=-2)
 UNITS["1/s"] = dict(s=-1)
