@@ -1,0 +1,177 @@
+"""Issue 17: every upshift closed loop (control/upshift.py), the realizable
+engine, the shift map; monolithic, with model errors and a command delay,
+through the FMUs in every master, and a tip-out upshift.
+
+What it must show: every shift completes, no flare (the turbine never more
+than FLARE_LIMIT_RPM above its synchronous speed of the gear being left), no
+tie-up (the off-going element never holds more than TIE_UP_LIMIT_NM against
+its reaction's sign at the command), and a shift better than the open
+loop's (T_S peak-to-peak after it, peak jerk)."""
+import os
+from dataclasses import fields, replace
+
+import numpy as np
+import pytest
+
+from hm440.analysis import FLARE_LIMIT_RPM, TIE_UP_LIMIT_NM, Run, upshift_quality
+from hm440.control.plant_model import shift_model_12
+from hm440.control.upshift import ClosedLoopUpshifts, upshift_model
+from hm440.cosim.masters import COMMAND_DELAY, run_master
+from hm440.params import DEFAULT, with_values
+from hm440.reference import closed_loop_upshifts, open_loop
+from hm440.scenarios import SAMPLED_GAINS
+
+BASE = with_values(replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop, **SAMPLED_GAINS)),
+                   {"engine.actuator": "realizable"})
+TIP_OUT = {"open_loop.t_tip_out": 5.0, "open_loop.throttle_tip_out": 20.0}
+
+
+def _scaled_inertias(f):
+    return replace(BASE, inertias=replace(BASE.inertias, **{
+        x.name: getattr(BASE.inertias, x.name) * f for x in fields(BASE.inertias)}))
+
+
+def _scaled_friction(f):
+    return with_values(BASE, {"friction.mu_0": DEFAULT.friction.mu_0 * f,
+                              "friction.mu_1": DEFAULT.friction.mu_1 * f,
+                              "friction.mu_static": DEFAULT.friction.mu_static * f})
+
+
+@pytest.fixture(scope="module")
+def open_quality():
+    cols, rows, _ = open_loop()
+    return upshift_quality(Run(cols, rows))
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    cols, rows, st = closed_loop_upshifts(BASE)
+    run = Run(cols, rows)
+    return run, upshift_quality(run), st
+
+
+def _assert_clean(q, label):
+    assert [x["shift"] for x in q] == ["1-2", "2-3", "3-4"], label
+    for x in q:
+        assert x["flare_rpm"] <= FLARE_LIMIT_RPM, (label, x)
+        assert x["tie_up_Nm"] <= TIE_UP_LIMIT_NM, (label, x)
+
+
+def test_the_1_2_model_is_the_thesis_coefficients_from_the_same_solver():
+    """The generic model of shift 1 is section 4.1's: dw_CR = dw_T / G_1 in
+    1st gear (4.1.1.13), 4.1.2.2 in the inertia phase, b_E of 4.1.2.1 as the
+    slip's engine coefficient (B12 locked: slip_C2 = dw_t)."""
+    m12, up = shift_model_12(DEFAULT), upshift_model(DEFAULT, 1)
+    assert up.tp_CR == pytest.approx((m12.a_E / m12.G_1, -m12.a_C2 / m12.G_1,
+                                      -m12.a_S / m12.G_1), rel=1e-12)
+    assert up.ip_CR == pytest.approx((0.0, m12.c_C2, -m12.c_S), rel=1e-12, abs=1e-12)
+    assert up.ip_slip[0] == pytest.approx(m12.b_E, rel=1e-12)
+    assert up.kappa == pytest.approx(1.0, rel=1e-12)
+    # 2-3: the on-coming C3 slips backwards in 2nd (w_SI above w_T) and the
+    # 1-2 band has no sprag; 3-4: direct drive, C4 slips forward
+    assert upshift_model(DEFAULT, 2).sign == -1.0 and upshift_model(DEFAULT, 3).sign == 1.0
+
+
+def test_every_upshift_closed_loop_completes_without_flare_or_tie_up(nominal, open_quality):
+    """The 1-4 drive of chapter 3 with every upshift closed loop: the shifts
+    complete (4th gear, each on-coming locked), flare and tie-up within the
+    limits, T_S peak-to-peak 0.5 s after each shift below 5 % of the open
+    loop's (achieved 6.2/1548, 1.5/740, 0.8/331 N.m) and the peak jerk below
+    a fifth of it (13/140, 13/72, 7/41 m/s^3)."""
+    run, q, st = nominal
+    _assert_clean(q, "nominal")
+    assert run["transmission.gear"][-1] == 4
+    for c, o in zip(q, open_quality):
+        assert c["T_S_peak_to_peak_after_Nm"] <= 0.05 * o["T_S_peak_to_peak_after_Nm"], (c, o)
+        assert c["peak_jerk_m_s3"] <= 0.2 * o["peak_jerk_m_s3"], (c, o)
+    active = run["controller.torque_request_active"] > 0.5
+    req = run["controller.torque_request"]
+    assert np.all(req[active] <= run["engine.torque_max"][active])
+    assert np.all(req[active] >= run["engine.torque_min"][active])
+
+
+@pytest.mark.parametrize("label,plant,delay", [
+    ("inertias +5 %", lambda: _scaled_inertias(1.05), 0.0),
+    ("inertias -5 %", lambda: _scaled_inertias(0.95), 0.0),
+    ("friction +10 %", lambda: _scaled_friction(1.10), 0.0),
+    ("friction -10 %", lambda: _scaled_friction(0.90), 0.0),
+    ("2 ms command delay", lambda: BASE, 0.002),
+])
+def test_every_upshift_survives_model_errors_and_delay(label, plant, delay, open_quality):
+    """The plant off the controller's model (the controller keeps the
+    nominal parameters) or the engine request 2 ms late: every shift
+    completes, no flare, no tie-up, T_S after each shift still below 10 %
+    of the open loop's swing."""
+    p = with_values(plant(), {"engine.request_delay": delay}) if delay else plant()
+    cols, rows, st = closed_loop_upshifts(p, model_params=BASE)
+    run = Run(cols, rows)
+    q = upshift_quality(run)
+    _assert_clean(q, label)
+    assert run["transmission.gear"][-1] == 4
+    for c, o in zip(q, open_quality):
+        assert c["T_S_peak_to_peak_after_Nm"] <= 0.1 * o["T_S_peak_to_peak_after_Nm"], (label, c)
+
+
+def test_a_tip_out_upshifts_by_the_map(open_quality):
+    """70 deg launch, back to 20 deg at 5 s (22 mph): the map's 20-deg 1-2
+    point (15 mph) is passed, so the 1-2 shift follows once the tip-out's
+    surge has settled (converter locked, |dT_S/dt| <= settle_rate for
+    settle_time), well below the 70-deg 32.3 mph; then 2-3 at the 20-deg
+    25 mph.  Clean, and smoother than the open loop shifting by the same
+    map."""
+    p = with_values(BASE, TIP_OUT)
+    cols, rows, st = closed_loop_upshifts(p, stop_time=16.0)
+    run = Run(cols, rows)
+    q = upshift_quality(run)
+    assert [x["shift"] for x in q][:2] == ["1-2", "2-3"]
+    for x in q:
+        assert x["flare_rpm"] <= FLARE_LIMIT_RPM and x["tie_up_Nm"] <= TIE_UP_LIMIT_NM
+    cmd12 = next(e[0] for e in st["log"] if e[1] == "command" and e[2] == 1)
+    assert 5.0 < cmd12 and run.at("driveline.vehicle_speed_mph", cmd12) < 32.3
+    oc, orow, _ = open_loop(with_values(DEFAULT, {**TIP_OUT, "shift_map.in_open_loop": True}),
+                            stop_time=16.0)
+    qo = upshift_quality(Run(oc, orow))
+    assert q[0]["peak_jerk_m_s3"] < 0.2 * qo[0]["peak_jerk_m_s3"]
+
+
+def test_the_map_interpolates_and_keeps_the_thesis_points():
+    c = ClosedLoopUpshifts(DEFAULT)
+    assert [c.shift_speed(g, 70.0) for g in (1, 2, 3)] == list(DEFAULT.open_loop.upshift_mph)
+    assert c.shift_speed(1, 10.0) == pytest.approx(13.5)
+    assert c.shift_speed(1, 100.0) == DEFAULT.shift_map.speeds_12[-1]
+
+
+MASTERS = ["gauss-seidel", "jacobi", "libcosim", "ecos"]
+
+
+@pytest.mark.parametrize("master", MASTERS)
+def test_the_closed_loop_upshifts_ssp_in_every_master(built, master, nominal):
+    """ClosedLoopUpshifts.ssp, as shipped, at 1 ms: each gear change within
+    25 ms of the monolithic run (Ecos: its one-step command delay more;
+    achieved: Gauss-Seidel 1 ms, Jacobi 13 ms, Ecos 20 ms on the 1-2, whose
+    start waits for the surge to settle and so moves with a master's step
+    order), every shift clean.  libcosim and Ecos run in CI (they need their
+    libraries; elsewhere they skip with the reason)."""
+    if master == "ecos":
+        try:
+            import ecospy  # noqa: F401
+        except (ImportError, OSError) as e:
+            if os.environ.get("HM440_REQUIRE_THIRD_PARTY"):
+                pytest.fail(f"ecospy cannot load: {e}")
+            pytest.skip(f"ecospy cannot load ({e}); apt-get install libtbb12")
+    ref, _, _ = nominal
+    cols, rows = run_master(master, built["ClosedLoopUpshifts.ssp"], 1e-3,
+                            stop_time=float(ref.t[-1]))
+    run = Run(cols, rows)
+    q = upshift_quality(run)
+    _assert_clean(q, master)
+
+    def changes(r):
+        g = r["controller.gear_command"]
+        return r.t[np.nonzero(np.diff(g))[0] + 1]
+
+    d = COMMAND_DELAY.get(master, 0.0)
+    ours, theirs = changes(run), changes(ref)
+    assert len(ours) == 3, ours
+    print(master, "gear changes", ours, "reference", theirs)
+    assert np.max(np.abs(ours - theirs - d)) <= 0.025, (ours, theirs)
