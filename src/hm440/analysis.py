@@ -206,7 +206,7 @@ def upshift_quality(run: Run, shifts: list[dict] | None = None) -> list[dict]:
         held = run[f"transmission.locked_{off}"][w] > 0.5
         tie = float(np.max(np.where(held, -sign0 * T_off, 0.0))) if held.any() else 0.0
         after = (t >= te) & (t <= te + 0.5)
-        out.append({"shift": sh["shift"], "shift_time_s": te - t0,
+        out.append({"shift": sh["shift"], "command_s": t0, "shift_time_s": te - t0,
                     "oncoming_energy_kJ": sh["clutch_energy_J"] / 1e3,
                     "peak_jerk_m_s3": float(np.max(np.abs(j[(t >= t0) & (t <= te + 0.5)]))),
                     "T_S_peak_to_peak_after_Nm": float(np.ptp(run["transmission.shaft_torque"][after])),

@@ -202,3 +202,25 @@ def realizable_figures(results: dict, throttle: float, out_dir) -> list[pathlib.
         ax.legend(fontsize=7)
         files.append(_save(f, out / f"fig_realizable_12_{tag}_{name}.png"))
     return files
+
+
+def upshift_figures(ol: Run, cl: Run, out_dir, tag: str) -> list[pathlib.Path]:
+    """Issue 17: open loop against every upshift closed loop over the drive:
+    shaft torque, turbine speed, engine torque (with the engine's limits)."""
+    plt = _plt()
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = []
+    for col, name, ylabel, scale in (
+            ("transmission.shaft_torque", "shaft_torque", "T_S (N.m)", 1.0),
+            ("transmission.turbine_speed", "turbine_speed", "w_T (rpm)", 1.0 / RPM),
+            ("engine.engine_torque", "engine_torque", "engine torque (N.m)", 1.0)):
+        f, ax = _fig(plt, f"Upshifts, {tag.replace('_', '-')}: {ylabel}", ylabel)
+        ax.plot(ol.t, ol[col] * scale, label="open loop", lw=0.8)
+        ax.plot(cl.t, cl[col] * scale, label="closed loop (engine-limited)", lw=0.8)
+        if col == "engine.engine_torque":
+            ax.plot(cl.t, cl["engine.torque_max"], "k--", lw=0.6, label="engine's torque_max")
+            ax.plot(cl.t, cl["engine.torque_min"], "k:", lw=0.6, label="engine's torque_min")
+        ax.legend(fontsize=7)
+        files.append(_save(f, out / f"fig_upshifts_{tag}_{name}.png"))
+    return files

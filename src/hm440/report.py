@@ -210,6 +210,33 @@ TEMPLATES = {
         "locked there, as section 4.1 assumes); all sampled at 1 ms; C2 energy from the "
         "command to C2's lock; the engine's limit is its air-path torque at the peak.\n"
         "{items}"),
+    "upshifts": (
+        "\n## Every upshift closed loop (issue 17)\n\n"
+        "The engine-limited sliding-mode controller for each upshift (control/upshift.py: "
+        "torque phase with the engine at its air-path torque and the on-coming element shaping "
+        "T_S until the off-going one's reaction is zero, the 1-2 band then vented; inertia phase "
+        "with engine retard and on-coming torque together; coefficients from the solver for "
+        "each shift's locked sets), the realizable engine, the shift map of params.ShiftMap "
+        "(ours but the 70-deg points), the converter locked before the first shift; "
+        "monolithic, sampled at 1 ms.  Flare: the turbine's most above its synchronous speed "
+        "of the gear being left (limit {flare:.0f} rpm); tie-up: the off-going element's most "
+        "torque against its reaction's sign at the command while it holds (limit {tie:.0f} "
+        "N.m).  Energy: the on-coming element's, command to lock; jerk: to 0.5 s after the "
+        "lock; T_S peak-to-peak: 0.5 s after the lock.  After the tip-out the closed loop "
+        "starts the 1-2 shift once the surge the tip-out excites has settled (converter locked, "
+        "|dT_S/dt| below shift_map.settle_rate for settle_time: about 2 s at 20 deg, where spark "
+        "retard has 27 N.m of authority); the open loop shifts at once.\n{tables}"),
+    "upshift_table": (
+        "\n### {name}\n\n"
+        "| shift | command open / closed (s) | time open / closed (s) | energy open / closed (kJ) | peak jerk open / closed "
+        "(m/s^3) | T_S ptp after open / closed (N.m) | flare open / closed (rpm) | tie-up open "
+        "/ closed (N.m) |\n|---|---|---|---|---|---|---|---|\n{rows}"),
+    "upshift_row": (
+        "| {shift} | {o_command_s:.3f} / {c_command_s:.3f} | {o_shift_time_s:.3f} / "
+        "{c_shift_time_s:.3f} | {o_oncoming_energy_kJ:.2f} / "
+        "{c_oncoming_energy_kJ:.2f} | {o_peak_jerk_m_s3:.1f} / {c_peak_jerk_m_s3:.1f} | "
+        "{o_T_S_peak_to_peak_after_Nm:.0f} / {c_T_S_peak_to_peak_after_Nm:.1f} | "
+        "{o_flare_rpm:.1f} / {c_flare_rpm:.1f} | {o_tie_up_Nm:.1f} / {c_tie_up_Nm:.1f} |\n"),
     "realizable_throttle": (
         "\n### {throttle:.0f} deg\n\n"
         "Start t0 = {t0:.3f} s: w_T = {w_T:.1f} rad/s, T_S = {T_S:.1f} N.m (the open loop's "
@@ -331,6 +358,47 @@ def realizable_section(fig_dir) -> tuple[str, dict, list]:
     return TEMPLATES["realizable"].format(items="".join(parts)), metrics_, figs
 
 
+def upshifts_section(fig_dir, open_run: Run) -> tuple[str, dict, list]:
+    """Issue 17's tables and figures: every upshift closed loop (engine-
+    limited, realizable engine, shift map) against the open loop, on the
+    chapter-3 drive and on a tip-out (70 deg, back to 20 deg at 5 s; the
+    open loop shifting by the same map)."""
+    from dataclasses import replace
+
+    from .analysis import FLARE_LIMIT_RPM, TIE_UP_LIMIT_NM, upshift_quality
+    from .params import with_values
+    from .plots import upshift_figures
+    from .reference import closed_loop_upshifts
+    from .scenarios import SAMPLED_GAINS
+
+    base = with_values(replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop, **SAMPLED_GAINS)),
+                       {"engine.actuator": "realizable"})
+    tip = {"open_loop.t_tip_out": 5.0, "open_loop.throttle_tip_out": 20.0}
+    c, r, _ = closed_loop_upshifts(base)
+    closed = Run(c, r)
+    oc, orow, _ = open_loop(with_values(DEFAULT, {**tip, "shift_map.in_open_loop": True}),
+                            stop_time=16.0)
+    tip_open = Run(oc, orow)
+    c, r, _ = closed_loop_upshifts(with_values(base, tip), stop_time=16.0)
+    tip_closed = Run(c, r)
+    parts, metrics_ = [], {}
+    for name, o, cl in (("chapter-3 drive (70 deg)", open_run, closed),
+                        ("tip-out: 70 deg, 20 deg from 5 s", tip_open, tip_closed)):
+        qo, qc = upshift_quality(o), upshift_quality(cl)
+        rows = []
+        for a, b in zip(qo, qc):
+            rows.append(TEMPLATES["upshift_row"].format(
+                shift=a["shift"], **{f"o_{k}": v for k, v in a.items() if k != "shift"},
+                **{f"c_{k}": v for k, v in b.items() if k != "shift"}))
+        parts.append(TEMPLATES["upshift_table"].format(name=name, rows="".join(rows)))
+        metrics_[name] = {"open_loop": qo, "closed_loop": qc}
+    figs = upshift_figures(open_run, closed, fig_dir, "drive")
+    figs += upshift_figures(tip_open, tip_closed, fig_dir, "tip_out")
+    text = TEMPLATES["upshifts"].format(flare=FLARE_LIMIT_RPM, tie=TIE_UP_LIMIT_NM,
+                                        tables="".join(parts))
+    return text, metrics_, figs
+
+
 def reproduce(out: pathlib.Path, short: bool = False, studies: bool = False) -> int:
     """The whole reproduction into ``out``: FMUs and SSPs, the reference and
     co-simulated runs of chapters 3 and 4 (and the other masters), the CSVs,
@@ -385,8 +453,10 @@ def reproduce(out: pathlib.Path, short: bool = False, studies: bool = False) -> 
     step(6, "the 1-2 shift this engine can make (issue 16), from the open loop's own state; "
             "figures")
     real_text, real_m, real_figs = realizable_section(out / "figures")
+    up_text, up_m, up_figs = ("", {}, []) if short else upshifts_section(out / "figures", run)
     figs = open_loop_figures(run, m["shifts"], out / "figures")
-    figs += closed_loop_figures(cl, run, m["shifts"][0], out / "figures", kcs) + real_figs
+    figs += (closed_loop_figures(cl, run, m["shifts"][0], out / "figures", kcs) + real_figs
+             + up_figs)
     step(7, "report")
     m["closed_loop"] = mcl
     m["closed_loop_cosim"] = mkc
@@ -394,6 +464,7 @@ def reproduce(out: pathlib.Path, short: bool = False, studies: bool = False) -> 
                             "rms_shaft_torque_difference_Nm": rms}
     m["masters"] = any_master
     m["realizable_12"] = real_m
+    m["upshifts"] = up_m
     (out / "metrics.json").write_text(json.dumps(m, indent=2))
     study_text = ""
     if studies:
@@ -405,7 +476,7 @@ def reproduce(out: pathlib.Path, short: bool = False, studies: bool = False) -> 
             + open_loop_section(run, len(rows), m, cosim_text)
             + closed_loop_section(mcl, mkc, comparison_table(run, m["shifts"][0], cl, mcl,
                                                              kcs, mkc))
-            + real_text
+            + real_text + up_text
             + study_text
             + TEMPLATES["figures"].format(items="\n".join(f"* [{f.name}](figures/{f.name})"
                                                           for f in figs)))
