@@ -421,7 +421,7 @@ def reproduce(out: pathlib.Path, short: bool = False, studies: bool = False) -> 
     step(1, "building and validating the FMUs and the SSP")
     fmus = build_all(out / "fmus", progress=lambda m: print("   " + m, flush=True))
     fmu_text = fmu_section(fmus)
-    pkg, pkg_closed = ssp.package_all(out, ROOT / "ssp", out / "fmus")
+    pkg, pkg_closed = ssp.package_all(out, ROOT / "ssp", out / "fmus")[:2]
     step(2, "physics core tables")
     core = core_markdown(DEFAULT)
     step(3, "open-loop reference run (chapter 3)" + (", to 8 s" if short else ""))
