@@ -93,13 +93,14 @@ class EngineCore:
         """The request path's lag: request_lag (ideal) or retard_lag (realizable)."""
         return self.en.retard_lag if self.en.actuator == "realizable" else self.en.request_lag
 
-    def torque_range(self, t, P_m, N) -> tuple[float, float]:
+    def torque_range(self, t, P_m, N, T_air=None) -> tuple[float, float]:
         """(T_min, T_max): what the realizable actuator can deliver now.  T_max
-        the air path's torque (driver's throttle, nominal spark); T_min the
-        same with its combustion part cut to retard_min_fraction (the
-        friction and pumping part stays)."""
-        T_air = self._air_torque(t, P_m, N)
-        motoring = self.eng.brake_torque(0.0, N, self.spark, self.afr)
+        the air path's torque (driver's throttle, nominal spark; ``T_air`` if
+        given, computed already); T_min the same with its combustion part cut
+        to retard_min_fraction (the friction and pumping part stays)."""
+        if T_air is None:
+            T_air = self._air_torque(t, P_m, N)
+        motoring = self.eng.motoring_torque(N, self.spark, self.afr)
         combustion = max(T_air - motoring, 0.0)
         return T_air - (1.0 - self.en.retard_min_fraction) * combustion, T_air
 
@@ -122,15 +123,16 @@ class EngineCore:
                 return self.en.retard_min_fraction * self._air_rate(t, P_m, N, dP_m)
         return self._lag_rate(T_lag)
 
-    def _delivered(self, t, P_m, N, T_lag):
+    def _delivered(self, t, P_m, N, T_lag, T_air=None):
         """Engine torque: the air path, or the torque request when it is active
         (ideal: any value, optional lag and limits; realizable: within
-        :meth:`torque_range`)."""
+        :meth:`torque_range`).  ``T_air``: the air path's torque at (t, P_m,
+        N) if computed already."""
         if not self.request_active:
-            return self._air_torque(t, P_m, N)
+            return self._air_torque(t, P_m, N) if T_air is None else T_air
         T = self._requested(T_lag)
         if self.en.actuator == "realizable":
-            lo, hi = self.torque_range(t, P_m, N)
+            lo, hi = self.torque_range(t, P_m, N, T_air)
             return min(max(T, lo), hi)
         return T
 

@@ -131,7 +131,8 @@ class PowertrainModel(Hybrid, EngineCore, ClutchPressures):
     def outputs(self) -> dict:
         x, (tm, stuck) = self.x, self.mode
         w = x[:6]
-        T_E = self.engine_torque(self.t, x)
+        T_air = self._air_torque(self.t, x[IX_PM], w[pl.P])
+        T_E = self._delivered(self.t, x[IX_PM], w[pl.P], x[IX_LAG], T_air)
         T_S, w_V = x[IX_TS], x[IX_WV]
         _, info = self.trans.evaluate(w, tm, T_E, T_S, self.pressures)
         dT_S, dw_V, T_L = self.drive.derivatives(
@@ -140,7 +141,7 @@ class PowertrainModel(Hybrid, EngineCore, ClutchPressures):
                                x[IX_E:IX_E + len(ELEMENTS)])
         out.update(vehicle_outputs(w_V, dw_V, T_L, self.params.driveline.tire_radius),
                    shaft_torque=T_S, shaft_torque_rate=dT_S)
-        lo, hi = self.torque_range(self.t, x[IX_PM], w[pl.P])
+        lo, hi = self.torque_range(self.t, x[IX_PM], w[pl.P], T_air)
         out.update(engine_torque=T_E, torque_max=hi, torque_min=lo,
                    manifold_pressure=x[IX_PM], converter_loss=x[IX_CONV],
                    engine_work=x[IX_WE], load_work=x[IX_WL],

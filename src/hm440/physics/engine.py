@@ -120,6 +120,12 @@ class EnginePhysics:
         return (self.combustion_factor(n) * air
                 + math.tanh(n / self.en.drag_speed) * motoring)
 
+    def motoring_torque(self, N: float, spark: float, afr: float) -> float:
+        """:meth:`brake_torque` without air (friction and pumping), to the
+        bit: its air part is exactly zero then."""
+        n = finite("engine speed", N)
+        return math.tanh(n / self.en.drag_speed) * self.indicated_torque(0.0, abs(n), spark, afr)
+
     def starter(self, N: float) -> float:
         """Starter torque at speed N (while ``start`` is on), N.m."""
         en = self.en
