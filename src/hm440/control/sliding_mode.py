@@ -37,97 +37,13 @@ from ..params import HM440
 from ..physics import friction as fr
 from ..physics.checks import finite
 from ..physics.driveline import DrivelinePhysics
-from ..physics.engine import EnginePhysics
 from ..physics.elements import ELEMENTS
 from ..physics.gearbox import GearboxSolver
 from .observer import ShaftTorqueObserver, SpeedPickup
+from .trajectory import PhaseError, limited_T_SD, sat, solve_phase
+from .upshift import UpshiftController, UpshiftState
 from .plant_model import FIRST_LOCKED, shift_model_12
 from .schedule import INERTIA_PHASE, NONE, TORQUE_PHASE, SampledController
-
-
-def sat(s: float, phi: float) -> float:
-    """Sat of eq. 4.1.1.8 with the boundary layer phi."""
-    return s / phi if abs(s) < phi else math.copysign(1.0, s)
-
-
-def quintic(y0, dy0, ddy0, y1, dy1, ddy1, D):
-    """Coefficients c0..c5 of y(tau) = sum c_i tau^i that meets value, slope
-    and curvature at tau = 0 and tau = D (the engine-limited inertia phase's
-    T_SD; ours)."""
-    c0, c1, c2 = y0, dy0, 0.5 * ddy0
-    h = y1 - (c0 + c1 * D + c2 * D * D)
-    hd = dy1 - (c1 + 2.0 * c2 * D)
-    hdd = ddy1 - 2.0 * c2
-    c3 = (20.0 * h - 8.0 * hd * D + hdd * D * D) / (2.0 * D ** 3)
-    c4 = (-30.0 * h + 14.0 * hd * D - 2.0 * hdd * D * D) / (2.0 * D ** 4)
-    c5 = (12.0 * h - 6.0 * hd * D + hdd * D * D) / (2.0 * D ** 5)
-    return [c0, c1, c2, c3, c4, c5]
-
-
-def _progress(tau, phi, delta, A, dw_t1):
-    """(g, dg/dtau, d2g/dtau2) of g = 1 - dw_tD/dw_t1, the fraction of the
-    slip dw_t1 removed tau after t1 along eq. 4.2.4 (0 at t1, 1 at the end)."""
-    theta = math.pi * tau / delta + phi
-    if theta >= math.pi:
-        return 1.0, 0.0, 0.0
-    k = math.pi / delta
-    a = 0.5 * A / dw_t1
-    return 1.0 - a * (1.0 + math.cos(theta)), a * math.sin(theta) * k, a * math.cos(theta) * k * k
-
-
-def poly3(c, tau):
-    """(y, dy/dtau, d2y/dtau2) of the polynomial sum c_i tau^i."""
-    y = dy = ddy = 0.0
-    for i in range(len(c) - 1, -1, -1):
-        ddy = ddy * tau + 2.0 * dy
-        dy = dy * tau + y
-        y = y * tau + c[i]
-    return y, dy, ddy
-
-
-class PhaseError(ValueError):
-    """No phase phi meets the turbine deceleration at t1 (eq. 4.1.2.18)."""
-
-
-def solve_phase(dw_t1: float, ddw_t1: float, shift_time: float, clip: bool = False):
-    """phi, Delta and the amplitude A of eq. 4.2.4 such that
-    dw_tD(t1) = dw_t1 (4.1.2.13), d(dw_tD)/dt(t1) = ddw_t1 (4.1.2.18) and
-    dw_tD reaches zero with zero slope after shift_time (4.1.2.14, 4.1.2.19).
-
-    With theta = pi (t - t1)/Delta + phi: zero at theta = pi gives
-    Delta = shift_time / (1 - phi/pi); A = 2 dw_t1 / (1 + cos phi); the slope
-    at t1 is -(A/2) sin(phi) pi/Delta = -dw_t1 (pi - phi) tan(phi/2) / shift_time.
-
-    The slope spans (-dw_t1 pi / (2 shift_time), +inf) over phi in
-    (-pi, pi/2]: no phi meets a steeper deceleration.  Then PhaseError, or with
-    ``clip`` phi = pi/2, the steepest start (the shift still ends at
-    shift_time with zero slope; only the start slope differs).
-    """
-    if dw_t1 <= 0.0:
-        raise ValueError(f"turbine speed above its 2nd-gear value must be positive at t1, "
-                         f"got {dw_t1!r}")
-
-    def slope(phi):
-        return -dw_t1 * (math.pi - phi) * math.tan(0.5 * phi) / shift_time
-
-    lo, hi = -math.pi + 1e-9, math.pi / 2
-    f_lo, f_hi = slope(lo) - ddw_t1, slope(hi) - ddw_t1
-    if f_lo * f_hi > 0:
-        if not clip:
-            raise PhaseError(f"no phase phi meets the turbine deceleration {ddw_t1!r} at t1")
-        phi = hi
-    else:
-        for _ in range(200):
-            mid = 0.5 * (lo + hi)
-            f = slope(mid) - ddw_t1
-            if (f > 0) == (f_lo > 0):
-                lo, f_lo = mid, f
-            else:
-                hi = mid
-        phi = 0.5 * (lo + hi)
-    delta = shift_time / (1.0 - phi / math.pi)
-    A = 2.0 * dw_t1 / (1.0 + math.cos(phi))
-    return phi, delta, A
 
 
 @dataclass
@@ -196,6 +112,11 @@ class SlidingModeState:
                 raise AttributeError(f"SlidingModeState has no field {k!r}")
             setattr(self, k, v)
 
+    @property
+    def x1(self) -> float:
+        """The slip to remove at t1 (:func:`limited_T_SD`'s name for dw_t1)."""
+        return self.dw_t1
+
     def copy(self) -> "SlidingModeState":
         return replace(self, hist=list(self.hist), hist_C2=list(self.hist_C2),
                        plan=list(self.plan), plan_tp=list(self.plan_tp),
@@ -226,9 +147,10 @@ class ClosedLoop12Controller(SampledController):
         self.throttle = params.open_loop.throttle  # the driver's 70 deg of section 4.2
         self.road = DrivelinePhysics(mp.driveline)
         self.I_V = self.road.I_V
-        self.engine = EnginePhysics(mp.engine)  # the engine-limited plan's torque map
         self.engine_limited = self.cl.trajectory == "engine_limited"
-        self.retard_fraction = mp.engine.retard_min_fraction
+        # the engine-limited plan: the upshift planner for shift 1 (one home
+        # for the plan of every upshift, control/upshift.py)
+        self.planner = UpshiftController(params, 1, model_params) if self.engine_limited else None
         self.observer = None
         if self.cl.observer:
             cl = self.cl
@@ -246,7 +168,7 @@ class ClosedLoop12Controller(SampledController):
         """(T_SD, dT_SD, d2T_SD) of 4.2.1-3 (torque phase) and 4.2.5-7."""
         s = self.s
         if self.engine_limited:
-            return self._desired_T_S_limited(t)
+            return limited_T_SD(s, t)
         if s.t1 is None or t < s.t1:
             tau = t - s.t0
             dd = self.cl.ddT_SD
@@ -260,122 +182,6 @@ class ClosedLoop12Controller(SampledController):
         dT_SD = s.dT_S1 + dd1 * (tau - tau * tau / (2 * T))
         d2 = dd1 * (1 - tau / T) if t - s.t1 < T else 0.0
         return T_SD, dT_SD, d2
-
-    def _desired_T_S_limited(self, t):
-        """The engine-limited T_SD (ours, after thesis 4.4), planned at t0
-        (:meth:`_plan_torque_phase`: a quintic) and at t1
-        (:meth:`_plan_inertia`: from T_S1 to T_S_end in step with the slip
-        removed, T_S1 + (T_S_end - T_S1) g(t) with g = 1 - dw_tD/dw_t(t1) of
-        eq. 4.2.4 (the engine's torque rises as its speed falls), plus a
-        quintic that vanishes at both ends and matches T_S's slope and
-        curvature at t1 and the end slope with zero curvature); each
-        continued beyond its end with its end slope."""
-        s = self.s
-        if s.t1 is None or t < s.t1:
-            tau = t - s.t0
-            if tau >= s.D_tp:
-                y, dy, _ = poly3(s.plan_tp, s.D_tp)
-                return y + dy * (tau - s.D_tp), dy, 0.0
-            return poly3(s.plan_tp, tau)
-        tau = t - s.t1
-        if tau >= s.D:
-            return s.T_S_end + s.dT_S_end * (tau - s.D), s.dT_S_end, 0.0
-        g = _progress(tau, s.phi, s.delta, s.A, s.dw_t1)
-        e = poly3(s.plan, tau)
-        dS = s.T_S_end - s.T_S1
-        return s.T_S1 + dS * g[0] + e[0], dS * g[1] + e[1], dS * g[2] + e[2]
-
-    def _T_S_first(self, T_eng, T_C2, T_L):
-        """Quasi-static T_S in 1st gear, C2 slipping: the shaft spring's
-        torque when its rate holds (R_D dw_CR = dw_V; eq. 4.1.1.13 with eq.
-        2.3.4, I_V dw_V = T_S - T_L)."""
-        md, R = self.model, self.R_D
-        return ((R / md.G_1 * (md.a_E * T_eng - md.a_C2 * T_C2) + T_L / self.I_V)
-                / (R * R * md.a_S / md.G_1 + 1.0 / self.I_V))
-
-    def _T_S_second(self, T_eng, T_L):
-        """Quasi-static T_S in 2nd gear, C2 locked (dw_CR = d_E T_eng -
-        d_S R_D T_S, :mod:`hm440.control.plant_model`): the engine torque
-        after the shift times the 2nd-gear ratio, less what accelerates the
-        drivetrain's inertia with the car."""
-        md, R = self.model, self.R_D
-        return (R * md.d_E * T_eng + T_L / self.I_V) / (R * R * md.d_S + 1.0 / self.I_V)
-
-    def _plan_inertia(self, t, m, dw_t1, ddw_t1, d2_1, T1, dT1):
-        """The engine-limited inertia phase planned at t1 (ours, after thesis
-        4.4): T_SD a quintic from T_S's value, slope and the torque phase's
-        curvature at t1 to the end torque T_S_end = the quasi-static 2nd-gear
-        T_S under the engine torque after the shift, with the slope that
-        torque's change with engine speed gives (curvature zero); dw_tD of
-        eq. 4.2.4 over the duration D.  D is the shortest from shift_time up
-        (10 ms steps, at most max_shift_time) whose planned engine torque
-        (eq. 4.1.2.12 with the plan's T_C2 of eq. 4.1.2.3, errors zero) stays
-        below the air path's torque at the planned speed and retard_margin of
-        the retard range above the floor there: spark retard alone pulls the
-        engine down.  The engine torque after the shift is its air-path
-        torque at t1 (torque_max) moved along the steady-state map
-        (:meth:`EnginePhysics.steady_torque` at the driver's throttle) to the
-        2nd-gear speed at the end.  Returns (D, phi, Delta, A)."""
-        md, R, s, cl = self.model, self.R_D, self.s, self.cl
-        s.update(t1=t)
-        w_V1 = m["w_V"]
-        T_L1 = self.road.load_magnitude(w_V1)
-        N1 = m["w_T"]
-        T_map1 = self.engine.steady_torque(self.throttle, N1)
-        f = self.retard_fraction
-        margin = cl.retard_margin * (m["T_max"] - m["T_min"])
-
-        def ceiling(N):  # the air path's torque at N: torque_max at t1 moved along the map
-            return m["T_max"] + self.engine.steady_torque(self.throttle, N) - T_map1
-
-        D = cl.shift_time
-        while True:
-            phi, delta, A = solve_phase(dw_t1, ddw_t1, D, clip=True)
-            T_S_end = m["T_S"]
-            for _ in range(3):  # the car's speed at the end under T_S's mean over the phase
-                w_V_end = w_V1 + D * (0.5 * (m["T_S"] + T_S_end) - T_L1) / self.I_V
-                N_end = md.G_2 * w_V_end / R
-                T_E_after = ceiling(N_end)
-                T_L_end = self.road.load_magnitude(w_V_end)
-                T_S_end = self._T_S_second(T_E_after, T_L_end)
-            dN = md.G_2 * (T_S_end - T_L_end) / (self.I_V * R)
-            dTdN = 0.5 * (ceiling(N_end + 1.0) - ceiling(N_end - 1.0))
-            dT_S_end = self._T_S_second(dTdN * dN, 0.0) - self._T_S_second(0.0, 0.0)
-            dS = T_S_end - T1
-            g0, g1 = _progress(0.0, phi, delta, A, dw_t1), _progress(D, phi, delta, A, dw_t1)
-            plan = quintic(0.0, dT1 - dS * g0[1], d2_1 - dS * g0[2],
-                           0.0, dT_S_end - dS * g1[1], -dS * g1[2], D)
-            s.update(dw_t1=dw_t1, T_S1=T1, T_S_end=T_S_end, dT_S_end=dT_S_end, plan=plan,
-                     D=D, phi=phi, delta=delta, A=A)
-            low = high = -math.inf  # the plan's worst excess below the floor, above the ceiling
-            w_V, T_prev = w_V1, m["T_S"]
-            for i in range(41):
-                tau = D * i / 40
-                T_SD, _, d2 = self._desired_T_S_limited(s.t1 + tau)
-                w_V += 0.5 * (T_SD + T_prev) * D / 40 / self.I_V if i else 0.0
-                w_V -= T_L1 * D / 40 / self.I_V if i else 0.0
-                T_prev = T_SD
-                v = (T_SD - T_L1) / self.I_V + d2 / self.k
-                T_C2 = (md.c_S * R * T_SD + v / R) / md.c_C2  # eq. 4.1.2.3
-                theta = math.pi * tau / delta + phi
-                dw_tD = 0.5 * A * (1.0 + math.cos(theta))
-                ddw_tD = -0.5 * A * math.sin(theta) * math.pi / delta
-                T_eng = T_C2 + (md.G_2 * v / R + ddw_tD) / md.b_E  # eq. 4.1.2.12
-                hi = ceiling(md.G_2 * w_V / R + dw_tD)
-                lo = m["T_min"] + f * (hi - m["T_max"]) + margin
-                low, high = max(low, lo - T_eng), max(high, T_eng - hi)
-            # the engine is at its ceiling at t1 (the torque phase gives all it
-            # has): the plan starts there, to the model's rounding (1 N.m)
-            if (low <= 0.0 and high <= 1.0) or D >= cl.max_shift_time:
-                break
-            D = min(D + 0.01, cl.max_shift_time)
-        if low > 0.0 or high > 1.0:
-            self._warn(t, f"no inertia phase up to max_shift_time = {cl.max_shift_time} s keeps "
-                          f"the planned engine torque within the engine's limits ({low:.1f} N.m "
-                          f"below its floor, {high:.1f} N.m above its ceiling): the feedback "
-                          "will be cut at the limits")
-        s.update(T_E_after=T_E_after)
-        return D, phi, delta, A
 
     def desired_dw_t(self, t):
         """(dw_tD, d/dt, d2/dt2) of eq. 4.2.4."""
@@ -419,41 +225,28 @@ class ClosedLoop12Controller(SampledController):
         return T_eng, max(T_C2, 0.0), T_SD, e1
 
     def _plan_torque_phase(self, t, m):
-        """The engine-limited torque phase planned at t0 (ours, after thesis
-        4.4): the engine cannot raise its torque, so T_S falls from its 1st-
-        to its 2nd-gear level while C2 takes the load over.  The handover is
-        where C1's reaction reaches zero with T_S quasi-static (R_D dw_CR =
-        dw_V) under the engine's air-path torque at t0: T_C2* by bisection on
-        the solver's reaction, T_S* its T_S.  T_SD is a quintic from T_S's
-        value and slope at t0 (curvature 0) to T_S* less handover_overshoot of
-        the fall, with a tenth of the mean slope and zero curvature, over
-        T_C2* / T_C2_rate (the thesis's ramp time to the same C2 torque): the
-        fall crosses the handover, and T_C2 rises without a corner."""
-        s, cl = self.s, self.cl
-        T_e = m["T_max"]
-        T_L = self.road.load_magnitude(m["w_V"])
+        """The engine-limited torque phase planned at t0 by the upshift
+        planner for shift 1 (:meth:`UpshiftController._plan_torque_phase`:
+        the handover where C1's reaction reaches zero, a quintic to just
+        beyond it)."""
+        p = self.planner
+        p.s = UpshiftState(t0=t)
+        p._plan_torque_phase(dict(m, throttle=self.throttle))
+        self.s.update(plan_tp=p.s.plan_tp, D_tp=p.s.D_tp, T_C2_h=p.s.T_on_h, T_S_h=p.s.T_S_h)
 
-        def reaction(T_C2):
-            return self._rt_C1(T_e, T_C2, self._T_S_first(T_e, T_C2, T_L))
-
-        lo, hi = 0.0, 50.0 * max(T_e, 1.0)
-        if reaction(lo) <= 0.0 or reaction(hi) > 0.0:
-            raise ValueError(f"no C2 torque hands the engine's {T_e:.1f} N.m over from C1 "
-                             "(is the 1-2 shift starting in 1st gear with C1 holding?)")
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            if reaction(mid) > 0.0:
-                lo = mid
-            else:
-                hi = mid
-        T_C2_h = 0.5 * (lo + hi)
-        T_S_h = self._T_S_first(T_e, T_C2_h, T_L)
-        D = max(T_C2_h / cl.T_C2_rate, cl.min_torque_phase)
-        fall = m["T_S"] - T_S_h
-        target = T_S_h - cl.handover_overshoot * fall
-        s.update(plan_tp=quintic(m["T_S"], m["dT_S"], 0.0, target,
-                                 -0.1 * (m["T_S"] - target) / D, 0.0, D),
-                 D_tp=D, T_C2_h=T_C2_h, T_S_h=T_S_h)
+    def _plan_inertia(self, t, m, dw_t1, ddw_t1):
+        """The engine-limited inertia phase planned at t1 by the upshift
+        planner for shift 1 (:meth:`UpshiftController._plan_inertia`).
+        Returns (D, phi, Delta, A)."""
+        s, p = self.s, self.planner
+        p.s = UpshiftState(t0=s.t0, plan_tp=list(s.plan_tp), D_tp=s.D_tp)
+        p._plan_inertia(t, dict(m, throttle=self.throttle), dw_t1, ddw_t1)
+        q = p.s
+        for msg in q.warn:
+            self._warn(t, msg.split(": ", 1)[1])
+        s.update(plan=q.plan, D=q.D, dw_t1=q.x1, T_S1=q.T_S1, T_S_end=q.T_S_end,
+                 dT_S_end=q.dT_S_end, T_E_after=q.T_E_after)
+        return q.D, q.phi, q.delta, q.A
 
     def _within_limits(self, t, T_eng, m):
         """The engine-limited commands stay within what the engine can do now
@@ -692,9 +485,7 @@ class ClosedLoop12Controller(SampledController):
             s.log.append((t, "end"))
             return
         if self.engine_limited:
-            # T_SD's curvature restarts at 0 (the torque phase's levelling-off
-            # would carry into an overshoot)
-            _, phi, delta, A = self._plan_inertia(t, m, dw_t1, ddw_t1, 0.0, T_SDm, dT_SDm)
+            _, phi, delta, A = self._plan_inertia(t, m, dw_t1, ddw_t1)
         else:
             try:
                 phi, delta, A = solve_phase(dw_t1, ddw_t1, self.cl.shift_time)
@@ -702,7 +493,7 @@ class ClosedLoop12Controller(SampledController):
                 phi, delta, A = solve_phase(dw_t1, ddw_t1, self.cl.shift_time, clip=True)
                 self._warn(t, f"{e}; phi = {phi:.4f} rad (the steepest start) instead")
         T = -2.0 * m["dT_S"] / d2m if d2m != 0.0 else 0.0  # eq. 4.2.5 as corrected
-        T_S1 = T_SDm if self.engine_limited else m["T_S"]
+        T_S1 = s.T_S1 if self.engine_limited else m["T_S"]
         s.update(phase=INERTIA_PHASE, t1=t, T_S1=T_S1, dT_S1=m["dT_S"], dd1=d2m,
                  T=T, phi=phi, delta=delta, A=A, int_e2=0.0,
                  state_t1={"w_T": m["w_T"], "w_CR": m["w_CR"], "T_S": m["T_S"],

@@ -41,7 +41,7 @@ from ..physics.engine import EnginePhysics
 from ..physics.gearbox import APPLIED, GEARS, SLIP_ROWS, UPSHIFTS, GearboxSolver
 from .schedule import (INERTIA_PHASE, NONE, TORQUE_PHASE, OpenLoopController, SampledController,
                        map_speed)
-from .sliding_mode import _progress, poly3, quintic, sat, solve_phase
+from .trajectory import _progress, limited_T_SD, quintic, sat, solve_phase
 
 
 def _coefficients(solver, locked, row, on, sign):
@@ -199,9 +199,18 @@ class UpshiftController:
 
     # -- the plans -------------------------------------------------------------
     def _plan_torque_phase(self, m):
-        """As ClosedLoop12Controller._plan_torque_phase, for this shift: the
-        handover T_on* (off-going reaction zero, T_S quasi-static under the
-        engine's air-path torque), T_SD a quintic to just beyond it."""
+        """The torque phase planned at t0 (ours, after thesis 4.4; the 1-2
+        controller's engine-limited mode plans with it too): the engine cannot
+        raise its torque, so T_S falls to the next gear's level while the
+        on-coming element takes the load over.  The handover is where the
+        off-going element's reaction reaches zero with T_S quasi-static (R_D
+        dw_CR = dw_V) under the engine's air-path torque at t0: T_on* by
+        bisection on the solver's reaction, T_S* its T_S.  T_SD is a quintic
+        from T_S's value and slope at t0 (curvature 0) to T_S* less
+        handover_overshoot of the fall, with a tenth of the mean slope and
+        zero curvature, over T_on* / T_C2_rate (the thesis's ramp time to the
+        same torque; at least min_torque_phase): the fall crosses the
+        handover, and T_on rises without a corner."""
         s, cl, md = self.s, self.cl, self.model
         T_e = m["T_max"]
         T_L = self.road.load_magnitude(m["w_V"])
@@ -228,20 +237,8 @@ class UpshiftController:
         s.D_tp, s.T_on_h, s.T_S_h = D, T_on_h, T_S_h
 
     def desired_T_S(self, t):
-        s = self.s
-        if s.t1 is None or t < s.t1:
-            tau = t - s.t0
-            if tau >= s.D_tp:
-                y, dy, _ = poly3(s.plan_tp, s.D_tp)
-                return y + dy * (tau - s.D_tp), dy, 0.0
-            return poly3(s.plan_tp, tau)
-        tau = t - s.t1
-        if tau >= s.D:
-            return s.T_S_end + s.dT_S_end * (tau - s.D), s.dT_S_end, 0.0
-        g = _progress(tau, s.phi, s.delta, s.A, s.x1)
-        e = poly3(s.plan, tau)
-        dS = s.T_S_end - s.T_S1
-        return s.T_S1 + dS * g[0] + e[0], dS * g[1] + e[1], dS * g[2] + e[2]
+        """(T_SD, dT_SD/dt, d2T_SD/dt2): :func:`limited_T_SD`."""
+        return limited_T_SD(self.s, t)
 
     def desired_slip(self, t):
         """(slip_D, d/dt) of eq. 4.2.4 for the on-coming slip (signed)."""
@@ -264,7 +261,21 @@ class UpshiftController:
         return (r1 * e - b * r2) / det, (a * r2 - d * r1) / det
 
     def _plan_inertia(self, t, m, x1, dx1):
-        """As ClosedLoop12Controller._plan_inertia, for this shift."""
+        """The inertia phase planned at t1 (ours, after thesis 4.4): T_SD from
+        the torque phase's T_SD at t1 (value and slope: a tracking error stays
+        an error for the feedback) to T_S_end, the quasi-static T_S of gear
+        g+1 under the engine torque after the shift, with the slope that
+        torque's change with engine speed gives, in step with the slip
+        removed (:func:`limited_T_SD`); the slip's cosine of eq. 4.2.4 over
+        the duration D, its phase matching the slip's rate x1' at t1.  D is
+        the shortest from shift_time up (10 ms steps, at most max_shift_time)
+        whose planned engine torque (the inertia phase's 2x2 solve with
+        errors zero) stays below the air path's torque at the planned speed
+        and retard_margin of the retard range above the floor there: spark
+        retard alone pulls the engine down.  The air path's torque along the
+        plan is torque_max at t1 moved along the steady-state map
+        (:meth:`EnginePhysics.steady_torque` at the driver's throttle); the
+        car's speed is integrated along the plan."""
         md, R, s, cl = self.model, self.R_D, self.s, self.cl
         # the plan continues the torque phase's T_SD (value and slope): a
         # tracking error at t1 stays an error for the feedback, not a new plan

@@ -1,0 +1,118 @@
+"""The trajectory math the sliding-mode controllers share (chapter 4 and
+the engine-limited plans, :mod:`hm440.control.sliding_mode` and
+:mod:`hm440.control.upshift`): the boundary-layer saturation of eq.
+4.1.1.8, the phase of eq. 4.2.4, quintic segments and the engine-limited
+T_SD.  Standard library only."""
+from __future__ import annotations
+
+import math
+
+
+def sat(s: float, phi: float) -> float:
+    """Sat of eq. 4.1.1.8 with the boundary layer phi."""
+    return s / phi if abs(s) < phi else math.copysign(1.0, s)
+
+
+def quintic(y0, dy0, ddy0, y1, dy1, ddy1, D):
+    """Coefficients c0..c5 of y(tau) = sum c_i tau^i that meets value, slope
+    and curvature at tau = 0 and tau = D (the engine-limited inertia phase's
+    T_SD; ours)."""
+    c0, c1, c2 = y0, dy0, 0.5 * ddy0
+    h = y1 - (c0 + c1 * D + c2 * D * D)
+    hd = dy1 - (c1 + 2.0 * c2 * D)
+    hdd = ddy1 - 2.0 * c2
+    c3 = (20.0 * h - 8.0 * hd * D + hdd * D * D) / (2.0 * D ** 3)
+    c4 = (-30.0 * h + 14.0 * hd * D - 2.0 * hdd * D * D) / (2.0 * D ** 4)
+    c5 = (12.0 * h - 6.0 * hd * D + hdd * D * D) / (2.0 * D ** 5)
+    return [c0, c1, c2, c3, c4, c5]
+
+
+def _progress(tau, phi, delta, A, dw_t1):
+    """(g, dg/dtau, d2g/dtau2) of g = 1 - dw_tD/dw_t1, the fraction of the
+    slip dw_t1 removed tau after t1 along eq. 4.2.4 (0 at t1, 1 at the end)."""
+    theta = math.pi * tau / delta + phi
+    if theta >= math.pi:
+        return 1.0, 0.0, 0.0
+    k = math.pi / delta
+    a = 0.5 * A / dw_t1
+    return 1.0 - a * (1.0 + math.cos(theta)), a * math.sin(theta) * k, a * math.cos(theta) * k * k
+
+
+def poly3(c, tau):
+    """(y, dy/dtau, d2y/dtau2) of the polynomial sum c_i tau^i."""
+    y = dy = ddy = 0.0
+    for i in range(len(c) - 1, -1, -1):
+        ddy = ddy * tau + 2.0 * dy
+        dy = dy * tau + y
+        y = y * tau + c[i]
+    return y, dy, ddy
+
+
+class PhaseError(ValueError):
+    """No phase phi meets the turbine deceleration at t1 (eq. 4.1.2.18)."""
+
+
+def solve_phase(dw_t1: float, ddw_t1: float, shift_time: float, clip: bool = False):
+    """phi, Delta and the amplitude A of eq. 4.2.4 such that
+    dw_tD(t1) = dw_t1 (4.1.2.13), d(dw_tD)/dt(t1) = ddw_t1 (4.1.2.18) and
+    dw_tD reaches zero with zero slope after shift_time (4.1.2.14, 4.1.2.19).
+
+    With theta = pi (t - t1)/Delta + phi: zero at theta = pi gives
+    Delta = shift_time / (1 - phi/pi); A = 2 dw_t1 / (1 + cos phi); the slope
+    at t1 is -(A/2) sin(phi) pi/Delta = -dw_t1 (pi - phi) tan(phi/2) / shift_time.
+
+    The slope spans (-dw_t1 pi / (2 shift_time), +inf) over phi in
+    (-pi, pi/2]: no phi meets a steeper deceleration.  Then PhaseError, or with
+    ``clip`` phi = pi/2, the steepest start (the shift still ends at
+    shift_time with zero slope; only the start slope differs).
+    """
+    if dw_t1 <= 0.0:
+        raise ValueError(f"turbine speed above its 2nd-gear value must be positive at t1, "
+                         f"got {dw_t1!r}")
+
+    def slope(phi):
+        return -dw_t1 * (math.pi - phi) * math.tan(0.5 * phi) / shift_time
+
+    lo, hi = -math.pi + 1e-9, math.pi / 2
+    f_lo, f_hi = slope(lo) - ddw_t1, slope(hi) - ddw_t1
+    if f_lo * f_hi > 0:
+        if not clip:
+            raise PhaseError(f"no phase phi meets the turbine deceleration {ddw_t1!r} at t1")
+        phi = hi
+    else:
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            f = slope(mid) - ddw_t1
+            if (f > 0) == (f_lo > 0):
+                lo, f_lo = mid, f
+            else:
+                hi = mid
+        phi = 0.5 * (lo + hi)
+    delta = shift_time / (1.0 - phi / math.pi)
+    A = 2.0 * dw_t1 / (1.0 + math.cos(phi))
+    return phi, delta, A
+
+
+def limited_T_SD(s, t):
+    """The engine-limited T_SD (ours, after thesis 4.4) at t from a
+    controller state ``s`` (t0, t1, plan_tp, D_tp; plan, D, T_S1, T_S_end,
+    dT_S_end, phi, delta, A and x1, the slip to remove at t1): the torque
+    phase's quintic, then from T_S1 to T_S_end in step with the slip removed,
+    T_S1 + (T_S_end - T_S1) g with g = 1 - slip_D/x1 of eq. 4.2.4 (the
+    engine's torque rises as its speed falls), plus a quintic that vanishes
+    at both ends (it matches the torque phase's slope at t1 and the end slope
+    with zero curvature); each continued beyond its end with its end slope.
+    Returns (T_SD, dT_SD/dt, d2T_SD/dt2)."""
+    if s.t1 is None or t < s.t1:
+        tau = t - s.t0
+        if tau >= s.D_tp:
+            y, dy, _ = poly3(s.plan_tp, s.D_tp)
+            return y + dy * (tau - s.D_tp), dy, 0.0
+        return poly3(s.plan_tp, tau)
+    tau = t - s.t1
+    if tau >= s.D:
+        return s.T_S_end + s.dT_S_end * (tau - s.D), s.dT_S_end, 0.0
+    g = _progress(tau, s.phi, s.delta, s.A, s.x1)
+    e = poly3(s.plan, tau)
+    dS = s.T_S_end - s.T_S1
+    return s.T_S1 + dS * g[0] + e[0], dS * g[1] + e[1], dS * g[2] + e[2]
