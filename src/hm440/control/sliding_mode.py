@@ -40,10 +40,10 @@ from ..physics.driveline import DrivelinePhysics
 from ..physics.elements import ELEMENTS
 from ..physics.gearbox import GearboxSolver
 from .observer import ShaftTorqueObserver, SpeedPickup
-from .trajectory import PhaseError, limited_T_SD, sat, solve_phase
-from .upshift import UpshiftController, UpshiftState
 from .plant_model import FIRST_LOCKED, shift_model_12
 from .schedule import INERTIA_PHASE, NONE, TORQUE_PHASE, SampledController
+from .trajectory import PhaseError, limited_T_SD, sat, solve_phase
+from .upshift import UpshiftController, UpshiftState
 
 
 @dataclass
@@ -473,7 +473,7 @@ class ClosedLoop12Controller(SampledController):
         4.2.4-7) from the model's turbine deceleration under the commands in
         effect (not from a difference of samples)."""
         s, md = self.s, self.model
-        T_SDm, dT_SDm, d2m = self.desired_T_S(t)
+        _, _, d2m = self.desired_T_S(t)
         dw_T1 = self._rates(m, s.T_eng, s.T_C2)[0]  # eq. 4.1.1.13, still 1st gear
         dw_t1 = m["w_T"] - md.G_2 * m["w_CR"]
         ddw_t1 = (1 - md.G_2 / md.G_1) * dw_T1

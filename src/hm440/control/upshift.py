@@ -39,8 +39,14 @@ from ..physics.driveline import DrivelinePhysics
 from ..physics.elements import ELEMENTS, SPRAG
 from ..physics.engine import EnginePhysics
 from ..physics.gearbox import APPLIED, GEARS, SLIP_ROWS, UPSHIFTS, GearboxSolver
-from .schedule import (INERTIA_PHASE, NONE, TORQUE_PHASE, OpenLoopController, SampledController,
-                       map_speed)
+from .schedule import (
+    INERTIA_PHASE,
+    NONE,
+    TORQUE_PHASE,
+    OpenLoopController,
+    SampledController,
+    map_speed,
+)
 from .trajectory import _progress, limited_T_SD, quintic, sat, solve_phase
 
 
