@@ -10,6 +10,11 @@ class Engine(_slave.Hm440Slave):
     """HM440 engine: 3.8 L V6 mean-value model, throttle and speed in, torque out."""
 
     fmu_name = "Engine"
+    #: the limits depend on the engine speed but not on the torque request: a
+    #: Gauss-Seidel master reads them for the Controller before it sets the
+    #: request, and reading them alone spares a second evaluation of every
+    #: output after the request is set
+    live_outputs = ("torque_max", "torque_min")
 
     def make_model(self, params, p):
         return _models.EngineModel(params, speed0=p["initial_engine_speed"],
@@ -24,3 +29,13 @@ class Engine(_slave.Hm440Slave):
 
     def read_outputs(self, m, u):
         return m.outputs()
+
+    def live_output(self, m, name, u):
+        key = (m.t, u["engine_speed"], u["spark_advance"], u["air_fuel_ratio"], u["start"],
+               len(m.hist_t))
+        if getattr(self, "_limits_key", None) != key:
+            self._limits_key = key
+            self._limits = m.limits_at(u["engine_speed"], u["spark_advance"],
+                                       u["air_fuel_ratio"], u["start"])
+        lo, hi = self._limits
+        return hi if name == "torque_max" else lo

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 
-from ..params import DEFAULT, HM440
+from ..params import DEFAULT, HM440, MPH
 from ..physics.checks import finite, nonnegative
 from ..physics.driveline import DrivelinePhysics
 from .base import Hybrid
@@ -70,6 +70,15 @@ class DrivelineModel(Hybrid):
         x = list(x)
         x[0] = 0.0  # the car comes to rest; static road load from here on
         return x, self.phys.is_stuck(0.0, self.shaft_torque(t), self.brake)
+
+    def speed_output(self, name: str) -> float:
+        """wheel_speed, vehicle_speed or vehicle_speed_mph now: the state's,
+        as :meth:`outputs` gives them (no evaluation of the rest)."""
+        w_V = self.x[0]
+        if name == "wheel_speed":
+            return w_V
+        r = self.params.driveline.tire_radius
+        return w_V * r if name == "vehicle_speed" else w_V * r / MPH
 
     def outputs(self) -> dict:
         """Outputs for the shaft torque given now (vehicle_acceleration and,

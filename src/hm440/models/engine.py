@@ -36,6 +36,17 @@ class EngineModel(Hybrid, EngineCore, Continuous):
         self._set_engine_inputs(**kw)
         self.t_in = self.t  # the inputs apply from now
 
+    def limits_at(self, N, spark, afr, start) -> tuple[float, float]:
+        """(torque_min, torque_max) now for inputs not yet applied (engine
+        speed, spark, air-fuel ratio, starter): what :meth:`outputs` gives
+        once they are, without evaluating the other outputs."""
+        held = self.spark, self.afr, self.start
+        self.spark, self.afr, self.start = spark, afr, bool(start)
+        try:
+            return self.torque_range(self.t, self.x[0], N)
+        finally:
+            self.spark, self.afr, self.start = held
+
     def speed_at(self, t) -> float:
         return self.speed + self.acc * (t - self.t_in)
 
