@@ -28,11 +28,17 @@ class Engine(_slave.Hm440Slave):
                      request_active=u["torque_request_active"])
 
     def read_outputs(self, m, u):
-        return m.outputs()
+        # the limits read already at this point (live) are not evaluated again
+        same = getattr(self, "_limits_key", None) == self._key(m, u)
+        return m.outputs(limits=self._limits if same else None)
+
+    @staticmethod
+    def _key(m, u):
+        return (m.t, u["engine_speed"], u["spark_advance"], u["air_fuel_ratio"], u["start"],
+                m.x[0], len(m.hist_t), m.hist_t[-1] if m.hist_t else None)
 
     def live_output(self, m, name, u):
-        key = (m.t, u["engine_speed"], u["spark_advance"], u["air_fuel_ratio"], u["start"],
-               len(m.hist_t))
+        key = self._key(m, u)
         if getattr(self, "_limits_key", None) != key:
             self._limits_key = key
             self._limits = m.limits_at(u["engine_speed"], u["spark_advance"],
