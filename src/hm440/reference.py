@@ -48,6 +48,41 @@ def _row(t, out, cmd):
     return [float(v) for v in row]
 
 
+def _drive(ctl, m, h, stop_time, after_last_shift, max_time, sink, row, last_shift_over,
+           on_step=None, progress=None) -> list:
+    """The sampled 1-4 drive both open_loop and closed_loop_upshifts run:
+    at each step the outputs, the controller's decision, the row
+    ``row(t, outputs, commands)``, the commands applied (the torque request
+    where the controller gives one), one step.  Until stop_time, else until
+    ``after_last_shift`` past the 3-4 shift's end once ``last_shift_over()``
+    (at most max_time), or until ``on_step(t, model, ctl)`` returns True.
+    Returns the rows (empty with ``sink``)."""
+    out_rows = sink if sink is not None else ListSink()
+    k = 0
+    t_stop = stop_time if stop_time is not None else max_time
+    n_stop = int(round(t_stop / h))
+    next_report = 1.0
+    while True:
+        t = k * h
+        out = m.outputs()
+        cmd = ctl.step(t, out)
+        out_rows.row(row(t, out, cmd))
+        if stop_time is None and last_shift_over():
+            t_end4 = next(e[0] for e in ctl.log if e[1] == "end" and e[2] == 3)
+            n_stop = min(n_stop, int(round((t_end4 + after_last_shift) / h)))
+        if k >= n_stop or (on_step is not None and on_step(t, m, ctl)):
+            break
+        m.set_inputs(pressures=cmd["pressures"], throttle=cmd["throttle"],
+                     brake=cmd["brake_torque"], torque_request=cmd.get("torque_request"),
+                     request_active=cmd.get("torque_request_active"))
+        m.advance(h)
+        k += 1
+        if progress and t >= next_report:
+            progress(t, ctl.gear)
+            next_report += 1.0
+    return getattr(out_rows, "rows_list", [])
+
+
 def open_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None = None,
               after_last_shift: float = 3.0, max_time: float = 60.0, progress=None,
               sink=None, on_step=None):
@@ -64,31 +99,9 @@ def open_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None 
     cmd = ctl.step(0.0, meas)
     m.set_inputs(pressures=cmd["pressures"], throttle=cmd["throttle"])
     m.initialize()
-    out_rows = sink if sink is not None else ListSink()
-    k = 0
-    t_stop = stop_time if stop_time is not None else max_time
-    n_stop = int(round(t_stop / h))
-    next_report = 1.0
-    while True:
-        t = k * h
-        out = m.outputs()
-        cmd = ctl.step(t, out)
-        out_rows.row(_row(t, out, cmd))
-        if stop_time is None and ctl.gear == 4 and ctl.phase == 0:
-            t_end4 = next(e[0] for e in ctl.log if e[1] == "end" and e[2] == 3)
-            n_stop = min(n_stop, int(round((t_end4 + after_last_shift) / h)))
-        if k >= n_stop or (on_step is not None and on_step(t, m, ctl)):
-            break
-        m.set_inputs(pressures=cmd["pressures"], throttle=cmd["throttle"],
-                     brake=cmd["brake_torque"])
-        m.advance(h)
-        k += 1
-        if progress and t >= next_report:
-            progress(t, ctl.gear)
-            next_report += 1.0
-    return list(COLUMNS), getattr(out_rows, "rows_list", []), ctl.log
-
-
+    rows = _drive(ctl, m, h, stop_time, after_last_shift, max_time, sink, _row,
+                  lambda: ctl.gear == 4 and ctl.phase == 0, on_step, progress)
+    return list(COLUMNS), rows, ctl.log
 
 
 UPSHIFT_COLUMNS = (list(COLUMNS) + [f"controller.{v}" for v in CLOSED_LOOP_OUT]
@@ -113,28 +126,15 @@ def closed_loop_upshifts(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: fl
                         throttle0=ctl.driver.throttle(0.0), h_max=min(H_MAX, h))
     m.set_inputs(pressures={n: 0.0 for n in ELEMENTS}, throttle=ctl.driver.throttle(0.0))
     m.initialize()
-    out_rows = sink if sink is not None else ListSink()
-    t_stop = stop_time if stop_time is not None else max_time
-    n_stop = int(round(t_stop / h))
-    k = 0
-    while True:
-        t = k * h
-        out = m.outputs()
-        cmd = ctl.step(t, out)
-        out_rows.row(_row(t, out, cmd) + [float(cmd[v]) for v in CLOSED_LOOP_OUT]
-                     + [float(cmd["torque_request_active"]), float(cmd["gear_command"])]
-                     + [out[v] for v in CLOSED_LOOP_ENGINE])
-        if stop_time is None and ctl.gear == 4:
-            t_end = next(e[0] for e in ctl.log if e[1] == "end" and e[2] == 3)
-            n_stop = min(n_stop, int(round((t_end + after_last_shift) / h)))
-        if k >= n_stop:
-            break
-        m.set_inputs(pressures=cmd["pressures"], throttle=cmd["throttle"],
-                     brake=cmd["brake_torque"], torque_request=cmd["torque_request"],
-                     request_active=cmd["torque_request_active"])
-        m.advance(h)
-        k += 1
-    return list(UPSHIFT_COLUMNS), getattr(out_rows, "rows_list", []), ctl.get_state()
+
+    def row(t, out, cmd):
+        return (_row(t, out, cmd) + [float(cmd[v]) for v in CLOSED_LOOP_OUT]
+                + [float(cmd["torque_request_active"]), float(cmd["gear_command"])]
+                + [out[v] for v in CLOSED_LOOP_ENGINE])
+
+    rows = _drive(ctl, m, h, stop_time, after_last_shift, max_time, sink, row,
+                  lambda: ctl.gear == 4)
+    return list(UPSHIFT_COLUMNS), rows, ctl.get_state()
 
 
 def open_loop_12(params: HM440 = DEFAULT, after: float = 1.5):

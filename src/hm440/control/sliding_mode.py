@@ -42,7 +42,7 @@ from ..physics.gearbox import GearboxSolver
 from .observer import ShaftTorqueObserver, SpeedPickup
 from .plant_model import FIRST_LOCKED, shift_model_12
 from .schedule import INERTIA_PHASE, NONE, TORQUE_PHASE, SampledController
-from .trajectory import PhaseError, limited_T_SD, sat, solve_phase
+from .trajectory import PhaseError, SlidingModeLaws, limited_T_SD, sat, solve_phase
 from .upshift import UpshiftController, UpshiftState
 
 
@@ -128,7 +128,7 @@ class SlidingModeState:
                        state_t1=None if self.state_t1 is None else dict(self.state_t1))
 
 
-class ClosedLoop12Controller(SampledController):
+class ClosedLoop12Controller(SlidingModeLaws, SampledController):
     """The chapter-4 controller, sampled: :meth:`step` takes the measurements
     at t and returns the commands held over the next step."""
 
@@ -141,12 +141,10 @@ class ClosedLoop12Controller(SampledController):
         self.R_D = mp.planetary.R_D
         self.k = mp.driveline.k
         self.r = mp.driveline.tire_radius
-        self.C2 = mp.clutches.C2
+        self.C2 = self.elem = mp.clutches.C2  # the on-coming clutch (SlidingModeLaws)
         self.friction = mp.friction
         self.s = SlidingModeState()
         self.throttle = params.open_loop.throttle  # the driver's 70 deg of section 4.2
-        self.road = DrivelinePhysics(mp.driveline)
-        self.I_V = self.road.I_V
         self.engine_limited = self.cl.trajectory == "engine_limited"
         # the engine-limited plan: the upshift planner for shift 1 (one home
         # for the plan of every upshift, control/upshift.py)
@@ -154,6 +152,7 @@ class ClosedLoop12Controller(SampledController):
         self.observer = None
         if self.cl.observer:
             cl = self.cl
+            self.road = DrivelinePhysics(mp.driveline)
             self.pickup = SpeedPickup(cl.pickup_teeth, cl.pickup_resolution, cl.pickup_jitter,
                                       cl.pickup_seed)
             self.pickup_V = SpeedPickup(cl.pickup_teeth, cl.pickup_resolution, cl.pickup_jitter,
@@ -194,15 +193,6 @@ class ClosedLoop12Controller(SampledController):
                 -0.5 * s.A * math.cos(theta) * w * w)
 
     # -- control laws -----------------------------------------------------
-    def _torque_loop(self, t, m):
-        """The T_S tracking term of 4.1.1.12: w_V' + (1/k)(d2T_SD - l1 e1' - n1 Sat(S1))."""
-        T_SD, dT_SD, d2 = self.desired_T_S(t)
-        e1 = m["T_S"] - T_SD
-        de1 = m["dT_S"] - dT_SD
-        S1 = de1 + self.cl.lambda1 * e1
-        v = m["dw_V"] + (d2 - self.cl.lambda1 * de1 - self.cl.eta1 * sat(S1, self.cl.phi1)) / self.k
-        return v, T_SD, e1
-
     def _first_gear(self, t, m):
         md = self.model
         if self.engine_limited:
@@ -248,19 +238,6 @@ class ClosedLoop12Controller(SampledController):
                  dT_S_end=q.dT_S_end, T_E_after=q.T_E_after)
         return q.D, q.phi, q.delta, q.A
 
-    def _within_limits(self, t, T_eng, m):
-        """The engine-limited commands stay within what the engine can do now
-        (torque_min, torque_max as measured): a law asking beyond is cut there
-        (counted, a warning at the first)."""
-        lo, hi = m["T_min"], m["T_max"]
-        if lo <= T_eng <= hi:
-            return T_eng
-        if not self.s.n_clipped:
-            self._warn(t, f"engine torque {T_eng:.1f} N.m outside the engine's "
-                          f"[{lo:.1f}, {hi:.1f}] N.m: cut to the limit")
-        self.s.n_clipped += 1
-        return min(max(T_eng, lo), hi)
-
     def _rt_C1(self, T_eng, T_C2, T_S):
         """C1's reaction in 1st gear (converter locked) for these torques."""
         Q = self.solver.generalized_forces(T_eng, 0.0, 0.0, T_S, {"C2": T_C2})
@@ -281,29 +258,6 @@ class ClosedLoop12Controller(SampledController):
         T_eng = T_C2 + (md.G_2 * dw_CR + ddw_tD - self.cl.lambda2 * e2
                         - self.cl.eta2 * sat(S2, self.cl.phi2)) / md.b_E
         return T_eng, T_C2, T_SD, e1, dw_tD, e2
-
-    def _pressure(self, T_C2, slip, slip_rate=0.0, slip_acc=0.0):
-        """p_C2 for T_C2 (eq. 2.2.3.1 with M1): mu(slip) averaged over the
-        coming sample along slip + slip_rate tau (Simpson, 4 intervals).  Near
-        the end of the inertia phase the slip falls by 1 rad/s per sample while
-        mu rises by 1e-3 per rad/s, and the small carrier inertia turns each
-        N.m of T_C2 error into 160 kN.m/s^2 of d2T_S/dt2: holding mu(slip(t))
-        over the sample is a bias the thesis's continuous controller did not
-        have.  Continuous (sample time 0): mu at the slip itself.  The
-        result is capped at 4 line pressures."""
-        # the sample interval seen (a 2 ms master), else the nominal; 0: continuous
-        h = self.cl.sample_time and (self.s.h or self.cl.sample_time)
-        if not h:
-            g = fr.geometry_factor(self.C2, fr.mu(slip, self.friction)) * self.s.mu_ratio
-            return min(max(T_C2, 0.0) / g, 4.0 * self.p_line)
-        w = (1, 4, 2, 4, 1)
-        g = 0.0
-        for i, wi in enumerate(w):
-            tau = h * i / 4
-            s_tau = slip + slip_rate * tau + 0.5 * slip_acc * tau * tau
-            g += wi * fr.geometry_factor(self.C2, fr.mu(s_tau, self.friction))
-        g *= self.s.mu_ratio / 12.0
-        return min(max(T_C2, 0.0) / g, 4.0 * self.p_line)
 
     def _update_friction_estimate(self, meas, slip, age=0.0):
         """mu_plant / mu_model from the measured C2 torque under the pressure of
@@ -464,10 +418,6 @@ class ClosedLoop12Controller(SampledController):
                            "after its command: predicting over that delay")
             s.d_T = best
 
-    def _warn(self, t, msg):
-        self.s.warn.append(f"t = {t:.4f} s: {msg}")
-        self.s.log.append((t, "warning"))
-
     def _start_inertia_phase(self, t, m):
         """t1: the C1 sprag lets go; the inertia-phase trajectory (4.1.2.13-19,
         4.2.4-7) from the model's turbine deceleration under the commands in
@@ -553,7 +503,7 @@ class ClosedLoop12Controller(SampledController):
             else:
                 T_eng, T_C2, T_SD, e1, dw_tD, e2 = self._inertia(t, m)
                 if self.engine_limited:
-                    T_eng = self._within_limits(t, T_eng, m)
+                    T_eng = self._cut_to_limits(t, T_eng, m)
         if s.phase == NONE:  # after the shift: engine torque held, C2 at line pressure
             # (engine-limited: the engine's air-path torque, its own again)
             T_eng, T_C2 = (m["T_max"] if self.engine_limited else s.T_hold), None

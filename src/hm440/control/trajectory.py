@@ -1,11 +1,13 @@
-"""The trajectory math the sliding-mode controllers share (chapter 4 and
-the engine-limited plans, :mod:`hm440.control.sliding_mode` and
-:mod:`hm440.control.upshift`): the boundary-layer saturation of eq.
-4.1.1.8, the phase of eq. 4.2.4, quintic segments and the engine-limited
-T_SD.  Standard library only."""
+"""What the sliding-mode controllers share (chapter 4 and the engine-limited
+plans, :mod:`hm440.control.sliding_mode` and :mod:`hm440.control.upshift`):
+the boundary-layer saturation of eq. 4.1.1.8, the phase of eq. 4.2.4,
+quintic segments, the engine-limited T_SD, and the law pieces both apply
+(:class:`SlidingModeLaws`).  Standard library only."""
 from __future__ import annotations
 
 import math
+
+from ..physics import friction as fr
 
 
 def sat(s: float, phi: float) -> float:
@@ -116,3 +118,63 @@ def limited_T_SD(s, t):
     e = poly3(s.plan, tau)
     dS = s.T_S_end - s.T_S1
     return s.T_S1 + dS * g[0] + e[0], dS * g[1] + e[1], dS * g[2] + e[2]
+
+
+class SlidingModeLaws:
+    """The pieces of the sliding-mode laws both controllers apply.  The
+    controller provides ``s`` (its state: warn, log, n_clipped, h, mu_ratio),
+    ``cl`` (closed_loop parameters), ``k`` (shaft stiffness), ``elem`` (the
+    on-coming clutch), ``friction``, ``p_line``, :meth:`desired_T_S` and
+    ``limit_label`` (its warnings' prefix)."""
+
+    limit_label = ""
+
+    def _warn(self, t, msg):
+        self.s.warn.append(f"t = {t:.4f} s: {msg}")
+        self.s.log.append((t, "warning"))
+
+    def _torque_loop(self, t, m):
+        """The T_S tracking term of 4.1.1.12: w_V' + (1/k)(d2T_SD - l1 e1' - n1 Sat(S1)).
+        Returns (v, T_SD, e1)."""
+        T_SD, dT_SD, d2 = self.desired_T_S(t)
+        e1 = m["T_S"] - T_SD
+        de1 = m["dT_S"] - dT_SD
+        S1 = de1 + self.cl.lambda1 * e1
+        v = m["dw_V"] + (d2 - self.cl.lambda1 * de1 - self.cl.eta1 * sat(S1, self.cl.phi1)) / self.k
+        return v, T_SD, e1
+
+    def _pressure(self, T_on, slip, slip_rate=0.0, slip_acc=0.0):
+        """The on-coming pressure for T_on (eq. 2.2.3.1 with M1): mu(slip)
+        averaged over the coming sample along slip + slip_rate tau + slip_acc
+        tau^2 / 2 (Simpson, 4 intervals), the friction estimate applied.  Near
+        the end of the inertia phase the slip falls by 1 rad/s per sample while
+        mu rises by 1e-3 per rad/s, and the small carrier inertia turns each
+        N.m of T_C2 error into 160 kN.m/s^2 of d2T_S/dt2: holding mu(slip(t))
+        over the sample is a bias the thesis's continuous controller did not
+        have.  Continuous (sample time 0): mu at the slip itself.  The
+        result is capped at 4 line pressures."""
+        # the sample interval seen (a 2 ms master), else the nominal; 0: continuous
+        h = self.cl.sample_time and (self.s.h or self.cl.sample_time)
+        if not h:
+            g = fr.geometry_factor(self.elem, fr.mu(slip, self.friction)) * self.s.mu_ratio
+            return min(max(T_on, 0.0) / g, 4.0 * self.p_line)
+        g = 0.0
+        for i, wi in enumerate((1, 4, 2, 4, 1)):
+            tau = h * i / 4
+            s_tau = slip + slip_rate * tau + 0.5 * slip_acc * tau * tau
+            g += wi * fr.geometry_factor(self.elem, fr.mu(s_tau, self.friction))
+        g *= self.s.mu_ratio / 12.0
+        return min(max(T_on, 0.0) / g, 4.0 * self.p_line)
+
+    def _cut_to_limits(self, t, T_eng, m):
+        """The engine-limited commands stay within what the engine can do now
+        (torque_min, torque_max as measured): a law asking beyond is cut there
+        (counted, a warning at the first)."""
+        lo, hi = m["T_min"], m["T_max"]
+        if lo <= T_eng <= hi:
+            return T_eng
+        if not self.s.n_clipped:
+            self._warn(t, f"{self.limit_label}engine torque {T_eng:.1f} N.m outside the "
+                          f"engine's [{lo:.1f}, {hi:.1f}] N.m: cut to the limit")
+        self.s.n_clipped += 1
+        return min(max(T_eng, lo), hi)

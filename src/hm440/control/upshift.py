@@ -47,7 +47,7 @@ from .schedule import (
     SampledController,
     map_speed,
 )
-from .trajectory import _progress, limited_T_SD, quintic, sat, solve_phase
+from .trajectory import SlidingModeLaws, _progress, limited_T_SD, quintic, sat, solve_phase
 
 
 def _coefficients(solver, locked, row, on, sign):
@@ -128,9 +128,6 @@ class UpshiftState:
     done: bool = False
     t0: float | None = None
     t1: float | None = None
-    t_f: float | None = None
-    T_S0: float = 0.0
-    dT_S0: float = 0.0
     sign0: float = 1.0  #: the off-going reaction's sign at t0
     plan_tp: list = field(default_factory=list)
     D_tp: float = 0.0
@@ -163,7 +160,7 @@ class UpshiftState:
                        hist_p=list(self.hist_p), log=list(self.log), warn=list(self.warn))
 
 
-class UpshiftController:
+class UpshiftController(SlidingModeLaws):
     """The engine-limited sliding-mode controller of one upshift.
     :meth:`step` takes the measurements at t (the Controller FMU's inputs:
     shaft_torque, shaft_torque_rate, vehicle_acceleration, turbine_speed,
@@ -182,6 +179,7 @@ class UpshiftController:
         self.k = mp.driveline.k
         self.r = mp.driveline.tire_radius
         self.elem = getattr(mp.clutches, self.model.on)
+        self.limit_label = f"{shift}-{shift + 1}: "
         self.friction = mp.friction
         self.road = DrivelinePhysics(mp.driveline)
         self.I_V = self.road.I_V
@@ -340,26 +338,6 @@ class UpshiftController:
         s.T_E_after = T_E_after
 
     # -- the laws ------------------------------------------------------------------
-    def _torque_loop(self, t, m):
-        T_SD, dT_SD, d2 = self.desired_T_S(t)
-        e1 = m["T_S"] - T_SD
-        de1 = m["dT_S"] - dT_SD
-        S1 = de1 + self.cl.lambda1 * e1
-        v = m["dw_V"] + (d2 - self.cl.lambda1 * de1 - self.cl.eta1 * sat(S1, self.cl.phi1)) / self.k
-        return v, T_SD, e1
-
-    def _pressure(self, T_on, slip, slip_rate):
-        """The on-coming pressure for T_on: mu averaged over the coming sample
-        along slip + slip_rate tau (Simpson), the friction estimate applied;
-        at most 4 line pressures."""
-        h = self.cl.sample_time and (self.s.h or self.cl.sample_time)
-        g = 0.0
-        for i, wi in enumerate((1, 4, 2, 4, 1)):
-            tau = (h or 0.0) * i / 4
-            g += wi * fr.geometry_factor(self.elem, fr.mu(slip + slip_rate * tau, self.friction))
-        g *= self.s.mu_ratio / 12.0
-        return min(max(T_on, 0.0) / g, 4.0 * self.p_line)
-
     def _update_friction_estimate(self, meas, slip):
         """mu_plant / mu_model from the on-coming's measured torque under the
         last pressure (as ClosedLoop12Controller's), only while it slips."""
@@ -374,20 +352,6 @@ class UpshiftController:
         if T_model > 1.0 and T_abs > 0.0:
             ratio = min(max(T_abs / T_model, 0.5), 2.0)
             s.mu_ratio += self.cl.mu_adaptation * (ratio - s.mu_ratio)
-
-    def _within(self, t, T_eng, m):
-        lo, hi = m["T_min"], m["T_max"]
-        if lo <= T_eng <= hi:
-            return T_eng
-        if not self.s.n_clipped:
-            self._warn(t, f"{self.model.shift}-{self.model.shift + 1}: engine torque "
-                          f"{T_eng:.1f} N.m outside [{lo:.1f}, {hi:.1f}] N.m: cut to the limit")
-        self.s.n_clipped += 1
-        return min(max(T_eng, lo), hi)
-
-    def _warn(self, t, msg):
-        self.s.warn.append(f"t = {t:.4f} s: {msg}")
-        self.s.log.append((t, "warning"))
 
     def _predict(self, m: dict, meas: dict, age: float) -> dict:
         """The measurements, ``age`` seconds old (a Jacobi master's step),
@@ -428,7 +392,7 @@ class UpshiftController:
         m = self._predict(m, meas, age)
         slip = m["slip"]
         if s.phase == NONE and not s.done:
-            s.phase, s.t0, s.T_S0, s.dT_S0 = TORQUE_PHASE, t, m["T_S"], m["dT_S"]
+            s.phase, s.t0 = TORQUE_PHASE, t
             T_off = float(meas.get(f"T_{md.off}", 0.0))
             s.sign0 = SPRAG.get(md.off) or (1.0 if T_off >= 0.0 else -1.0)
             self._plan_torque_phase(m)
@@ -447,7 +411,7 @@ class UpshiftController:
                 x1 = md.sign * slip
                 if x1 <= 0.0:
                     self._warn(t, f"{md.on} already synchronous at the handover: locked")
-                    s.phase, s.done, s.t1, s.t_f = NONE, True, t, t
+                    s.phase, s.done, s.t1 = NONE, True, t
                     s.log += [(t, "torque_phase_end"), (t, "end")]
                 else:
                     self._plan_inertia(t, m, x1, md.sign * dslip)
@@ -456,7 +420,7 @@ class UpshiftController:
         if s.phase == INERTIA_PHASE:
             theta = math.pi * (t - s.t1) / s.delta + s.phi
             if theta >= math.pi:
-                s.phase, s.done, s.t_f = NONE, True, t
+                s.phase, s.done = NONE, True
                 s.log.append((t, "end"))
             else:
                 v, T_SD, e1 = self._torque_loop(t, m)
@@ -466,7 +430,7 @@ class UpshiftController:
                 u2 = dslip_D - self.cl.lambda2 * e2 - self.cl.eta2 * sat(S2, self.cl.phi2)
                 T_eng, T_on = self._inertia_torques(T_SD, v, u2, m["T_S"])
                 T_on = max(T_on, 0.0)
-                T_eng = self._within(t, T_eng, m)
+                T_eng = self._cut_to_limits(t, T_eng, m)
             # a band without a sprag is vented the moment its torque is zero (no
             # tie-up, no flare); a sprag's clutch stays applied, overrunning
             p_off = None if md.off in SPRAG else 0.0
