@@ -9,6 +9,8 @@ _schedule = importlib.import_module(_RT + ".control.schedule")
 _sliding = importlib.import_module(_RT + ".control.sliding_mode")
 _upshift = importlib.import_module(_RT + ".control.upshift")
 ELEMENTS = importlib.import_module(_RT + ".physics.elements").ELEMENTS
+_P_OUT = tuple((f"p_{n}", n) for n in ELEMENTS)
+_OPTIONAL = ("torque_request", "T_SD", "dw_tD", "eps1", "eps2", "brake_torque")
 
 
 class Controller(_slave.Hm440Slave):
@@ -42,10 +44,12 @@ class Controller(_slave.Hm440Slave):
         cmd = self._decision[0]
         out = {"throttle": cmd["throttle"], "shift_phase": cmd["shift_phase"],
                "gear_command": cmd["gear_command"]}
-        for k in ("torque_request", "T_SD", "dw_tD", "eps1", "eps2", "brake_torque"):
+        for k in _OPTIONAL:
             out[k] = cmd.get(k, 0.0)
         out["torque_request_active"] = cmd.get("torque_request_active", False)
-        out.update({f"p_{n}": cmd["pressures"][n] for n in ELEMENTS})
+        p = cmd["pressures"]
+        for k, n in _P_OUT:
+            out[k] = p[n]
         return out
 
     def live_output(self, m, name, u):

@@ -81,6 +81,13 @@ def rk4(sys: HybridSystem, t: float, x: list, mode, h: float) -> list:
             for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
 
 
+def all_finite(x) -> bool:
+    """Every value of x finite: their sum is (one C loop; the value by value
+    test only when the sum is not, e.g. it overflowed)."""
+    s = sum(x)
+    return s - s == 0.0 or all(math.isfinite(v) for v in x)
+
+
 def _crossed(g0: float, g1: float) -> bool:
     return g1 == 0.0 or (g0 > 0.0) != (g1 > 0.0)
 
@@ -123,10 +130,10 @@ def hybrid_step(sys: HybridSystem, t: float, x: list, mode, h: float):
         mode = sys.select_mode(t, x, mode)
         g0 = sys.guards(t, x, mode)
         x1 = rk4(sys, t, x, mode, rem)
-        if not all(math.isfinite(v) for v in x1):
+        if not all_finite(x1):
             raise IntegrationError(f"non-finite state at t = {t + rem:.6f} s")
         g1 = sys.guard_values(t + rem, x1, mode, tuple(g0)) if g0 else {}
-        crossed = [k for k in g0 if _crossed(g0[k], g1[k])]
+        crossed = [k for k, a in g0.items() if (b := g1[k]) == 0.0 or (a > 0.0) != (b > 0.0)]
         if not crossed:
             sys.after_step(t_end, x1, mode)
             return x1, mode, events

@@ -96,6 +96,19 @@ class OpenLoopController(SampledController):
         self.offgoing_sign = 0.0
         self.log = []  # (time, event, gear)
 
+    def _snapshot(self):
+        """The state as a tuple (decide() takes one per decision: no dicts)."""
+        return (self.gear, self.phase, self.shift_start, frozenset(self.released),
+                self.offgoing_sign, tuple(self.log))
+
+    def _restore(self, state):
+        (self.gear, self.phase, self.shift_start, released, self.offgoing_sign, log) = state
+        self.released, self.log = set(released), list(log)
+
+    @staticmethod
+    def warnings(state) -> list:
+        return []  # the open loop warns of nothing
+
     def _profile(self, g):
         return {1: self.ol.profile_12, 2: self.ol.profile_23, 3: self.ol.profile_34}[g]
 

@@ -12,9 +12,18 @@ Each method returns ``bytes``: a header ``<ii`` (status, payload length),
 the payload (packed values), then the messages, each ``<i`` status followed
 by category and text, both UTF-8 and NUL-terminated.  One Python call per
 FMI call, whatever the number of values.
+
+Shared values (:meth:`Instance.shared`): in stepComplete the C binary
+stores valid input values in memory this module owns (checked there
+against the ranges given here) and serves gets of outputs from the values
+this module evaluated, without a call into Python; the inputs are read at
+the next call that enters Python (:meth:`Instance._sync`), and the outputs
+are served only while this module marks them current.  What qualifies, and
+when, is decided here; everything else is a call as above.
 """
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import importlib.util
 import json
@@ -64,6 +73,23 @@ _FMI_NAMES = {
 _ARRAY = {"Real": "d", "Integer": "i", "Boolean": "i"}
 _GET_STATES = ALLOWED["get"]
 _SET_STATES = ALLOWED["set"]
+#: type codes of the shared tables (0: not shared)
+_KCODE = {"Real": 1, "Integer": 2, "Boolean": 3}
+#: the shared control flags (hm440fmi2.c SH_*)
+SH_FAST, SH_VALID, SH_PENDING, SH_FEEDTHROUGH = 0, 1, 2, 3
+#: value references up to this are shared (ours are a few hundred)
+_SHARED_MAX_VR = 65535
+
+
+def _buffer(fmt, n):
+    """(bytearray of n items of struct format fmt, a typed view of it, its
+    address): pinned while the view lives (a bytearray with an export
+    cannot be resized, so its address stays)."""
+    size = struct.calcsize(fmt)
+    raw = bytearray(size * max(n, 1))
+    view = memoryview(raw).cast(fmt)
+    addr = ctypes.addressof(ctypes.c_char.from_buffer(raw))
+    return raw, view, addr
 
 
 class _Refused(Exception):
@@ -152,11 +178,125 @@ class Instance:
         self.resources = resources
         self.visible = visible
         self.logging_on = logging_on
-        self.state = "instantiated"
+        self._ctl_raw, self._ctl, ctl_addr = _buffer("i", 4)
+        self._sh_n = 0
+        self._state = "instantiated"
         self._msgs = []
         self._states = {}
         self._next_id = 1
         self.slave = self._new_slave()
+        n = max(self.vars, default=-1) + 1
+        self._sh_n = n if n <= _SHARED_MAX_VR + 1 else 0
+        bufs = [_buffer("i", self._sh_n), _buffer("i", self._sh_n)] + [
+            _buffer("d", self._sh_n) for _ in range(4)]
+        self._sh_raw = [b[0] for b in bufs]
+        self._ink, self._outk, self._lo, self._hi, self._inv, self._outv = [b[1] for b in bufs]
+        self._sh_addr = [ctl_addr] + [b[2] for b in bufs]
+        self._share()
+
+    # -- shared values (see the module docstring) ---------------------------------
+    @property
+    def state(self):
+        return self._state
+
+    @state.setter
+    def state(self, value):
+        """The FMI state; the shared fast path is on in stepComplete only (the
+        inputs written there first, so that the C side compares with them)."""
+        self._sync()
+        self._state = value
+        if value == "stepComplete" and self._sh_n:
+            self._push_inputs()
+            self._ctl[SH_FAST] = 1
+        else:
+            self._ctl[SH_FAST] = 0
+        self._ctl[SH_VALID] = 0
+
+    def shared(self):
+        """The shared memory for the C binary: addresses of the control flags,
+        input and output type tables, input ranges, input and output values,
+        and the number of value references (8 little-endian uint64); empty
+        (nothing shared) when the value references are too many."""
+        if not self._sh_n:
+            return b""
+        return struct.pack("<8Q", *self._sh_addr, self._sh_n)
+
+    def _share(self):
+        """The shared tables of this slave's variables: inputs with the
+        ranges every valid value lies within, outputs that are not evaluated
+        live; the feedthrough flag."""
+        if not self._sh_n:
+            return
+        s = self.slave
+        for i in range(self._sh_n):
+            self._ink[i] = self._outk[i] = 0
+        fast_in, cached = [], []
+        for vr, (kind, name, caus, _) in sorted(self.vars.items()):
+            code = _KCODE.get(kind)
+            if code is None:
+                continue
+            if caus == "input":
+                lo, hi = (0, 1) if kind == "Boolean" else self._bounds(name)
+                self._ink[vr] = code
+                self._lo[vr], self._hi[vr] = float(lo), float(hi)
+                fast_in.append((vr, name, code))
+            elif caus == "output" and name not in s._live:
+                self._outk[vr] = code
+                cached.append((vr, name, code))
+        self._fast_in = fast_in
+        order = sorted(fast_in, key=lambda e: e[2])
+        self._in_names = [name for _, name, _ in order]
+        self._in_real = [vr for vr, _, c in order if c == 1]
+        self._in_int = [vr for vr, _, c in order if c == 2]
+        self._in_bool = [vr for vr, _, c in order if c == 3]
+        self._cached_real = [(vr, name) for vr, name, c in cached if c == 1]
+        self._cached_other = [(vr, name) for vr, name, c in cached if c != 1]
+        self._filled = None
+        self._ctl[SH_FEEDTHROUGH] = 1 if s.feedthrough else 0
+        self._ctl[SH_PENDING] = 0
+        self._ctl[SH_VALID] = 0
+        self._push_inputs()
+
+    def _push_inputs(self):
+        """The slave's inputs into the shared values (each as its FMI type)."""
+        if not self._sh_n:
+            return
+        u = self.slave._u
+        inv = self._inv
+        conv = (None, float, int, bool)
+        for vr, name, code in self._fast_in:
+            x = conv[code](u[name])
+            if type(u[name]) is not type(x):
+                u[name] = x
+            inv[vr] = float(x)
+
+    def _sync(self):
+        """The inputs the C side stored since the last call into the slave."""
+        ctl = self._ctl
+        if ctl[SH_PENDING]:
+            ctl[SH_PENDING] = 0
+            inv = self._inv
+            vals = ([inv[vr] for vr in self._in_real] + [int(inv[vr]) for vr in self._in_int]
+                    + [inv[vr] != 0.0 for vr in self._in_bool])
+            self.slave.store_inputs(self._in_names, vals)
+
+    def _fill(self, out):
+        """The evaluated outputs ``out`` into the shared values, served from
+        there until anything but a get enters Python (none NaN)."""
+        try:
+            reals = [out[name] for _, name in self._cached_real]
+            total = sum(reals)
+            if total != total:  # a NaN: the slow path reports it when it is read
+                return
+            outv = self._outv
+            for (vr, _), x in zip(self._cached_real, reals):
+                outv[vr] = x
+            for vr, name in self._cached_other:
+                outv[vr] = out[name]
+        except (KeyError, TypeError):
+            return
+        self._filled = out
+        self._ctl[SH_VALID] = 1
 
     def _new_slave(self):
         s = self.cls(instance_name=self.instance_name, resources=self.resources,
@@ -189,8 +329,9 @@ class Instance:
         result.  fn returns the payload (bytes) or None."""
         payload = b""
         status = OK
+        self._sync()
         try:
-            if self.state not in ALLOWED[what]:
+            if self._state not in ALLOWED[what]:
                 raise _Refused(f"{_FMI_NAMES.get(what, what)} is not allowed in state "
                                f"{self.state} (FMI 2.0, section 4.2.4)")
             payload = fn(*args) or b""
@@ -225,7 +366,9 @@ class Instance:
         return self._run("exit_initialization_mode", f)
 
     def do_step(self, t, h, no_prior=True):
-        if self.state != "stepComplete":
+        if self._ctl[SH_PENDING]:
+            self._sync()
+        if self._state != "stepComplete":
             return self._run("do_step", lambda: None)  # refused: the state machine says why
         status = OK
         try:
@@ -259,6 +402,7 @@ class Instance:
     def reset(self):
         def f():
             self.slave = self._new_slave()
+            self._share()
             self.state = "instantiated"
         return self._run("reset", f)
 
@@ -295,7 +439,8 @@ class Instance:
             found = self._lookup(vrb, kind)
             getters = [v[3].getter for v in found]
             names = [v[1] for v in found]
-            plain = all(v[2] == "output" and v[1] not in self.slave._live for v in found)
+            outputs = all(v[2] == "output" for v in found)
+            plain = outputs and all(v[1] not in self.slave._live for v in found)
             fmt = _ARRAY.get(kind)
             packed = struct.Struct(f"<{len(found)}{fmt}") if fmt else None
             bounds = None
@@ -303,7 +448,8 @@ class Instance:
                 bounds = [(0, 1) if kind == "Boolean" else self._bounds(n) for n in names]
             plan = (found, getters, names if plain else None,
                     packed.pack if packed else None,
-                    _HEADER.pack(OK, packed.size if packed else 0), bounds, names)
+                    _HEADER.pack(OK, packed.size if packed else 0), bounds, names,
+                    names if outputs and not plain else None)
             if len(self._plans) < 4096:
                 self._plans[key] = plan
         return plan
@@ -320,10 +466,14 @@ class Instance:
         return (-big, big)
 
     def get(self, kind, vrb):
-        if self.state in _GET_STATES:
+        ctl = self._ctl
+        if ctl[SH_PENDING]:
+            self._sync()
+        ctl[SH_VALID] = 0  # marked current again below
+        if self._state in _GET_STATES:
             try:
                 plan = self._plans.get((kind, vrb)) or self._plan(kind, vrb)
-                _, getters, plain, packer, header, _, _ = plan
+                _, getters, plain, packer, header, _, _, mixed = plan
                 vals = None
                 s = self.slave
                 if plain:  # outputs from the cached evaluation, one dict look-up each
@@ -332,6 +482,8 @@ class Instance:
                     out = s._out
                     if out is not None:
                         vals = [out[n] for n in plain]
+                elif mixed:  # outputs, some live: those each, the rest from one evaluation
+                    vals = s.output_values(mixed)
                 if vals is None:
                     vals = [g() for g in getters]
                 if kind == "Real":
@@ -339,6 +491,12 @@ class Instance:
                     if total != total:  # a NaN (or +inf and -inf): the slow path says which
                         raise ValueError
                 payload = packer(*vals)
+                out = s._out
+                if out is not None and ctl[SH_FAST]:
+                    if out is self._filled:
+                        ctl[SH_VALID] = 1
+                    else:
+                        self._fill(out)
                 if not self._msgs and not s.log_queue:
                     return header + payload
             except Exception:  # noqa: BLE001 - the slow path reports it
@@ -361,7 +519,14 @@ class Instance:
         return b"".join(str(x).encode("utf-8").replace(b"\0", b"") + b"\0" for x in vals)
 
     def set(self, kind, vrb, valb):
-        if self.state in _SET_STATES:
+        self._sync()
+        reply = self._set(kind, vrb, valb)
+        if self._state == "stepComplete":
+            self._push_inputs()
+        return reply
+
+    def _set(self, kind, vrb, valb):
+        if self._state in _SET_STATES:
             try:
                 plan = self._plans.get((kind, vrb)) or self._plan(kind, vrb)
                 bounds, names = plan[5], plan[6]

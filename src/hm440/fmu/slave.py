@@ -71,6 +71,7 @@ class Hm440Slave(Fmi2Slave):
         self._t = 0.0
         self._u_time = 0.0  # FMU time at which an input was last set
         self._u_dirty = True  # an input was set since the last step
+        self._u_applied = False  # the model holds the inputs _u (apply_inputs since a change)
         self._h_last = None
         self._age_warned = False
         self._out = None
@@ -151,8 +152,10 @@ class Hm440Slave(Fmi2Slave):
             if u[n] != x or type(u[n]) is not type(x):
                 u[n] = x
                 changed = True
-        if changed and (self.feedthrough or self._phase != "run"):
-            self._out = None
+        if changed:
+            self._u_applied = False
+            if self.feedthrough or self._phase != "run":
+                self._out = None
 
     def _set_param(self, name, x):
         if self._phase == "run":
@@ -180,6 +183,7 @@ class Hm440Slave(Fmi2Slave):
             self._model = self.make_model(params, self._p)
             self._model_params = params
             self._out = None
+            self._u_applied = False
         return self._model
 
     def _output(self, name):
@@ -201,11 +205,30 @@ class Hm440Slave(Fmi2Slave):
                 # model's held inputs (and their ramps) over the step stand
                 if self._phase != "run" or (self.feedthrough and self._u_dirty):
                     self.apply_inputs(m, self._u)
+                    self._u_applied = True
                 self._out = self.read_outputs(m, self._u)
             except (ValueError, ArithmeticError) as e:
                 self.log(f"cannot evaluate the outputs: {e}", Fmi2Status.error)
                 return math.nan if self._vars[name].type == "Real" else 0
         return self._out[name]
+
+    def output_values(self, names) -> list:
+        """The values of the outputs ``names``, each as :meth:`_output` gives
+        it: the live ones evaluated each, the others from one evaluation."""
+        live = self._live
+        vals = []
+        out = None
+        for n in names:
+            if n in live:
+                vals.append(self._output(n))
+            elif out is None:
+                vals.append(self._output(n))  # evaluates the outputs
+                out = self._out
+                if out is None:  # it failed: the rest one by one, as each reports
+                    return vals + [self._output(m) for m in names[len(vals):]]
+            else:
+                vals.append(out[n])
+        return vals
 
     # -- FMI calls ---------------------------------------------------------
     def _input_age(self) -> float:
@@ -246,6 +269,7 @@ class Hm440Slave(Fmi2Slave):
             if hasattr(m, "t"):
                 m.t = self._t  # the model's clock is the FMU's (messages name FMU times)
             self.apply_inputs(m, self._u)
+            self._u_applied = True
             self.initialize_model(m)
             self._out = None
         except (ValueError, ArithmeticError, KeyError) as e:
@@ -283,7 +307,9 @@ class Hm440Slave(Fmi2Slave):
                            "(use fmi2SetFMUstate to go back)")
         m = self._ensure_model()
         try:
-            self.apply_inputs(m, self._u)
+            if not self._u_applied:  # (applied already when the outputs were read)
+                self.apply_inputs(m, self._u)
+                self._u_applied = True
             self.commit_step(m, t, h)
         except (ValueError, ArithmeticError, RuntimeError, KeyError) as e:
             raise FmiError(f"step from t = {t!r} failed: {e}; the FMU keeps its state at "
@@ -310,6 +336,7 @@ class Hm440Slave(Fmi2Slave):
         self._decision = None
         self._model = None
         self._out = None
+        self._u_applied = False
         if s["model"] is not None:
             m = self._ensure_model()
             m.set_state(s["model"])

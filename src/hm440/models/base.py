@@ -3,9 +3,8 @@ most ``h_max`` (1 ms), the mode decided at each step start, a failed step
 undone."""
 from __future__ import annotations
 
-import math
 
-from ..integrate import IntegrationError, hybrid_step, substeps
+from ..integrate import IntegrationError, all_finite, hybrid_step, substeps
 from ..physics import planetary as pl
 from ..physics.checks import finite
 
@@ -63,7 +62,7 @@ class Hybrid:
             after = getattr(self, "after_advance", None)  # delayed inputs that take effect now
             if after is not None:
                 after()
-            if not all(math.isfinite(v) for v in self.x):
+            if not all_finite(self.x):
                 raise IntegrationError(f"non-finite state at t = {self.t:.6f} s")
             for i in self.speed_slots:
                 if abs(self.x[i]) > self.SPEED_LIMIT:

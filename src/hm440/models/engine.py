@@ -68,13 +68,17 @@ class EngineModel(Hybrid, EngineCore, Continuous):
     def outputs(self, limits=None) -> dict:
         """The contract outputs; ``limits``: (torque_min, torque_max) as
         :meth:`limits_at` gave them for the inputs now applied (not evaluated
-        again)."""
+        again; torque_max is the air path's torque, the same number)."""
         P_m, N = self.x[0], self.speed_at(self.t)
         u = self.eng.idle_opening(self.x[3], N, self.throttle)
         dP = self.eng.dP_m(max(P_m, 0.0), self.throttle, N, u)
-        T_air = self._air_torque(self.t, P_m, N)
+        if limits is None:
+            T_air = self._air_torque(self.t, P_m, N)
+            lo, hi = self.torque_range(self.t, P_m, N, T_air)
+        else:
+            lo, hi = limits
+            T_air = hi
         T_E = self._delivered(self.t, P_m, N, self.x[1], T_air)
-        lo, hi = self.torque_range(self.t, P_m, N, T_air) if limits is None else limits
         return {"engine_torque": T_E, "torque_max": hi, "torque_min": lo,
                 "request_limited": self.request_active and T_E != (
                     self.x[1] if self._lag() > 0.0 else self.torque_request),

@@ -283,9 +283,29 @@ static void load_python(void)
 
 /* ---- instances ------------------------------------------------------------ */
 typedef struct State State;
+
+/* Memory the Python part shares with this file (bridge.Instance.shared):
+ * while the instance is in stepComplete, a set of valid input values is
+ * stored here without entering Python (the Python part reads them at its
+ * next call), and a get of outputs the Python part has evaluated is served
+ * from here.  All FMI semantics stay in Python: it decides which value
+ * references qualify (inputs with their valid ranges, outputs that are not
+ * evaluated live), when the fast path is on, and when the outputs here are
+ * current; anything else goes to Python as before. */
+enum { SH_FAST, SH_VALID, SH_PENDING, SH_FEEDTHROUGH };
+typedef struct {
+    int32_t *ctl;               /* SH_*: fast path on, outputs current, inputs pending, feedthrough */
+    int32_t *in_kind, *out_kind; /* per value reference: 1 Real, 2 Integer, 3 Boolean, 0 none */
+    double *lo, *hi;            /* an input's valid range (a value outside goes to Python) */
+    double *inv, *outv;         /* input and output values */
+    uint64_t n;                 /* value references 0 .. n-1 */
+} Shared;
+
 typedef struct {
     PyObject *inst;
     PyObject *m_get, *m_set, *m_step; /* bound methods, looked up once */
+    Shared sh;
+    int has_sh;
     fmi2CallbackFunctions cb;
     char *name;
     char *strbuf;            /* fmi2GetString values, valid until the next call */
@@ -423,10 +443,70 @@ static void reply_free(Reply *r)
     free(r->msgs);
 }
 
+/* Any call into Python but a get may change what the outputs are: the
+ * outputs held here are not served until Python says they are current. */
+static void invalidate(Comp *c)
+{
+    if (c->has_sh)
+        c->sh.ctl[SH_VALID] = 0;
+}
+
+/* A set served here: every value reference a shared input of this kind and
+ * every value inside its range, else 0 (Python takes the call). */
+static int shared_set(Comp *c, int kind, const fmi2ValueReference vr[], size_t nvr,
+                      const void *vals)
+{
+    Shared *s = &c->sh;
+    if (!c->has_sh || !s->ctl[SH_FAST])
+        return 0;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= s->n || s->in_kind[vr[i]] != kind)
+            return 0;
+        double x = kind == 1 ? ((const fmi2Real *)vals)[i] : (double)((const fmi2Integer *)vals)[i];
+        if (!(s->lo[vr[i]] <= x && x <= s->hi[vr[i]])) /* NaN fails too */
+            return 0;
+    }
+    int changed = 0;
+    for (size_t i = 0; i < nvr; i++) {
+        double x = kind == 1 ? ((const fmi2Real *)vals)[i] : (double)((const fmi2Integer *)vals)[i];
+        if (s->inv[vr[i]] != x) {
+            s->inv[vr[i]] = x;
+            changed = 1;
+        }
+    }
+    s->ctl[SH_PENDING] = 1;
+    if (changed && s->ctl[SH_FEEDTHROUGH])
+        s->ctl[SH_VALID] = 0;
+    return 1;
+}
+
+/* A get served here: the outputs current and every value reference a shared
+ * output of this kind, else 0. */
+static int shared_get(Comp *c, int kind, const fmi2ValueReference vr[], size_t nvr, void *out)
+{
+    Shared *s = &c->sh;
+    if (!c->has_sh || !s->ctl[SH_FAST] || !s->ctl[SH_VALID])
+        return 0;
+    for (size_t i = 0; i < nvr; i++)
+        if (vr[i] >= s->n || s->out_kind[vr[i]] != kind)
+            return 0;
+    for (size_t i = 0; i < nvr; i++) {
+        double x = s->outv[vr[i]];
+        if (kind == 1)
+            ((fmi2Real *)out)[i] = x;
+        else if (kind == 2)
+            ((fmi2Integer *)out)[i] = (fmi2Integer)x;
+        else
+            ((fmi2Boolean *)out)[i] = x != 0.0 ? fmi2True : fmi2False;
+    }
+    return 1;
+}
+
 /* Call c->inst.<method>(fmt, ...) with the GIL; copies the reply and logs
  * its messages after releasing the GIL.  Evaluates to the status. */
 #define CALL(c, out, method, fmt, ...)                                                     \
     ({                                                                                     \
+        invalidate(c);                                                                     \
         PyGILState_STATE g_ = py.GILEnsure();                                              \
         PyObject *r_ = py.CallMethod((c)->inst, method, fmt, __VA_ARGS__);                  \
         int ok_ = parse_reply(r_, (out));                                                    \
@@ -527,6 +607,7 @@ static fmi2Status fast_set(Comp *c, int kind, const fmi2ValueReference vr[], siz
     char *msgs;
     size_t mlen;
     char err[600] = "";
+    invalidate(c);
     PyGILState_STATE g = py.GILEnsure();
     PyObject *vrb = py.BytesFrom((const char *)vr, (Py_ssize_t)(nvr * sizeof *vr));
     PyObject *valb = py.BytesFrom((const char *)vals, (Py_ssize_t)nbytes);
@@ -564,6 +645,32 @@ static void own_resources(char *out, size_t n)
         *s = '\0';
     }
     snprintf(out, n, "%s/resources", path);
+}
+
+/* The shared memory's addresses from the Python part (the GIL held):
+ * bytes of 8 little-endian uint64 (ctl, in_kind, out_kind, lo, hi, inv, outv,
+ * n).  Without them every call goes to Python. */
+static void attach_shared(Comp *c)
+{
+    PyObject *r = py.CallMethod(c->inst, "shared", NULL);
+    char *buf;
+    Py_ssize_t len;
+    uint64_t a[8];
+    if (r && py.BytesAsStringAndSize(r, &buf, &len) == 0 && len == (Py_ssize_t)sizeof a) {
+        memcpy(a, buf, sizeof a);
+        c->sh.ctl = (int32_t *)(uintptr_t)a[0];
+        c->sh.in_kind = (int32_t *)(uintptr_t)a[1];
+        c->sh.out_kind = (int32_t *)(uintptr_t)a[2];
+        c->sh.lo = (double *)(uintptr_t)a[3];
+        c->sh.hi = (double *)(uintptr_t)a[4];
+        c->sh.inv = (double *)(uintptr_t)a[5];
+        c->sh.outv = (double *)(uintptr_t)a[6];
+        c->sh.n = a[7];
+        c->has_sh = 1;
+    } else
+        py.ErrClear();
+    if (r)
+        py.DecRef(r);
 }
 
 FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
@@ -637,6 +744,7 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
             if (c->m_get && c->m_set && c->m_step && kind_str[3]) {
                 py.IncRef(inst);
                 c->inst = inst;
+                attach_shared(c);
             } else {
                 py_error_text(err, sizeof err);
                 ok = 0;
@@ -777,6 +885,7 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c_, fmi2Real currentCommunicatio
     char *msgs;
     size_t mlen;
     char err[600] = "";
+    invalidate(c);
     PyGILState_STATE g = py.GILEnsure();
     PyObject *t = py.FloatFromDouble(currentCommunicationPoint);
     PyObject *h = py.FloatFromDouble(communicationStepSize);
@@ -803,9 +912,12 @@ static fmi2Status get_values(Comp *c, const char *kind, const fmi2ValueReference
         logmsg(&c->cb, c->name, fmi2Error, "logStatusError", "fmi2Get: NULL array");
         return fmi2Error;
     }
-    if (size)
-        return fast_get(c, !strcmp(kind, "Real") ? K_REAL : !strcmp(kind, "Integer") ? K_INTEGER
-                        : K_BOOLEAN, vr, nvr, out, size);
+    if (size) {
+        int k = !strcmp(kind, "Real") ? K_REAL : !strcmp(kind, "Integer") ? K_INTEGER : K_BOOLEAN;
+        if (shared_get(c, k + 1, vr, nvr, out))
+            return fmi2OK;
+        return fast_get(c, k, vr, nvr, out, size);
+    }
     PyGILState_STATE g = py.GILEnsure();
     PyObject *vrb = bytes_with_gil(vr, nvr * sizeof(fmi2ValueReference));
     py.GILRelease(g);
@@ -857,9 +969,12 @@ static fmi2Status set_values(Comp *c, const char *kind, const fmi2ValueReference
         logmsg(&c->cb, c->name, fmi2Error, "logStatusError", "fmi2Set: NULL array");
         return fmi2Error;
     }
-    if (size)
-        return fast_set(c, !strcmp(kind, "Real") ? K_REAL : !strcmp(kind, "Integer") ? K_INTEGER
-                        : K_BOOLEAN, vr, nvr, vals, nvr * size);
+    if (size) {
+        int k = !strcmp(kind, "Real") ? K_REAL : !strcmp(kind, "Integer") ? K_INTEGER : K_BOOLEAN;
+        if (shared_set(c, k + 1, vr, nvr, vals))
+            return fmi2OK;
+        return fast_set(c, k, vr, nvr, vals, nvr * size);
+    }
     char *joined = NULL;
     size_t jlen = 0;
     if (!size) { /* strings: join with NULs */

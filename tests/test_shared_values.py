@@ -1,0 +1,98 @@
+"""The FMU binary's shared values (fmu/bridge.py, fmu/c/hm440fmi2.c): in
+stepComplete a valid input set and a get of outputs already evaluated are
+answered by the C side without entering Python.  They must answer what the
+Python part would: an instance that read (and so cached) its outputs before
+a set is compared with a second one, stepped identically, that did not; and
+what the fast path must not do (store a bad value, serve outputs stale after
+a change, lose the inputs of a restored FMU state) it does not."""
+import math
+
+import pytest
+
+from test_fmus import Fmu, fmus  # noqa: F401 - the session fixture
+
+
+def _engine(fmus, name="a"):
+    return Fmu(fmus["Engine"], instance=name).init(throttle=70.0, engine_speed=300.0)
+
+
+def test_an_input_set_fast_is_what_the_next_call_sees(fmus):
+    f = _engine(fmus)
+    f.f.doStep(0.0, 1e-3)
+    f.set(throttle=33.5, engine_speed=312.25)
+    # an input read goes to Python: it must see the values the C side stored
+    assert f.get("throttle", "engine_speed") == [33.5, 312.25]
+    f.set(torque_request_active=True, torque_request=120.0)
+    assert f.get("torque_request_active") == 1
+    assert f.get("torque_request") == 120.0
+
+
+def test_outputs_are_not_served_stale_after_an_input_changes(fmus):
+    """The air charge and the engine torque depend on the engine speed (an
+    input): read, change the speed, read again; the second read (of values
+    the C side holds from the first evaluation) must be the new ones, equal
+    to a second instance given the new speed before any read."""
+    a, b = _engine(fmus, "a"), _engine(fmus, "b")
+    for f in (a, b):
+        for k in range(20):
+            f.f.doStep(k * 1e-3, 1e-3)
+    before = a.get("engine_torque", "air_charge", "idle_air")  # held by the C side
+    for f in (a, b):
+        f.set(engine_speed=350.0)
+    after = b.get("air_charge", "engine_torque", "idle_air")
+    assert a.get("air_charge", "engine_torque", "idle_air") == after
+    assert after[0] != before[1]  # (the speed does change them)
+    # a Boolean output held the same way
+    a.get("engine_torque")
+    for f in (a, b):
+        f.set(torque_request_active=True, torque_request=5.0)
+    assert a.get("request_limited") == b.get("request_limited")
+    assert a.get("engine_torque") == b.get("engine_torque")
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, 95.0, -1.0])
+def test_a_bad_value_in_step_complete_goes_to_python_and_is_refused(fmus, value, capfd):
+    f = _engine(fmus)
+    f.f.doStep(0.0, 1e-3)
+    f.set(throttle=40.0)
+    with pytest.raises(Exception):
+        f.set(throttle=value)
+    assert "throttle" in capfd.readouterr().out
+    assert f.get("throttle") == 40.0
+    f.f.doStep(1e-3, 1e-3)  # the instance goes on (the bad value was not stored)
+    assert math.isfinite(f.get("engine_torque"))
+
+
+def test_inputs_follow_a_restored_state(fmus):
+    """fmi2SetFMUstate brings back the inputs of the saved state; the C
+    side compares later sets with those, not with the values set since."""
+    a, b = _engine(fmus, "a"), _engine(fmus, "b")
+    for f in (a, b):
+        for k in range(10):
+            f.f.doStep(k * 1e-3, 1e-3)
+    st = a.f.getFMUstate()
+    a.set(engine_speed=350.0)
+    a.f.doStep(10e-3, 1e-3)
+    a.f.setFMUstate(st)
+    assert a.get("engine_speed") == 300.0
+    a.get("engine_torque")  # evaluated at the restored speed, held by the C side
+    for f in (a, b):
+        f.set(engine_speed=350.0)  # a change for the restored state: the held outputs are stale
+    assert a.get("air_charge", "engine_torque") == b.get("air_charge", "engine_torque")
+    for f in (a, b):
+        f.f.doStep(10e-3, 1e-3)
+    assert a.outputs() == b.outputs()
+    a.f.freeFMUstate(st)
+
+
+def test_reset_starts_from_the_default_inputs(fmus):
+    f = _engine(fmus)
+    f.f.doStep(0.0, 1e-3)
+    f.set(throttle=12.0)
+    f.f.reset()
+    f.init(engine_speed=300.0)
+    default = Fmu(fmus["Engine"], instance="fresh").init(engine_speed=300.0)
+    assert f.get("throttle") == default.get("throttle")
+    f.f.doStep(0.0, 1e-3)
+    default.f.doStep(0.0, 1e-3)
+    assert f.outputs() == default.outputs()
