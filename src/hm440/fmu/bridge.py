@@ -75,8 +75,10 @@ _GET_STATES = ALLOWED["get"]
 _SET_STATES = ALLOWED["set"]
 #: type codes of the shared tables (0: not shared)
 _KCODE = {"Real": 1, "Integer": 2, "Boolean": 3}
-#: the shared control flags (hm440fmi2.c SH_*)
-SH_FAST, SH_VALID, SH_PENDING, SH_FEEDTHROUGH = 0, 1, 2, 3
+#: the shared control flags (hm440fmi2.c SH_*): fast path on, Integer and
+#: Boolean outputs current, inputs set since the last call, feedthrough,
+#: Real outputs current, number of inputs changed
+SH_FAST, SH_VALID, SH_PENDING, SH_FEEDTHROUGH, SH_VALID_REAL, SH_NCHANGED = range(6)
 #: value references up to this are shared (ours are a few hundred)
 _SHARED_MAX_VR = 65535
 
@@ -178,7 +180,7 @@ class Instance:
         self.resources = resources
         self.visible = visible
         self.logging_on = logging_on
-        self._ctl_raw, self._ctl, ctl_addr = _buffer("i", 4)
+        self._ctl_raw, self._ctl, ctl_addr = _buffer("i", 8)
         self._sh_n = 0
         self._state = "instantiated"
         self._msgs = []
@@ -188,9 +190,11 @@ class Instance:
         n = max(self.vars, default=-1) + 1
         self._sh_n = n if n <= _SHARED_MAX_VR + 1 else 0
         bufs = [_buffer("i", self._sh_n), _buffer("i", self._sh_n)] + [
-            _buffer("d", self._sh_n) for _ in range(4)]
+            _buffer("d", self._sh_n) for _ in range(4)] + [
+            _buffer("i", self._sh_n), _buffer("i", self._sh_n)]
         self._sh_raw = [b[0] for b in bufs]
-        self._ink, self._outk, self._lo, self._hi, self._inv, self._outv = [b[1] for b in bufs]
+        (self._ink, self._outk, self._lo, self._hi, self._inv, self._outv, self._chg,
+         self._mark) = [b[1] for b in bufs]
         self._sh_addr = [ctl_addr] + [b[2] for b in bufs]
         self._share()
 
@@ -210,16 +214,17 @@ class Instance:
             self._ctl[SH_FAST] = 1
         else:
             self._ctl[SH_FAST] = 0
-        self._ctl[SH_VALID] = 0
+        self._ctl[SH_VALID] = self._ctl[SH_VALID_REAL] = 0
 
     def shared(self):
         """The shared memory for the C binary: addresses of the control flags,
         input and output type tables, input ranges, input and output values,
-        and the number of value references (8 little-endian uint64); empty
-        (nothing shared) when the value references are too many."""
+        the list of changed inputs and its marks, and the number of value
+        references (10 little-endian uint64); empty (nothing shared) when the
+        value references are too many."""
         if not self._sh_n:
             return b""
-        return struct.pack("<8Q", *self._sh_addr, self._sh_n)
+        return struct.pack("<10Q", *self._sh_addr, self._sh_n)
 
     def _share(self):
         """The shared tables of this slave's variables: inputs with the
@@ -244,17 +249,17 @@ class Instance:
                 self._outk[vr] = code
                 cached.append((vr, name, code))
         self._fast_in = fast_in
-        order = sorted(fast_in, key=lambda e: e[2])
-        self._in_names = [name for _, name, _ in order]
-        self._in_real = [vr for vr, _, c in order if c == 1]
-        self._in_int = [vr for vr, _, c in order if c == 2]
-        self._in_bool = [vr for vr, _, c in order if c == 3]
+        conv = {1: float, 2: int, 3: bool}
+        self._in_of = {vr: (name, conv[code]) for vr, name, code in fast_in}
         self._cached_real = [(vr, name) for vr, name, c in cached if c == 1]
         self._cached_other = [(vr, name) for vr, name, c in cached if c != 1]
         self._filled = None
-        self._ctl[SH_FEEDTHROUGH] = 1 if s.feedthrough else 0
-        self._ctl[SH_PENDING] = 0
-        self._ctl[SH_VALID] = 0
+        self._filled_real = False
+        ctl = self._ctl
+        ctl[SH_FEEDTHROUGH] = 1 if s.feedthrough else 0
+        for i in range(ctl[SH_NCHANGED]):
+            self._mark[self._chg[i]] = 0
+        ctl[SH_PENDING] = ctl[SH_NCHANGED] = ctl[SH_VALID] = ctl[SH_VALID_REAL] = 0
         self._push_inputs()
 
     def _push_inputs(self):
@@ -271,32 +276,52 @@ class Instance:
             inv[vr] = float(x)
 
     def _sync(self):
-        """The inputs the C side stored since the last call into the slave."""
+        """The inputs the C side stored since the last call into the slave
+        (those that changed; a set of unchanged values still counts as set)."""
         ctl = self._ctl
         if ctl[SH_PENDING]:
             ctl[SH_PENDING] = 0
-            inv = self._inv
-            vals = ([inv[vr] for vr in self._in_real] + [int(inv[vr]) for vr in self._in_int]
-                    + [inv[vr] != 0.0 for vr in self._in_bool])
-            self.slave.store_inputs(self._in_names, vals)
+            n = ctl[SH_NCHANGED]
+            names, vals = [], []
+            if n:
+                ctl[SH_NCHANGED] = 0
+                inv, mark, of = self._inv, self._mark, self._in_of
+                for vr in self._chg[:n].tolist():
+                    mark[vr] = 0
+                    name, conv = of[vr]
+                    names.append(name)
+                    vals.append(conv(inv[vr]))
+            self.slave.store_inputs(names, vals)
 
-    def _fill(self, out):
-        """The evaluated outputs ``out`` into the shared values, served from
-        there until anything but a get enters Python (none NaN)."""
+    def _share_outputs(self, out, real):
+        """The evaluated outputs ``out`` served from the shared values until
+        anything but a get enters Python: the Integer and Boolean ones at
+        once, the Real ones (more, and read mostly in the call that evaluates
+        them) once a second get of only cached Real outputs comes for the same
+        evaluation (a master that reads them in several calls); none when a
+        Real one is NaN (the slow path reports it when it is read)."""
+        ctl = self._ctl
         try:
-            reals = [out[name] for _, name in self._cached_real]
-            total = sum(reals)
-            if total != total:  # a NaN: the slow path reports it when it is read
-                return
-            outv = self._outv
-            for (vr, _), x in zip(self._cached_real, reals):
-                outv[vr] = x
-            for vr, name in self._cached_other:
-                outv[vr] = out[name]
+            if out is not self._filled:
+                outv = self._outv
+                for vr, name in self._cached_other:
+                    outv[vr] = out[name]
+                self._filled, self._filled_real = out, False
+            elif real and not self._filled_real:
+                reals = [out[name] for _, name in self._cached_real]
+                total = sum(reals)
+                if total != total:
+                    ctl[SH_VALID] = 1
+                    return
+                outv = self._outv
+                for (vr, _), x in zip(self._cached_real, reals):
+                    outv[vr] = x
+                self._filled_real = True
         except (KeyError, TypeError):
             return
-        self._filled = out
-        self._ctl[SH_VALID] = 1
+        ctl[SH_VALID] = 1
+        if self._filled_real:
+            ctl[SH_VALID_REAL] = 1
 
     def _new_slave(self):
         s = self.cls(instance_name=self.instance_name, resources=self.resources,
@@ -469,7 +494,7 @@ class Instance:
         ctl = self._ctl
         if ctl[SH_PENDING]:
             self._sync()
-        ctl[SH_VALID] = 0  # marked current again below
+        ctl[SH_VALID] = ctl[SH_VALID_REAL] = 0  # marked current again below
         if self._state in _GET_STATES:
             try:
                 plan = self._plans.get((kind, vrb)) or self._plan(kind, vrb)
@@ -493,10 +518,7 @@ class Instance:
                 payload = packer(*vals)
                 out = s._out
                 if out is not None and ctl[SH_FAST]:
-                    if out is self._filled:
-                        ctl[SH_VALID] = 1
-                    else:
-                        self._fill(out)
+                    self._share_outputs(out, kind == "Real" and plain is not None)
                 if not self._msgs and not s.log_queue:
                     return header + payload
             except Exception:  # noqa: BLE001 - the slow path reports it

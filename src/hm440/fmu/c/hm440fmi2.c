@@ -292,12 +292,15 @@ typedef struct State State;
  * references qualify (inputs with their valid ranges, outputs that are not
  * evaluated live), when the fast path is on, and when the outputs here are
  * current; anything else goes to Python as before. */
-enum { SH_FAST, SH_VALID, SH_PENDING, SH_FEEDTHROUGH };
+enum { SH_FAST, SH_VALID, SH_PENDING, SH_FEEDTHROUGH, SH_VALID_REAL, SH_NCHANGED };
 typedef struct {
-    int32_t *ctl;               /* SH_*: fast path on, outputs current, inputs pending, feedthrough */
+    int32_t *ctl;               /* SH_*: fast path on, Integer/Boolean outputs current, inputs
+                                 * set since Python's last call, feedthrough, Real outputs
+                                 * current, number of inputs changed */
     int32_t *in_kind, *out_kind; /* per value reference: 1 Real, 2 Integer, 3 Boolean, 0 none */
     double *lo, *hi;            /* an input's valid range (a value outside goes to Python) */
     double *inv, *outv;         /* input and output values */
+    int32_t *changed, *mark;    /* the inputs changed (value references), each listed once */
     uint64_t n;                 /* value references 0 .. n-1 */
 } Shared;
 
@@ -448,7 +451,7 @@ static void reply_free(Reply *r)
 static void invalidate(Comp *c)
 {
     if (c->has_sh)
-        c->sh.ctl[SH_VALID] = 0;
+        c->sh.ctl[SH_VALID] = c->sh.ctl[SH_VALID_REAL] = 0;
 }
 
 /* A set served here: every value reference a shared input of this kind and
@@ -472,11 +475,15 @@ static int shared_set(Comp *c, int kind, const fmi2ValueReference vr[], size_t n
         if (s->inv[vr[i]] != x) {
             s->inv[vr[i]] = x;
             changed = 1;
+            if (!s->mark[vr[i]]) {
+                s->mark[vr[i]] = 1;
+                s->changed[s->ctl[SH_NCHANGED]++] = (int32_t)vr[i];
+            }
         }
     }
     s->ctl[SH_PENDING] = 1;
     if (changed && s->ctl[SH_FEEDTHROUGH])
-        s->ctl[SH_VALID] = 0;
+        s->ctl[SH_VALID] = s->ctl[SH_VALID_REAL] = 0;
     return 1;
 }
 
@@ -485,7 +492,7 @@ static int shared_set(Comp *c, int kind, const fmi2ValueReference vr[], size_t n
 static int shared_get(Comp *c, int kind, const fmi2ValueReference vr[], size_t nvr, void *out)
 {
     Shared *s = &c->sh;
-    if (!c->has_sh || !s->ctl[SH_FAST] || !s->ctl[SH_VALID])
+    if (!c->has_sh || !s->ctl[SH_FAST] || !s->ctl[kind == 1 ? SH_VALID_REAL : SH_VALID])
         return 0;
     for (size_t i = 0; i < nvr; i++)
         if (vr[i] >= s->n || s->out_kind[vr[i]] != kind)
@@ -648,14 +655,14 @@ static void own_resources(char *out, size_t n)
 }
 
 /* The shared memory's addresses from the Python part (the GIL held):
- * bytes of 8 little-endian uint64 (ctl, in_kind, out_kind, lo, hi, inv, outv,
- * n).  Without them every call goes to Python. */
+ * bytes of 10 little-endian uint64 (ctl, in_kind, out_kind, lo, hi, inv, outv,
+ * changed, mark, n).  Without them every call goes to Python. */
 static void attach_shared(Comp *c)
 {
     PyObject *r = py.CallMethod(c->inst, "shared", NULL);
     char *buf;
     Py_ssize_t len;
-    uint64_t a[8];
+    uint64_t a[10];
     if (r && py.BytesAsStringAndSize(r, &buf, &len) == 0 && len == (Py_ssize_t)sizeof a) {
         memcpy(a, buf, sizeof a);
         c->sh.ctl = (int32_t *)(uintptr_t)a[0];
@@ -665,7 +672,9 @@ static void attach_shared(Comp *c)
         c->sh.hi = (double *)(uintptr_t)a[4];
         c->sh.inv = (double *)(uintptr_t)a[5];
         c->sh.outv = (double *)(uintptr_t)a[6];
-        c->sh.n = a[7];
+        c->sh.changed = (int32_t *)(uintptr_t)a[7];
+        c->sh.mark = (int32_t *)(uintptr_t)a[8];
+        c->sh.n = a[9];
         c->has_sh = 1;
     } else
         py.ErrClear();
