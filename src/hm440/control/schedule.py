@@ -68,7 +68,8 @@ class SampledController:
     def decide(self, t: float, meas: dict, age: float = 0.0, state=None):
         saved = self._snapshot()
         try:
-            self._restore(saved if state is None else state)
+            if state is not None:
+                self._restore(state)
             cmd = self.step(t, meas, age)
             return cmd, self._snapshot()
         finally:
