@@ -42,6 +42,7 @@ from .slave import FmiError
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 _STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal")
 _HEADER = struct.Struct("<ii")
+_OK_EMPTY = _HEADER.pack(0, 0)
 _STATE_MAGIC = b"HM440-FMUSTATE-1\n"
 
 # FMI 2.0 co-simulation states and the calls each allows (section 4.2.4,
@@ -249,7 +250,7 @@ class Instance:
                 self._outk[vr] = code
                 cached.append((vr, name, code))
         self._fast_in = fast_in
-        conv = {1: float, 2: int, 3: bool}
+        conv = {1: None, 2: int, 3: bool}  # (a Real is a float already)
         self._in_of = {vr: (name, conv[code]) for vr, name, code in fast_in}
         self._cached_real = [(vr, name) for vr, name, c in cached if c == 1]
         self._cached_other = [(vr, name) for vr, name, c in cached if c != 1]
@@ -282,15 +283,18 @@ class Instance:
         if ctl[SH_PENDING]:
             ctl[SH_PENDING] = 0
             n = ctl[SH_NCHANGED]
+            if not n:
+                self.slave.store_inputs((), ())
+                return
+            ctl[SH_NCHANGED] = 0
+            inv, mark, chg, of = self._inv, self._mark, self._chg, self._in_of
             names, vals = [], []
-            if n:
-                ctl[SH_NCHANGED] = 0
-                inv, mark, of = self._inv, self._mark, self._in_of
-                for vr in self._chg[:n].tolist():
-                    mark[vr] = 0
-                    name, conv = of[vr]
-                    names.append(name)
-                    vals.append(conv(inv[vr]))
+            for i in range(n):
+                vr = chg[i]
+                mark[vr] = 0
+                name, conv = of[vr]
+                names.append(name)
+                vals.append(inv[vr] if conv is None else conv(inv[vr]))
             self.slave.store_inputs(names, vals)
 
     def _share_outputs(self, out, real):
@@ -398,6 +402,8 @@ class Instance:
         status = OK
         try:
             self.slave.fmi_step(t, h)
+            if not self._msgs and not self.slave.log_queue:
+                return _OK_EMPTY
         except FmiError as e:
             if e.model_failed:  # FMI 2.0: after fmi2Error, fmi2SetFMUstate or fmi2Reset
                 self.state = "error"
@@ -503,7 +509,7 @@ class Instance:
                 s = self.slave
                 if plain:  # outputs from the cached evaluation, one dict look-up each
                     if s._out is None:
-                        getters[0]()  # evaluates the outputs (None again if it failed)
+                        s._output(plain[0])  # evaluates the outputs (None again if it failed)
                     out = s._out
                     if out is not None:
                         vals = [out[n] for n in plain]
