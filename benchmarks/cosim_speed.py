@@ -12,7 +12,12 @@ initializing (the same for every stop time) drop out.
 * the real co-simulation (our master, Gauss-Seidel, recording every output)
   against the monolithic reference run;
 * our master against libcosim on the same SSP;
-* the transmission per step: generated kernels against the generic solver.
+* the transmission per step: generated kernels against the generic solver;
+* per second of simulated time (the runs report their progress each 1 s):
+  the fastest of the repeats for each second, reference and co-simulation,
+  and the median over the seconds of their ratio.  Noise on a shared
+  machine only adds time, and each second is compared with the same second
+  (the same physics: shifts, events), so this ratio is the steadiest.
 
 Run: hm440 build && python benchmarks/cosim_speed.py [stop_time] [repeats]
 No timing assertions anywhere: the tests check results, this prints speed.
@@ -20,6 +25,7 @@ No timing assertions anywhere: the tests check results, this prints speed.
 from __future__ import annotations
 
 import ctypes
+import math
 import pathlib
 import statistics
 import sys
@@ -162,9 +168,43 @@ class BareLoop:
         self.system.close()
 
 
-def master_run(ssp_path, stop, schedule="gauss-seidel"):
+def master_run(ssp_path, stop, schedule="gauss-seidel", progress=None):
     with System(ssp_path) as system, Master(system, schedule=schedule) as m:
-        m.run(stop_time=stop)
+        m.run(stop_time=stop, progress=progress)
+
+
+class Seconds:
+    """Wall time of each second of simulated time over a run, from the
+    runs' progress reports (the first second, with loading, dropped)."""
+
+    def __init__(self):
+        self.last = None
+        self.times = {}
+
+    def __call__(self, t, *_):
+        now = time.perf_counter()
+        k = int(round(t))
+        if self.last is not None and k >= 2:
+            self.times[k] = now - self.last
+        self.last = now
+
+
+def per_second(stop, repeats):
+    """{second: (fastest reference, fastest co-simulation)} over the
+    repeats (interleaved), microseconds per 1 ms step."""
+    best = {"ref": {}, "gs": {}}
+    ssp = pathlib.Path("build/HM440.ssp")
+    for _ in range(repeats):
+        for label in ("ref", "gs"):
+            sec = Seconds()
+            if label == "ref":
+                open_loop(stop_time=stop, progress=sec)
+            else:
+                master_run(ssp, stop, progress=sec)
+            for k, dt in sec.times.items():
+                best[label][k] = min(best[label].get(k, math.inf), dt * 1e3)
+    common = sorted(set(best["ref"]) & set(best["gs"]))
+    return {k: (best["ref"][k], best["gs"][k]) for k in common}
 
 
 def bare_run(ssp_path, stop):
@@ -252,6 +292,14 @@ def main():
           f"{per['libcosim'] / per['our master, GS']:.2f}  (target >= 3)")
     print(f"  transmission generic / kernels: "
           f"{per['transmission, generic'] / per['transmission, kernels']:.2f}  (target >= 1.8)")
+    secs = per_second(2 * stop, repeats)
+    ratios = sorted(g / r for r, g in secs.values())
+    print("per second of simulated time, fastest of the repeats (us per step), "
+          "reference / co-simulation (GS):")
+    print("  " + "  ".join(f"{k}s {r:.0f}/{g:.0f}" for k, (r, g) in secs.items()))
+    print(f"  co-simulation (GS) / reference, median over the seconds: "
+          f"{statistics.median(ratios):.2f} (range {ratios[0]:.2f}-{ratios[-1]:.2f}; "
+          "target <= 1.5)")
 
 
 if __name__ == "__main__":

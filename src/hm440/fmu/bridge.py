@@ -284,7 +284,7 @@ class Instance:
             ctl[SH_PENDING] = 0
             n = ctl[SH_NCHANGED]
             if not n:
-                self.slave.store_inputs((), ())
+                self.slave.store_changed((), ())
                 return
             ctl[SH_NCHANGED] = 0
             inv, mark, chg, of = self._inv, self._mark, self._chg, self._in_of
@@ -295,7 +295,7 @@ class Instance:
                 name, conv = of[vr]
                 names.append(name)
                 vals.append(inv[vr] if conv is None else conv(inv[vr]))
-            self.slave.store_inputs(names, vals)
+            self.slave.store_changed(names, vals)
 
     def _share_outputs(self, out, real):
         """The evaluated outputs ``out`` served from the shared values until

@@ -157,6 +157,21 @@ class Hm440Slave(Fmi2Slave):
             if self.feedthrough or self._phase != "run":
                 self._out = None
 
+    def store_changed(self, names, vals):
+        """Inputs set by the binary's shared values in the run phase (see
+        :mod:`hm440.fmu.bridge`): validated there, and ``names`` the ones
+        whose value changed (the others were set to the value they had).
+        The same effect as :meth:`store_inputs` without comparing again."""
+        self._u_time = self._t
+        self._u_dirty = True
+        if names:
+            u = self._u
+            for n, x in zip(names, vals):
+                u[n] = x
+            self._u_applied = False
+            if self.feedthrough:
+                self._out = None
+
     def _set_param(self, name, x):
         if self._phase == "run":
             self._bad[name] = f"{name}: a fixed parameter cannot change after initialization"
