@@ -141,14 +141,17 @@ class BareLoop:
                                  len(items), buf, copy))
         self.steps = [(f.dll.fmi2DoStep, f.component) for f in self.fmus.values()]
 
-    def run(self, stop, h=1e-3):
+    def run(self, stop, h=1e-3, progress=None):
         for f in self.fmus.values():
             f.setupExperiment(startTime=0.0)
             f.enterInitializationMode()
             f.exitInitializationMode()
         n = int(round(stop / h))
+        every = int(round(1.0 / h))
         for k in range(n):
             t = k * h
+            if progress is not None and k and k % every == 0:
+                progress(t)
             for fn, c, vr, nv, buf in self.get_ops:
                 fn(c, vr, nv, buf)
             for fn, c, vr, nv, buf, copy in self.set_ops:
@@ -189,28 +192,32 @@ class Seconds:
         self.last = now
 
 
-def per_second(stop, repeats):
-    """{second: (fastest reference, fastest co-simulation)} over the
-    repeats (interleaved), microseconds per 1 ms step."""
-    best = {"ref": {}, "gs": {}}
-    ssp = pathlib.Path("build/HM440.ssp")
+def per_second(runs, stop, repeats):
+    """{second: (fastest of runs[0], fastest of runs[1])} over the repeats
+    (interleaved), microseconds per 1 ms step; ``runs``: two functions of
+    (stop, progress)."""
+    best = ({}, {})
     for _ in range(repeats):
-        for label in ("ref", "gs"):
+        for i, run in enumerate(runs):
             sec = Seconds()
-            if label == "ref":
-                open_loop(stop_time=stop, progress=sec)
-            else:
-                master_run(ssp, stop, progress=sec)
+            run(stop, sec)
             for k, dt in sec.times.items():
-                best[label][k] = min(best[label].get(k, math.inf), dt * 1e3)
-    common = sorted(set(best["ref"]) & set(best["gs"]))
-    return {k: (best["ref"][k], best["gs"][k]) for k in common}
+                best[i][k] = min(best[i].get(k, math.inf), dt * 1e3)
+    return {k: (best[0][k], best[1][k]) for k in sorted(set(best[0]) & set(best[1]))}
 
 
-def bare_run(ssp_path, stop):
+def print_per_second(title, secs, target):
+    ratios = sorted(b / a for a, b in secs.values())
+    print(f"per second of simulated time, fastest of the repeats (us per step), {title}:")
+    print("  " + "  ".join(f"{k}s {a:.0f}/{b:.0f}" for k, (a, b) in secs.items()))
+    print(f"  ratio, median over the seconds: {statistics.median(ratios):.2f} "
+          f"(range {ratios[0]:.2f}-{ratios[-1]:.2f}; target {target})")
+
+
+def bare_run(ssp_path, stop, progress=None):
     loop = BareLoop(ssp_path)
     try:
-        loop.run(stop)
+        loop.run(stop, progress=progress)
     finally:
         loop.close()
 
@@ -292,14 +299,14 @@ def main():
           f"{per['libcosim'] / per['our master, GS']:.2f}  (target >= 3)")
     print(f"  transmission generic / kernels: "
           f"{per['transmission, generic'] / per['transmission, kernels']:.2f}  (target >= 1.8)")
-    secs = per_second(2 * stop, repeats)
-    ratios = sorted(g / r for r, g in secs.values())
-    print("per second of simulated time, fastest of the repeats (us per step), "
-          "reference / co-simulation (GS):")
-    print("  " + "  ".join(f"{k}s {r:.0f}/{g:.0f}" for k, (r, g) in secs.items()))
-    print(f"  co-simulation (GS) / reference, median over the seconds: "
-          f"{statistics.median(ratios):.2f} (range {ratios[0]:.2f}-{ratios[-1]:.2f}; "
-          "target <= 1.5)")
+    with tempfile.TemporaryDirectory(prefix="hm440-null-") as tmp:
+        null = build_null_ssp(pathlib.Path(tmp))
+        print_per_second("bare loop / our master, null FMUs", per_second(
+            [lambda T, p: bare_run(null, T, p), lambda T, p: master_run(null, T, progress=p)],
+            2 * stop, repeats), "<= 1.5")
+    print_per_second("reference / co-simulation (GS)", per_second(
+        [lambda T, p: open_loop(stop_time=T, progress=p), lambda T, p: master_run(ssp, T, progress=p)],
+        2 * stop, repeats), "<= 1.5")
 
 
 if __name__ == "__main__":
