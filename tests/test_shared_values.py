@@ -8,8 +8,13 @@ a change, lose the inputs of a restored FMU state) it does not."""
 import math
 
 import pytest
+from fmpy.fmi1 import FMICallException
+from test_fmus import Fmu
 
-from test_fmus import Fmu, fmus  # noqa: F401 - the session fixture
+
+@pytest.fixture(scope="module")
+def fmus(built):
+    return {n: str(built["fmus"] / f"{n}.fmu") for n in ("Engine",)}
 
 
 def _engine(fmus, name="a"):
@@ -55,7 +60,7 @@ def test_a_bad_value_in_step_complete_goes_to_python_and_is_refused(fmus, value,
     f = _engine(fmus)
     f.f.doStep(0.0, 1e-3)
     f.set(throttle=40.0)
-    with pytest.raises(Exception):
+    with pytest.raises(FMICallException):
         f.set(throttle=value)
     assert "throttle" in capfd.readouterr().out
     assert f.get("throttle") == 40.0

@@ -3,7 +3,6 @@ most ``h_max`` (1 ms), the mode decided at each step start, a failed step
 undone."""
 from __future__ import annotations
 
-
 from ..integrate import IntegrationError, all_finite, hybrid_step, substeps
 from ..physics import planetary as pl
 from ..physics.checks import finite
