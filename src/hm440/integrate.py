@@ -133,7 +133,7 @@ def hybrid_step(sys: HybridSystem, t: float, x: list, mode, h: float):
         if not all_finite(x1):
             raise IntegrationError(f"non-finite state at t = {t + rem:.6f} s")
         g1 = sys.guard_values(t + rem, x1, mode, tuple(g0)) if g0 else {}
-        crossed = [k for k, a in g0.items() if (b := g1[k]) == 0.0 or (a > 0.0) != (b > 0.0)]
+        crossed = [k for k, a in g0.items() if _crossed(a, g1[k])]
         if not crossed:
             sys.after_step(t_end, x1, mode)
             return x1, mode, events

@@ -74,8 +74,10 @@ _FMI_NAMES = {
 _ARRAY = {"Real": "d", "Integer": "i", "Boolean": "i"}
 _GET_STATES = ALLOWED["get"]
 _SET_STATES = ALLOWED["set"]
-#: type codes of the shared tables (0: not shared)
+#: type codes of the shared tables (0: not shared), and each type's value
+#: from the shared doubles
 _KCODE = {"Real": 1, "Integer": 2, "Boolean": 3}
+_CONV = (None, float, int, bool)
 #: the shared control flags (hm440fmi2.c SH_*): fast path on, Integer and
 #: Boolean outputs current, inputs set since the last call, feedthrough,
 #: Real outputs current, number of inputs changed
@@ -250,8 +252,9 @@ class Instance:
                 self._outk[vr] = code
                 cached.append((vr, name, code))
         self._fast_in = fast_in
-        conv = {1: None, 2: int, 3: bool}  # (a Real is a float already)
-        self._in_of = {vr: (name, conv[code]) for vr, name, code in fast_in}
+        # (a Real read from the shared doubles is a float already)
+        self._in_of = {vr: (name, None if code == 1 else _CONV[code])
+                       for vr, name, code in fast_in}
         self._cached_real = [(vr, name) for vr, name, c in cached if c == 1]
         self._cached_other = [(vr, name) for vr, name, c in cached if c != 1]
         self._filled = None
@@ -269,9 +272,8 @@ class Instance:
             return
         u = self.slave._u
         inv = self._inv
-        conv = (None, float, int, bool)
         for vr, name, code in self._fast_in:
-            x = conv[code](u[name])
+            x = _CONV[code](u[name])
             if type(u[name]) is not type(x):
                 u[name] = x
             inv[vr] = float(x)

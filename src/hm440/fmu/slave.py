@@ -144,32 +144,31 @@ class Hm440Slave(Fmi2Slave):
         """Store validated input values.  Outputs already evaluated at this
         point stay valid when every value is the one they were evaluated with
         (a master sets every input at every point; most do not change)."""
-        self._u_time = self._t
-        self._u_dirty = True
         u = self._u
         changed = False
         for n, x in zip(names, vals):
             if u[n] != x or type(u[n]) is not type(x):
                 u[n] = x
                 changed = True
-        if changed:
-            self._u_applied = False
-            if self.feedthrough or self._phase != "run":
-                self._out = None
+        self._stored(changed)
 
     def store_changed(self, names, vals):
         """Inputs set by the binary's shared values in the run phase (see
         :mod:`hm440.fmu.bridge`): validated there, and ``names`` the ones
         whose value changed (the others were set to the value they had).
         The same effect as :meth:`store_inputs` without comparing again."""
+        u = self._u
+        for n, x in zip(names, vals):
+            u[n] = x
+        self._stored(bool(names))
+
+    def _stored(self, changed: bool):
+        """Inputs were set now (``changed``: a value differs from before)."""
         self._u_time = self._t
         self._u_dirty = True
-        if names:
-            u = self._u
-            for n, x in zip(names, vals):
-                u[n] = x
+        if changed:
             self._u_applied = False
-            if self.feedthrough:
+            if self.feedthrough or self._phase != "run":
                 self._out = None
 
     def _set_param(self, name, x):
