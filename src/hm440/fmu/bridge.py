@@ -80,8 +80,16 @@ _KCODE = {"Real": 1, "Integer": 2, "Boolean": 3}
 _CONV = (None, float, int, bool)
 #: the shared control flags (hm440fmi2.c SH_*): fast path on, Integer and
 #: Boolean outputs current, inputs set since the last call, feedthrough,
-#: Real outputs current, number of inputs changed
-SH_FAST, SH_VALID, SH_PENDING, SH_FEEDTHROUGH, SH_VALID_REAL, SH_NCHANGED = range(6)
+#: Real outputs current, number of inputs changed, the step outputs current,
+#: the generation of the changed list (an input is listed once per generation)
+(SH_FAST, SH_VALID, SH_PENDING, SH_FEEDTHROUGH, SH_VALID_REAL, SH_NCHANGED,
+ SH_VALID_STEP, SH_GEN) = range(8)
+#: the changed-input marks count generations (one per read of the list) up
+#: to this, then start again from cleared marks
+_GEN_WRAP = 1 << 30
+#: output type code bits (hm440fmi2.c OUT_*): a step output (evaluated at the
+#: end of each step too), one that is current only as such (live otherwise)
+OUT_STEP, OUT_STEP_ONLY = 8, 16
 #: value references up to this are shared (ours are a few hundred)
 _SHARED_MAX_VR = 65535
 
@@ -194,10 +202,10 @@ class Instance:
         self._sh_n = n if n <= _SHARED_MAX_VR + 1 else 0
         bufs = [_buffer("i", self._sh_n), _buffer("i", self._sh_n)] + [
             _buffer("d", self._sh_n) for _ in range(4)] + [
-            _buffer("i", self._sh_n), _buffer("i", self._sh_n)]
+            _buffer("i", self._sh_n) for _ in range(3)] + [_buffer("d", self._sh_n)]
         self._sh_raw = [b[0] for b in bufs]
         (self._ink, self._outk, self._lo, self._hi, self._inv, self._outv, self._chg,
-         self._mark) = [b[1] for b in bufs]
+         self._mark, self._step_idx, self._stepv) = [b[1] for b in bufs]
         self._sh_addr = [ctl_addr] + [b[2] for b in bufs]
         self._share()
 
@@ -217,28 +225,31 @@ class Instance:
             self._ctl[SH_FAST] = 1
         else:
             self._ctl[SH_FAST] = 0
-        self._ctl[SH_VALID] = self._ctl[SH_VALID_REAL] = 0
+        self._ctl[SH_VALID] = self._ctl[SH_VALID_REAL] = self._ctl[SH_VALID_STEP] = 0
 
     def shared(self):
         """The shared memory for the C binary: addresses of the control flags,
         input and output type tables, input ranges, input and output values,
-        the list of changed inputs and its marks, and the number of value
-        references (10 little-endian uint64); empty (nothing shared) when the
-        value references are too many."""
+        the list of changed inputs and its marks, the step outputs' indices
+        and values, and the number of value references (12 little-endian
+        uint64); empty (nothing shared) when the value references are too
+        many."""
         if not self._sh_n:
             return b""
-        return struct.pack("<10Q", *self._sh_addr, self._sh_n)
+        return struct.pack("<12Q", *self._sh_addr, self._sh_n)
 
     def _share(self):
         """The shared tables of this slave's variables: inputs with the
         ranges every valid value lies within, outputs that are not evaluated
         live; the feedthrough flag."""
+        self._step_vr = []
         if not self._sh_n:
             return
         s = self.slave
         for i in range(self._sh_n):
             self._ink[i] = self._outk[i] = 0
-        fast_in, cached = [], []
+        fast_in, cached, step = [], [], []
+        step_names = set(s.step_outputs())
         for vr, (kind, name, caus, _) in sorted(self.vars.items()):
             code = _KCODE.get(kind)
             if code is None:
@@ -248,22 +259,33 @@ class Instance:
                 self._ink[vr] = code
                 self._lo[vr], self._hi[vr] = float(lo), float(hi)
                 fast_in.append((vr, name, code))
-            elif caus == "output" and name not in s._live:
-                self._outk[vr] = code
-                cached.append((vr, name, code))
+            elif caus == "output":
+                live = name in s._live
+                if not live:
+                    cached.append((vr, name, code))
+                if name in step_names:
+                    step.append((vr, name, code))
+                    code |= OUT_STEP_ONLY if live else OUT_STEP
+                if not live or name in step_names:
+                    self._outk[vr] = code
         self._fast_in = fast_in
+        self._step_vr = [vr for vr, _, _ in step]
+        self._step_names = [name for _, name, _ in step]
+        for j, vr in enumerate(self._step_vr):
+            self._step_idx[vr] = j
+        self._step_n = len(step)
+        self._name_of = {vr: name for vr, name, _ in fast_in}
         # (a Real read from the shared doubles is a float already)
-        self._in_of = {vr: (name, None if code == 1 else _CONV[code])
-                       for vr, name, code in fast_in}
+        self._conv_of = {vr: _CONV[code] for vr, _, code in fast_in if code != 1}
         self._cached_real = [(vr, name) for vr, name, c in cached if c == 1]
         self._cached_other = [(vr, name) for vr, name, c in cached if c != 1]
         self._filled = None
         self._filled_real = False
         ctl = self._ctl
         ctl[SH_FEEDTHROUGH] = 1 if s.feedthrough else 0
-        for i in range(ctl[SH_NCHANGED]):
-            self._mark[self._chg[i]] = 0
+        self._clear_marks()
         ctl[SH_PENDING] = ctl[SH_NCHANGED] = ctl[SH_VALID] = ctl[SH_VALID_REAL] = 0
+        ctl[SH_VALID_STEP] = 0
         self._push_inputs()
 
     def _push_inputs(self):
@@ -278,9 +300,20 @@ class Instance:
                 u[name] = x
             inv[vr] = float(x)
 
+    def _clear_marks(self):
+        """No input listed as changed; the next generation of the list is 1
+        (a mark is the generation in which its input was last listed)."""
+        mark = self._mark
+        for i in range(self._sh_n):
+            mark[i] = 0
+        self._ctl[SH_GEN] = 1
+
     def _sync(self):
         """The inputs the C side stored since the last call into the slave
-        (those that changed; a set of unchanged values still counts as set)."""
+        (those that changed; a set of unchanged values still counts as set).
+        The list is read without a loop in Python: value references to names
+        and values by ``map``, a type converted only where an Integer or
+        Boolean input changed."""
         ctl = self._ctl
         if ctl[SH_PENDING]:
             ctl[SH_PENDING] = 0
@@ -289,14 +322,16 @@ class Instance:
                 self.slave.store_changed((), ())
                 return
             ctl[SH_NCHANGED] = 0
-            inv, mark, chg, of = self._inv, self._mark, self._chg, self._in_of
-            names, vals = [], []
-            for i in range(n):
-                vr = chg[i]
-                mark[vr] = 0
-                name, conv = of[vr]
-                names.append(name)
-                vals.append(inv[vr] if conv is None else conv(inv[vr]))
+            if ctl[SH_GEN] + 1 >= _GEN_WRAP:
+                self._clear_marks()
+            else:
+                ctl[SH_GEN] += 1  # the marks of this list are stale from now
+            vrs = self._chg[:n].tolist()
+            names = list(map(self._name_of.__getitem__, vrs))
+            vals = list(map(self._inv.__getitem__, vrs))
+            conv = self._conv_of
+            if conv and not conv.keys().isdisjoint(vrs):
+                vals = [conv[vr](x) if vr in conv else x for vr, x in zip(vrs, vals)]
             self.slave.store_changed(names, vals)
 
     def _share_outputs(self, out, real):
@@ -328,6 +363,20 @@ class Instance:
         ctl[SH_VALID] = 1
         if self._filled_real:
             ctl[SH_VALID_REAL] = 1
+
+    def _share_step(self):
+        """After a step: the step outputs (they depend on no input) evaluated
+        and served from the shared values until anything but a get or a set
+        enters Python; none when one cannot be evaluated or is NaN (a get
+        reports it)."""
+        vals = self.slave.step_values(self._step_names)
+        if vals is None:
+            return
+        total = sum(vals)  # (Integers and Booleans are never NaN)
+        if total != total:
+            return
+        self._stepv[:self._step_n] = array("d", vals)
+        self._ctl[SH_VALID_STEP] = 1
 
     def _new_slave(self):
         s = self.cls(instance_name=self.instance_name, resources=self.resources,
@@ -404,6 +453,8 @@ class Instance:
         status = OK
         try:
             self.slave.fmi_step(t, h)
+            if self._step_vr:
+                self._share_step()
             if not self._msgs and not self.slave.log_queue:
                 return _OK_EMPTY
         except FmiError as e:

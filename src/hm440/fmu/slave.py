@@ -157,9 +157,7 @@ class Hm440Slave(Fmi2Slave):
         :mod:`hm440.fmu.bridge`): validated there, and ``names`` the ones
         whose value changed (the others were set to the value they had).
         The same effect as :meth:`store_inputs` without comparing again."""
-        u = self._u
-        for n, x in zip(names, vals):
-            u[n] = x
+        self._u.update(zip(names, vals))
         self._stored(bool(names))
 
     def _stored(self, changed: bool):
@@ -243,6 +241,31 @@ class Hm440Slave(Fmi2Slave):
             else:
                 vals.append(out[n])
         return vals
+
+    def step_outputs(self):
+        """The outputs that depend on no input (no declared dependency): in
+        an FMU without feedthrough every one not evaluated live, in one with
+        feedthrough the live ones.  Their values do not change until the next
+        step, whatever is set: :meth:`step_values` evaluates them at the end of
+        a step."""
+        outs = [v.name for v in self._vars.values() if v.causality == "output" and not v.depends]
+        if self.feedthrough:
+            return [n for n in outs if n in self._live]
+        return [n for n in outs if n not in self._live]
+
+    def step_values(self, names):
+        """The values of the step outputs ``names`` (see :meth:`step_outputs`)
+        at the end of a step, as a get would read them; None, and nothing
+        logged, when the model cannot evaluate them (a get then reports it)."""
+        m, u = self._model, self._u
+        try:
+            if self.feedthrough:  # the live ones
+                return [self.live_output(m, n, u) for n in names]
+            if self._out is None:  # with the held inputs (no feedthrough)
+                self._out = self.read_outputs(m, u)
+            return list(map(self._out.__getitem__, names))
+        except (ValueError, ArithmeticError):
+            return None
 
     # -- FMI calls ---------------------------------------------------------
     def _input_age(self) -> float:

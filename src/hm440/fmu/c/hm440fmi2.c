@@ -292,15 +292,27 @@ typedef struct State State;
  * references qualify (inputs with their valid ranges, outputs that are not
  * evaluated live), when the fast path is on, and when the outputs here are
  * current; anything else goes to Python as before. */
-enum { SH_FAST, SH_VALID, SH_PENDING, SH_FEEDTHROUGH, SH_VALID_REAL, SH_NCHANGED };
+enum { SH_FAST, SH_VALID, SH_PENDING, SH_FEEDTHROUGH, SH_VALID_REAL, SH_NCHANGED,
+       SH_VALID_STEP, SH_GEN };
+/* out_kind bits besides the type: OUT_STEP an output evaluated at the end of
+ * fmi2DoStep as well (it depends on no input: current under SH_VALID_STEP
+ * too), OUT_STEP_ONLY one current only under SH_VALID_STEP (evaluated live in
+ * Python otherwise) */
+enum { OUT_TYPE = 7, OUT_STEP = 8, OUT_STEP_ONLY = 16 };
 typedef struct {
     int32_t *ctl;               /* SH_*: fast path on, Integer/Boolean outputs current, inputs
                                  * set since Python's last call, feedthrough, Real outputs
-                                 * current, number of inputs changed */
-    int32_t *in_kind, *out_kind; /* per value reference: 1 Real, 2 Integer, 3 Boolean, 0 none */
+                                 * current, number of inputs changed, the outputs evaluated
+                                 * at the end of the last step current, the generation of
+                                 * the changed list */
+    int32_t *in_kind, *out_kind; /* per value reference: 1 Real, 2 Integer, 3 Boolean, 0 none
+                                  * (out_kind: | OUT_STEP, OUT_STEP_ONLY) */
     double *lo, *hi;            /* an input's valid range (a value outside goes to Python) */
     double *inv, *outv;         /* input and output values */
-    int32_t *changed, *mark;    /* the inputs changed (value references), each listed once */
+    int32_t *changed, *mark;    /* the inputs changed (value references), each listed once:
+                                 * mark the generation it was last listed in */
+    int32_t *step_idx;          /* a step output's index in stepv */
+    double *stepv;              /* the step outputs' values (current under SH_VALID_STEP) */
     uint64_t n;                 /* value references 0 .. n-1 */
 } Shared;
 
@@ -451,7 +463,7 @@ static void reply_free(Reply *r)
 static void invalidate(Comp *c)
 {
     if (c->has_sh)
-        c->sh.ctl[SH_VALID] = c->sh.ctl[SH_VALID_REAL] = 0;
+        c->sh.ctl[SH_VALID] = c->sh.ctl[SH_VALID_REAL] = c->sh.ctl[SH_VALID_STEP] = 0;
 }
 
 /* A set served here: every value reference a shared input of this kind and
@@ -475,8 +487,8 @@ static int shared_set(Comp *c, int kind, const fmi2ValueReference vr[], size_t n
         if (s->inv[vr[i]] != x) {
             s->inv[vr[i]] = x;
             changed = 1;
-            if (!s->mark[vr[i]]) {
-                s->mark[vr[i]] = 1;
+            if (s->mark[vr[i]] != s->ctl[SH_GEN]) {
+                s->mark[vr[i]] = s->ctl[SH_GEN];
                 s->changed[s->ctl[SH_NCHANGED]++] = (int32_t)vr[i];
             }
         }
@@ -487,18 +499,27 @@ static int shared_set(Comp *c, int kind, const fmi2ValueReference vr[], size_t n
     return 1;
 }
 
-/* A get served here: the outputs current and every value reference a shared
- * output of this kind, else 0. */
+/* A get served here: every value reference a shared output of this kind,
+ * each current (all evaluated outputs, or the step's), else 0. */
 static int shared_get(Comp *c, int kind, const fmi2ValueReference vr[], size_t nvr, void *out)
 {
     Shared *s = &c->sh;
-    if (!c->has_sh || !s->ctl[SH_FAST] || !s->ctl[kind == 1 ? SH_VALID_REAL : SH_VALID])
+    if (!c->has_sh || !s->ctl[SH_FAST])
         return 0;
-    for (size_t i = 0; i < nvr; i++)
-        if (vr[i] >= s->n || s->out_kind[vr[i]] != kind)
-            return 0;
+    int all = s->ctl[kind == 1 ? SH_VALID_REAL : SH_VALID], step = s->ctl[SH_VALID_STEP];
+    if (!all && !step)
+        return 0;
     for (size_t i = 0; i < nvr; i++) {
-        double x = s->outv[vr[i]];
+        if (vr[i] >= s->n)
+            return 0;
+        int k = s->out_kind[vr[i]];
+        if ((k & OUT_TYPE) != kind || !((k & OUT_STEP_ONLY) ? step : all || (step && (k & OUT_STEP))))
+            return 0;
+    }
+    for (size_t i = 0; i < nvr; i++) {
+        int k = s->out_kind[vr[i]];
+        double x = step && (k & (OUT_STEP | OUT_STEP_ONLY)) ? s->stepv[s->step_idx[vr[i]]]
+                                                            : s->outv[vr[i]];
         if (kind == 1)
             ((fmi2Real *)out)[i] = x;
         else if (kind == 2)
@@ -655,14 +676,14 @@ static void own_resources(char *out, size_t n)
 }
 
 /* The shared memory's addresses from the Python part (the GIL held):
- * bytes of 10 little-endian uint64 (ctl, in_kind, out_kind, lo, hi, inv, outv,
- * changed, mark, n).  Without them every call goes to Python. */
+ * bytes of 12 little-endian uint64 (ctl, in_kind, out_kind, lo, hi, inv, outv,
+ * changed, mark, step_idx, stepv, n).  Without them every call goes to Python. */
 static void attach_shared(Comp *c)
 {
     PyObject *r = py.CallMethod(c->inst, "shared", NULL);
     char *buf;
     Py_ssize_t len;
-    uint64_t a[10];
+    uint64_t a[12];
     if (r && py.BytesAsStringAndSize(r, &buf, &len) == 0 && len == (Py_ssize_t)sizeof a) {
         memcpy(a, buf, sizeof a);
         c->sh.ctl = (int32_t *)(uintptr_t)a[0];
@@ -674,7 +695,9 @@ static void attach_shared(Comp *c)
         c->sh.outv = (double *)(uintptr_t)a[6];
         c->sh.changed = (int32_t *)(uintptr_t)a[7];
         c->sh.mark = (int32_t *)(uintptr_t)a[8];
-        c->sh.n = a[9];
+        c->sh.step_idx = (int32_t *)(uintptr_t)a[9];
+        c->sh.stepv = (double *)(uintptr_t)a[10];
+        c->sh.n = a[11];
         c->has_sh = 1;
     } else
         py.ErrClear();
