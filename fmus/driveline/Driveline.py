@@ -11,10 +11,11 @@ class Driveline(_slave.Hm440Slave):
     """HM440 driveline: vehicle inertia m r^2 and road load, driven by the shaft torque."""
 
     fmu_name = "Driveline"
-    #: the speeds are the state's: a Gauss-Seidel master reads them before it
-    #: sets the shaft torque, and reading them alone spares evaluating every
-    #: output twice per step
-    live_outputs = ("wheel_speed", "vehicle_speed", "vehicle_speed_mph")
+    #: the speeds and works are the state's: a Gauss-Seidel master reads them
+    #: before it sets the shaft torque, and reading them alone spares
+    #: evaluating every output twice per step
+    live_outputs = ("wheel_speed", "vehicle_speed", "vehicle_speed_mph", "load_work",
+                    "shaft_work")
 
     def make_model(self, params, p):
         return _models.DrivelineModel(params, w_V0=p["initial_wheel_speed"])
@@ -26,4 +27,4 @@ class Driveline(_slave.Hm440Slave):
         return m.outputs()
 
     def live_output(self, m, name, u):
-        return m.speed_output(name)
+        return m.state_output(name)

@@ -505,8 +505,9 @@ class Master:
         """The batches of one communication point (cached per schedule and
         recorded outputs).  Jacobi: every get, then every set.  Gauss-Seidel:
         in rounds along the feedthrough dependencies: the outputs (connected
-        or recorded; recorded-only ones once their FMU's inputs are set)
-        whose inputs are all set, then the inputs whose sources are read,
+        or recorded; recorded-only ones once their FMU's inputs are set, or
+        with its first outputs when they depend on no input) whose inputs
+        are all set, then the inputs whose sources are read,
         until all are exchanged; inputs that no output depends on are set
         last, together."""
         key = (self.schedule, record)
@@ -533,9 +534,14 @@ class Master:
             inputs_of = {}
             for k, _ in sets:
                 inputs_of.setdefault(k[0], set()).add(k)
+            # (one that depends on no input is read with its FMU's first
+            # outputs: the same value at any time of the point)
+            first = {g[0] for g in connected if not deps.get(g)}
             for g in gets:
                 if g not in connected:
-                    deps[g] = inputs_of.get(g[0], set())
+                    own = deps.get(g)
+                    deps[g] = set() if own is not None and not own and g[0] in first \
+                        else inputs_of.get(g[0], set())
             done_get, done_set, plan = set(), set(), []
             while len(done_get) < len(gets) or len(done_set) < len(sets):
                 ready_g = [g for g in gets if g not in done_get and deps.get(g, set()) <= done_set]

@@ -71,12 +71,17 @@ class DrivelineModel(Hybrid):
         x[0] = 0.0  # the car comes to rest; static road load from here on
         return x, self.phys.is_stuck(0.0, self.shaft_torque(t), self.brake)
 
-    def speed_output(self, name: str) -> float:
-        """wheel_speed, vehicle_speed or vehicle_speed_mph now: the state's,
-        as :meth:`outputs` gives them (no evaluation of the rest)."""
+    def state_output(self, name: str) -> float:
+        """wheel_speed, vehicle_speed, vehicle_speed_mph, load_work or
+        shaft_work now: the state's, as :meth:`outputs` gives them (no
+        evaluation of the rest)."""
         w_V = self.x[0]
         if name == "wheel_speed":
             return w_V
+        if name == "load_work":
+            return self.x[1]
+        if name == "shaft_work":
+            return self.x[2]
         r = self.params.driveline.tire_radius
         return w_V * r if name == "vehicle_speed" else w_V * r / MPH
 
