@@ -37,11 +37,18 @@ class Engine(_slave.Hm440Slave):
         return (m.t, u["engine_speed"], u["spark_advance"], u["air_fuel_ratio"], u["start"],
                 m.x[0], len(m.hist_t), m.hist_t[-1] if m.hist_t else None)
 
-    def live_output(self, m, name, u):
+    def _limits_now(self, m, u):
         key = self._key(m, u)
         if getattr(self, "_limits_key", None) != key:
             self._limits_key = key
             self._limits = m.limits_at(u["engine_speed"], u["spark_advance"],
                                        u["air_fuel_ratio"], u["start"])
-        lo, hi = self._limits
+        return self._limits
+
+    def live_output(self, m, name, u):
+        lo, hi = self._limits_now(m, u)
         return hi if name == "torque_max" else lo
+
+    def live_output_list(self, m, names, u):
+        lo, hi = self._limits_now(m, u)
+        return [hi if n == "torque_max" else lo for n in names]

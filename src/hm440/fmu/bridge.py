@@ -516,7 +516,8 @@ class Instance:
         output names when all are plain outputs, packer, the OK header of a
         get's reply, and for a set of inputs only: (lo, hi) bounds that every
         valid value lies within (0, 1 for Booleans: other values go the slow
-        way), and the names)."""
+        way), the names, the names when they are outputs not all plain, and
+        the names when all are live outputs)."""
         key = (kind, vrb)
         plan = self._plans.get(key)
         if plan is None:
@@ -525,6 +526,7 @@ class Instance:
             names = [v[1] for v in found]
             outputs = all(v[2] == "output" for v in found)
             plain = outputs and all(v[1] not in self.slave._live for v in found)
+            live = outputs and all(v[1] in self.slave._live for v in found)
             fmt = _ARRAY.get(kind)
             packed = struct.Struct(f"<{len(found)}{fmt}") if fmt else None
             bounds = None
@@ -533,7 +535,7 @@ class Instance:
             plan = (found, getters, names if plain else None,
                     packed.pack if packed else None,
                     _HEADER.pack(OK, packed.size if packed else 0), bounds, names,
-                    names if outputs and not plain else None)
+                    names if outputs and not plain else None, names if live else None)
             if len(self._plans) < 4096:
                 self._plans[key] = plan
         return plan
@@ -557,7 +559,7 @@ class Instance:
         if self._state in _GET_STATES:
             try:
                 plan = self._plans.get((kind, vrb)) or self._plan(kind, vrb)
-                _, getters, plain, packer, header, _, _, mixed = plan
+                _, getters, plain, packer, header, _, _, mixed, live = plan
                 vals = None
                 s = self.slave
                 if plain:  # outputs from the cached evaluation, one dict look-up each
@@ -566,6 +568,8 @@ class Instance:
                     out = s._out
                     if out is not None:
                         vals = [out[n] for n in plain]
+                elif live and s._phase == "run":  # live outputs only (an error: one by one)
+                    vals = s.live_values(live)
                 elif mixed:  # outputs, some live: those each, the rest from one evaluation
                     vals = s.output_values(mixed)
                 if vals is None:

@@ -242,6 +242,12 @@ class Hm440Slave(Fmi2Slave):
                 vals.append(out[n])
         return vals
 
+    def live_values(self, names) -> list:
+        """The live outputs ``names`` in the run phase, as :meth:`_output`
+        gives each; an error raises (the caller then reads them one by one,
+        each reporting)."""
+        return self.live_output_list(self._ensure_model(), names, self._u)
+
     def step_outputs(self):
         """The outputs that depend on no input (no declared dependency): in
         an FMU without feedthrough every one not evaluated live, in one with
@@ -260,7 +266,7 @@ class Hm440Slave(Fmi2Slave):
         m, u = self._model, self._u
         try:
             if self.feedthrough:  # the live ones
-                return [self.live_output(m, n, u) for n in names]
+                return self.live_output_list(m, names, u)
             if self._out is None:  # with the held inputs (no feedthrough)
                 self._out = self.read_outputs(m, u)
             return list(map(self._out.__getitem__, names))
@@ -396,3 +402,8 @@ class Hm440Slave(Fmi2Slave):
 
     def live_output(self, model, name, u):
         raise NotImplementedError
+
+    def live_output_list(self, model, names, u) -> list:
+        """:meth:`live_output` of each of ``names`` (an FMU may evaluate
+        what they share once)."""
+        return [self.live_output(model, n, u) for n in names]
