@@ -200,6 +200,22 @@ def test_batched_exchange_equals_one_call_per_value(built, pkg, schedule, stop):
     assert n_calls <= (16 if schedule == "jacobi" else 30), n_calls
 
 
+@pytest.mark.parametrize("pkg,schedule,stop", [
+    ("HM440.ssp", "gauss-seidel", 6.6), ("ClosedLoop12.ssp", "jacobi", 7.6),
+    ("ClosedLoopUpshifts.ssp", "gauss-seidel", 7.6)])
+def test_a_step_in_one_call_equals_the_python_exchange(built, pkg, schedule, stop):
+    """A whole communication point run by the binary's hm440_batch (the
+    exchange, the record and every fmi2DoStep in one ctypes call) gives the
+    rows of the generated Python exchange to the last bit, over a shift."""
+    rows = {}
+    for native in (True, False):
+        with System(built[pkg]) as system, \
+                Master(system, schedule=schedule, native=native) as m:
+            assert m._runner() is not None  # our binaries export it
+            rows[native] = m.run(stop_time=stop)[1]
+    assert len(rows[True]) > 100 and rows[True] == rows[False]
+
+
 def test_the_master_owns_its_instances(built):
     """A Master is a context manager that leaves nothing behind: after the
     block its extracted FMUs are gone and its instances freed; a second run
@@ -220,8 +236,9 @@ def test_the_master_owns_its_instances(built):
     assert not root.exists()
 
 
+@pytest.mark.parametrize("native", [True, False])
 @pytest.mark.parametrize("value,call", [(1e9, "fmi2DoStep"), (float("nan"), "fmi2SetReal")])
-def test_a_failed_run_leaves_nothing_behind(built, value, call):
+def test_a_failed_run_leaves_nothing_behind(built, value, call, native):
     """An FMU error during a run -- an initial shaft torque of 1e9 N.m makes
     the Transmission's first step leave the physical range; a NaN is refused
     at fmi2SetReal -- raises MasterError naming the FMU and the call (not
@@ -229,7 +246,7 @@ def test_a_failed_run_leaves_nothing_behind(built, value, call):
     the block frees every instance and removes every extracted folder."""
     key = "transmission.initial_shaft_torque"
     with System(built["ClosedLoop12.ssp"]) as s:
-        with Master(s, overrides={key: value}) as m:
+        with Master(s, overrides={key: value}, native=native) as m:
             dirs = list(m._dirs)
             with pytest.raises(MasterError, match=f"transmission: {call}"):
                 m.run(stop_time=7.0)

@@ -18,7 +18,12 @@
   per FMU, type and round of the feedthrough order, value-reference and value
   arrays built once, the whole communication point one generated function on
   raw ctypes pointers, the record taken from the values fetched.  Results
-  equal one call per value (``batched=False``) to the last bit (tested).
+  equal one call per value (``batched=False``) to the last bit (tested);
+* runs each step in one ctypes call when an FMU's binary exports
+  ``hm440_batch`` (ours do; ``native=True``, the default): the exchange, the
+  record and every fmi2DoStep of the point as one list of operations that
+  the binary carries out in C (the same calls in the same order, on the same
+  buffers: the same results to the last bit, tested).
 """
 from __future__ import annotations
 
@@ -213,6 +218,14 @@ class System:
 
 
 _CTYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}
+#: hm440_batch's operations (fmu/c/hm440fmi2.c HB_*)
+_HB_GET, _HB_SET, _HB_STEP, _HB_COPY8, _HB_COPY4, _HB_INT2DBL, _HB_TIME = range(7)
+
+
+class _HBOp(ctypes.Structure):
+    _fields_ = [("op", ctypes.c_int32), ("pad", ctypes.c_int32), ("fn", ctypes.c_void_p),
+                ("comp", ctypes.c_void_p), ("vr", ctypes.c_void_p), ("n", ctypes.c_size_t),
+                ("a", ctypes.c_void_p), ("b", ctypes.c_void_p)]
 _PY = {"Real": float, "Integer": int, "Boolean": bool}
 
 
@@ -289,7 +302,7 @@ class Master:
 
     def __init__(self, system: System, step_size: float | None = None,
                  schedule: str = "gauss-seidel", logging: bool = False, overrides=None,
-                 batched: bool = True):
+                 batched: bool = True, native: bool = True):
         if schedule not in ("gauss-seidel", "jacobi"):
             raise MasterError(f"unknown schedule {schedule!r}")
         self.sys = system
@@ -304,6 +317,9 @@ class Master:
         #: (False: one call per value, the plain reading of the schedule; same
         #: results to the last bit, tested)
         self.batched = batched
+        #: run each step through a binary's hm440_batch when one exports it
+        #: (only with batched; the generated Python exchange otherwise)
+        self.native = native
         self._plans = {}
         self.fmus = {}
         self.md = {}
@@ -593,6 +609,84 @@ class Master:
         exec(compile("\n".join(lines) + "\n", "<hm440 master exchange>", "exec"), ns)
         return ns["exchange"]
 
+    def _runner(self):
+        """hm440_batch of the first FMU binary that exports it, or None."""
+        for f in self.fmus.values():
+            try:
+                fn = f.dll.hm440_batch
+            except AttributeError:
+                continue
+            fn.restype = ctypes.c_int
+            fn.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_double, ctypes.c_double,
+                           ctypes.POINTER(ctypes.c_int32)]
+            return fn
+        return None
+
+    def _native(self, plan, record, runner):
+        """One communication point as operations for ``hm440_batch`` (see
+        fmu/c/hm440fmi2.c): the plan's calls in order, each set's values
+        copied from the buffer of the get that fetched them, the row
+        [t, outputs...] written into a double array, then every fmi2DoStep.
+        Returns ``point(t, step)``: the row as a list (the steps taken when
+        ``step``); a failed call raises as the Python exchange does (a row
+        whose exchange completed is passed to ``emit_failed`` first).  None
+        when a batch is not numeric."""
+        if any(b.typ not in _CTYPES for b in plan):
+            return None
+        ops, labels, where = [], [], {}
+        size = {"Real": 8, "Integer": 4, "Boolean": 4}
+
+        def addr(buf, i, typ):
+            return ctypes.addressof(buf) + i * size[typ]
+
+        for k, b in enumerate(plan):
+            kind = f"fmi2{b.kind.capitalize()}{b.typ}"
+            fn = ctypes.cast(b.f.dll[kind], ctypes.c_void_p).value
+            if b.kind == "set":
+                for i, src in enumerate(b.sources):
+                    j, m = where[src]
+                    ops.append((_HB_COPY8 if b.typ == "Real" else _HB_COPY4, None, None, None,
+                                0, addr(b.buf, i, b.typ), addr(plan[j].buf, m, b.typ)))
+                    labels.append(None)
+            ops.append((_HB_GET if b.kind == "get" else _HB_SET, fn, b.cf, ctypes.addressof(b.vr),
+                        b.n, ctypes.addressof(b.buf), None))
+            labels.append((b.comp, kind))
+            if b.kind == "get":
+                for i, key in enumerate(b.keys):
+                    where[key] = (k, i)
+        row = (ctypes.c_double * (len(record) + 1))()
+        ops.append((_HB_TIME, None, None, None, 0, ctypes.addressof(row), None))
+        labels.append(None)
+        for c, key in enumerate(record, start=1):
+            j, m = where[key]
+            typ = plan[j].typ
+            ops.append((_HB_COPY8 if typ == "Real" else _HB_INT2DBL, None, None, None, 0,
+                        addr(row, c, "Real"), addr(plan[j].buf, m, typ)))
+            labels.append(None)
+        n_point = len(ops)
+        for comp, f in self.fmus.items():
+            ops.append((_HB_STEP, ctypes.cast(f.dll.fmi2DoStep, ctypes.c_void_p).value,
+                        f.component, None, 0, None, None))
+            labels.append((comp, "fmi2DoStep"))
+        arr = (_HBOp * len(ops))(*[_HBOp(op, 0, fn, cf, vr, n, a, b_)
+                                  for op, fn, cf, vr, n, a, b_ in ops])
+        st = ctypes.c_int32()
+        keep = (plan, row, arr)  # the buffers the operations point into
+
+        def point(t, step, emit_failed=None):
+            i = runner(arr, len(ops) if step else n_point, t, self.h, ctypes.byref(st))
+            if i < 0:
+                return row[:]
+            comp, call = labels[i]
+            if i >= n_point:  # a step failed: the point's row is complete
+                if emit_failed is not None:
+                    emit_failed(row[:])
+                self._failed(comp, f"{call} at t = {t:.6f} s", st.value)
+            self._failed(comp, call, st.value)
+
+        point.keep = keep
+        return point
+
     def _run_plan(self, record) -> dict:
         values = {}
         for batch in self._plan(record):
@@ -676,12 +770,26 @@ class Master:
                 self._call(comp, "fmi2ExitInitializationMode", f.exitInitializationMode)
             next_report = 1.0
             keys = tuple((c, v.name) for c, v in outputs) if record else ()
-            exchange = None
+            exchange = point = None
             if self.batched:
-                exchange = self._link(self._plan(keys), keys)
+                runner = self._runner() if self.native else None
+                if runner is not None:
+                    point = self._native(self._plan(keys), keys, runner)
+                if point is None:
+                    exchange = self._link(self._plan(keys), keys)
             steps = [(comp, f.dll.fmi2DoStep, f.component) for comp, f in self.fmus.items()]
             h = self.h
-            for k in range(n + 1):
+            failed_row = emit if record else None
+            for k in range(n + 1 if point is not None else 0):
+                # the whole point (exchange, record, steps) in one call
+                t = t0 + k * h
+                row = point(t, k < n, failed_row)
+                if record:
+                    emit(row)
+                if progress and k < n and t - t0 >= next_report:
+                    progress(t, n, k)
+                    next_report += 1.0
+            for k in range(n + 1 if point is None else 0):
                 t = t0 + k * h
                 if exchange is not None:
                     row = exchange(t)

@@ -1351,3 +1351,67 @@ FMI2_Export fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind
     (void)s, (void)v;
     return unsupported(c, "fmi2GetStringStatus", "steps are synchronous");
 }
+
+/* ---- a communication point in one call (for a master; not part of FMI) ------
+ * hm440_batch runs a list of operations in order: FMI calls through the
+ * function pointers given (of any FMU: this binary's or another's) and
+ * copies of single values between the callers' buffers.  A master that
+ * finds this symbol can make one call per step instead of one ctypes call
+ * per FMI call (hm440.cosim.master).  It stops at the first call whose status
+ * is fmi2Error or worse: returns its index and the status in *status; -1
+ * when every call returned fmi2OK or fmi2Warning. */
+typedef struct {
+    int32_t op;  /* HB_* */
+    int32_t pad;
+    void *fn;    /* HB_GET, HB_SET: fmi2Get/Set<Type>; HB_STEP: fmi2DoStep */
+    void *comp;  /* its fmi2Component */
+    const fmi2ValueReference *vr;
+    size_t n;
+    void *a;     /* GET/SET: the values; COPY, INT2DBL, TIME: the destination */
+    const void *b; /* COPY, INT2DBL: the source */
+} HBOp;
+enum { HB_GET, HB_SET, HB_STEP, HB_COPY8, HB_COPY4, HB_INT2DBL, HB_TIME };
+
+typedef fmi2Status (*hb_get_fn)(void *, const fmi2ValueReference *, size_t, void *);
+typedef fmi2Status (*hb_set_fn)(void *, const fmi2ValueReference *, size_t, const void *);
+typedef fmi2Status (*hb_step_fn)(void *, fmi2Real, fmi2Real, fmi2Boolean);
+
+FMI2_Export int hm440_batch(const HBOp *ops, size_t nops, double t, double h, int32_t *status)
+{
+    for (size_t i = 0; i < nops; i++) {
+        const HBOp *o = &ops[i];
+        fmi2Status st = fmi2OK;
+        switch (o->op) {
+        case HB_GET:
+            st = ((hb_get_fn)o->fn)(o->comp, o->vr, o->n, o->a);
+            break;
+        case HB_SET:
+            st = ((hb_set_fn)o->fn)(o->comp, o->vr, o->n, o->a);
+            break;
+        case HB_STEP:
+            st = ((hb_step_fn)o->fn)(o->comp, t, h, fmi2True);
+            break;
+        case HB_COPY8:
+            memcpy(o->a, o->b, 8);
+            break;
+        case HB_COPY4:
+            memcpy(o->a, o->b, 4);
+            break;
+        case HB_INT2DBL:
+            *(double *)o->a = (double)*(const int32_t *)o->b;
+            break;
+        case HB_TIME:
+            *(double *)o->a = t;
+            break;
+        default:
+            *status = fmi2Fatal;
+            return (int)i;
+        }
+        if (st > fmi2Warning) {
+            *status = st;
+            return (int)i;
+        }
+    }
+    *status = fmi2OK;
+    return -1;
+}
