@@ -342,13 +342,13 @@ class Hm440Slave(Fmi2Slave):
         state) for a bad step size, a time that is not the FMU's, or a step
         the model cannot take (non-finite or out-of-bounds state)."""
         h = float(step_size)
-        if not (math.isfinite(h) and h > 0.0):
+        if not 0.0 < h < math.inf:  # (NaN fails too)
             raise FmiError(f"communication step size must be positive and finite, got {h!r}")
         t = float(current_time)
         if abs(t - self._t) > 1e-9 * max(1.0, abs(t)):
             raise FmiError(f"fmi2DoStep at t = {t!r} but the FMU is at t = {self._t!r} "
                            "(use fmi2SetFMUstate to go back)")
-        m = self._ensure_model()
+        m = self._model if self._model is not None else self._ensure_model()
         try:
             if not self._u_applied:  # (applied already when the outputs were read)
                 self.apply_inputs(m, self._u)
