@@ -9,8 +9,10 @@ _schedule = importlib.import_module(_RT + ".control.schedule")
 _sliding = importlib.import_module(_RT + ".control.sliding_mode")
 _upshift = importlib.import_module(_RT + ".control.upshift")
 ELEMENTS = importlib.import_module(_RT + ".physics.elements").ELEMENTS
-_P_OUT = tuple((f"p_{n}", n) for n in ELEMENTS)
+_P_KEYS = tuple(f"p_{n}" for n in ELEMENTS)
 _OPTIONAL = ("torque_request", "T_SD", "dw_tD", "eps1", "eps2", "brake_torque")
+#: the outputs a decision may leave out, at their default
+_DEFAULTS = {**dict.fromkeys(_OPTIONAL, 0.0), "torque_request_active": False}
 
 
 class Controller(_slave.Hm440Slave):
@@ -42,14 +44,11 @@ class Controller(_slave.Hm440Slave):
         # step commits this decision, the one the master delivered
         self._decision = m.decide(self._t, dict(u), self._input_age())
         cmd = self._decision[0]
-        out = {"throttle": cmd["throttle"], "shift_phase": cmd["shift_phase"],
-               "gear_command": cmd["gear_command"]}
-        for k in _OPTIONAL:
-            out[k] = cmd.get(k, 0.0)
-        out["torque_request_active"] = cmd.get("torque_request_active", False)
-        p = cmd["pressures"]
-        for k, n in _P_OUT:
-            out[k] = p[n]
+        out = dict(_DEFAULTS)
+        out.update({k: cmd[k] for k in cmd.keys() & _DEFAULTS.keys()})
+        out["throttle"], out["shift_phase"], out["gear_command"] = (
+            cmd["throttle"], cmd["shift_phase"], cmd["gear_command"])
+        out.update(zip(_P_KEYS, map(cmd["pressures"].__getitem__, ELEMENTS)))
         return out
 
     def live_output(self, m, name, u):

@@ -7,7 +7,7 @@ _RT = "hm440"  # the build replaces this with the FMU's private copy of the runt
 _slave = importlib.import_module(_RT + ".fmu.slave")
 _models = importlib.import_module(_RT + ".models")
 ELEMENTS = importlib.import_module(_RT + ".physics.elements").ELEMENTS
-_P_IN = tuple((n, f"p_{n}") for n in ELEMENTS)
+_P_KEYS = tuple(f"p_{n}" for n in ELEMENTS)
 
 
 class Transmission(_slave.Hm440Slave):
@@ -23,7 +23,7 @@ class Transmission(_slave.Hm440Slave):
     def apply_inputs(self, m, u):
         m.set_inputs(T_E=u["engine_torque"], dT_E=u["engine_torque_rate"], w_V=u["wheel_speed"],
                      dw_V=u["wheel_acceleration"],
-                     pressures={n: u[k] for n, k in _P_IN})
+                     pressures=dict(zip(ELEMENTS, map(u.__getitem__, _P_KEYS))))
 
     def read_outputs(self, m, u):
         return m.outputs()

@@ -243,6 +243,7 @@ class Instance:
         ranges every valid value lies within, outputs that are not evaluated
         live; the feedthrough flag."""
         self._step_vr = []
+        self._step_covers = False
         if not self._sh_n:
             return
         s = self.slave
@@ -269,6 +270,8 @@ class Instance:
                 if not live or name in step_names:
                     self._outk[vr] = code
         self._fast_in = fast_in
+        #: every output served from evaluations is a step output (no feedthrough)
+        self._step_covers = {vr for vr, _, _ in cached} <= {vr for vr, _, _ in step}
         self._step_vr = [vr for vr, _, _ in step]
         self._step_names = [name for _, name, _ in step]
         for j, vr in enumerate(self._step_vr):
@@ -326,6 +329,12 @@ class Instance:
                 self._clear_marks()
             else:
                 ctl[SH_GEN] += 1  # the marks of this list are stale from now
+            if n == 1:  # (the most common: one input of a set changed)
+                vr = self._chg[0]
+                x = self._inv[vr]
+                conv = self._conv_of.get(vr)
+                self.slave.store_changed((self._name_of[vr],), (x if conv is None else conv(x),))
+                return
             vrs = self._chg[:n].tolist()
             names = list(map(self._name_of.__getitem__, vrs))
             vals = list(map(self._inv.__getitem__, vrs))
@@ -567,7 +576,7 @@ class Instance:
                         s._output(plain[0])  # evaluates the outputs (None again if it failed)
                     out = s._out
                     if out is not None:
-                        vals = [out[n] for n in plain]
+                        vals = list(map(out.__getitem__, plain))
                 elif live and s._phase == "run":  # live outputs only (an error: one by one)
                     vals = s.live_values(live)
                 elif mixed:  # outputs, some live: those each, the rest from one evaluation
@@ -580,7 +589,8 @@ class Instance:
                         raise ValueError
                 payload = packer(*vals)
                 out = s._out
-                if out is not None and ctl[SH_FAST]:
+                if out is not None and ctl[SH_FAST] and not (
+                        self._step_covers and ctl[SH_VALID_STEP]):
                     self._share_outputs(out, kind == "Real" and plain is not None)
                 if not self._msgs and not s.log_queue:
                     return header + payload
