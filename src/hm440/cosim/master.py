@@ -672,15 +672,18 @@ class Master:
                                   for op, fn, cf, vr, n, a, b_ in ops])
         st = ctypes.c_int32()
         keep = (plan, row, arr)  # the buffers the operations point into
+        values = memoryview(row).cast("B").cast("d")  # (tolist: one C loop)
+        st_ref, n_all, n_ex, h = ctypes.byref(st), ctypes.c_size_t(len(ops)), \
+            ctypes.c_size_t(n_point), self.h
 
         def point(t, step, emit_failed=None):
-            i = runner(arr, len(ops) if step else n_point, t, self.h, ctypes.byref(st))
+            i = runner(arr, n_all if step else n_ex, t, h, st_ref)
             if i < 0:
-                return row[:]
+                return values.tolist()
             comp, call = labels[i]
             if i >= n_point:  # a step failed: the point's row is complete
                 if emit_failed is not None:
-                    emit_failed(row[:])
+                    emit_failed(values.tolist())
                 self._failed(comp, f"{call} at t = {t:.6f} s", st.value)
             self._failed(comp, call, st.value)
 

@@ -935,7 +935,7 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c_, fmi2Real currentCommunicatio
 }
 
 /* ---- values ------------------------------------------------------------------ */
-static fmi2Status get_values(Comp *c, const char *kind, const fmi2ValueReference vr[],
+static fmi2Status get_values(Comp *c, int k, const char *kind, const fmi2ValueReference vr[],
                              size_t nvr, void *out, size_t size)
 {
     if (nvr == 0)
@@ -945,7 +945,6 @@ static fmi2Status get_values(Comp *c, const char *kind, const fmi2ValueReference
         return fmi2Error;
     }
     if (size) {
-        int k = !strcmp(kind, "Real") ? K_REAL : !strcmp(kind, "Integer") ? K_INTEGER : K_BOOLEAN;
         if (shared_get(c, k + 1, vr, nvr, out))
             return fmi2OK;
         return fast_get(c, k, vr, nvr, out, size);
@@ -992,7 +991,7 @@ static fmi2Status get_values(Comp *c, const char *kind, const fmi2ValueReference
     return st;
 }
 
-static fmi2Status set_values(Comp *c, const char *kind, const fmi2ValueReference vr[],
+static fmi2Status set_values(Comp *c, int k, const char *kind, const fmi2ValueReference vr[],
                              size_t nvr, const void *vals, size_t size)
 {
     if (nvr == 0)
@@ -1002,7 +1001,6 @@ static fmi2Status set_values(Comp *c, const char *kind, const fmi2ValueReference
         return fmi2Error;
     }
     if (size) {
-        int k = !strcmp(kind, "Real") ? K_REAL : !strcmp(kind, "Integer") ? K_INTEGER : K_BOOLEAN;
         if (shared_set(c, k + 1, vr, nvr, vals))
             return fmi2OK;
         return fast_set(c, k, vr, nvr, vals, nvr * size);
@@ -1045,49 +1043,49 @@ FMI2_Export fmi2Status fmi2GetReal(fmi2Component c_, const fmi2ValueReference vr
                                    fmi2Real value[])
 {
     COMP(c);
-    return get_values(c, "Real", vr, nvr, value, sizeof(fmi2Real));
+    return get_values(c, K_REAL, "Real", vr, nvr, value, sizeof(fmi2Real));
 }
 FMI2_Export fmi2Status fmi2GetInteger(fmi2Component c_, const fmi2ValueReference vr[],
                                       size_t nvr, fmi2Integer value[])
 {
     COMP(c);
-    return get_values(c, "Integer", vr, nvr, value, sizeof(fmi2Integer));
+    return get_values(c, K_INTEGER, "Integer", vr, nvr, value, sizeof(fmi2Integer));
 }
 FMI2_Export fmi2Status fmi2GetBoolean(fmi2Component c_, const fmi2ValueReference vr[],
                                       size_t nvr, fmi2Boolean value[])
 {
     COMP(c);
-    return get_values(c, "Boolean", vr, nvr, value, sizeof(fmi2Boolean));
+    return get_values(c, K_BOOLEAN, "Boolean", vr, nvr, value, sizeof(fmi2Boolean));
 }
 FMI2_Export fmi2Status fmi2GetString(fmi2Component c_, const fmi2ValueReference vr[],
                                      size_t nvr, fmi2String value[])
 {
     COMP(c);
-    return get_values(c, "String", vr, nvr, value, 0);
+    return get_values(c, K_STRING, "String", vr, nvr, value, 0);
 }
 FMI2_Export fmi2Status fmi2SetReal(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
                                    const fmi2Real value[])
 {
     COMP(c);
-    return set_values(c, "Real", vr, nvr, value, sizeof(fmi2Real));
+    return set_values(c, K_REAL, "Real", vr, nvr, value, sizeof(fmi2Real));
 }
 FMI2_Export fmi2Status fmi2SetInteger(fmi2Component c_, const fmi2ValueReference vr[],
                                       size_t nvr, const fmi2Integer value[])
 {
     COMP(c);
-    return set_values(c, "Integer", vr, nvr, value, sizeof(fmi2Integer));
+    return set_values(c, K_INTEGER, "Integer", vr, nvr, value, sizeof(fmi2Integer));
 }
 FMI2_Export fmi2Status fmi2SetBoolean(fmi2Component c_, const fmi2ValueReference vr[],
                                       size_t nvr, const fmi2Boolean value[])
 {
     COMP(c);
-    return set_values(c, "Boolean", vr, nvr, value, sizeof(fmi2Boolean));
+    return set_values(c, K_BOOLEAN, "Boolean", vr, nvr, value, sizeof(fmi2Boolean));
 }
 FMI2_Export fmi2Status fmi2SetString(fmi2Component c_, const fmi2ValueReference vr[],
                                      size_t nvr, const fmi2String value[])
 {
     COMP(c);
-    return set_values(c, "String", vr, nvr, value, 0);
+    return set_values(c, K_STRING, "String", vr, nvr, value, 0);
 }
 
 /* ---- FMU states: handles registered per instance, so a pointer that is not
