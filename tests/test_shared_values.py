@@ -4,7 +4,9 @@ answered by the C side without entering Python.  They must answer what the
 Python part would: an instance that read (and so cached) its outputs before
 a set is compared with a second one, stepped identically, that did not; and
 what the fast path must not do (store a bad value, serve outputs stale after
-a change, lose the inputs of a restored FMU state) it does not."""
+a change, lose the inputs of a restored FMU state) it does not.  The same for
+the step outputs (those that depend on no input), evaluated at the end of
+each fmi2DoStep and served by the C side until the next call into Python."""
 import math
 
 import pytest
@@ -14,7 +16,7 @@ from test_fmus import Fmu
 
 @pytest.fixture(scope="module")
 def fmus(built):
-    return {n: str(built["fmus"] / f"{n}.fmu") for n in ("Engine",)}
+    return {n: str(built["fmus"] / f"{n}.fmu") for n in ("Engine", "Transmission", "Driveline")}
 
 
 def _engine(fmus, name="a"):
@@ -101,3 +103,49 @@ def test_reset_starts_from_the_default_inputs(fmus):
     f.f.doStep(0.0, 1e-3)
     default.f.doStep(0.0, 1e-3)
     assert f.outputs() == default.outputs()
+
+
+def _transmission(fmus, name):
+    return Fmu(fmus["Transmission"], instance=name).init(
+        engine_torque=180.0, p_C1=900e3, p_LU=0.0)
+
+
+def test_step_outputs_follow_a_restored_state(fmus):
+    """After fmi2SetFMUstate the step outputs are the restored state's (those
+    of the step taken since are not served), equal to an instance that never
+    took that step."""
+    a, b = _transmission(fmus, "a"), _transmission(fmus, "b")
+    names = ("w_SI", "engine_speed", "shaft_torque", "E_C1", "gear", "locked_C1")
+    for f in (a, b):
+        for k in range(10):
+            f.f.doStep(k * 1e-3, 1e-3)
+    st = a.f.getFMUstate()
+    at10 = b.get(*names)
+    a.f.doStep(10e-3, 1e-3)
+    at11 = a.get(*names)  # served from the step's values
+    assert at11[:3] != at10[:3]  # (the step does change them)
+    a.f.setFMUstate(st)
+    assert a.get(*names) == at10
+    for f in (a, b):
+        f.f.doStep(10e-3, 1e-3)
+    assert a.get(*names) == at11 == b.get(*names)
+    assert a.outputs() == b.outputs()
+    a.f.freeFMUstate(st)
+
+
+def test_step_outputs_do_not_see_inputs_set_after_the_step(fmus):
+    """The Driveline's speeds and works depend on no input: an input set
+    after the step leaves them (served from the step's values) as they were,
+    while its accelerations, evaluated in Python, follow the new shaft
+    torque; both as an instance that read nothing before the set."""
+    a, b = (Fmu(fmus["Driveline"], instance=n).init(shaft_torque=800.0) for n in "ab")
+    names = ("wheel_speed", "vehicle_speed", "load_work", "shaft_work")
+    for f in (a, b):
+        for k in range(20):
+            f.f.doStep(k * 1e-3, 1e-3)
+    before = a.get(*names, "vehicle_acceleration")
+    for f in (a, b):
+        f.set(shaft_torque=1500.0)
+    after = b.get(*names, "vehicle_acceleration")
+    assert a.get(*names, "vehicle_acceleration") == after
+    assert after[:4] == before[:4] and after[4] != before[4]
