@@ -27,4 +27,7 @@ class Driveline(_slave.Hm440Slave):
         return m.outputs()
 
     def live_output(self, m, name, u):
-        return m.state_output(name)
+        return m.state_outputs()[name]
+
+    def live_output_list(self, m, names, u):
+        return list(map(m.state_outputs().__getitem__, names))

@@ -132,7 +132,10 @@ def hybrid_step(sys: HybridSystem, t: float, x: list, mode, h: float):
         x1 = rk4(sys, t, x, mode, rem)
         if not all_finite(x1):
             raise IntegrationError(f"non-finite state at t = {t + rem:.6f} s")
-        g1 = sys.guard_values(t + rem, x1, mode, tuple(g0)) if g0 else {}
+        if not g0:  # no guard: no event
+            sys.after_step(t_end, x1, mode)
+            return x1, mode, events
+        g1 = sys.guard_values(t + rem, x1, mode, tuple(g0))
         crossed = [k for k, a in g0.items() if _crossed(a, g1[k])]
         if not crossed:
             sys.after_step(t_end, x1, mode)

@@ -71,19 +71,13 @@ class DrivelineModel(Hybrid):
         x[0] = 0.0  # the car comes to rest; static road load from here on
         return x, self.phys.is_stuck(0.0, self.shaft_torque(t), self.brake)
 
-    def state_output(self, name: str) -> float:
-        """wheel_speed, vehicle_speed, vehicle_speed_mph, load_work or
+    def state_outputs(self) -> dict:
+        """wheel_speed, vehicle_speed, vehicle_speed_mph, load_work and
         shaft_work now: the state's, as :meth:`outputs` gives them (no
         evaluation of the rest)."""
-        w_V = self.x[0]
-        if name == "wheel_speed":
-            return w_V
-        if name == "load_work":
-            return self.x[1]
-        if name == "shaft_work":
-            return self.x[2]
-        r = self.params.driveline.tire_radius
-        return w_V * r if name == "vehicle_speed" else w_V * r / MPH
+        w_V, r = self.x[0], self.params.driveline.tire_radius
+        return {"wheel_speed": w_V, "vehicle_speed": w_V * r, "vehicle_speed_mph": w_V * r / MPH,
+                "load_work": self.x[1], "shaft_work": self.x[2]}
 
     def outputs(self) -> dict:
         """Outputs for the shaft torque given now (vehicle_acceleration and,
