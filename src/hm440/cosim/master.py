@@ -218,6 +218,7 @@ class System:
 
 
 _CTYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}
+_PY = {"Real": float, "Integer": int, "Boolean": bool}
 #: hm440_batch's operations (fmu/c/hm440fmi2.c HB_*)
 _HB_GET, _HB_SET, _HB_STEP, _HB_COPY8, _HB_COPY4, _HB_INT2DBL, _HB_TIME = range(7)
 
@@ -226,7 +227,6 @@ class _HBOp(ctypes.Structure):
     _fields_ = [("op", ctypes.c_int32), ("pad", ctypes.c_int32), ("fn", ctypes.c_void_p),
                 ("comp", ctypes.c_void_p), ("vr", ctypes.c_void_p), ("n", ctypes.c_size_t),
                 ("a", ctypes.c_void_p), ("b", ctypes.c_void_p)]
-_PY = {"Real": float, "Integer": int, "Boolean": bool}
 
 
 class _Batch:
@@ -634,10 +634,9 @@ class Master:
         if any(b.typ not in _CTYPES for b in plan):
             return None
         ops, labels, where = [], [], {}
-        size = {"Real": 8, "Integer": 4, "Boolean": 4}
 
         def addr(buf, i, typ):
-            return ctypes.addressof(buf) + i * size[typ]
+            return ctypes.addressof(buf) + i * ctypes.sizeof(_CTYPES[typ])
 
         for k, b in enumerate(plan):
             kind = f"fmi2{b.kind.capitalize()}{b.typ}"
@@ -783,33 +782,29 @@ class Master:
             steps = [(comp, f.dll.fmi2DoStep, f.component) for comp, f in self.fmus.items()]
             h = self.h
             failed_row = emit if record else None
-            for k in range(n + 1 if point is not None else 0):
-                # the whole point (exchange, record, steps) in one call
+            for k in range(n + 1):
                 t = t0 + k * h
-                row = point(t, k < n, failed_row)
-                if record:
-                    emit(row)
-                if progress and k < n and t - t0 >= next_report:
-                    progress(t, n, k)
-                    next_report += 1.0
-            for k in range(n + 1 if point is None else 0):
-                t = t0 + k * h
-                if exchange is not None:
-                    row = exchange(t)
+                if point is not None:  # the whole point (exchange, record, steps) in one call
+                    row = point(t, k < n, failed_row)
                     if record:
                         emit(row)
                 else:
-                    values = self.propagate(outputs if record else ())
-                    if record:
-                        # the values exchanged, not a second read (a read after the
-                        # inputs were set can differ from what was delivered)
-                        emit([t] + [float(values[(c, v.name)]) for c, v in outputs])
+                    if exchange is not None:
+                        row = exchange(t)
+                        if record:
+                            emit(row)
+                    else:
+                        values = self.propagate(outputs if record else ())
+                        if record:
+                            # the values exchanged, not a second read (a read after the
+                            # inputs were set can differ from what was delivered)
+                            emit([t] + [float(values[(c, v.name)]) for c, v in outputs])
+                    for comp, do_step, cf in steps if k < n else ():
+                        st = do_step(cf, t, h, 1)
+                        if st > 1:
+                            self._failed(comp, f"fmi2DoStep at t = {t:.6f} s", st)
                 if k == n:
                     break
-                for comp, do_step, cf in steps:
-                    st = do_step(cf, t, h, 1)
-                    if st > 1:
-                        self._failed(comp, f"fmi2DoStep at t = {t:.6f} s", st)
                 if progress and t - t0 >= next_report:
                     progress(t, n, k)
                     next_report += 1.0

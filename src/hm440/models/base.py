@@ -4,23 +4,12 @@ undone."""
 from __future__ import annotations
 
 import math
-import operator
 
 from ..integrate import IntegrationError, all_finite, hybrid_step, substeps
 from ..physics import planetary as pl
 from ..physics.checks import finite
 
 H_MAX = 1e-3
-_SPEED_GET = {}
-
-
-def _speed_getter(slots):
-    """x -> the values of the state slots ``slots`` (a tuple; one C call)."""
-    g = _SPEED_GET.get(slots)
-    if g is None:
-        g = operator.itemgetter(*slots) if len(slots) > 1 else (lambda x, i=slots[0]: (x[i],))
-        _SPEED_GET[slots] = g
-    return g
 SPEED_NAMES = pl.COORDS  # w_P, w_T, w_SI, w_RR, w_SR, w_CR
 
 
@@ -47,7 +36,6 @@ class Hybrid:
     h_max = H_MAX
     #: state slots that are speeds (rad/s), checked against SPEED_LIMIT
     speed_slots: tuple = ()
-
     #: |speed| above this (95,000 rpm) is no physical state: the step fails
     SPEED_LIMIT = 1.0e4
 
@@ -55,9 +43,10 @@ class Hybrid:
         """Advance by h (> 0) in internal RK4 steps of at most h_max.  A step
         that fails (non-finite state, a speed beyond SPEED_LIMIT, an event
         storm) raises and leaves the model as it was before the call."""
-        if not 0.0 < h < math.inf:  # (NaN fails too)
+        if not (type(h) is float and 0.0 < h < math.inf):  # (the common case passes)
             h = finite("communication step size", h)
-            raise ValueError(f"communication step size must be positive, got {h!r}")
+            if h <= 0.0:
+                raise ValueError(f"communication step size must be positive, got {h!r}")
         n = 1 if h == self.h_max else substeps(h, self.h_max)
         hs = h / n
         t0 = self.t
@@ -79,8 +68,8 @@ class Hybrid:
             if not all_finite(self.x):
                 raise IntegrationError(f"non-finite state at t = {self.t:.6f} s")
             slots = self.speed_slots
-            if slots and max(map(abs, _speed_getter(slots)(self.x))) > self.SPEED_LIMIT:
-                i = max(self.speed_slots, key=lambda i: abs(self.x[i]))
+            if slots and max(map(abs, map(self.x.__getitem__, slots))) > self.SPEED_LIMIT:
+                i = max(slots, key=lambda i: abs(self.x[i]))
                 raise IntegrationError(
                     f"a speed of {self.x[i]:.6g} rad/s at t = {self.t:.6f} s is beyond the "
                     f"physical limit {self.SPEED_LIMIT:g} rad/s (an input out of all scale?)")
