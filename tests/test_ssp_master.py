@@ -216,6 +216,29 @@ def test_a_step_in_one_call_equals_the_python_exchange(built, pkg, schedule, sto
     assert len(rows[True]) > 100 and rows[True] == rows[False]
 
 
+def test_record_a_selection_of_outputs(built):
+    """``run(record=[names])`` records those outputs, in the order given,
+    with the values the full record has for them (the exchange is the same:
+    only what is read for the record changes); a name that is not an
+    output, or one named twice, is refused before anything runs; False
+    records nothing."""
+    names = ["driveline.vehicle_speed", "engine.engine_torque", "transmission.locked_C2",
+             "controller.shift_phase"]
+    with System(built["HM440.ssp"]) as system, Master(system) as m:
+        cols, full = m.run(stop_time=0.3)
+        sel_cols, sel = m.run(stop_time=0.3, record=names)
+        assert sel_cols == ["time"] + names
+        idx = [0] + [cols.index(n) for n in names]
+        assert len(sel) == len(full) == 301
+        assert sel == [[row[i] for i in idx] for row in full]
+        assert m.run(stop_time=0.3, record=False) == (["time"], [])
+        for bad, msg in [(["engine.throttle"], "no such output 'engine.throttle'"),
+                         (["engine.engine_torque"] * 2, "named more than once"),
+                         ("engine.engine_torque", "not one string")]:
+            with pytest.raises(MasterError, match=msg):
+                m.run(stop_time=0.3, record=bad)
+
+
 def test_the_master_owns_its_instances(built):
     """A Master is a context manager that leaves nothing behind: after the
     block its extracted FMUs are gone and its instances freed; a second run

@@ -2,6 +2,7 @@
 profiles (chapter 3), the sliding-mode 1-2 shift (chapter 4) and every
 upshift closed loop (issue 17)."""
 import importlib
+from types import MappingProxyType
 
 _RT = "hm440"  # the build replaces this with the FMU's private copy of the runtime
 _slave = importlib.import_module(_RT + ".fmu.slave")
@@ -42,12 +43,11 @@ class Controller(_slave.Hm440Slave):
         # decide when read, with the measurements' age (0 when the master set
         # them at this communication point, one step in a Jacobi master); the
         # step commits this decision, the one the master delivered
-        self._decision = m.decide(self._t, dict(u), self._input_age())
+        # (the measurements as a read-only view: a decision keeps none of them)
+        self._decision = m.decide(self._t, MappingProxyType(u), self._input_age())
         cmd = self._decision[0]
         out = dict(_DEFAULTS)
-        out.update({k: cmd[k] for k in cmd.keys() & _DEFAULTS.keys()})
-        out["throttle"], out["shift_phase"], out["gear_command"] = (
-            cmd["throttle"], cmd["shift_phase"], cmd["gear_command"])
+        out.update(cmd)  # (the keys the contract has not are never read)
         out.update(zip(_P_KEYS, map(cmd["pressures"].__getitem__, ELEMENTS)))
         return out
 
@@ -55,9 +55,13 @@ class Controller(_slave.Hm440Slave):
         brake = getattr(m, "brake", None)  # the open-loop driver; none in the closed loop
         return brake(self._t) if brake is not None else 0.0
 
+    def live_output_list(self, m, names, u):
+        return [self.live_output(m, names[0], u)] if len(names) == 1 else [
+            self.live_output(m, n, u) for n in names]
+
     def commit_step(self, m, t, h):
         if getattr(self, "_decision", None) is None:  # not read at this point: decide now
-            self._decision = m.decide(self._t, dict(self._u), self._input_age())
+            self._decision = m.decide(self._t, MappingProxyType(self._u), self._input_age())
         m.commit(self._decision[1])
         for msg in m.warnings(self._decision[1]):
             self.log(msg, _slave.Fmi2Status.warning)

@@ -735,19 +735,46 @@ class Master:
     def columns(self) -> list[str]:
         return ["time"] + [f"{c}.{v.name}" for c, v in self.outputs()]
 
+    def recorded(self, record=True):
+        """[(component, variable)] that a run with ``record`` records: every
+        output (True), none (False), or the outputs named in ``record`` (an
+        iterable of column names "component.variable", in that order)."""
+        if record is True:
+            return self.outputs()
+        if record is False or record is None:
+            return []
+        if isinstance(record, str):
+            raise MasterError("record: a list of column names, not one string")
+        by_name = {f"{c}.{v.name}": (c, v) for c, v in self.outputs()}
+        names = list(record)
+        unknown = [n for n in names if n not in by_name]
+        if unknown:
+            raise MasterError(f"record: no such output {', '.join(map(repr, unknown))} "
+                              f"(outputs are {', '.join(by_name)})")
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise MasterError(f"record: {', '.join(twice)} named more than once")
+        return [by_name[n] for n in names]
+
     def run(self, stop_time: float | None = None, progress=None, record=True, sink=None):
         """Initialize and step to stop_time.  Returns (columns, rows); with
         ``sink`` (``.row(values)``, e.g. :class:`hm440.results.CsvSink`) each
         row goes there as it is recorded and ``rows`` is empty, so memory does
         not grow with the stop time; on a failed step the rows up to it are
-        in the sink when MasterError is raised."""
+        in the sink when MasterError is raised.  ``record``: every output
+        (True, the default), none (False: ``rows`` stays empty), or the
+        column names listed ("component.variable", in that order, after
+        time):
+        an output neither connected nor recorded is not read, so an FMU
+        evaluates it only when it must (see :meth:`recorded`)."""
         t0 = self.sys.start_time or 0.0
         t_stop = stop_time if stop_time is not None else self.sys.stop_time
         if t_stop is None or t_stop <= t0:
             raise MasterError(f"stop time must exceed the start time {t0}")
         n = int(round((t_stop - t0) / self.h))
-        outputs = self.outputs()
-        columns = self.columns()
+        outputs = self.recorded(record)
+        columns = ["time"] + [f"{c}.{v.name}" for c, v in outputs]
+        record = record is not False and record is not None
         rows = []
         emit = sink.row if sink is not None else rows.append
         if not self.fmus:

@@ -204,6 +204,7 @@ class Instance:
             _buffer("d", self._sh_n) for _ in range(4)] + [
             _buffer("i", self._sh_n) for _ in range(3)] + [_buffer("d", self._sh_n)]
         self._sh_raw = [b[0] for b in bufs]
+        self._stepv_raw = self._sh_raw[-1]  # (the step outputs' doubles)
         (self._ink, self._outk, self._lo, self._hi, self._inv, self._outv, self._chg,
          self._mark, self._step_idx, self._stepv) = [b[1] for b in bufs]
         self._sh_addr = [ctl_addr] + [b[2] for b in bufs]
@@ -277,6 +278,8 @@ class Instance:
         for j, vr in enumerate(self._step_vr):
             self._step_idx[vr] = j
         self._step_n = len(step)
+        #: the step outputs written into the shared doubles in one C call
+        self._step_pack = struct.Struct(f"={len(step)}d").pack_into
         self._name_of = {vr: name for vr, name, _ in fast_in}
         # (a Real read from the shared doubles is a float already)
         self._conv_of = {vr: _CONV[code] for vr, _, code in fast_in if code != 1}
@@ -322,7 +325,7 @@ class Instance:
             ctl[SH_PENDING] = 0
             n = ctl[SH_NCHANGED]
             if not n:
-                self.slave.store_changed((), ())
+                self.slave.store_unchanged()
                 return
             ctl[SH_NCHANGED] = 0
             if ctl[SH_GEN] + 1 >= _GEN_WRAP:
@@ -336,12 +339,12 @@ class Instance:
                 self.slave.store_changed((self._name_of[vr],), (x if conv is None else conv(x),))
                 return
             vrs = self._chg[:n].tolist()
-            names = list(map(self._name_of.__getitem__, vrs))
-            vals = list(map(self._inv.__getitem__, vrs))
+            names = map(self._name_of.__getitem__, vrs)
+            vals = map(self._inv.__getitem__, vrs)
             conv = self._conv_of
             if conv and not conv.keys().isdisjoint(vrs):
                 vals = [conv[vr](x) if vr in conv else x for vr, x in zip(vrs, vals)]
-            self.slave.store_changed(names, vals)
+            self.slave.store_changed(names, vals)  # (iterators: no lists built)
 
     def _share_outputs(self, out, real):
         """The evaluated outputs ``out`` served from the shared values until
@@ -384,7 +387,7 @@ class Instance:
         total = sum(vals)  # (Integers and Booleans are never NaN)
         if total != total:
             return
-        self._stepv[:self._step_n] = array("d", vals)
+        self._step_pack(self._stepv_raw, 0, *vals)
         self._ctl[SH_VALID_STEP] = 1
 
     def _new_slave(self):

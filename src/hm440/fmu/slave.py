@@ -156,9 +156,20 @@ class Hm440Slave(Fmi2Slave):
         """Inputs set by the binary's shared values in the run phase (see
         :mod:`hm440.fmu.bridge`): validated there, and ``names`` the ones
         whose value changed (the others were set to the value they had).
-        The same effect as :meth:`store_inputs` without comparing again."""
+        The same effect as :meth:`store_inputs` without comparing again.
+        ``names``, ``vals``: iterables of at least one input (one pass);
+        :meth:`store_unchanged` when none changed."""
         self._u.update(zip(names, vals))
-        self._stored(bool(names))
+        # (_stored(True) written out: every communication point comes here)
+        self._u_time = self._t
+        self._u_dirty = True
+        self._u_applied = False
+        if self.feedthrough or self._phase != "run":
+            self._out = None
+
+    def store_unchanged(self):
+        """Inputs set by the binary's shared values, none to a new value."""
+        self._stored(False)
 
     def _stored(self, changed: bool):
         """Inputs were set now (``changed``: a value differs from before)."""
@@ -212,7 +223,7 @@ class Hm440Slave(Fmi2Slave):
                 return math.nan
         if self._out is None:
             try:
-                m = self._ensure_model()
+                m = self._model if self._model is not None else self._ensure_model()
                 # inputs set since the last step apply from now; otherwise the
                 # model's held inputs (and their ramps) over the step stand
                 if self._phase != "run" or (self.feedthrough and self._u_dirty):
@@ -246,7 +257,8 @@ class Hm440Slave(Fmi2Slave):
         """The live outputs ``names`` in the run phase, as :meth:`_output`
         gives each; an error raises (the caller then reads them one by one,
         each reporting)."""
-        return self.live_output_list(self._ensure_model(), names, self._u)
+        m = self._model
+        return self.live_output_list(m if m is not None else self._ensure_model(), names, self._u)
 
     def step_outputs(self):
         """The outputs that depend on no input (no declared dependency): in

@@ -56,7 +56,7 @@ class EngineModel(Hybrid, EngineCore, Continuous):
         self._record(self.t, self.x[0], self.speed)
 
     def derivatives(self, t, x, mode):
-        N = self.speed_at(t)
+        N = self.speed + self.acc * (t - self.t_in)  # speed_at(t), written out
         T_E = self._delivered(t, x[0], N, x[1])
         u = self.eng.idle_opening(x[3], N, self.throttle)
         return [self.eng.dP_m(max(x[0], 0.0), self.throttle, N, u),
