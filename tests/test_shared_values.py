@@ -149,3 +149,29 @@ def test_step_outputs_do_not_see_inputs_set_after_the_step(fmus):
     after = b.get(*names, "vehicle_acceleration")
     assert a.get(*names, "vehicle_acceleration") == after
     assert after[:4] == before[:4] and after[4] != before[4]
+
+
+def test_outputs_evaluated_with_the_limits_follow_the_inputs(fmus):
+    """The Engine evaluates its outputs when its limits are read (a
+    Gauss-Seidel master reads the limits, the Controller decides, the master
+    sets the request it had and reads the outputs, which the binary then
+    serves): with the engine speed set before the limits' read, the request
+    set after it unchanged and then changed, the outputs are those of an
+    instance that never read the limits."""
+    a, b = _engine(fmus, "a"), _engine(fmus, "b")
+    names = ("engine_torque", "engine_torque_rate", "air_charge", "request_limited")
+    for f in (a, b):
+        for k in range(20):
+            f.f.doStep(k * 1e-3, 1e-3)
+    seen = []
+    for speed, request in [(320.0, 0.0), (330.0, 0.0), (330.0, 40.0)]:
+        for f in (a, b):
+            f.set(engine_speed=speed)
+        limits = a.get("torque_max", "torque_min")
+        for f in (a, b):
+            f.set(torque_request=request, torque_request_active=request > 0.0)
+        out = b.get(*names)
+        assert a.get(*names) == out
+        assert limits == b.get("torque_max", "torque_min")
+        seen.append(out)
+    assert seen[0] != seen[1] != seen[2]  # (speed and request do change them)

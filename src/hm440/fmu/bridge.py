@@ -573,6 +573,7 @@ class Instance:
                 plan = self._plans.get((kind, vrb)) or self._plan(kind, vrb)
                 _, getters, plain, packer, header, _, _, mixed, live = plan
                 vals = None
+                prefetched = False
                 s = self.slave
                 if plain:  # outputs from the cached evaluation, one dict look-up each
                     if s._out is None:
@@ -582,6 +583,9 @@ class Instance:
                         vals = list(map(out.__getitem__, plain))
                 elif live and s._phase == "run":  # live outputs only (an error: one by one)
                     vals = s.live_values(live)
+                    if s.prefetch_with_live:
+                        s.prefetch_outputs()
+                        prefetched = True
                 elif mixed:  # outputs, some live: those each, the rest from one evaluation
                     vals = s.output_values(mixed)
                 if vals is None:
@@ -595,6 +599,8 @@ class Instance:
                 if out is not None and ctl[SH_FAST] and not (
                         self._step_covers and ctl[SH_VALID_STEP]):
                     self._share_outputs(out, kind == "Real" and plain is not None)
+                    if prefetched:  # (the Real ones too, at once: read next)
+                        self._share_outputs(out, True)
                 if not self._msgs and not s.log_queue:
                     return header + payload
             except Exception:  # noqa: BLE001 - the slow path reports it

@@ -49,6 +49,12 @@ class Hm440Slave(Fmi2Slave):
     #: with feedthrough: outputs :meth:`live_output` gives without evaluating
     #: the others (e.g. the Controller's driver brake, a function of time)
     live_outputs: tuple = ()
+    #: with feedthrough: a get of live outputs in the run phase evaluates the
+    #: others too, with the inputs as they are then (:meth:`prefetch_outputs`),
+    #: for a master that sets the remaining inputs to the values they have
+    #: (the binary then serves the outputs without entering Python; a set
+    #: that changes a value makes them stale as always)
+    prefetch_with_live = False
     author = "HM440 FMU set"
     license = "see the project README"
     version = __version__
@@ -252,6 +258,21 @@ class Hm440Slave(Fmi2Slave):
             else:
                 vals.append(out[n])
         return vals
+
+    def prefetch_outputs(self):
+        """The outputs evaluated now, with the inputs as set (see
+        ``prefetch_with_live``); nothing, and nothing logged, when they
+        cannot be (a get evaluates them again and reports it)."""
+        if self._out is not None or self._phase != "run":
+            return
+        m = self._model if self._model is not None else self._ensure_model()
+        try:
+            if self._u_dirty:
+                self.apply_inputs(m, self._u)
+                self._u_applied = True
+            self._out = self.read_outputs(m, self._u)
+        except (ValueError, ArithmeticError):
+            self._out = None
 
     def live_values(self, names) -> list:
         """The live outputs ``names`` in the run phase, as :meth:`_output`
