@@ -81,9 +81,10 @@ _CONV = (None, float, int, bool)
 #: the shared control flags (hm440fmi2.c SH_*): fast path on, Integer and
 #: Boolean outputs current, inputs set since the last call, feedthrough,
 #: Real outputs current, number of inputs changed, the step outputs current,
-#: the generation of the changed list (an input is listed once per generation)
+#: the generation of the changed list (an input is listed once per generation),
+#: the changed inputs stored into the slave's inputs by the binary already
 (SH_FAST, SH_VALID, SH_PENDING, SH_FEEDTHROUGH, SH_VALID_REAL, SH_NCHANGED,
- SH_VALID_STEP, SH_GEN) = range(8)
+ SH_VALID_STEP, SH_GEN, SH_SYNCED) = range(9)
 #: the changed-input marks count generations (one per read of the list) up
 #: to this, then start again from cleared marks
 _GEN_WRAP = 1 << 30
@@ -191,7 +192,7 @@ class Instance:
         self.resources = resources
         self.visible = visible
         self.logging_on = logging_on
-        self._ctl_raw, self._ctl, ctl_addr = _buffer("i", 8)
+        self._ctl_raw, self._ctl, ctl_addr = _buffer("i", SH_SYNCED + 1)
         self._sh_n = 0
         self._state = "instantiated"
         self._msgs = []
@@ -291,6 +292,7 @@ class Instance:
         ctl[SH_FEEDTHROUGH] = 1 if s.feedthrough else 0
         self._clear_marks()
         ctl[SH_PENDING] = ctl[SH_NCHANGED] = ctl[SH_VALID] = ctl[SH_VALID_REAL] = 0
+        ctl[SH_SYNCED] = 0
         ctl[SH_VALID_STEP] = 0
         self._push_inputs()
 
@@ -314,6 +316,18 @@ class Instance:
             mark[i] = 0
         self._ctl[SH_GEN] = 1
 
+    def input_names(self):
+        """For the binary: each value reference's name if it is a shared
+        input, else "" (a tuple indexed by value reference).  Before a get
+        or an fmi2DoStep enters Python, the binary stores the changed inputs
+        into the slave's inputs (``slave._u``) under these names, each as
+        its FMI type's Python value (float, int, bool), clears the list and
+        sets SH_SYNCED: what :meth:`_sync` does, without the Python loop."""
+        names = [""] * self._sh_n
+        for vr, name in self._name_of.items():
+            names[vr] = name
+        return tuple(names)
+
     def _sync(self):
         """The inputs the C side stored since the last call into the slave
         (those that changed; a set of unchanged values still counts as set).
@@ -325,7 +339,11 @@ class Instance:
             ctl[SH_PENDING] = 0
             n = ctl[SH_NCHANGED]
             if not n:
-                self.slave.store_unchanged()
+                if ctl[SH_SYNCED]:  # the binary stored the changed ones (input_names)
+                    ctl[SH_SYNCED] = 0
+                    self.slave.store_stored()
+                else:
+                    self.slave.store_unchanged()
                 return
             ctl[SH_NCHANGED] = 0
             if ctl[SH_GEN] + 1 >= _GEN_WRAP:

@@ -173,6 +173,11 @@ class Hm440Slave(Fmi2Slave):
         if self.feedthrough or self._phase != "run":
             self._out = None
 
+    def store_stored(self):
+        """Inputs set by the binary's shared values and stored into the
+        inputs by it (see :mod:`hm440.fmu.bridge`), at least one changed."""
+        self._stored(True)
+
     def store_unchanged(self):
         """Inputs set by the binary's shared values, none to a new value."""
         self._stored(False)

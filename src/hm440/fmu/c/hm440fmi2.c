@@ -71,6 +71,10 @@ static struct {
     PyObject *(*BytesFrom)(const char *, Py_ssize_t);
     int (*BytesAsStringAndSize)(PyObject *, char **, Py_ssize_t *);
     PyObject *(*TupleGetItem)(PyObject *, Py_ssize_t);
+    Py_ssize_t (*TupleSize)(PyObject *);
+    int (*DictSetItem)(PyObject *, PyObject *, PyObject *);
+    PyObject *(*LongFromLong)(long);
+    PyObject *(*BoolFromLong)(long);
     PyObject *(*ErrOccurred)(void);
     void (*ErrFetch)(PyObject **, PyObject **, PyObject **);
     void (*ErrClear)(void);
@@ -118,6 +122,10 @@ static int resolve(void *h)
     *(void **)&py.BytesFrom = sym(h, "PyBytes_FromStringAndSize", &m);
     *(void **)&py.BytesAsStringAndSize = sym(h, "PyBytes_AsStringAndSize", &m);
     *(void **)&py.TupleGetItem = sym(h, "PyTuple_GetItem", &m);
+    *(void **)&py.TupleSize = sym(h, "PyTuple_Size", &m);
+    *(void **)&py.DictSetItem = sym(h, "PyDict_SetItem", &m);
+    *(void **)&py.LongFromLong = sym(h, "PyLong_FromLong", &m);
+    *(void **)&py.BoolFromLong = sym(h, "PyBool_FromLong", &m);
     *(void **)&py.ErrOccurred = sym(h, "PyErr_Occurred", &m);
     *(void **)&py.ErrFetch = sym(h, "PyErr_Fetch", &m);
     *(void **)&py.ErrClear = sym(h, "PyErr_Clear", &m);
@@ -293,7 +301,9 @@ typedef struct State State;
  * evaluated live), when the fast path is on, and when the outputs here are
  * current; anything else goes to Python as before. */
 enum { SH_FAST, SH_VALID, SH_PENDING, SH_FEEDTHROUGH, SH_VALID_REAL, SH_NCHANGED,
-       SH_VALID_STEP, SH_GEN };
+       SH_VALID_STEP, SH_GEN, SH_SYNCED };
+/* the changed list's generations wrap here (bridge._GEN_WRAP) */
+#define SH_GEN_WRAP (1 << 30)
 /* out_kind bits besides the type: OUT_STEP an output evaluated at the end of
  * fmi2DoStep as well (it depends on no input: current under SH_VALID_STEP
  * too), OUT_STEP_ONLY one current only under SH_VALID_STEP (evaluated live in
@@ -321,6 +331,7 @@ typedef struct {
     PyObject *m_get, *m_set, *m_step; /* bound methods, looked up once */
     Shared sh;
     int has_sh;
+    PyObject **in_names;     /* per value reference: a shared input's name (owned), or NULL */
     fmi2CallbackFunctions cb;
     char *name;
     char *strbuf;            /* fmi2GetString values, valid until the next call */
@@ -330,6 +341,8 @@ typedef struct {
     size_t nstates, capstates;
     pthread_mutex_t lock;
 } Comp;
+
+static void sync_inputs(Comp *c);
 
 struct State {
     int64_t id;
@@ -617,6 +630,7 @@ static fmi2Status fast_get(Comp *c, int kind, const fmi2ValueReference vr[], siz
     size_t mlen;
     char err[600] = "";
     PyGILState_STATE g = py.GILEnsure();
+    sync_inputs(c);
     PyObject *vrb = py.BytesFrom((const char *)vr, (Py_ssize_t)(nvr * sizeof *vr));
     PyObject *r = vrb ? py.CallObjArgs(c->m_get, kind_str[kind], vrb, NULL) : NULL;
     fmi2Status st = take_reply(r, out, nvr * size, &msgs, &mlen, err, sizeof err);
@@ -703,6 +717,74 @@ static void attach_shared(Comp *c)
         py.ErrClear();
     if (r)
         py.DecRef(r);
+    if (!c->has_sh)
+        return;
+    /* the inputs' names, for sync_inputs (none: Python reads the list) */
+    PyObject *t = py.CallMethod(c->inst, "input_names", NULL);
+    if (t && py.TupleSize(t) == (Py_ssize_t)c->sh.n) {
+        c->in_names = calloc(c->sh.n ? c->sh.n : 1, sizeof *c->in_names);
+        for (uint64_t i = 0; c->in_names && i < c->sh.n; i++) {
+            PyObject *s = py.TupleGetItem(t, (Py_ssize_t)i);
+            const char *u = s ? py.UnicodeAsUTF8(s) : NULL;
+            if (u && u[0]) {
+                py.IncRef(s);
+                c->in_names[i] = s;
+            }
+        }
+    }
+    if (!t || py.ErrOccurred())
+        py.ErrClear();
+    if (t)
+        py.DecRef(t);
+}
+
+/* Before a get or fmi2DoStep enters Python (the GIL held): the inputs the
+ * sets changed, stored into the slave's inputs (bridge.Instance.input_names)
+ * as Python's _sync would store them; the list cleared and SH_SYNCED set, so
+ * that Python only notes that inputs changed.  On any failure nothing is
+ * cleared: Python then stores them all itself (storing one twice is
+ * harmless). */
+static void sync_inputs(Comp *c)
+{
+    Shared *s = &c->sh;
+    if (!c->has_sh || !c->in_names || !s->ctl[SH_PENDING] || s->ctl[SH_NCHANGED] <= 0)
+        return;
+    PyObject *slave = py.GetAttrString(c->inst, "slave");
+    PyObject *u = slave ? py.GetAttrString(slave, "_u") : NULL;
+    int ok = u != NULL;
+    int32_t n = s->ctl[SH_NCHANGED];
+    for (int32_t i = 0; ok && i < n; i++) {
+        int32_t vr = s->changed[i];
+        PyObject *name = vr >= 0 && (uint64_t)vr < s->n ? c->in_names[vr] : NULL;
+        if (!name) {
+            ok = 0;
+            break;
+        }
+        double x = s->inv[vr];
+        int k = s->in_kind[vr];
+        PyObject *v = k == 1 ? py.FloatFromDouble(x)
+                    : k == 2 ? py.LongFromLong((long)x)
+                    : k == 3 ? py.BoolFromLong(x != 0.0) : NULL;
+        if (!v || py.DictSetItem(u, name, v) != 0)
+            ok = 0;
+        if (v)
+            py.DecRef(v);
+    }
+    if (ok) {
+        s->ctl[SH_NCHANGED] = 0;
+        if (s->ctl[SH_GEN] + 1 >= SH_GEN_WRAP) { /* as bridge._clear_marks */
+            for (uint64_t i = 0; i < s->n; i++)
+                s->mark[i] = 0;
+            s->ctl[SH_GEN] = 1;
+        } else
+            s->ctl[SH_GEN]++; /* the marks of this list are stale from now */
+        s->ctl[SH_SYNCED] = 1;
+    } else
+        py.ErrClear();
+    if (u)
+        py.DecRef(u);
+    if (slave)
+        py.DecRef(slave);
 }
 
 FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
@@ -845,6 +927,9 @@ FMI2_Export void fmi2FreeInstance(fmi2Component c_)
         py.DecRef(c->m_set);
         py.DecRef(c->m_step);
         py.DecRef(c->inst);
+        for (uint64_t i = 0; c->in_names && i < c->sh.n; i++)
+            if (c->in_names[i])
+                py.DecRef(c->in_names[i]);
         py.GILRelease(g);
         c->inst = NULL;
     }
@@ -853,6 +938,7 @@ FMI2_Export void fmi2FreeInstance(fmi2Component c_)
         free(c->states[i]);
     }
     free(c->states);
+    free(c->in_names);
     free(c->strbuf);
     free(c->strptr);
     free(c->name);
@@ -919,6 +1005,7 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c_, fmi2Real currentCommunicatio
     char err[600] = "";
     invalidate(c);
     PyGILState_STATE g = py.GILEnsure();
+    sync_inputs(c);
     PyObject *t = py.FloatFromDouble(currentCommunicationPoint);
     PyObject *h = py.FloatFromDouble(communicationStepSize);
     PyObject *r = (t && h) ? py.CallObjArgs(c->m_step, t, h, NULL) : NULL;
