@@ -525,7 +525,8 @@ class Master:
         with its first outputs when they depend on no input) whose inputs
         are all set, then the inputs whose sources are read,
         until all are exchanged; inputs that no output depends on are set
-        last, together."""
+        with a set of the same FMU and type once their sources are read, or
+        else last, together."""
         key = (self.schedule, record)
         if key in self._plans:
             return self._plans[key]
@@ -565,8 +566,15 @@ class Master:
                 ready_s = [(k, src) for k, src in sets if k not in done_set and src in avail]
                 if not ready_g and not ready_s:  # _order refuses loops; never here
                     raise MasterError("no exchange order (algebraic loop)")
+                # a late input whose source is read joins a set its FMU gets of
+                # the same type in this round (no call more; its FMU then has
+                # all its inputs before it is read or stepped)
+                joined = {(k[0], self.vars[k[0]][k[1]].type) for k, _ in ready_s}
+                ready_late = [(k, src) for k, src in late if src in avail
+                              and (k[0], self.vars[k[0]][k[1]].type) in joined]
+                late = [item for item in late if item not in ready_late]
                 plan += self._group("get", [(g, None) for g in ready_g])
-                plan += self._group("set", ready_s)
+                plan += self._group("set", ready_s + ready_late)
                 done_get |= set(ready_g)
                 done_set |= {k for k, _ in ready_s}
             plan += self._group("set", late)
