@@ -182,3 +182,30 @@ def test_a_delayed_torque_request_acts_after_its_delay(params):
     m2.set_state(saved)  # at t = 3 ms, the 150 N.m still pending
     m2.advance(1e-3)
     assert m2.outputs()["engine_torque"] == 150.0
+
+
+def test_a_step_after_the_outputs_were_read_is_the_step_without(params):
+    """The first RK4 stage of a step reuses the torque, idle opening and
+    dP_m/dt the outputs computed at that point: a model whose outputs were
+    read (once before a new speed and throttle were set, once after) steps
+    exactly like one whose outputs were never read; reading them and then
+    setting a new input must not leave the old values in use."""
+    def model():
+        m = EngineModel(params, speed0=250.0, throttle0=40.0)
+        m.initialize()
+        return m
+
+    a, b = model(), model()
+    for k in range(30):
+        for m in (a, b):
+            m.set_inputs(speed=250.0 + 2.0 * k, acc=100.0, throttle=40.0 + (k % 7))
+        a.outputs()
+        if k % 3 == 0:  # outputs read, then an input changed before the step
+            for m in (a, b):
+                m.set_inputs(throttle=20.0)
+        elif k % 3 == 1:
+            for m in (a, b):
+                m.set_inputs(speed=240.0)
+        a.advance(1e-3)
+        b.advance(1e-3)
+        assert a.x == b.x and a.outputs() == b.outputs()
