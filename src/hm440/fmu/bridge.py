@@ -364,21 +364,23 @@ class Instance:
                 vals = [conv[vr](x) if vr in conv else x for vr, x in zip(vrs, vals)]
             self.slave.store_changed(names, vals)  # (iterators: no lists built)
 
-    def _share_outputs(self, out, real):
+    def _share_outputs(self, out, real, now=False):
         """The evaluated outputs ``out`` served from the shared values until
         anything but a get enters Python: the Integer and Boolean ones at
         once, the Real ones (more, and read mostly in the call that evaluates
         them) once a second get of only cached Real outputs comes for the same
-        evaluation (a master that reads them in several calls); none when a
-        Real one is NaN (the slow path reports it when it is read)."""
+        evaluation (a master that reads them in several calls), or at once
+        with ``now``; none when a Real one is NaN (the slow path reports it
+        when it is read)."""
         ctl = self._ctl
         try:
-            if out is not self._filled:
+            first = out is not self._filled
+            if first:
                 outv = self._outv
                 for vr, name in self._cached_other:
                     outv[vr] = out[name]
                 self._filled, self._filled_real = out, False
-            elif real and not self._filled_real:
+            if (now or real and not first) and not self._filled_real:
                 reals = [out[name] for _, name in self._cached_real]
                 total = sum(reals)
                 if total != total:
@@ -616,9 +618,8 @@ class Instance:
                 out = s._out
                 if out is not None and ctl[SH_FAST] and not (
                         self._step_covers and ctl[SH_VALID_STEP]):
-                    self._share_outputs(out, kind == "Real" and plain is not None)
-                    if prefetched:  # (the Real ones too, at once: read next)
-                        self._share_outputs(out, True)
+                    # (prefetched: the Real ones too, at once: read next)
+                    self._share_outputs(out, kind == "Real" and plain is not None, prefetched)
                 if not self._msgs and not s.log_queue:
                     return header + payload
             except Exception:  # noqa: BLE001 - the slow path reports it
