@@ -55,10 +55,6 @@ class Controller(_slave.Hm440Slave):
         brake = getattr(m, "brake", None)  # the open-loop driver; none in the closed loop
         return brake(self._t) if brake is not None else 0.0
 
-    def live_output_list(self, m, names, u):
-        return [self.live_output(m, names[0], u)] if len(names) == 1 else [
-            self.live_output(m, n, u) for n in names]
-
     def commit_step(self, m, t, h):
         if getattr(self, "_decision", None) is None:  # not read at this point: decide now
             self._decision = m.decide(self._t, MappingProxyType(self._u), self._input_age())

@@ -166,12 +166,7 @@ class Hm440Slave(Fmi2Slave):
         ``names``, ``vals``: iterables of at least one input (one pass);
         :meth:`store_unchanged` when none changed."""
         self._u.update(zip(names, vals))
-        # (_stored(True) written out: every communication point comes here)
-        self._u_time = self._t
-        self._u_dirty = True
-        self._u_applied = False
-        if self.feedthrough or self._phase != "run":
-            self._out = None
+        self._stored(True)
 
     def store_stored(self):
         """Inputs set by the binary's shared values and stored into the
@@ -234,13 +229,7 @@ class Hm440Slave(Fmi2Slave):
                 return math.nan
         if self._out is None:
             try:
-                m = self._model if self._model is not None else self._ensure_model()
-                # inputs set since the last step apply from now; otherwise the
-                # model's held inputs (and their ramps) over the step stand
-                if self._phase != "run" or (self.feedthrough and self._u_dirty):
-                    self.apply_inputs(m, self._u)
-                    self._u_applied = True
-                self._out = self.read_outputs(m, self._u)
+                self._evaluate()
             except (ValueError, ArithmeticError) as e:
                 self.log(f"cannot evaluate the outputs: {e}", Fmi2Status.error)
                 return math.nan if self._vars[name].type == "Real" else 0
@@ -264,18 +253,24 @@ class Hm440Slave(Fmi2Slave):
                 vals.append(out[n])
         return vals
 
+    def _evaluate(self):
+        """The outputs evaluated into ``_out``; the model's error raised."""
+        m = self._ensure_model()
+        # inputs set since the last step apply from now; otherwise the
+        # model's held inputs (and their ramps) over the step stand
+        if self._phase != "run" or (self.feedthrough and self._u_dirty):
+            self.apply_inputs(m, self._u)
+            self._u_applied = True
+        self._out = self.read_outputs(m, self._u)
+
     def prefetch_outputs(self):
         """The outputs evaluated now, with the inputs as set (see
         ``prefetch_with_live``); nothing, and nothing logged, when they
         cannot be (a get evaluates them again and reports it)."""
         if self._out is not None or self._phase != "run":
             return
-        m = self._model if self._model is not None else self._ensure_model()
         try:
-            if self._u_dirty:
-                self.apply_inputs(m, self._u)
-                self._u_applied = True
-            self._out = self.read_outputs(m, self._u)
+            self._evaluate()
         except (ValueError, ArithmeticError):
             self._out = None
 
@@ -283,8 +278,7 @@ class Hm440Slave(Fmi2Slave):
         """The live outputs ``names`` in the run phase, as :meth:`_output`
         gives each; an error raises (the caller then reads them one by one,
         each reporting)."""
-        m = self._model
-        return self.live_output_list(m if m is not None else self._ensure_model(), names, self._u)
+        return self.live_output_list(self._ensure_model(), names, self._u)
 
     def step_outputs(self):
         """The outputs that depend on no input (no declared dependency): in
@@ -386,7 +380,7 @@ class Hm440Slave(Fmi2Slave):
         if abs(t - self._t) > 1e-9 * max(1.0, abs(t)):
             raise FmiError(f"fmi2DoStep at t = {t!r} but the FMU is at t = {self._t!r} "
                            "(use fmi2SetFMUstate to go back)")
-        m = self._model if self._model is not None else self._ensure_model()
+        m = self._ensure_model()
         try:
             if not self._u_applied:  # (applied already when the outputs were read)
                 self.apply_inputs(m, self._u)

@@ -49,7 +49,7 @@ class DrivelineModel(Hybrid):
         self.mode = self.select_mode(self.t, self.x, self.mode)
 
     def derivatives(self, t, x, mode):
-        T_S = self.T_S + self.dT_S * (t - self.t_in)  # shaft_torque(t), written out
+        T_S = self.shaft_torque(t)
         dw, T_L = self.phys.vehicle_derivatives(T_S, x[0], mode, self.direction, self.brake)
         return [dw, T_L * x[0], T_S * x[0]]
 

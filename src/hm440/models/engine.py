@@ -59,7 +59,7 @@ class EngineModel(Hybrid, EngineCore, Continuous):
         self._record(self.t, self.x[0], self.speed)
 
     def derivatives(self, t, x, mode):
-        N = self.speed + self.acc * (t - self.t_in)  # speed_at(t), written out
+        N = self.speed_at(t)
         pt = self._point
         if pt is not None and x is pt[0] and t == pt[1] and N == pt[2]:
             # the first stage of a step from the point whose outputs were read:

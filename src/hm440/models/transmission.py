@@ -86,9 +86,7 @@ class TransmissionModel(Hybrid, ClutchPressures):
 
     # -- hybrid system protocol ---------------------------------------------
     def derivatives(self, t, x, mode):
-        # (engine_torque(t) and wheel_speed(t) written out: four calls per step)
-        dt = t - self.t_in
-        T_S, T_E, w_V = x[self.IX_TS], self.T_E + self.dT_E * dt, self.w_V + self.dw_V * dt
+        T_S, T_E, w_V = x[self.IX_TS], self.engine_torque(t), self.wheel_speed(t)
         acc, info = self.phys.evaluate(x[:6], mode, T_E, T_S, self.pressures)
         dT_S = self.k * (self.R_D * x[pl.CR] - w_V)  # eq. 2.3.3
         return acc + dissipation(info, x) + [dT_S, T_E * x[pl.P], T_S * w_V]
