@@ -618,16 +618,21 @@ class Master:
         return ns["exchange"]
 
     def _runner(self):
-        """hm440_batch of the first FMU binary that exports it, or None."""
+        """hm440_batch of the first FMU binary that exports it, or None.
+        Called with the GIL held (a PYFUNCTYPE prototype, not the CDLL's
+        release-and-take): the FMUs' calls into Python then take a GIL this
+        thread has (no hand-over at each of them); other Python threads
+        still run while the FMUs' Python runs (the interpreter's switch
+        interval applies there as anywhere)."""
         for f in self.fmus.values():
             try:
-                fn = f.dll.hm440_batch
+                addr = ctypes.cast(f.dll.hm440_batch, ctypes.c_void_p).value
             except AttributeError:
                 continue
-            fn.restype = ctypes.c_int
-            fn.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_double, ctypes.c_double,
-                           ctypes.POINTER(ctypes.c_int32)]
-            return fn
+            proto = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_size_t,
+                                      ctypes.c_double, ctypes.c_double,
+                                      ctypes.POINTER(ctypes.c_int32))
+            return proto(addr)
         return None
 
     def _native(self, plan, record, runner):

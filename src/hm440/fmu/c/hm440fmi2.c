@@ -66,6 +66,8 @@ static struct {
     PyObject *(*UnicodeFromString)(const char *);
     PyObject *(*FloatFromDouble)(double);
     PyObject *(*GetAttrString)(PyObject *, const char *);
+    PyObject *(*GetAttr)(PyObject *, PyObject *);
+    PyObject *(*InternFromString)(const char *);
     void (*DecRef)(PyObject *);
     void (*IncRef)(PyObject *);
     PyObject *(*BytesFrom)(const char *, Py_ssize_t);
@@ -117,6 +119,8 @@ static int resolve(void *h)
     *(void **)&py.UnicodeFromString = sym(h, "PyUnicode_FromString", &m);
     *(void **)&py.FloatFromDouble = sym(h, "PyFloat_FromDouble", &m);
     *(void **)&py.GetAttrString = sym(h, "PyObject_GetAttrString", &m);
+    *(void **)&py.GetAttr = sym(h, "PyObject_GetAttr", &m);
+    *(void **)&py.InternFromString = sym(h, "PyUnicode_InternFromString", &m);
     *(void **)&py.DecRef = sym(h, "Py_DecRef", &m);
     *(void **)&py.IncRef = sym(h, "Py_IncRef", &m);
     *(void **)&py.BytesFrom = sym(h, "PyBytes_FromStringAndSize", &m);
@@ -326,12 +330,20 @@ typedef struct {
     uint64_t n;                 /* value references 0 .. n-1 */
 } Shared;
 
+#define VRB_CACHE 16
 typedef struct {
     PyObject *inst;
     PyObject *m_get, *m_set, *m_step; /* bound methods, looked up once */
     Shared sh;
     int has_sh;
     PyObject **in_names;     /* per value reference: a shared input's name (owned), or NULL */
+    struct {
+        PyObject *b;          /* the packed value references of a recent get or set (owned) */
+        size_t len;
+        fmi2ValueReference *vr; /* a copy of them (malloc'd) */
+    } vrb[VRB_CACHE];         /* passed again for the same references: their hash is computed
+                               * once (the Python part finds its plan by them) */
+    unsigned vrb_next;
     fmi2CallbackFunctions cb;
     char *name;
     char *strbuf;            /* fmi2GetString values, valid until the next call */
@@ -576,6 +588,35 @@ static PyObject *bytes_with_gil(const void *p, size_t n)
  * GIL taken once, the payload copied straight into the caller's array ---- */
 static PyObject *kind_str[4]; /* "Real", "Integer", "Boolean", "String" (made once) */
 enum { K_REAL, K_INTEGER, K_BOOLEAN, K_STRING };
+/* attribute names, interned once (a look-up by them hits the type's cache) */
+static PyObject *s_slave, *s_u;
+
+/* With the GIL held: the value references as bytes (a new reference), the
+ * object of an earlier call with the same references when there is one.  A
+ * master passes the same arrays at every communication point. */
+static PyObject *vr_bytes(Comp *c, const fmi2ValueReference vr[], size_t nvr)
+{
+    size_t len = nvr * sizeof *vr;
+    for (unsigned i = 0; i < VRB_CACHE; i++)
+        if (c->vrb[i].b && c->vrb[i].len == len && memcmp(c->vrb[i].vr, vr, len) == 0) {
+            py.IncRef(c->vrb[i].b);
+            return c->vrb[i].b;
+        }
+    PyObject *b = py.BytesFrom((const char *)vr, (Py_ssize_t)len);
+    fmi2ValueReference *copy = b ? malloc(len ? len : 1) : NULL;
+    if (copy) {
+        unsigned i = c->vrb_next++ % VRB_CACHE;
+        if (c->vrb[i].b)
+            py.DecRef(c->vrb[i].b);
+        free(c->vrb[i].vr);
+        memcpy(copy, vr, len);
+        py.IncRef(b);
+        c->vrb[i].b = b;
+        c->vrb[i].len = len;
+        c->vrb[i].vr = copy;
+    }
+    return b;
+}
 
 /* With the GIL held: check the reply r, copy its payload into out (when
  * outlen bytes are expected) and its messages into a malloc'd *msgs. */
@@ -631,7 +672,7 @@ static fmi2Status fast_get(Comp *c, int kind, const fmi2ValueReference vr[], siz
     char err[600] = "";
     PyGILState_STATE g = py.GILEnsure();
     sync_inputs(c);
-    PyObject *vrb = py.BytesFrom((const char *)vr, (Py_ssize_t)(nvr * sizeof *vr));
+    PyObject *vrb = vr_bytes(c, vr, nvr);
     PyObject *r = vrb ? py.CallObjArgs(c->m_get, kind_str[kind], vrb, NULL) : NULL;
     fmi2Status st = take_reply(r, out, nvr * size, &msgs, &mlen, err, sizeof err);
     if (r)
@@ -651,7 +692,7 @@ static fmi2Status fast_set(Comp *c, int kind, const fmi2ValueReference vr[], siz
     char err[600] = "";
     invalidate(c);
     PyGILState_STATE g = py.GILEnsure();
-    PyObject *vrb = py.BytesFrom((const char *)vr, (Py_ssize_t)(nvr * sizeof *vr));
+    PyObject *vrb = vr_bytes(c, vr, nvr);
     PyObject *valb = py.BytesFrom((const char *)vals, (Py_ssize_t)nbytes);
     PyObject *r = (vrb && valb) ? py.CallObjArgs(c->m_set, kind_str[kind], vrb, valb, NULL)
                                 : NULL;
@@ -749,8 +790,8 @@ static void sync_inputs(Comp *c)
     Shared *s = &c->sh;
     if (!c->has_sh || !c->in_names || !s->ctl[SH_PENDING] || s->ctl[SH_NCHANGED] <= 0)
         return;
-    PyObject *slave = py.GetAttrString(c->inst, "slave");
-    PyObject *u = slave ? py.GetAttrString(slave, "_u") : NULL;
+    PyObject *slave = py.GetAttr(c->inst, s_slave);
+    PyObject *u = slave ? py.GetAttr(slave, s_u) : NULL;
     int ok = u != NULL;
     int32_t n = s->ctl[SH_NCHANGED];
     for (int32_t i = 0; ok && i < n; i++) {
@@ -854,8 +895,12 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
             static const char *kinds[] = {"Real", "Integer", "Boolean", "String"};
             for (int k = 0; k < 4; k++)
                 if (!kind_str[k])
-                    kind_str[k] = py.UnicodeFromString(kinds[k]); /* kept for good */
-            if (c->m_get && c->m_set && c->m_step && kind_str[3]) {
+                    kind_str[k] = py.InternFromString(kinds[k]); /* kept for good */
+            if (!s_slave)
+                s_slave = py.InternFromString("slave");
+            if (!s_u)
+                s_u = py.InternFromString("_u");
+            if (c->m_get && c->m_set && c->m_step && kind_str[3] && s_slave && s_u) {
                 py.IncRef(inst);
                 c->inst = inst;
                 attach_shared(c);
@@ -930,6 +975,11 @@ FMI2_Export void fmi2FreeInstance(fmi2Component c_)
         for (uint64_t i = 0; c->in_names && i < c->sh.n; i++)
             if (c->in_names[i])
                 py.DecRef(c->in_names[i]);
+        for (unsigned i = 0; i < VRB_CACHE; i++) {
+            if (c->vrb[i].b)
+                py.DecRef(c->vrb[i].b);
+            free(c->vrb[i].vr);
+        }
         py.GILRelease(g);
         c->inst = NULL;
     }
