@@ -206,6 +206,7 @@ class Instance:
             _buffer("i", self._sh_n) for _ in range(3)] + [_buffer("d", self._sh_n)]
         self._sh_raw = [b[0] for b in bufs]
         self._stepv_raw = self._sh_raw[-1]  # (the step outputs' doubles)
+        self._outv_raw = self._sh_raw[5]  # (the outputs' doubles)
         (self._ink, self._outk, self._lo, self._hi, self._inv, self._outv, self._chg,
          self._mark, self._step_idx, self._stepv) = [b[1] for b in bufs]
         self._sh_addr = [ctl_addr] + [b[2] for b in bufs]
@@ -284,8 +285,15 @@ class Instance:
         self._name_of = {vr: name for vr, name, _ in fast_in}
         # (a Real read from the shared doubles is a float already)
         self._conv_of = {vr: _CONV[code] for vr, _, code in fast_in if code != 1}
-        self._cached_real = [(vr, name) for vr, name, c in cached if c == 1]
-        self._cached_other = [(vr, name) for vr, name, c in cached if c != 1]
+        #: the outputs served from evaluations, written into the shared
+        #: doubles in one C call: each at its value reference's slot (the
+        #: pad bytes between fall on slots the binary never reads as outputs)
+        self._cached_names = [name for _, name, _ in cached]
+        fmt, pos = "=", 0
+        for vr, _, _ in cached:
+            fmt += (f"{8 * (vr - pos)}x" if vr > pos else "") + "d"
+            pos = vr + 1
+        self._cached_pack = struct.Struct(fmt).pack_into
         self._filled = None
         self._filled_real = False
         ctl = self._ctl
@@ -364,34 +372,20 @@ class Instance:
                 vals = [conv[vr](x) if vr in conv else x for vr, x in zip(vrs, vals)]
             self.slave.store_changed(names, vals)  # (iterators: no lists built)
 
-    def _share_outputs(self, out, real, now=False):
+    def _share_outputs(self, out):
         """The evaluated outputs ``out`` served from the shared values until
-        anything but a get enters Python: the Integer and Boolean ones at
-        once, the Real ones (more, and read mostly in the call that evaluates
-        them) once a second get of only cached Real outputs comes for the same
-        evaluation (a master that reads them in several calls), or at once
-        with ``now``; none when a Real one is NaN (the slow path reports it
-        when it is read)."""
+        anything but a get enters Python: written in one pass (an evaluation
+        once), the Integer and Boolean ones marked current, the Real ones too
+        unless one is NaN (the slow path reports it when it is read)."""
+        if out is not self._filled:
+            try:
+                vals = list(map(out.__getitem__, self._cached_names))
+                self._cached_pack(self._outv_raw, 0, *vals)
+            except (KeyError, TypeError, struct.error):
+                return
+            total = sum(vals)  # (Integers and Booleans are never NaN)
+            self._filled, self._filled_real = out, total == total
         ctl = self._ctl
-        try:
-            first = out is not self._filled
-            if first:
-                outv = self._outv
-                for vr, name in self._cached_other:
-                    outv[vr] = out[name]
-                self._filled, self._filled_real = out, False
-            if (now or real and not first) and not self._filled_real:
-                reals = [out[name] for _, name in self._cached_real]
-                total = sum(reals)
-                if total != total:
-                    ctl[SH_VALID] = 1
-                    return
-                outv = self._outv
-                for (vr, _), x in zip(self._cached_real, reals):
-                    outv[vr] = x
-                self._filled_real = True
-        except (KeyError, TypeError):
-            return
         ctl[SH_VALID] = 1
         if self._filled_real:
             ctl[SH_VALID_REAL] = 1
@@ -593,7 +587,6 @@ class Instance:
                 plan = self._plans.get((kind, vrb)) or self._plan(kind, vrb)
                 _, getters, plain, packer, header, _, _, mixed, live = plan
                 vals = None
-                prefetched = False
                 s = self.slave
                 if plain:  # outputs from the cached evaluation, one dict look-up each
                     if s._out is None:
@@ -605,7 +598,6 @@ class Instance:
                     vals = s.live_values(live)
                     if s.prefetch_with_live:
                         s.prefetch_outputs()
-                        prefetched = True
                 elif mixed:  # outputs, some live: those each, the rest from one evaluation
                     vals = s.output_values(mixed)
                 if vals is None:
@@ -618,8 +610,7 @@ class Instance:
                 out = s._out
                 if out is not None and ctl[SH_FAST] and not (
                         self._step_covers and ctl[SH_VALID_STEP]):
-                    # (prefetched: the Real ones too, at once: read next)
-                    self._share_outputs(out, kind == "Real" and plain is not None, prefetched)
+                    self._share_outputs(out)
                 if not self._msgs and not s.log_queue:
                     return header + payload
             except Exception:  # noqa: BLE001 - the slow path reports it
