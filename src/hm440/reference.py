@@ -101,7 +101,7 @@ def open_loop(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None 
     m.initialize()
     rows = _drive(ctl, m, h, stop_time, after_last_shift, max_time, sink, _row,
                   lambda: ctl.gear == 4 and ctl.phase == 0, on_step, progress)
-    return list(COLUMNS), rows, ctl.log
+    return list(COLUMNS), rows, list(ctl.log)
 
 
 UPSHIFT_COLUMNS = (list(COLUMNS) + [f"controller.{v}" for v in CLOSED_LOOP_OUT]

@@ -93,18 +93,22 @@ class OpenLoopController(SampledController):
         self.gear = gear
         self.phase = NONE
         self.shift_start = None
-        self.released = set()  # off-going elements already vented in this shift
+        #: off-going elements already vented in this shift, and the events
+        #: (time, event, gear): both immutable (replaced when they change, a
+        #: few times per shift), so that a snapshot holds them without a copy
+        self.released = frozenset()
         self.offgoing_sign = 0.0
-        self.log = []  # (time, event, gear)
+        self.log = ()
 
     def _snapshot(self):
-        """The state as a tuple (decide() takes one per decision: no dicts)."""
-        return (self.gear, self.phase, self.shift_start, frozenset(self.released),
-                self.offgoing_sign, tuple(self.log))
+        """The state as a tuple (decide() takes two per decision: no dicts,
+        no copies)."""
+        return (self.gear, self.phase, self.shift_start, self.released, self.offgoing_sign,
+                self.log)
 
     def _restore(self, state):
-        (self.gear, self.phase, self.shift_start, released, self.offgoing_sign, log) = state
-        self.released, self.log = set(released), list(log)
+        (self.gear, self.phase, self.shift_start, self.released, self.offgoing_sign,
+         self.log) = state
 
     @staticmethod
     def warnings(state) -> list:
@@ -142,10 +146,10 @@ class OpenLoopController(SampledController):
         g = self.gear
         if self.phase == NONE and g in UPSHIFTS and v >= self.shift_speed(g, t):
             self.phase, self.shift_start = TORQUE_PHASE, t
-            self.released = {"C1"} if g == 2 else set()
+            self.released = frozenset({"C1"} if g == 2 else ())
             on, off = UPSHIFTS[g]
             self.offgoing_sign = 1.0 if finite(f"T_{off}", meas[f"T_{off}"]) >= 0 else -1.0
-            self.log.append((t, "command", g))
+            self.log += ((t, "command", g),)
         if self.phase != NONE:
             on, off = UPSHIFTS[g]
             if self.phase == TORQUE_PHASE:
@@ -155,15 +159,15 @@ class OpenLoopController(SampledController):
                     T_off = finite(f"T_{off}", meas[f"T_{off}"])
                     done = T_off * self.offgoing_sign <= 0.0 or not meas[f"locked_{off}"]
                     if done:
-                        self.released.add(off)
+                        self.released |= {off}
                 if done:
                     self.phase = INERTIA_PHASE
-                    self.log.append((t, "torque_phase_end", g))
+                    self.log += ((t, "torque_phase_end", g),)
             if self.phase == INERTIA_PHASE and meas[f"locked_{on}"]:
-                self.log.append((t, "end", g))
+                self.log += ((t, "end", g),)
                 self.gear = g = g + 1
                 self.phase, self.shift_start = NONE, None
-                self.released = set()
+                self.released = frozenset()
         p = {n: 0.0 for n in ELEMENTS}
         for n in APPLIED[g]:
             p[n] = self.ol.p_line_C4 if n == "C4" else self.ol.p_line
@@ -187,5 +191,5 @@ class OpenLoopController(SampledController):
 
     def set_state(self, s: dict):
         self.gear, self.phase, self.shift_start = s["gear"], s["phase"], s["shift_start"]
-        self.released, self.offgoing_sign = set(s["released"]), s["offgoing_sign"]
-        self.log = [tuple(e) for e in s["log"]]
+        self.released, self.offgoing_sign = frozenset(s["released"]), s["offgoing_sign"]
+        self.log = tuple(tuple(e) for e in s["log"])

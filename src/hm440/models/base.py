@@ -38,6 +38,21 @@ class Hybrid:
     speed_slots: tuple = ()
     #: |speed| above this (95,000 rpm) is no physical state: the step fails
     SPEED_LIMIT = 1.0e4
+    #: what a model class has besides the protocol (set per class below):
+    #: the hooks before and after the steps of ``advance`` (the clutch
+    #: valves, the delayed torque request), and the bookkeeping a failed
+    #: step must put back (the engine's charge history and request, the
+    #: clutch pressures)
+    _before_advance = _after_advance = None
+    _keeps_engine = _keeps_pressures = False
+
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        # (the plain functions: called with the instance)
+        cls._before_advance = staticmethod(getattr(cls, "before_advance", None))
+        cls._after_advance = staticmethod(getattr(cls, "after_advance", None))
+        cls._keeps_engine = hasattr(cls, "_engine_init")  # (EngineCore)
+        cls._keeps_pressures = hasattr(cls, "_init_pressures")  # (ClutchPressures)
 
     def advance(self, h: float):
         """Advance by h (> 0) in internal RK4 steps of at most h_max.  A step
@@ -53,18 +68,18 @@ class Hybrid:
         self.t_in = t0  # held inputs (and their ramps) apply from the step start
         saved = (self.t, list(self.x), self.mode, len(self.events), self._extra_state())
         try:
-            before = getattr(self, "before_advance", None)  # the held inputs over this step
+            before = self._before_advance  # the held inputs over this step
             if before is not None:
-                before(h)
+                before(self, h)
             for i in range(n):
                 t = t0 + i * hs
                 self.x, self.mode, ev = hybrid_step(self, t, self.x, self.mode, hs)
                 if ev:
                     self.events.extend(ev)
             self.t = t0 + h
-            after = getattr(self, "after_advance", None)  # delayed inputs that take effect now
+            after = self._after_advance  # delayed inputs that take effect now
             if after is not None:
-                after()
+                after(self)
             if not all_finite(self.x):
                 raise IntegrationError(f"non-finite state at t = {self.t:.6f} s")
             slots = self.speed_slots
@@ -83,10 +98,10 @@ class Hybrid:
         """Bookkeeping a failed step must not leave changed (the engine's
         charge history and delayed request)."""
         engine = None
-        if hasattr(self, "hist_t"):
+        if self._keeps_engine:
             engine = (list(self.hist_t), list(self.hist_m), self.torque_request,
                       list(self.req_hist))
-        return engine, getattr(self, "pressures", None)
+        return engine, self.pressures if self._keeps_pressures else None
 
     def _restore_extra(self, extra):
         engine, pressures = extra
