@@ -186,6 +186,16 @@ def _pack(status, payload, msgs):
 class Instance:
     """One FMU instance as the C binary sees it."""
 
+    # (slots: attribute and method look-ups specialized by the interpreter;
+    # an instance dict of this many keys would be looked up as a dict)
+    __slots__ = ("cls", "instance_name", "resources", "visible", "logging_on", "slave", "vars",
+                 "guid", "_state", "_msgs", "_states", "_next_id", "_plans",
+                 "_ctl_raw", "_ctl", "_sh_n", "_sh_raw", "_sh_addr", "_stepv_raw", "_outv_raw",
+                 "_ink", "_outk", "_lo", "_hi", "_inv", "_outv", "_chg", "_mark", "_step_idx",
+                 "_stepv", "_step_vr", "_step_covers", "_fast_in", "_step_names", "_step_n",
+                 "_step_pack", "_name_of", "_conv_of", "_cached_names", "_cached_pack",
+                 "_filled", "_filled_real")
+
     def __init__(self, cls, instance_name, resources, visible, logging_on):
         self.cls = cls
         self.instance_name = instance_name

@@ -65,15 +65,22 @@ class Hm440Slave(Fmi2Slave):
         super().__init__(**kwargs)
         self.description = self.__doc__.strip().splitlines()[0] if self.__doc__ else None
         table = interfaces.ALL[self.fmu_name]
-        self._vars = {v.name: v for v in table}
-        self._checks = {v.name: interfaces.checker(v) for v in table
-                        if v.causality in ("input", "parameter")}
+        cls = type(self)
+        if cls.__dict__.get("_vars_of") != self.fmu_name:
+            # the interface's variables and input checks: the class's (the
+            # same for every instance), so that an instance keeps few enough
+            # attributes for Python's per-class shared attribute keys (at
+            # most 30: beyond, each attribute and method look-up on it is a
+            # dict look-up)
+            cls._vars = {v.name: v for v in table}
+            cls._checks = {v.name: interfaces.checker(v) for v in table
+                           if v.causality in ("input", "parameter")}
+            cls._vars_of = self.fmu_name
         self._u = {v.name: v.start for v in table if v.causality == "input"}
         self._p = {v.name: v.start for v in table if v.causality == "parameter"}
         self._bad = {}
         self._phase = "instantiated"
         self._model = None
-        self._model_params = None
         self._t = 0.0
         self._u_time = 0.0  # FMU time at which an input was last set
         self._u_dirty = True  # an input was set since the last step
@@ -210,7 +217,6 @@ class Hm440Slave(Fmi2Slave):
         if self._model is None:
             params = interfaces.params_from(self._p)
             self._model = self.make_model(params, self._p)
-            self._model_params = params
             self._out = None
             self._u_applied = False
         return self._model
