@@ -29,12 +29,15 @@ class EngineModel(Hybrid, EngineCore, Continuous):
         self.events = []
         self._point = None  # see outputs() and derivatives()
 
-    def set_inputs(self, speed=None, acc=None, **kw):
+    def set_inputs(self, speed=None, acc=None, throttle=None, spark=None, afr=None,
+                   torque_request=None, request_active=None, start=None):
+        # (the engine's inputs named here, not collected as **kw: a call with
+        # a keyword dict unpacked again costs six times a plain call)
         if speed is not None:
             self.speed = finite("engine speed", speed)
         if acc is not None:
             self.acc = finite("engine acceleration", acc)
-        self._set_engine_inputs(**kw)
+        self._set_engine_inputs(throttle, spark, afr, torque_request, request_active, start)
         self.t_in = self.t  # the inputs apply from now
         self._point = None
 
