@@ -239,6 +239,28 @@ def test_record_a_selection_of_outputs(built):
                 m.run(stop_time=0.3, record=bad)
 
 
+def test_the_step_call_keeps_the_gil_only_among_our_fmus(built):
+    """The step's one call (hm440_batch) keeps the GIL when every FMU of the
+    system is ours, and releases it as ctypes calls any C function when a
+    third-party FMU (no hm440_batch) is among them: such an FMU may wait for
+    threads of its own that need the GIL."""
+    import ctypes
+    import types
+
+    pythonapi = 0x4  # ctypes' FUNCFLAG_PYTHONAPI: a PYFUNCTYPE, the GIL held
+    with System(built["HM440.ssp"]) as system, Master(system) as m:
+        ours = m._runner()
+        assert type(ours)._flags_ & pythonapi
+        other = types.SimpleNamespace(dll=ctypes.CDLL(None))  # (libc: no hm440_batch)
+        m.fmus = {**m.fmus, "third_party": other}
+        try:
+            mixed = m._runner()
+        finally:
+            del m.fmus["third_party"]
+        assert not type(mixed)._flags_ & pythonapi
+        assert ctypes.cast(mixed, ctypes.c_void_p).value == ctypes.cast(ours, ctypes.c_void_p).value
+
+
 def test_the_master_owns_its_instances(built):
     """A Master is a context manager that leaves nothing behind: after the
     block its extracted FMUs are gone and its instances freed; a second run

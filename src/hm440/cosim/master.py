@@ -619,21 +619,27 @@ class Master:
 
     def _runner(self):
         """hm440_batch of the first FMU binary that exports it, or None.
-        Called with the GIL held (a PYFUNCTYPE prototype, not the CDLL's
-        release-and-take): the FMUs' calls into Python then take a GIL this
-        thread has (no hand-over at each of them); other Python threads
-        still run while the FMUs' Python runs (the interpreter's switch
-        interval applies there as anywhere)."""
+        When every FMU of the system exports it (all are ours), it is called
+        with the GIL held (a PYFUNCTYPE prototype): our FMUs' calls into
+        Python then take a GIL this thread has, no hand-over at each of them
+        (other Python threads still run while the FMUs' Python runs: the
+        interpreter's switch interval applies there as anywhere).  With a
+        third-party FMU in the system the GIL is released for the call, as
+        ctypes calls any C function (such an FMU may wait for threads of its
+        own that need it)."""
+        addrs = []
         for f in self.fmus.values():
             try:
-                addr = ctypes.cast(f.dll.hm440_batch, ctypes.c_void_p).value
+                addrs.append(ctypes.cast(f.dll.hm440_batch, ctypes.c_void_p).value)
             except AttributeError:
-                continue
-            proto = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_size_t,
-                                      ctypes.c_double, ctypes.c_double,
-                                      ctypes.POINTER(ctypes.c_int32))
-            return proto(addr)
-        return None
+                addrs.append(None)
+        found = [a for a in addrs if a]
+        if not found:
+            return None
+        make = ctypes.PYFUNCTYPE if len(found) == len(addrs) else ctypes.CFUNCTYPE
+        proto = make(ctypes.c_int, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_double,
+                     ctypes.c_double, ctypes.POINTER(ctypes.c_int32))
+        return proto(found[0])
 
     def _native(self, plan, record, runner):
         """One communication point as operations for ``hm440_batch`` (see
