@@ -121,7 +121,7 @@ def _locate(sys, t, x, mode, h, key, g0, g1):
 def hybrid_step(sys: HybridSystem, t: float, x: list, mode, h: float):
     """Advance the hybrid system by h.  Returns (x, mode, events) with
     events the list of (time, keys) handled inside the step."""
-    if not (h > 0.0 and h - h == 0.0):  # (finite: inf - inf and NaN are NaN)
+    if not (h > 0.0 and math.isfinite(h)):
         raise IntegrationError(f"step size must be positive and finite, got {h!r}")
     t_end = t + h
     events = []

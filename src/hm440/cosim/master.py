@@ -751,8 +751,9 @@ class Master:
         return [(comp, v) for comp, md in self.md.items() for v in md.modelVariables
                 if v.causality == "output"]
 
-    def columns(self) -> list[str]:
-        return ["time"] + [f"{c}.{v.name}" for c, v in self.outputs()]
+    def columns(self, record=True) -> list[str]:
+        """The column names of a run with ``record`` (see :meth:`recorded`)."""
+        return ["time"] + [f"{c}.{v.name}" for c, v in self.recorded(record)]
 
     def recorded(self, record=True):
         """[(component, variable)] that a run with ``record`` records: every
@@ -792,7 +793,7 @@ class Master:
             raise MasterError(f"stop time must exceed the start time {t0}")
         n = int(round((t_stop - t0) / self.h))
         outputs = self.recorded(record)
-        columns = ["time"] + [f"{c}.{v.name}" for c, v in outputs]
+        columns = self.columns(record)
         record = record is not False and record is not None
         rows = []
         emit = sink.row if sink is not None else rows.append

@@ -192,7 +192,7 @@ class Instance:
                  "guid", "_state", "_msgs", "_states", "_next_id", "_plans",
                  "_ctl_raw", "_ctl", "_sh_n", "_sh_raw", "_sh_addr", "_stepv_raw", "_outv_raw",
                  "_ink", "_outk", "_lo", "_hi", "_inv", "_outv", "_chg", "_mark", "_step_idx",
-                 "_stepv", "_step_vr", "_step_covers", "_fast_in", "_step_names", "_step_n",
+                 "_stepv", "_step_vr", "_step_covers", "_fast_in", "_step_names",
                  "_step_pack", "_name_of", "_conv_of", "_cached_names", "_cached_pack",
                  "_filled", "_filled_real")
 
@@ -289,7 +289,6 @@ class Instance:
         self._step_names = [name for _, name, _ in step]
         for j, vr in enumerate(self._step_vr):
             self._step_idx[vr] = j
-        self._step_n = len(step)
         #: the step outputs written into the shared doubles in one C call
         self._step_pack = struct.Struct(f"={len(step)}d").pack_into
         self._name_of = {vr: name for vr, name, _ in fast_in}

@@ -383,8 +383,7 @@ class Hm440Slave(Fmi2Slave):
         if not 0.0 < h < math.inf:  # (NaN fails too)
             raise FmiError(f"communication step size must be positive and finite, got {h!r}")
         t = float(current_time)
-        d = t - self._t
-        if (d > 1e-9 or d < -1e-9) and abs(d) > 1e-9 * abs(t):  # |d| > 1e-9 max(1, |t|)
+        if abs(t - self._t) > 1e-9 * max(1.0, abs(t)):
             raise FmiError(f"fmi2DoStep at t = {t!r} but the FMU is at t = {self._t!r} "
                            "(use fmi2SetFMUstate to go back)")
         m = self._ensure_model()
