@@ -75,6 +75,7 @@ def test_sink_records_an_exception(tmp_path):
             s.row([0.0, 1.0])
             raise RuntimeError("boom")
     st = json.loads(status_path(p).read_text())
-    assert st == {"complete": False, "rows": 1, "last_time": 0.0, "columns": 2,
-                  "error": "RuntimeError: boom"}
+    assert {k: st[k] for k in ("state", "complete", "rows", "last_time", "columns", "error")} \
+        == {"state": "failed", "complete": False, "rows": 1, "last_time": 0.0, "columns": 2,
+            "error": "RuntimeError: boom"}
     assert read_csv(p) == (["time", "a"], [[0.0, 1.0]])

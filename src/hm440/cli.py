@@ -16,12 +16,14 @@
 from __future__ import annotations
 
 import argparse
+from contextlib import nullcontext
 import json
 import pathlib
 import sys
 import time
 
 from . import __version__
+from .interrupt import stop_on_signals
 from .params import DEFAULT
 
 
@@ -58,44 +60,88 @@ class _Bar:
         self.bar.close()
 
 
-def _stopped(tool, sink, e) -> int:
-    sink.close(error=str(e))
+#: exit codes (README, "Command line"): a usage or input error, a run
+#: that stopped (a failed step, a result the disk refused), an internal
+#: error; a run ended by SIGINT or SIGTERM exits with 128 + the signal
+EXIT_FAILED, EXIT_USAGE, EXIT_INTERNAL = 1, 2, 3
+
+
+class UsageError(Exception):
+    """A command-line or input problem found before anything was written."""
+
+
+def _check_times(stop, h, interval, start=None, stop_name="--stop-time"):
+    """The stop time (None: the scenario's own; after ``start`` unless that
+    is None), step and output interval checked before a run; the rows per
+    recorded row (None without a step); UsageError naming the option."""
+    import math
+
+    if h is not None and not (0.0 < h < math.inf):
+        raise UsageError(f"--step-size must be positive and finite, got {h!r}")
+    if stop is not None and not math.isfinite(stop):
+        raise UsageError(f"{stop_name} must be finite, got {stop!r}")
+    if stop is not None and start is not None and not stop > start:
+        raise UsageError(f"{stop_name} must be after the start time {start:g} s, got {stop!r}")
+    if interval is not None and not (0.0 < interval < math.inf):
+        raise UsageError(f"--output-interval must be positive and finite, got {interval!r}")
+    try:
+        return _every(interval, h) if h is not None else None
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+
+
+def _ended(tool, sink, e) -> int:
+    """Close the sink after a run stopped by ``e`` and say so in one line
+    per fact; the exit code."""
+    from .interrupt import Interrupted
+    from .results import ResultWriteError
+
+    if isinstance(e, Interrupted):
+        sink.close(error=str(e), state="interrupted")
+        rc = e.exit_code
+    elif isinstance(e, ResultWriteError):
+        sink.close()  # closed already: the sidecar says write-error
+        rc = EXIT_FAILED
+    else:
+        sink.close(error=str(e))
+        rc = EXIT_FAILED
     where = f"t = {sink.last_time:.6f} s" if sink.last_time is not None else "the start"
-    print(f"{tool}: {e}\n{tool}: {sink.rows} rows up to {where} are in {sink.path}; "
-          f"{sink.path.name}.status.json says where and why it stopped", file=sys.stderr)
-    return 1
+    print(f"{tool}: {e}", file=sys.stderr)
+    print(f"{tool}: {sink.rows} rows up to {where} are in {sink.path}; "
+          f"{sink.status_file.name} says {sink.state}", file=sys.stderr)
+    if getattr(sink, "status_error", None):
+        print(f"{tool}: {sink.status_error}", file=sys.stderr)
+    return rc
 
 
 def _reference(args) -> int:
     from .integrate import IntegrationError
+    from .interrupt import Interrupted, check
     from .reference import CLOSED_LOOP_COLUMNS, COLUMNS, closed_loop, open_loop
+    from .results import CsvSink, ResultWriteError
     from .thesis import TABLE_4_2_1
-    from .results import CsvSink
 
-    if not args.step_size > 0:
-        print("hm440: --step-size must be positive", file=sys.stderr)
-        return 2
-    try:
-        every = _every(args.output_interval, args.step_size)
-    except ValueError as e:
-        print(f"hm440 reference: {e}", file=sys.stderr)
-        return 2
     closed = args.scenario == "closed-loop"
+    t0 = TABLE_4_2_1["t0"] if closed else 0.0
+    every = _check_times(args.stop_time, args.step_size, args.output_interval, start=t0)
+    stop = args.stop_time if args.stop_time is not None else (8.5 if closed else None)
     sink = CsvSink(args.output, CLOSED_LOOP_COLUMNS if closed else COLUMNS, every)
-    stop = args.stop_time or (8.5 if closed else None)
-    bar = _Bar(None if stop is None else stop, "s")
+    bar = _Bar(None if stop is None else stop - t0, "s")
+
+    def progress(t, gear):
+        bar.to(t - t0)
+        check()
+
     try:
         if closed:
-            closed_loop(DEFAULT, h=args.step_size, stop_time=stop, sink=sink,
-                        progress=lambda t, g: bar.to(t - TABLE_4_2_1["t0"]))
+            closed_loop(DEFAULT, h=args.step_size, stop_time=stop, sink=sink, progress=progress)
         else:
-            open_loop(DEFAULT, h=args.step_size, stop_time=stop, sink=sink,
-                      progress=lambda t, g: bar.to(t))
-    except (IntegrationError, ValueError, ArithmeticError) as e:
+            open_loop(DEFAULT, h=args.step_size, stop_time=stop, sink=sink, progress=progress)
+        sink.close()
+    except (IntegrationError, ValueError, ArithmeticError, Interrupted, ResultWriteError) as e:
         bar.close()
-        return _stopped("hm440 reference", sink, e)
+        return _ended("hm440 reference", sink, e)
     bar.close()
-    sink.close()
     print(f"wrote {args.output} ({sink.rows} rows)")
     return 0
 
@@ -132,7 +178,7 @@ def _sweep(args) -> int:
 
     try:
         r = run_sweep(args.spec, args.out, scheduler=args.scheduler, workers=args.workers,
-                      csv=args.csv)
+                      csv=args.csv, retry_failed=args.retry_failed)
     except (SpecError, OSError) as e:
         print(f"hm440 sweep: {e}", file=sys.stderr)
         return 2
@@ -182,34 +228,53 @@ def _ssp_sources(args) -> int:
 
 
 def _simulate(args) -> int:
+    import zipfile
+
     from .cosim.master import Master, MasterError, System
-    from .results import CsvSink
+    from .interrupt import Interrupted, check
+    from .results import CsvSink, ResultWriteError
+
+    every = _check_times(args.stop_time, args.step_size, args.output_interval)
+    made = {}
+
+    def sink(columns):  # made once the FMUs have initialized
+        made["sink"] = CsvSink(args.output, columns, every or 1)
+        return made["sink"]
 
     try:
         with System(args.ssp, args.ssd) as system, \
                 Master(system, step_size=args.step_size, schedule=args.schedule,
                        logging=args.debug_logging) as m:
-            every = _every(args.output_interval, m.h)
+            start = system.start_time or 0.0
+            stop = args.stop_time if args.stop_time is not None else system.stop_time
+            _check_times(stop, m.h, args.output_interval, start=start)
+            if every is None:
+                every = _check_times(None, m.h, args.output_interval)
             if m.h > MAX_QUIET_STEP * (1 + 1e-9):
                 print(f"hm440 simulate: warning: a {1e3 * m.h:g} ms communication step is "
                       f"coarser than the {1e3 * MAX_QUIET_STEP:g} ms the output shaft mode "
                       "(160 rad/s) tolerates: shift times and T_S peaks lose accuracy "
                       "(docs/cosim.md, \"Step size\", has the measured errors)", file=sys.stderr)
-            sink = CsvSink(args.output, m.columns(), every)
-            start = system.start_time or 0.0
-            stop = args.stop_time if args.stop_time is not None else system.stop_time
-            bar = _Bar(int(round((stop - start) / m.h)) if stop else None, "step")
+            bar = _Bar(int(round((stop - start) / m.h)), "step")
+
+            def progress(t, n, k):
+                bar.to(k)
+                check()
+
             try:
-                m.run(stop_time=args.stop_time, sink=sink, progress=lambda t, n, k: bar.to(k))
-            except MasterError as e:
+                m.run(stop_time=stop, sink=sink, progress=progress)
+                made["sink"].close()
+            except (MasterError, Interrupted, ResultWriteError) as e:
                 bar.close()
-                return _stopped("hm440 simulate", sink, e)
+                if "sink" not in made:  # initialization refused: nothing written
+                    raise
+                return _ended("hm440 simulate", made["sink"], e)
             bar.close()
-            sink.close()
     except (MasterError, ValueError) as e:
-        print(f"hm440 simulate: {e}", file=sys.stderr)
-        return 2
-    print(f"wrote {args.output} ({sink.rows} rows)")
+        raise UsageError(str(e)) from None
+    except zipfile.BadZipFile as e:
+        raise UsageError(f"{args.ssp}: an FMU in it is not a readable zip file: {e}") from None
+    print(f"wrote {args.output} ({made['sink'].rows} rows)")
     return 0
 
 
@@ -279,10 +344,32 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, default=None,
                    help="LocalCluster worker processes (default: the CPU count)")
     p.add_argument("--csv", action="store_true", help="also write results.csv")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="also run again the cases the model failed (cases lost with a "
+                        "worker are always run again)")
     p.set_defaults(func=_sweep)
     args = ap.parse_args(argv)
     t0 = time.time()
-    rc = args.func(args)
+    tool = f"hm440 {args.cmd}"
+    try:
+        # a run stops cleanly between two steps; other commands as usual
+        with stop_on_signals() if args.cmd in ("reference", "simulate") else nullcontext():
+            rc = args.func(args)
+    except UsageError as e:
+        print(f"{tool}: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"{tool}: stopped at once by a second signal", file=sys.stderr)
+        return 130
+    except Exception as e:  # noqa: BLE001 -- one line, never a traceback
+        import os
+        import traceback
+
+        if os.environ.get("HM440_TRACEBACK"):
+            traceback.print_exc()
+        print(f"{tool}: internal error: {type(e).__name__}: {e} (HM440_TRACEBACK=1 shows "
+              "where)", file=sys.stderr)
+        return EXIT_INTERNAL
     if args.cmd == "reproduce":
         print(f"done in {time.time() - t0:.1f} s")
     return rc

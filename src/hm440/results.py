@@ -1,17 +1,49 @@
 """Result files: CSV rows written as a run goes, a status sidecar, reading.
 
-A run's rows go to a :class:`CsvSink` as they are computed (buffered file
-I/O), so a run's memory does not grow with its stop time, and a run that
-fails leaves the rows up to the failure on disk.  Beside ``F.csv`` the sink
-writes ``F.csv.status.json``: ``{"complete": true|false, "rows": n,
-"last_time": t, "error": "..."}``, so a reader can tell a finished result
-from a cut one without parsing the CSV.
+A run's rows go to a :class:`CsvSink` as they are computed, so a run's
+memory does not grow with its stop time and a run that stops early leaves
+the rows up to that point on disk.  What the files guarantee:
+
+* ``F.csv.status.json`` is written before the CSV is touched and says
+  ``"state": "running"`` with the process id and host; it is replaced when
+  the sink closes by ``"state": "complete"`` (``"complete": true``),
+  ``"failed"`` (the run stopped on an error, ``"error"`` says which),
+  ``"interrupted"`` (SIGINT or SIGTERM) or ``"write-error"`` (the disk
+  refused a write).  A sidecar still ``running`` whose process is gone
+  belongs to a run that was killed: :func:`read_status` reports it as
+  ``"killed"``.  A new run rewrites the sidecar before it truncates the CSV,
+  so an old sidecar never describes a new CSV.
+* The CSV always ends on a whole row: rows are written in blocks of whole
+  rows, and a block the disk refuses is cut off again (the file truncated
+  to the last block that was written), so ``rows`` in the sidecar is the
+  number of data rows in the file.
+* :func:`read_csv` refuses a row with another number of fields than the
+  header or a field that is not a number, naming the file and line.
 """
 from __future__ import annotations
 
 import csv
+import io
 import json
+import math
+import os
 import pathlib
+import socket
+import time
+
+#: the running sidecar is padded to this size, so that the final status
+#: can be written over it in place when the disk has no room for a new file
+_SIDECAR_RESERVE = 4096
+#: rows are handed to the operating system in blocks of about this many bytes
+_BLOCK = 1 << 16
+
+
+class ResultWriteError(OSError):
+    """The disk refused a write of the result (full, quota, file size limit)."""
+
+
+class ResultFileError(ValueError):
+    """A result CSV that is cut or malformed."""
 
 
 def status_path(path) -> pathlib.Path:
@@ -19,44 +51,173 @@ def status_path(path) -> pathlib.Path:
     return p.with_name(p.name + ".status.json")
 
 
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def read_status(path) -> dict | None:
+    """The sidecar of result ``path`` as a dict, None when there is none.
+    A sidecar that says ``running`` for a process of this host that no
+    longer exists is returned with ``"state": "killed"``."""
+    p = status_path(path)
+    try:
+        st = json.loads(p.read_text())
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError) as e:
+        raise ResultFileError(f"{p}: not a readable status file ({e})") from None
+    if (st.get("state") == "running" and st.get("host") == socket.gethostname()
+            and isinstance(st.get("pid"), int) and not _pid_alive(st["pid"])):
+        st["state"] = "killed"
+        st["error"] = (f"process {st['pid']} ended without closing the result "
+                       "(killed, or the machine stopped)")
+    return st
+
+
 class CsvSink:
     """Write ``columns`` then rows; every ``every``-th row offered is kept
-    (the first always).  Use as a context manager: leaving it by an exception
-    records the failure in the sidecar (and re-raises)."""
+    (the first always).  Use as a context manager: leaving it by an
+    exception records the failure in the sidecar (and re-raises).
+
+    Opening the sink writes the ``running`` sidecar, then truncates the CSV
+    and writes its header: open it only once everything that can be checked
+    before a run has been."""
 
     def __init__(self, path, columns, every: int = 1):
         if every < 1:
             raise ValueError(f"output every {every} rows: must be at least 1")
         self.path = pathlib.Path(path)
+        self.status_file = status_path(self.path)
         self.every = int(every)
         self.columns = list(columns)
-        self._f = open(self.path, "w", newline="", buffering=1 << 16)
-        self._w = csv.writer(self._f)
-        self._w.writerow(self.columns)
         self.offered = 0
-        self.rows = 0
+        self.rows = 0  # data rows in the file (written and kept)
         self.last_time = None
+        self.state = "running"
         self._closed = False
+        self._pending: list[str] = []
+        self._pending_bytes = 0
+        self._pending_rows = 0
+        self._pending_last = None
+        self._started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+        self._write_status({"state": "running", "complete": False, "pid": os.getpid(),
+                            "host": socket.gethostname(), "started": self._started,
+                            "rows": 0, "last_time": None, "columns": len(self.columns)},
+                           reserve=True)
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        self._size = 0  # bytes of whole rows in the file
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerow(self.columns)
+        self._pending.append(buf.getvalue())
+        self._flush()
 
+    # -- rows ---------------------------------------------------------------
     def row(self, values):
         k = self.offered
         self.offered += 1
         if k % self.every:
             return
-        self._w.writerow([repr(float(v)) for v in values])
-        self.rows += 1
-        self.last_time = float(values[0])
+        line = ",".join(map(repr, map(float, values))) + "\n"
+        self._pending.append(line)
+        self._pending_bytes += len(line)
+        self._pending_rows += 1
+        self._pending_last = float(values[0])
+        if self._pending_bytes >= _BLOCK:
+            self._flush()
 
-    def close(self, error: str | None = None):
+    def _flush(self):
+        """Hand the pending whole rows to the file; on a refused write the
+        file is cut back to the rows before them and ResultWriteError says
+        why (the sink is then closed with state ``write-error``)."""
+        if not self._pending:
+            return
+        data = "".join(self._pending).encode()
+        self._pending, self._pending_bytes = [], 0
+        rows, last = self._pending_rows, self._pending_last
+        self._pending_rows, self._pending_last = 0, None
+        view = memoryview(data)
+        try:
+            while view:
+                n = os.write(self._fd, view)
+                view = view[n:]
+        except OSError as e:
+            try:
+                os.ftruncate(self._fd, self._size)
+                os.lseek(self._fd, self._size, os.SEEK_SET)
+            except OSError:
+                pass
+            err = ResultWriteError(e.errno, f"writing {self.path} failed: {e.strerror}")
+            self._finish("write-error", str(err))
+            raise err from None
+        self._size += len(data)
+        self.rows += rows
+        if last is not None:
+            self.last_time = last
+
+    # -- closing ------------------------------------------------------------
+    def close(self, error: str | None = None, state: str | None = None):
+        """Flush and close; the sidecar then says ``complete`` (no error),
+        ``failed`` or ``state`` (e.g. ``interrupted``) with ``error``."""
+        if self._closed:
+            return
+        try:
+            self._flush()
+        except ResultWriteError:
+            return  # closed by _flush, the sidecar says why
+        self._finish(state or ("complete" if error is None else "failed"), error)
+
+    def _finish(self, state, error):
         if self._closed:
             return
         self._closed = True
-        self._f.close()
-        status = {"complete": error is None, "rows": self.rows, "last_time": self.last_time,
-                  "columns": len(self.columns)}
+        self.state = state
+        try:
+            os.close(self._fd)
+        except OSError:
+            pass
+        status = {"state": state, "complete": state == "complete", "rows": self.rows,
+                  "last_time": self.last_time, "columns": len(self.columns),
+                  "pid": os.getpid(), "host": socket.gethostname(), "started": self._started,
+                  "ended": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
         if error is not None:
             status["error"] = error
-        status_path(self.path).write_text(json.dumps(status, indent=2) + "\n")
+        self.status_error = None
+        try:
+            self._write_status(status)
+        except OSError as e:
+            self.status_error = f"the status file {self.status_file} could not be written: {e}"
+
+    def _write_status(self, status: dict, reserve: bool = False):
+        """A new sidecar by rename (a reader sees the old or the new one);
+        when the disk has no room for it, written over the reserved running
+        one in place."""
+        text = json.dumps(status, indent=2) + "\n"
+        if reserve:  # room for the final status, whatever the disk then says
+            text = text.rstrip("\n") + " " * max(_SIDECAR_RESERVE - len(text) - 1, 0) + "\n"
+        tmp = self.status_file.with_name(self.status_file.name + f".{os.getpid()}.tmp")
+        try:
+            tmp.write_text(text)
+            os.replace(tmp, self.status_file)
+            return
+        except OSError:
+            tmp.unlink(missing_ok=True)
+            if reserve or not self.status_file.exists():
+                raise
+        data = text.encode()
+        if len(data) > _SIDECAR_RESERVE:  # the error message cut to fit
+            status = dict(status, error=status.get("error", "")[:_SIDECAR_RESERVE // 2])
+            data = (json.dumps(status, indent=2) + "\n").encode()
+        fd = os.open(self.status_file, os.O_WRONLY)
+        try:
+            os.pwrite(fd, data.ljust(_SIDECAR_RESERVE - 1) + b"\n", 0)
+        finally:
+            os.close(fd)
 
     def __enter__(self):
         return self
@@ -88,9 +249,35 @@ def write_csv(path, columns, rows):
 
 
 def read_csv(path):
-    """(columns, list of float rows)."""
+    """(columns, list of float rows).  ResultFileError, naming the file and
+    line, for a row whose number of fields differs from the header's, a
+    field that is not a number, or a last line without its end of line (a
+    file cut in the middle of a row)."""
+    path = pathlib.Path(path)
+    with open(path, "rb") as f:  # our rows end with a newline: a cut one does not
+        f.seek(0, os.SEEK_END)
+        end = f.tell()
+        f.seek(max(end - 1, 0))
+        cut = end > 0 and f.read(1) != b"\n"
     with open(path, newline="") as f:
         rd = csv.reader(f)
-        cols = next(rd)
-        rows = [[float(v) for v in r] for r in rd]
+        try:
+            cols = next(rd)
+        except StopIteration:
+            raise ResultFileError(f"{path}: empty file (no header)") from None
+        n = len(cols)
+        rows = []
+        for r in rd:
+            if len(r) != n:
+                raise ResultFileError(
+                    f"{path}, line {rd.line_num}: {len(r)} fields where the header has {n} "
+                    "(the file is cut or not a result of this run)")
+            try:
+                rows.append([float(v) for v in r])
+            except ValueError as e:
+                raise ResultFileError(f"{path}, line {rd.line_num}: {e}") from None
+    if cut:
+        raise ResultFileError(f"{path}, line {rd.line_num}: the last line is cut (no end of "
+                              "line): the run that wrote it did not finish writing")
     return cols, rows
+

@@ -28,13 +28,15 @@ A study is a TOML file::
 
 The nominal of a parameter is the SSP's bound value, else the FMU's start
 value.  Each case runs our master (:func:`hm440.cosim.master.simulate`) in a
-dask worker process; a failing case (FMU error, time-out, a worker that
-dies) is recorded with its error and the study goes on.  ``DIR`` receives
+dask worker process; a failing case is recorded with its error and the
+study goes on: status ``error`` when the model or its FMUs failed (or the
+case timed out), ``lost`` when its worker died or the task was lost.  ``DIR`` receives
 ``spec.toml`` and ``study.json`` (the spec and the package version),
 ``cases/<id>.parquet`` (one row per finished case: parameters, metrics,
 status, error, wall time; written as it arrives), ``results.parquet`` (and
 ``results.csv`` on request), ``summary.md`` and ``plots/``.  Running the same
-spec into the same DIR again skips the finished cases (resume).
+spec into the same DIR again skips the finished cases (resume): the ``lost``
+ones run again, the ``error`` ones only with ``--retry-failed``.
 """
 from __future__ import annotations
 
@@ -362,11 +364,14 @@ def _prepare(spec, out: pathlib.Path):
 
 
 def run_sweep(spec_path, out_dir, scheduler: str | None = None, workers: int | None = None,
-              csv: bool = False, progress: bool = True, plots: bool = True) -> dict:
+              csv: bool = False, progress: bool = True, plots: bool = True,
+              retry_failed: bool = False) -> dict:
     """Run (or resume) the study of ``spec_path`` into ``out_dir``: on the
     dask scheduler at ``scheduler``, else on a LocalCluster of ``workers``
-    processes (default: the CPU count), one thread each.  Returns a summary
-    {cases, ran, skipped, failed, wall_s}."""
+    processes (default: the CPU count), one thread each.  A resume runs the
+    cases not yet run and those lost with a worker (status ``lost``); those
+    the model failed (status ``error``) only with ``retry_failed``.  Returns
+    a summary {cases, ran, skipped, failed, wall_s}."""
     from dask.distributed import Client, LocalCluster, as_completed
     from tqdm import tqdm
 
@@ -377,7 +382,10 @@ def run_sweep(spec_path, out_dir, scheduler: str | None = None, workers: int | N
     out = pathlib.Path(out_dir)
     _prepare(spec, out)
     all_cases = cases(spec)
-    done = {p.stem for p in (out / "cases").glob("*.parquet")}
+    # a case lost with its worker is run again; one the model failed only
+    # when asked (its error is the study's finding until then)
+    rerun = {"lost", "error"} if retry_failed else {"lost"}
+    done = {r["case"] for r in read_results(out) if r["status"] not in rerun}
     todo = [c for c in all_cases if case_id(c) not in done]
     args = (spec["ssp"], spec.get("ssd"), spec.get("stop_time"))
     failed = 0
@@ -404,7 +412,7 @@ def run_sweep(spec_path, out_dir, scheduler: str | None = None, workers: int | N
                 except Exception as e:  # the worker died or the task was lost
                     row = {"case": case_id(params), **params,
                            **{m: math.nan for m in spec["metrics"]},
-                           "status": "error", "error": f"{type(e).__name__}: {e}",
+                           "status": "lost", "error": f"{type(e).__name__}: {e}",
                            "wall_s": math.nan}
                 failed += row["status"] != "ok"
                 _write_row(out / "cases" / f"{row['case']}.parquet", row)

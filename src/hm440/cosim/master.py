@@ -31,7 +31,6 @@ import ctypes
 import math
 import pathlib
 import shutil
-import tempfile
 import zipfile
 
 from fmpy import extract, read_model_description
@@ -39,6 +38,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from lxml import etree
 
+from .. import tempdirs
 from . import ssp as sspmod
 
 Q = sspmod._q
@@ -108,10 +108,22 @@ class System:
         if self.path.is_dir():
             self.root = self.path
         else:
-            self._tmp = tempfile.mkdtemp(prefix="hm440-ssp-")
-            with zipfile.ZipFile(self.path) as z:
-                z.extractall(self._tmp)
+            self._tmp = tempdirs.make("ssp")
+            try:
+                with zipfile.ZipFile(self.path) as z:
+                    z.extractall(self._tmp)
+            except (zipfile.BadZipFile, OSError, EOFError) as e:
+                self.close()
+                raise MasterError(f"{self.path} is not a readable SSP package (a zip "
+                                  f"file): {e}") from None
             self.root = pathlib.Path(self._tmp)
+        try:
+            self._read(ssd_name)
+        except BaseException:
+            self.close()  # no extracted folder left behind
+            raise
+
+    def _read(self, ssd_name):
         name = (ssd_name or "SystemStructure")
         if not name.endswith(".ssd"):
             name += ".ssd"
@@ -342,7 +354,7 @@ class Master:
         for comp in self.sys.components:
             path = self.sys.fmu_path(comp)
             md = read_model_description(str(path))
-            d = extract(str(path))
+            d = extract(str(path), unzipdir=tempdirs.make("fmu"))
             self._dirs.append(d)
             f = FMU2Slave(guid=md.guid, unzipDirectory=d,
                           modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp)
@@ -778,10 +790,11 @@ class Master:
 
     def run(self, stop_time: float | None = None, progress=None, record=True, sink=None):
         """Initialize and step to stop_time.  Returns (columns, rows); with
-        ``sink`` (``.row(values)``, e.g. :class:`hm440.results.CsvSink`) each
-        row goes there as it is recorded and ``rows`` is empty, so memory does
-        not grow with the stop time; on a failed step the rows up to it are
-        in the sink when MasterError is raised.  ``record``: every output
+        ``sink`` (``.row(values)``, e.g. :class:`hm440.results.CsvSink`, or
+        a function of the column names that makes one once initialization has
+        succeeded) each row goes there as it is recorded and ``rows`` is
+        empty, so memory does not grow with the stop time; on a failed step
+        the rows up to it are in the sink when MasterError is raised.  ``record``: every output
         (True, the default), none (False: ``rows`` stays empty), or the
         column names listed ("component.variable", in that order, after
         time):
@@ -789,14 +802,14 @@ class Master:
         evaluates it only when it must (see :meth:`recorded`)."""
         t0 = self.sys.start_time or 0.0
         t_stop = stop_time if stop_time is not None else self.sys.stop_time
-        if t_stop is None or t_stop <= t0:
-            raise MasterError(f"stop time must exceed the start time {t0}")
+        if t_stop is None or not t0 < t_stop < math.inf:  # (NaN fails too)
+            raise MasterError(f"stop time must be finite and after the start time {t0:g} s, "
+                              f"got {t_stop!r}")
         n = int(round((t_stop - t0) / self.h))
         outputs = self.recorded(record)
         columns = self.columns(record)
         record = record is not False and record is not None
         rows = []
-        emit = sink.row if sink is not None else rows.append
         if not self.fmus:
             raise MasterError("this master is closed: make a new one")
         self._reset()
@@ -817,6 +830,12 @@ class Master:
                 self.schedule = schedule
             for comp, f in self.fmus.items():
                 self._call(comp, "fmi2ExitInitializationMode", f.exitInitializationMode)
+            if callable(sink) and not hasattr(sink, "row"):
+                # a factory: the sink is made once every FMU has accepted its
+                # parameters and initialized (an existing result stays as it
+                # is until then)
+                sink = sink(columns)
+            emit = sink.row if sink is not None else rows.append
             next_report = 1.0
             keys = tuple((c, v.name) for c, v in outputs) if record else ()
             exchange = point = None
@@ -921,6 +940,4 @@ def simulate(ssp_path, ssd: str | None = None, stop_time=None, step_size=None,
     with System(ssp_path, ssd) as system, \
             Master(system, step_size=step_size, schedule=schedule, logging=logging,
                    overrides=overrides) as m:
-        if callable(sink):  # a factory: called with the columns
-            sink = sink(m.columns())
         return m.run(stop_time=stop_time, progress=progress, sink=sink)
