@@ -316,12 +316,15 @@ class Hm440Slave(Fmi2Slave):
         """How old the inputs are: 0 when set at this communication point,
         one step when set before the last fmi2DoStep (a Jacobi master reads
         outputs before it sets the inputs of the same point).  Inputs older
-        than 2.5 steps are not being updated (unconnected?): no prediction
-        over such a span, a warning once."""
+        than 2.5 steps are not being updated (an FMU run alone on its start
+        values, or inputs left unconnected: legal FMI use): no prediction
+        over such a span, said once as information (status OK, shown with
+        debug logging on)."""
         age = max(self._t - self._u_time, 0.0)
         if self._h_last and age > 2.5 * self._h_last:
             if not self._age_warned:
-                self.log(f"inputs not set for {age:.6g} s: taken as current", Fmi2Status.warning)
+                self.log(f"inputs not set for {age:.6g} s: taken as current (no prediction "
+                         "over their age)", Fmi2Status.ok)
                 self._age_warned = True
             return 0.0
         return age
