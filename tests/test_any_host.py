@@ -225,10 +225,10 @@ def test_bad_parameters_and_call_order_are_errors_not_crashes(host, unzipped):
     fmi2Error with a message and change nothing; fmi2Reset makes the instance
     new; fmi2DoStep after fmi2Terminate is an error (it returned OK)."""
     d, guid, vr = unzipped["Controller"]
-    k = DEFAULT.driveline.k
+    k = DEFAULT.planetary.R_D
     cmds = [f"load:{d}:{guid}", f"getr:{vr['p_C1']}", "step:1:0.001", "exit",
             "setup:0", "enter", f"seti:{vr['initial_gear']}:7", f"geti:{vr['initial_gear']}",
-            f"setr:{vr['driveline.k']}:-5", "exit", f"setr:{vr['driveline.k']}:{k!r}",
+            f"setr:{vr['planetary.R_D']}:0", "exit", f"setr:{vr['planetary.R_D']}:{k!r}",
             "exit", "enter", f"setr:{vr['vehicle_speed_mph']}:nan",
             f"seti:{vr['initial_gear']}:2", "getr:9999", f"setr:{vr['p_C1']}:1",
             "step:3:0.001", "term", "step:1:0.001", "reset", "setup:0", "enter", "exit",
@@ -244,7 +244,7 @@ def test_bad_parameters_and_call_order_are_errors_not_crashes(host, unzipped):
     assert status(res, f"seti:{vr['initial_gear']}:7") == 3
     assert "initial_gear: must lie in [1, 4]" in log
     assert res[f"geti:{vr['initial_gear']}"][0] == "0 1"  # unchanged
-    assert status(res, "exit", 1) == 3 and "driveline.k = -5.0: must lie in (0, inf]" in log
+    assert status(res, "exit", 1) == 3 and "planetary.R_D = 0.0: must lie in (0, 1]" in log
     assert status(res, "exit", 2) == 0  # corrected in initialization mode
     assert status(res, "enter", 1) == 3  # not allowed after initialization
     assert status(res, f"setr:{vr['vehicle_speed_mph']}:nan") == 3
@@ -266,9 +266,12 @@ def test_string_parameter_and_unknown_enumeration(host, unzipped):
             f"gets:{vr['engine.throttle_model']}", "step:2:0.001"]
     r, res = run(host, cmds)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert status(res, "exit", 0) == 3
-    assert "engine.throttle_model = 'foo': must be one of cho_hedrick, crossley_cook" in r.stdout
-    assert res[f"gets:{vr['engine.throttle_model']}"] == ["0 foo", "0 cho_hedrick"]
+    assert status(res, f"sets:{vr['engine.throttle_model']}:foo") == 3  # refused at the set
+    assert ("engine.throttle_model: must be one of 'cho_hedrick', 'crossley_cook', got 'foo'"
+            in r.stdout)
+    assert status(res, "exit", 0) == 0  # nothing changed: the default initializes
+    assert res[f"gets:{vr['engine.throttle_model']}"] == ["0 cho_hedrick", "0 cho_hedrick"]
+    assert status(res, "exit", 1) == 3  # not in initialization mode any more
     assert res["step:2:0.001"] == ["0 2 steps"]
 
 

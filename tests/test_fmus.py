@@ -491,45 +491,70 @@ def test_closed_loop_controller_fmu_equals_the_core_and_restores_state(fmus):
         assert f.outputs() == outs[k - 200], k
 
 
-@pytest.mark.parametrize("name,param,value", [
-    ("Transmission", "driveline.k", -5.0), ("Driveline", "driveline.mass", 0.0),
-    ("Engine", "engine.throttle_model", "foo")])
-def test_out_of_range_parameter_is_refused_at_initialization(fmus, name, param, value, capfd):
-    """A parameter outside its physical range (negative stiffness, zero mass,
-    an unknown throttle model) is named with its value and allowed range by
-    fmi2ExitInitializationMode (fmi2Error); the FMU stays in initialization
-    mode, so the parameter can be corrected and initialization ended."""
+@pytest.mark.parametrize("name,param,value,says", [
+    ("Transmission", "driveline.k", -5.0, "must lie in [1, 1e+09] N.m/rad"),
+    ("Driveline", "driveline.mass", 0.0, "must lie in [1, 1e+06] kg"),
+    ("Driveline", "driveline.mass", 5e-324, "must lie in [1, 1e+06] kg"),
+    ("Engine", "engine.throttle_model", "foo", "must be one of 'cho_hedrick', 'crossley_cook'")])
+def test_a_parameter_outside_its_declared_range_is_refused(fmus, name, param, value, says,
+                                                           capfd):
+    """A parameter outside the min/max (or the allowed values) its
+    modelDescription declares (negative stiffness, zero or subnormal mass,
+    an unknown throttle model) is refused by the set (fmi2Error, named with
+    its value and range), and nothing changes: the FMU initializes and steps
+    with the value it had."""
     f = Fmu(fmus[name], "bad")
     f.f.setupExperiment(startTime=0.0)
     f.f.enterInitializationMode()
-    f.set(**{param: value})
+    with pytest.raises(FMICallException) as e:
+        f.set(**{param: value})
+    assert e.value.status == 3
+    logged = capfd.readouterr()
+    assert f"{param}: {says}" in logged.out + logged.err
+    f.f.exitInitializationMode()
+    f.f.doStep(0.0, 1e-3)
+    v = next(v for v in f.md.modelVariables if v.name == param)
+    if v.type == "Real":  # the declared range is the one enforced
+        lo, hi = float(v.min), float(v.max)
+        assert not lo <= value <= hi
+
+
+def test_an_open_lower_bound_is_refused_at_initialization(fmus, capfd):
+    """A bound min/max cannot express (a transformer modulus must exceed 0,
+    min="0" is inclusive) is checked by fmi2ExitInitializationMode
+    (fmi2Error, named with its value and range); the FMU stays in
+    initialization mode, so the parameter can be corrected."""
+    f = Fmu(fmus["Transmission"], "bad")
+    f.f.setupExperiment(startTime=0.0)
+    f.f.enterInitializationMode()
+    f.set(**{"planetary.R_D": 0.0})
     with pytest.raises(FMICallException) as e:
         f.f.exitInitializationMode()
     assert e.value.status == 3
     logged = capfd.readouterr()
-    assert f"{param} = {value!r}: must" in logged.out + logged.err
+    assert "planetary.R_D = 0.0: must lie in (0, 1]" in logged.out + logged.err
     with pytest.raises(FMICallException):
         f.f.doStep(0.0, 1e-3)  # no step runs with it
-    good = {"driveline.k": 200000.0, "driveline.mass": 1644.0,
-            "engine.throttle_model": "crossley_cook"}[param]
-    f.set(**{param: good})
+    f.set(**{"planetary.R_D": 0.3521})
     f.f.exitInitializationMode()
     f.f.doStep(0.0, 1e-3)
 
 
 def test_a_step_beyond_physics_ends_in_error_and_a_saved_state_goes_on(fmus, capfd):
-    """engine_torque = 1e30 (finite, so accepted as an input): the step ends
+    """engine_torque = 1e6 N.m (the top of its declared range) over a 10 ms
+    step: the speeds leave every physical scale, the step ends
     with fmi2Error and a message, the outputs stay those of the last good
     state (finite, never NaN), further steps are refused (FMI 2.0 error
     state) until fmi2SetFMUstate restores a saved state, from which a sane
     input goes on; fmi2Reset also recovers the instance."""
     f = Fmu(fmus["Transmission"], "huge").init(p_C1=1e6, p_B12=1e6, initial_w_P=100.0)
     saved = f.f.getFMUstate()
-    f.set(engine_torque=1e30)
+    f.set(engine_torque=1e6)
     with pytest.raises(FMICallException) as e:
-        f.f.doStep(0.0, 1e-3)
+        f.f.doStep(0.0, 1e-2)
     assert e.value.status == 3
-    assert "beyond the physical limit" in capfd.readouterr().out
+    said = capfd.readouterr().out
+    assert "beyond the physical limit" in said or "non-finite state" in said, said
     out = f.outputs()
     assert all(math.isfinite(v) for v in out.values() if isinstance(v, float))
     assert out["engine_speed"] == pytest.approx(100.0)

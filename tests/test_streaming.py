@@ -24,11 +24,11 @@ def _variant(built, tmp_path, comp, params):
 
 
 def test_a_failed_step_keeps_the_rows_and_says_why(built, tmp_path, capsys):
-    """A 1-2 on-coming profile of 1e18 Pa/s up to 1e15 Pa (valid parameters,
-    absurd values): at the 1-2 command (6.413 s) C2's torque throws the
-    speeds beyond every physical scale within a step; the step fails mid-run."""
-    d = _variant(built, tmp_path, "controller", {"open_loop.profile_12.p_max": ("1e15", "Pa"),
-                                                 "open_loop.profile_12.rate": ("1e18", "Pa/s")})
+    """A turbine inertia at the bottom of its declared range (1e-6 kg.m2, 56 000
+    times the HM440's: a valid parameter, an absurd value): after the 1-2
+    command (6.413 s) the stick-slip events of the nearly massless turbine
+    pile up; the Transmission's step fails mid-run."""
+    d = _variant(built, tmp_path, "transmission", {"inertias.I_T": ("1e-6", "kg.m2")})
     out = tmp_path / "run.csv"
     rc = main(["simulate", str(d), "--stop-time", "7", "--output", str(out)])
     err = capsys.readouterr().err
@@ -36,10 +36,11 @@ def test_a_failed_step_keeps_the_rows_and_says_why(built, tmp_path, capsys):
     cols, rows = read_csv(out)
     status = json.loads(status_path(out).read_text())
     assert status["complete"] is False and status["rows"] == len(rows) > 1000
+    assert status["state"] == "failed"
     assert status["last_time"] == pytest.approx(rows[-1][0])
-    assert "transmission" in status["error"] and "beyond the physical limit" in status["error"]
-    assert "beyond the physical limit" in err and str(out) in err
-    assert 6.4 < rows[-1][0] < 6.5  # stopped mid-run, every row before it kept
+    assert "transmission" in status["error"] and "fmi2DoStep" in status["error"]
+    assert "keeps its state" in err and str(out) in err
+    assert 6.413 < rows[-1][0] < 7.0  # stopped mid-run, every row before it kept
 
 
 def test_output_interval_and_status(built, tmp_path):

@@ -1,6 +1,6 @@
 """Controller FMU: throttle schedule, shift schedule, open-loop pressure
 profiles (chapter 3), the sliding-mode 1-2 shift (chapter 4) and every
-upshift closed loop (issue 17)."""
+upshift closed loop."""
 import importlib
 from types import MappingProxyType
 
@@ -61,4 +61,6 @@ class Controller(_slave.Hm440Slave):
         m.commit(self._decision[1])
         for msg in m.warnings(self._decision[1]):
             self.log(msg, _slave.Fmi2Status.warning)
+        for msg in m.notes(self._decision[1]):
+            self.log(msg, _slave.Fmi2Status.ok)
         self._decision = None

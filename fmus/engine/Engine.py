@@ -1,4 +1,4 @@
-"""Engine FMU: 3.8 L mean-value engine (M8); throttle -> torque."""
+"""Engine FMU: 3.8 L mean-value engine; throttle -> torque."""
 import importlib
 
 _RT = "hm440"  # the build replaces this with the FMU's private copy of the runtime

@@ -22,6 +22,10 @@ THROTTLE_FULL = 90.0
 #: rad/s, the engine speed at the open-loop run's start (chapter 3: the car at rest,
 #: the engine at 800 rpm); also the FMUs' default initial speed
 START_ENGINE_SPEED = 800.0 * RPM
+#: rad/s: |speed| above this (95,000 rpm) is no physical state of any part of
+#: the powertrain: a model step that reaches it fails, an FMU refuses a speed
+#: input beyond it
+SPEED_LIMIT = 1.0e4
 
 
 @dataclass(frozen=True)
@@ -50,7 +54,7 @@ class Planetary:
 
 @dataclass(frozen=True)
 class PlateClutch:
-    """Plate clutch of Appendix I: T = N P mu A R Sgn(w) (eq. 2.2.3.1 with M1)."""
+    """Plate clutch of Appendix I: T = N P mu A R Sgn(w) (eq. 2.2.3.1 with N, the number of surfaces)."""
 
     N: int  #: number of friction surfaces
     R: float  #: effective plate radius, m
@@ -84,7 +88,7 @@ class Friction:
 class Clutches:
     """The friction elements: four plate clutches, two bands, the lock-up clutch.
 
-    Lock-up clutch geometry is not in the thesis (M5).  Ours: one friction
+    Lock-up clutch geometry is not in the thesis.  Ours: one friction
     disc with two surfaces on a 0.125 m effective radius and a 0.030 m^2
     piston, giving 580 N.m static capacity at 0.5 MPa, about twice the peak
     engine torque.
@@ -130,7 +134,7 @@ class Driveline:
 
 @dataclass(frozen=True)
 class Engine:
-    """Mean-value 3.8 L V6 (M8): throttle flow, manifold filling,
+    """Mean-value 3.8 L V6: throttle flow, manifold filling,
     speed-density breathing, 180 deg induction-to-power delay, and the torque
     regression of Crossley & Cook (1991) / Moskwa & Hedrick.
 
@@ -185,7 +189,7 @@ class Engine:
     throttle_max: float = THROTTLE_FULL  #: deg
     #: the torque request's actuator (torque_request_active): "ideal" (the
     #: thesis's section 4: any request is delivered, through request_lag and
-    #: request_min/max) or "realizable" (ours, issue 16: only what the engine
+    #: request_min/max) or "realizable" (ours: only what the engine
     #: can do now: at most the air path's torque at the driver's throttle and
     #: nominal spark (manifold dynamics and the induction delay included; the
     #: full-throttle curve is its ceiling), at least that torque with its
@@ -239,7 +243,7 @@ class Engine:
 
 @dataclass(frozen=True)
 class OncomingProfile:
-    """On-coming pressure of an open-loop upshift (M9; Figure 3.1 is missing):
+    """On-coming pressure of an open-loop upshift (Figure 3.1 of the thesis is missing):
     at the shift command the element is filled to ``p_fill``, then the
     pressure ramps at ``rate`` up to ``p_max``; once the element locks it is
     held at line pressure."""
@@ -257,7 +261,7 @@ class OncomingProfile:
 
 @dataclass(frozen=True)
 class OpenLoop:
-    """Open-loop shift control of chapter 3 (M9)."""
+    """Open-loop shift control of chapter 3."""
 
     throttle_warmup: float = 12.0  #: deg, first t_warmup seconds
     t_warmup: float = 3.0  #: s
@@ -302,7 +306,7 @@ class ClosedLoop:
     sample_time: float = 1e-3
     #: 0-1, filter gain of the on-line friction estimate (0: off, the thesis)
     mu_adaptation: float = 0.0
-    #: issue 16 (ours): T_S and dT_S/dt from a shaft-torque observer on speed
+    #: ours: T_S and dT_S/dt from a shaft-torque observer on speed
     #: pickups (w_CR, w_V) instead of ideal torque sensors (the thesis)
     observer: bool = False
     #: the pickups: teeth per revolution, the edge timer's resolution (a 1 MHz
@@ -315,7 +319,7 @@ class ClosedLoop:
     observer_pole: float = 200.0
     #: the 1-2 shaft-torque trajectory: "thesis" (section 4.2: the engine
     #: torque rises in the torque phase to hold T_S up; needs an ideal engine
-    #: actuator) or "engine_limited" (issue 16, the plan of thesis 4.4 within
+    #: actuator) or "engine_limited" (ours, the plan of thesis 4.4 within
     #: the engine's torque_min/torque_max: engine at its air-path torque in the
     #: torque phase while C2 shapes T_S; the inertia phase as long as spark
     #: retard needs to pull the engine down; T_S ends at what the engine gives
@@ -338,7 +342,7 @@ class ClosedLoop:
 
 @dataclass(frozen=True)
 class ShiftMap:
-    """The closed-loop upshifts' shift map (issue 17; ours but the 70 deg
+    """The closed-loop upshifts' shift map (ours but the 70 deg
     points, which are chapter 3's 32.3, 52.8 and 70.5 mph): the vehicle
     speed of each upshift against throttle, linear between the points, so
     that part throttle and a tip-out shift where drivers expect (earlier the
@@ -373,7 +377,7 @@ class ShiftMap:
 
 @dataclass(frozen=True)
 class Valves:
-    """The clutch-pressure valves (ours, issue 18's actuator study; the thesis
+    """The clutch-pressure valves (ours; the thesis
     applies every commanded pressure at once): each element's pressure follows
     its command at most ``rate`` Pa/s, in steps of ``resolution`` Pa (a
     solenoid valve's pressure control resolution).  Ideal by default."""
@@ -421,16 +425,24 @@ def with_values(obj, values: dict):
 
 #: physical ranges of parameters, by dotted-name pattern: (lo, hi, lo open?)
 #: checked by :func:`check`; a pattern ending in "." covers a group
+#: (masses, inertias, lengths, volumes and the shaft stiffness have physical
+#: minima: a value 10^3-10^6 below the HM440's is refused, not divided by)
 _RANGES = [
-    ("inertias.", 0.0, math.inf, True), ("planetary.", 0.0, 1.0, True),
-    ("clutches.", 0.0, math.inf, True), ("driveline.k", 0.0, math.inf, True),
-    ("driveline.mass", 0.0, math.inf, True), ("driveline.tire_radius", 0.0, math.inf, True),
+    ("inertias.", 1e-6, 1e3, False), ("planetary.", 0.0, 1.0, True),
+    ("clutches.", 0.0, math.inf, True), ("clutches.C", 1e-3, 10.0, False),
+    ("clutches.B", 1e-3, 10.0, False), ("clutches.LU", 1e-3, 10.0, False),
+    ("clutches.C1.N", 1, 100, False), ("clutches.C2.N", 1, 100, False),
+    ("clutches.C3.N", 1, 100, False), ("clutches.C4.N", 1, 100, False),
+    ("clutches.LU.N", 1, 100, False), ("clutches.B12.theta", 0.1, 100.0, False),
+    ("clutches.BR.theta", 0.1, 100.0, False),
+    ("driveline.k", 1.0, 1e9, False),
+    ("driveline.mass", 1.0, 1e6, False), ("driveline.tire_radius", 0.01, 10.0, False),
     ("driveline.load_c", 0.0, math.inf, False), ("friction.mu_static", 0.0, math.inf, True),
     ("friction.mu_0", 0.0, math.inf, False), ("friction.mu_1", 0.0, math.inf, False),
     ("friction.mu_decay", 0.0, math.inf, False), ("friction.slip_zero", 0.0, math.inf, True),
-    ("engine.V_d", 0.0, math.inf, True), ("engine.V_m", 0.0, math.inf, True),
-    ("engine.n_cyl", 1, 16, False), ("engine.P_amb", 0.0, math.inf, True),
-    ("engine.T_m", 0.0, math.inf, True), ("engine.R_air", 0.0, math.inf, True),
+    ("engine.V_d", 1e-5, 1.0, False), ("engine.V_m", 1e-5, 1.0, False),
+    ("engine.n_cyl", 1, 16, False), ("engine.P_amb", 1e3, 1e6, False),
+    ("engine.T_m", 100.0, 1000.0, False), ("engine.R_air", 1.0, 1e4, False),
     ("engine.throttle_max_flow", 0.0, math.inf, False), ("engine.eta_", 0.0, math.inf, False),
     ("engine.N_eta_peak", 0.0, math.inf, True), ("engine.delay_", 0.0, math.inf, True),
     ("engine.throttle_max", 0.0, THROTTLE_FULL, True), ("engine.request_lag", 0.0, math.inf, False),
@@ -438,13 +450,17 @@ _RANGES = [
     ("engine.request_delay", 0.0, 1.0, False),
     ("engine.drag_speed", 0.0, math.inf, True), ("engine.fire_speed", 0.0, math.inf, True),
     ("engine.idle_", 0.0, math.inf, False), ("engine.starter_", 0.0, math.inf, False),
-    ("open_loop.p_", 0.0, math.inf, False), ("open_loop.profile", 0.0, math.inf, False),
+    # pressures: the Transmission FMU's pressure inputs take at most 1e8 Pa
+    ("open_loop.p_", 0.0, 1e8, False), ("open_loop.profile", 0.0, 1e8, False),
+    ("open_loop.profile_12.rate", 0.0, math.inf, False),
+    ("open_loop.profile_23.rate", 0.0, math.inf, False),
+    ("open_loop.profile_34.rate", 0.0, math.inf, False),
     ("open_loop.throttle", 0.0, THROTTLE_FULL, False), ("open_loop.brake_torque", 0.0, math.inf, False),
     ("closed_loop.shift_time", 0.0, math.inf, True), ("closed_loop.phi", 0.0, math.inf, True),
     ("closed_loop.sample_time", 0.0, math.inf, False),
-    ("closed_loop.mu_adaptation", 0.0, 1.0, False), ("closed_loop.p_LU", 0.0, math.inf, False),
+    ("closed_loop.mu_adaptation", 0.0, 1.0, False), ("closed_loop.p_LU", 0.0, 1e8, False),
     ("closed_loop.pickup_teeth", 1, 100000, False), ("closed_loop.pickup_resolution", 0.0, 1.0, True),
-    ("closed_loop.pickup_jitter", 0.0, 1.0, False), ("closed_loop.pickup_seed", 0, 2**31, False),
+    ("closed_loop.pickup_jitter", 0.0, 1.0, False), ("closed_loop.pickup_seed", 0, 2**31 - 1, False),
     ("closed_loop.observer_pole", 0.0, math.inf, True),
     ("closed_loop.handover_overshoot", 0.0, 1.0, False),
     ("closed_loop.retard_margin", 0.0, 1.0, False),
@@ -476,6 +492,107 @@ def flat_items(obj, prefix=""):
             yield name, v
 
 
+def param_range(name: str):
+    """(lo, hi, lo_open) of the core parameter ``name`` (dotted, as
+    :func:`flat_items` names it), None when it has no range."""
+    best = None
+    for pat, lo, hi, open_lo in _RANGES:
+        if name.startswith(pat) and (best is None or len(pat) > len(best[0])):
+            best = (pat, lo, hi, open_lo)
+    return None if best is None else best[1:]
+
+
+def _field_docs() -> dict:
+    """{class name: (class doc's first sentence, {field: its ``#:`` comment})}
+    read from this module's source: the comment on a field's line, else the
+    ``#:`` lines above the run of consecutive fields it belongs to."""
+    import ast
+    import io
+    import re
+    import tokenize
+
+    with open(__file__, encoding="utf-8") as f:
+        src = f.read()
+    comments, own_line = {}, set()
+    for tok in tokenize.generate_tokens(io.StringIO(src).readline):
+        if tok.type == tokenize.COMMENT and tok.string.startswith("#:"):
+            comments[tok.start[0]] = tok.string[2:].strip()
+            if tok.line.strip().startswith("#"):
+                own_line.add(tok.start[0])
+    out = {}
+    for node in ast.parse(src).body:
+        if not isinstance(node, ast.ClassDef):
+            continue
+        docs = {}
+        # a #: block above a run of scalar fields documents them all
+        block, block_end = None, -1
+        for st in node.body:
+            if isinstance(st, ast.AnnAssign) and isinstance(st.target, ast.Name):
+                text = comments.get(st.lineno) if st.lineno not in own_line else None
+                above, k = [], st.lineno - 1
+                while k in own_line:
+                    above.insert(0, comments[k])
+                    k -= 1
+                scalar = isinstance(st.annotation, ast.Name) and st.annotation.id in (
+                    "float", "int", "bool", "str", "tuple")
+                if above:
+                    block = " ".join(above) if scalar else None
+                elif st.lineno != block_end + 1 or not scalar:
+                    block = None
+                block_end = st.end_lineno
+                text = text or block
+                if text:
+                    docs[st.target.id] = text
+        para = " ".join((ast.get_docstring(node) or "").strip().split("\n\n")[0].split())
+        first = re.split(r"\.\s+(?=[A-Z])", para)[0].rstrip(".")  # the first sentence
+        out[node.name] = (first or node.name, docs)
+    return out
+
+
+def describe(name: str, with_range: bool = True) -> str:
+    """What the core parameter ``name`` (dotted, tuple entries as name[i])
+    is: its symbol, its ``#:`` comment in this module (else its group's
+    description), the member it belongs to, its allowed values or range,
+    e.g. ``"N: number of friction surfaces (C1, input: Plate clutch of
+    Appendix I); >= 1, <= 100"``."""
+    docs = _field_docs()
+    obj, parts, what = DEFAULT, name.split("."), []
+    index = None
+    last = parts[-1]
+    if last.endswith("]"):
+        last, _, i = last[:-1].partition("[")
+        index = int(i)
+        parts[-1] = last
+    for part in parts:
+        cls = type(obj).__name__
+        head, fields_ = docs.get(cls, (cls, {}))
+        what.append((part, fields_.get(part), head))
+        obj = getattr(obj, part)
+    part, doc, head = what[-1]
+    text = f"{part}: {doc or head}"
+    if index is not None:
+        text += f", entry {index}"
+    if doc and len(doc.split()) < 4 and len(what) == 2:  # a unit, a number: say of what
+        text += f" ({head})"
+    if len(what) > 2:  # a member of a group member (clutches.C1.N): say which
+        p, d, _ = what[-2]
+        text += f" ({p}{', ' + d if d else ''}: {head})"
+    rng = param_range(name)
+    if not with_range:
+        return text
+    if isinstance(getattr_path(name), str) and name in CHOICES:
+        text += "; one of " + ", ".join(f'"{c}"' for c in CHOICES[name])
+    elif rng is not None:
+        lo, hi, open_lo = rng
+        text += f"; {'>' if open_lo else '>='} {lo:g}" + (f", <= {hi:g}" if hi < math.inf else "")
+    return text
+
+
+def getattr_path(name: str):
+    """The default value of the core parameter ``name`` (dotted, name[i])."""
+    return dict(flat_items(DEFAULT))[name]
+
+
 def check(p: HM440) -> HM440:
     """Every parameter within its physical range (positive inertias,
     stiffness, mass, radii, areas, plate counts; friction coefficients and
@@ -490,13 +607,10 @@ def check(p: HM440) -> HM440:
         if isinstance(v, float) and math.isnan(v):
             problems.append(f"{name} = nan: must be a number")
             continue
-        best = None
-        for pat, lo, hi, open_lo in _RANGES:
-            if name.startswith(pat) and (best is None or len(pat) > len(best[0])):
-                best = (pat, lo, hi, open_lo)
-        if best is None:
+        rng = param_range(name)
+        if rng is None:
             continue
-        _, lo, hi, open_lo = best
+        lo, hi, open_lo = rng
         if (v <= lo if open_lo else v < lo) or v > hi:
             rng = f"{'(' if open_lo else '['}{lo:g}, {hi:g}]"
             problems.append(f"{name} = {v!r}: must lie in {rng}")

@@ -83,6 +83,12 @@ class SampledController:
         """The warnings of the decision that led to ``state``."""
         return list(state.get("warn", ()))
 
+    @staticmethod
+    def notes(state) -> list:
+        """The information (not warnings: conditions the controller handles
+        as designed) of the decision that led to ``state``."""
+        return list(state.get("note", ()))
+
 
 class OpenLoopController(SampledController):
     """State machine of the open-loop 1-2-3-4 upshifts."""
@@ -113,6 +119,10 @@ class OpenLoopController(SampledController):
     @staticmethod
     def warnings(state) -> list:
         return []  # the open loop warns of nothing
+
+    @staticmethod
+    def notes(state) -> list:
+        return []
 
     def _profile(self, g):
         return {1: self.ol.profile_12, 2: self.ol.profile_23, 3: self.ol.profile_34}[g]

@@ -104,6 +104,7 @@ class SlidingModeState:
     pickups: dict | None = None
     log: list = field(default_factory=list)  #: (t, event)
     warn: list = field(default_factory=list)  #: the last decision's warnings
+    note: list = field(default_factory=list)  #: the last decision's information
 
     def update(self, **kw):
         """Set fields by name (an unknown name is an error, not a new key)."""
@@ -124,7 +125,7 @@ class SlidingModeState:
                        pickups=None if self.pickups is None else copy.deepcopy(self.pickups),
                        hist_p=list(self.hist_p),
                        delay_score=list(self.delay_score),
-                       log=list(self.log), warn=list(self.warn),
+                       log=list(self.log), warn=list(self.warn), note=list(self.note),
                        state_t1=None if self.state_t1 is None else dict(self.state_t1))
 
 
@@ -413,9 +414,9 @@ class ClosedLoop12Controller(SlidingModeLaws, SampledController):
         if sc[best] > 1e-6 * max(abs(x) for x in hist[-5:]):
             best = min((d for d in scored if d <= 2), key=lambda d: (sc[d], d))
         if best != s.d_T and sc[best] < 0.5 * sc[s.d_T]:
-            if best:
-                self._warn(t, f"the engine torque arrives {best} sample(s) "
-                           "after its command: predicting over that delay")
+            if best:  # (a master's lag or a transport delay: handled as designed)
+                self.s.note.append(f"t = {t:.4f} s: the engine torque arrives {best} "
+                                   "sample(s) after its command: predicting over that delay")
             s.d_T = best
 
     def _start_inertia_phase(self, t, m):
@@ -468,7 +469,7 @@ class ClosedLoop12Controller(SlidingModeLaws, SampledController):
         if self.engine_limited:
             self._limits(meas, m)
         s = self.s
-        s.warn = []
+        s.warn, s.note = [], []
         if s.t_last is not None:
             s.h = t - s.t_last
         if self.observer is not None:
@@ -583,6 +584,10 @@ class ClosedLoop12Controller(SlidingModeLaws, SampledController):
     @staticmethod
     def warnings(state) -> list:
         return list(state.warn)
+
+    @staticmethod
+    def notes(state) -> list:
+        return list(state.note)
 
     def get_state(self) -> dict:
         """The state as plain data (an FMU state serializes it)."""

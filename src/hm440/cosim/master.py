@@ -353,7 +353,11 @@ class Master:
     def _load(self):
         for comp in self.sys.components:
             path = self.sys.fmu_path(comp)
-            md = read_model_description(str(path))
+            try:
+                md = read_model_description(str(path))
+            except Exception as e:  # fmpy's ValidationError, a bad zip, ...
+                raise MasterError(f"component {comp}: {path.name} is not a loadable FMU: "
+                                  f"{type(e).__name__}: {e}") from None
             d = extract(str(path), unzipdir=tempdirs.make("fmu"))
             self._dirs.append(d)
             f = FMU2Slave(guid=md.guid, unzipDirectory=d,

@@ -581,9 +581,7 @@ class Instance:
         kind, lo, hi = self.slave._checks[name]
         big = sys.float_info.max
         if kind == "range":
-            return (lo, hi)
-        if kind == "nonnegative":
-            return (0.0, big)
+            return (max(lo, -big), min(hi, big))
         return (-big, big)
 
     def get(self, kind, vrb):
@@ -611,10 +609,9 @@ class Instance:
                     vals = s.output_values(mixed)
                 if vals is None:
                     vals = [g() for g in getters]
-                if kind == "Real":
-                    total = sum(vals)
-                    if total != total:  # a NaN (or +inf and -inf): the slow path says which
-                        raise ValueError
+                if kind == "Real" and not math.isfinite(sum(vals)):
+                    raise ValueError  # a NaN or an infinity (or a sum beyond the doubles): the
+                    # slow path checks each and says which
                 payload = packer(*vals)
                 out = s._out
                 if out is not None and ctl[SH_FAST] and not (
@@ -632,9 +629,9 @@ class Instance:
         found = self._plan(kind, vrb)[0]
         vals = [v[3].getter() for v in found]
         if kind == "Real":
-            bad = [v[1] for v, x in zip(found, vals) if x != x]
+            bad = [v[1] for v, x in zip(found, vals) if not math.isfinite(x)]
             if bad:
-                raise _Refused(f"fmi2GetReal: {', '.join(bad)} not a number (the model "
+                raise _Refused(f"fmi2GetReal: {', '.join(bad)} not finite (the model "
                                "could not evaluate it; see the messages above)")
             return array("d", vals).tobytes()
         if kind in ("Integer", "Boolean"):

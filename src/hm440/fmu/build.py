@@ -169,9 +169,9 @@ def _unit_definitions(units) -> etree._Element:
     for u in sorted(units):
         e = etree.SubElement(ud, "Unit", name=u)
         etree.SubElement(e, "BaseUnit", **interfaces.unit_attributes(u))
-        if u in interfaces.DISPLAY_UNITS:
-            d, f = interfaces.DISPLAY_UNITS[u]
-            etree.SubElement(e, "DisplayUnit", name=d, factor=repr(f))
+        for d, f, off in interfaces.DISPLAY_UNITS.get(u, ()):
+            etree.SubElement(e, "DisplayUnit", name=d, factor=repr(f),
+                             **({"offset": repr(off)} if off else {}))
     return ud
 
 
@@ -193,8 +193,7 @@ def complete_model_description(xml: bytes, name: str) -> bytes:
         if v is None:
             raise BuildError(f"{name}: variable {n} is not in the interface table")
         index[n] = i
-        if v.description:
-            sv.set("description", v.description)
+        sv.set("description", interfaces.describe(v))
         child = sv[0]
         st = child.get("start")
         if st in ("inf", "-inf"):  # xs:double spells infinity INF
@@ -202,8 +201,8 @@ def complete_model_description(xml: bytes, name: str) -> bytes:
         if v.type == "Real":
             child.set("unit", v.unit)
             units.add(v.unit)
-            if v.unit in interfaces.DISPLAY_UNITS:
-                child.set("displayUnit", interfaces.DISPLAY_UNITS[v.unit][0])
+            if v.unit in interfaces.DISPLAY_DEFAULT:
+                child.set("displayUnit", interfaces.DISPLAY_DEFAULT[v.unit])
         lo, hi = interfaces.bounds(v)
         if v.type in ("Real", "Integer"):
             if lo is not None:
@@ -226,7 +225,7 @@ def complete_model_description(xml: bytes, name: str) -> bytes:
     o = etree.SubElement(ms, "Outputs")
     for v in outputs:
         etree.SubElement(o, "Unknown", index=str(index[v.name]),
-                         dependencies=" ".join(str(index[d]) for d in v.depends))
+                         dependencies=" ".join(map(str, sorted(index[d] for d in v.depends))))
     iu = etree.SubElement(ms, "InitialUnknowns")
     for v in outputs:
         deps = sorted([index[d] for d in v.depends] + params)

@@ -6,9 +6,11 @@ Standard library only: the FMUs carry a copy.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-from ..params import DEFAULT, MPH, RPM, START_ENGINE_SPEED, THROTTLE_FULL, flat_items
+from ..params import (CHOICES, DEFAULT, MPH, RPM, SPEED_LIMIT, START_ENGINE_SPEED,
+                      THROTTLE_FULL, flat_items, param_range)
 from ..physics.gearbox import ELEMENTS
 
 
@@ -25,23 +27,50 @@ class Var:
     variability: str = ""  # default: continuous Real, discrete others, fixed parameters
 
 
-#: min/max of bounded variables (written into modelDescription.xml; the FMUs
-#: also enforce the inputs' and parameters' at run time)
+#: min/max of bounded variables by name (written into modelDescription.xml;
+#: the FMUs enforce those of inputs and parameters: a value outside is refused
+#: with fmi2Error)
 BOUNDS = {"throttle": (0.0, THROTTLE_FULL), "initial_throttle": (0.0, THROTTLE_FULL),
-          "brake_torque": (0.0, None), "idle_air": (0.0, 1.0),
+          "brake_torque": (0.0, 1e6), "idle_air": (0.0, 1.0),
+          "spark_advance": (-60.0, 60.0), "air_fuel_ratio": (8.0, 25.0),
           "control_mode": (0, 2), "initial_gear": (1, 4), "gear": (-1, 4), "gear_command": (1, 4),
           "tc_mode": (0, 2), "shift_phase": (0, 2)}
-#: display units: {unit: (display unit, factor)} (display = factor x value)
-DISPLAY_UNITS = {"rad/s": ("rpm", 1.0 / RPM), "Pa": ("bar", 1e-5),
-                 "m/s": ("km/h", 3.6)}
+#: physical range of the inputs (and of the parameters that are not core
+#: parameters: initial states) by unit: a value outside is no state of this
+#: powertrain (a speed beyond SPEED_LIMIT fails a model step anyway), so it is
+#: refused before it can overflow an output
+UNIT_RANGES = {"rad/s": (-SPEED_LIMIT, SPEED_LIMIT), "rad/s2": (-1e7, 1e7),
+               "N.m": (-1e6, 1e6), "N.m/s": (-1e9, 1e9), "Pa": (0.0, 1e8),
+               "mph": (-1e3, 1e3), "m/s2": (-1e3, 1e3)}
+#: display units: {unit: [(display unit, factor, offset)]} (display = factor
+#: x value + offset)
+DISPLAY_UNITS = {"rad/s": [("rpm", 1.0 / RPM, 0.0)],
+                 "Pa": [("bar", 1e-5, 0.0), ("kPa", 1e-3, 0.0)],
+                 "m/s": [("km/h", 3.6, 0.0), ("mph", 1.0 / MPH, 0.0)],
+                 "mph": [("km/h", MPH * 3.6, 0.0)], "rad": [("deg", 180.0 / math.pi, 0.0)],
+                 "K": [("degC", 1.0, -273.15)]}
+#: the display unit a variable of each unit is shown in by default
+DISPLAY_DEFAULT = {"rad/s": "rpm", "Pa": "bar", "m/s": "km/h", "rad": "deg"}
+
+_CORE = {n for n, _ in flat_items(DEFAULT)}
 
 
 def bounds(var) -> tuple:
-    """(min, max) of a variable, None where unbounded."""
+    """(min, max) of a variable, None where unbounded: by name (BOUNDS),
+    core parameters from :func:`hm440.params.param_range`, other inputs and
+    parameters by unit (UNIT_RANGES)."""
     if var.name in BOUNDS:
         return BOUNDS[var.name]
-    if var.name.startswith("p_") or (var.unit == "Pa" and var.causality == "input"):
-        return (0.0, None)
+    if var.causality == "output":
+        return (None, None)
+    if var.causality == "parameter" and var.name in _CORE:
+        rng = param_range(var.name)
+        if rng is None or isinstance(var.start, (str, bool)):
+            return (None, None)
+        lo, hi, _ = rng
+        return (lo, hi if hi < math.inf else None)
+    if var.type == "Real" and var.unit in UNIT_RANGES:
+        return UNIT_RANGES[var.unit]
     return (None, None)
 
 #: unit name -> SI base-unit exponents (kg, m, s, rad) and factor
@@ -54,7 +83,8 @@ UNITS = {
     "kg": dict(kg=1), "m": dict(m=1), "m2": dict(m=2), "m3": dict(m=3), "rad": dict(rad=1),
     "K": dict(K=1), "J/(kg.K)": dict(m=2, s=-2, K=-1), "kg/s": dict(kg=1, s=-1),
     "Pa/s": dict(kg=1, m=-1, s=-3), "s/rad": dict(s=1, rad=-1), "N": dict(kg=1, m=1, s=-2),
-    "N.h2/km2": dict(kg=1, m=-1, factor=12960.0), "rad/s2": dict(s=-2, rad=1),
+    # N/(km/h)^2 = N / (1/3.6 m/s)^2 = 12.96 N.s2/m2 = 12.96 kg/m
+    "N.h2/km2": dict(kg=1, m=-1, factor=12.96), "rad/s2": dict(s=-2, rad=1),
     "g": dict(kg=1, factor=0.001),
 }
 
@@ -122,24 +152,38 @@ def _param_unit(name: str) -> str:
     return u
 
 
+def describe(var: Var) -> str:
+    """The description a tool shows: a core parameter's from
+    :func:`hm440.params.describe` (its symbol, meaning, allowed values or
+    range), any other variable's from its table entry, with the range an
+    input or parameter is held to."""
+    if var.causality == "parameter" and var.name in _CORE:
+        from ..params import describe as describe_param
+
+        return describe_param(var.name)
+    text = var.description
+    kind, lo, hi = checker(var) if var.causality in ("input", "parameter") else (None, 0, 0)
+    if kind == "range":
+        unit = f" {var.unit}" if var.unit and var.unit != "1" else ""
+        text += f"; range [{lo:g}, {hi:g}]{unit}"
+    return text
+
+
 def parameter_vars(groups) -> list:
     """FMU parameters for every core parameter of the given groups
-    (attributes of params.HM440)."""
+    (attributes of params.HM440), described by :func:`describe`."""
     out = []
     for g in groups:
         for name, value in flat_items(getattr(DEFAULT, g), g + "."):
             if isinstance(value, bool):
-                out.append(Var(name, "Boolean", "parameter", start=value,
-                               description=f"core parameter {name}"))
+                out.append(Var(name, "Boolean", "parameter", start=value))
             elif isinstance(value, int):
-                out.append(Var(name, "Integer", "parameter", start=value,
-                               description=f"core parameter {name}"))
+                out.append(Var(name, "Integer", "parameter", start=value))
             elif isinstance(value, str):
-                out.append(Var(name, "String", "parameter", start=value,
-                               description=f"core parameter {name}"))
+                out.append(Var(name, "String", "parameter", start=value))
             else:
                 out.append(Var(name, "Real", "parameter", unit=_param_unit(name),
-                               start=float(value), description=f"core parameter {name}"))
+                               start=float(value)))
     return out
 
 
@@ -320,7 +364,7 @@ CONTROLLER = [
 ] + [
     Var("control_mode", "Integer", "parameter", "",
         "0 open loop (chapter 3), 1 sliding-mode 1-2 shift from the start time (chapter 4), "
-        "2 every upshift closed loop (engine-limited, shift map; issue 17)", 0),
+        "2 every upshift closed loop (engine-limited, shift map)", 0),
     Var("initial_gear", "Integer", "parameter", "", "gear at start", 1),
 ] + parameter_vars(["open_loop", "closed_loop", "shift_map", "inertias", "planetary", "clutches",
                     "friction",
@@ -358,11 +402,15 @@ def params_from(values: dict):
 
 
 def checker(var: Var):
-    """The validation rule of an input or parameter: (kind, lo, hi); the
-    bounds written into modelDescription.xml are enforced."""
+    """The validation rule of an input or parameter: ("range", lo, hi) with
+    the bounds written into modelDescription.xml (+-inf where one side is
+    open), ("choice", allowed values, None) for a string parameter with a
+    fixed set, ("finite", None, None) otherwise."""
+    if var.type == "String":
+        return ("choice", CHOICES[var.name], None) if var.name in CHOICES else ("finite", None, None)
+    if var.type == "Boolean":
+        return ("finite", None, None)
     lo, hi = bounds(var)
-    if lo is not None and hi is not None:
-        return ("range", lo, hi)
-    if var.unit == "Pa" or var.name.startswith("p_") or var.name.endswith("brake_torque"):
-        return ("nonnegative", 0.0, None)
-    return ("finite", None, None)
+    if lo is None and hi is None:
+        return ("finite", None, None)
+    return ("range", -math.inf if lo is None else lo, math.inf if hi is None else hi)

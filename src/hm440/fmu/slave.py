@@ -19,6 +19,21 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from .. import __version__
 from . import interfaces
 
+#: s, the longest communication step fmi2DoStep takes: the plant FMUs
+#: integrate it in internal steps of at most 1 ms, so that a step returns
+#: within bounded time (about a millisecond of CPU per internal step here)
+MAX_COMMUNICATION_STEP = 1.0
+
+
+def _finite(name, x, t):
+    """``x``, or ArithmeticError naming the output when it is not finite
+    (an input or parameter far outside this model's scale overflowed it)."""
+    if x != x or x in (math.inf, -math.inf):
+        raise ArithmeticError(f"{name} = {x!r} at t = {t!r} s is not finite (an input or "
+                              "parameter beyond this model's scale?)")
+    return x
+
+
 class FmiError(Exception):
     """A refused FMI call: the message names the cause; status 3 = fmi2Error,
     2 = fmi2Discard."""
@@ -122,23 +137,27 @@ class Hm440Slave(Fmi2Slave):
         v = self._vars[name]
         if v.type == "Boolean":
             return True, bool(x)
+        kind, lo, hi = self._checks[name]
         if v.type == "String":
-            return True, str(x)
+            x = str(x)
+            if kind == "choice" and x not in lo:
+                return False, f"{name}: must be one of {', '.join(map(repr, lo))}, got {x!r}"
+            return True, x
         try:
             x = float(x) if v.type == "Real" else int(x)
         except (TypeError, ValueError):
             return False, f"{name}: not a number ({x!r})"
-        if v.type == "Real" and not math.isfinite(x):
+        if v.type == "Real" and not math.isfinite(x) and not (
+                v.causality == "parameter" and x == v.start):
+            # (a parameter whose default is infinite -- "never", "no limit" --
+            # takes that value back)
             return False, f"{name}: must be finite, got {x!r}"
-        kind, lo, hi = self._checks[name]
-        if kind == "finite":
+        if kind == "finite" or lo <= x <= hi:
             return True, x
-        unit = f" {v.unit}" if v.unit else ""
-        if kind == "nonnegative" and x < 0.0:
-            return False, f"{name}: must not be negative, got {x!r}{unit}"
-        if kind == "range" and not lo <= x <= hi:
-            return False, f"{name}: must lie in [{lo:g}, {hi:g}]{unit}, got {x!r}"
-        return True, x
+        unit = f" {v.unit}" if v.unit and v.unit != "1" else ""
+        if lo == 0.0 and x < 0.0:
+            return False, f"{name}: must not be negative, got {x!r}{unit} (range [0, {hi:g}])"
+        return False, f"{name}: must lie in [{lo:g}, {hi:g}]{unit}, got {x!r}"
 
     def _set_input(self, name, x):
         ok, val = self._valid(name, x)
@@ -229,7 +248,8 @@ class Hm440Slave(Fmi2Slave):
         if name in self._live and (self._phase == "run" or (
                 name in self.live_outputs and self._phase != "instantiated")):
             try:
-                return self.live_output(self._ensure_model(), name, self._u)
+                return _finite(name, self.live_output(self._ensure_model(), name, self._u),
+                               self._t)
             except (ValueError, ArithmeticError) as e:
                 self.log(f"cannot evaluate {name}: {e}", Fmi2Status.error)
                 return math.nan
@@ -267,7 +287,10 @@ class Hm440Slave(Fmi2Slave):
         if self._phase != "run" or (self.feedthrough and self._u_dirty):
             self.apply_inputs(m, self._u)
             self._u_applied = True
-        self._out = self.read_outputs(m, self._u)
+        out = self.read_outputs(m, self._u)
+        for n, x in out.items():
+            _finite(n, x, self._t)
+        self._out = out
 
     def prefetch_outputs(self):
         """The outputs evaluated now, with the inputs as set (see
@@ -304,12 +327,24 @@ class Hm440Slave(Fmi2Slave):
         m, u = self._model, self._u
         try:
             if self.feedthrough:  # the live ones
-                return self.live_output_list(m, names, u)
-            if self._out is None:  # with the held inputs (no feedthrough)
-                self._out = self.read_outputs(m, u)
-            return list(map(self._out.__getitem__, names))
+                vals = self.live_output_list(m, names, u)
+            else:
+                if self._out is None:  # with the held inputs (no feedthrough)
+                    self._evaluate_held()
+                vals = list(map(self._out.__getitem__, names))
+            for n, x in zip(names, vals):
+                _finite(n, x, self._t)
+            return vals
         except (ValueError, ArithmeticError):
             return None
+
+    def _evaluate_held(self):
+        """The outputs with the inputs held over the last step (no
+        feedthrough), checked finite, into ``_out``."""
+        out = self.read_outputs(self._model, self._u)
+        for n, x in out.items():
+            _finite(n, x, self._t)
+        self._out = out
 
     # -- FMI calls ---------------------------------------------------------
     def _input_age(self) -> float:
@@ -385,6 +420,10 @@ class Hm440Slave(Fmi2Slave):
         h = float(step_size)
         if not 0.0 < h < math.inf:  # (NaN fails too)
             raise FmiError(f"communication step size must be positive and finite, got {h!r}")
+        if h > MAX_COMMUNICATION_STEP:
+            raise FmiError(f"communication step size {h!r} s is above the "
+                           f"{MAX_COMMUNICATION_STEP:g} s this FMU takes in one fmi2DoStep "
+                           "(take several steps)")
         t = float(current_time)
         if abs(t - self._t) > 1e-9 * max(1.0, abs(t)):
             raise FmiError(f"fmi2DoStep at t = {t!r} but the FMU is at t = {self._t!r} "

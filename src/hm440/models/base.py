@@ -7,6 +7,7 @@ import math
 
 from ..integrate import IntegrationError, all_finite, hybrid_step, substeps
 from ..physics import planetary as pl
+from ..params import SPEED_LIMIT
 from ..physics.checks import finite
 
 H_MAX = 1e-3
@@ -37,7 +38,7 @@ class Hybrid:
     #: state slots that are speeds (rad/s), checked against SPEED_LIMIT
     speed_slots: tuple = ()
     #: |speed| above this (95,000 rpm) is no physical state: the step fails
-    SPEED_LIMIT = 1.0e4
+    SPEED_LIMIT = SPEED_LIMIT
     #: what a model class has besides the protocol (set per class below):
     #: the hooks before and after the steps of ``advance`` (the clutch
     #: valves, the delayed torque request), and the bookkeeping a failed

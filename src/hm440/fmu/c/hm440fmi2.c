@@ -1075,13 +1075,13 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c_, fmi2Real currentCommunicatio
 static fmi2Status get_values(Comp *c, int k, const char *kind, const fmi2ValueReference vr[],
                              size_t nvr, void *out, size_t size)
 {
-    if (nvr == 0)
-        return fmi2OK;
-    if (!vr || !out) {
+    /* a zero-length get goes to the Python half like any other: it obeys
+       the state machine (fmi2Error outside the states that allow a get) */
+    if (nvr && (!vr || !out)) {
         logmsg(&c->cb, c->name, fmi2Error, "logStatusError", "fmi2Get: NULL array");
         return fmi2Error;
     }
-    if (size) {
+    if (size && nvr) {
         if (shared_get(c, k + 1, vr, nvr, out))
             return fmi2OK;
         return fast_get(c, k, vr, nvr, out, size);
@@ -1095,7 +1095,7 @@ static fmi2Status get_values(Comp *c, int k, const char *kind, const fmi2ValueRe
     if (vrb)
         py.DecRef(vrb);
     py.GILRelease(g);
-    if (st <= fmi2Warning) {
+    if (st <= fmi2Warning && nvr) {
         if (size && r.plen == nvr * size)
             memcpy(out, r.payload, r.plen);
         else if (size) {
@@ -1103,7 +1103,7 @@ static fmi2Status get_values(Comp *c, int k, const char *kind, const fmi2ValueRe
             st = fmi2Error;
         }
     }
-    if (st <= fmi2Warning && !size) { /* strings: NUL-separated, kept until the next call */
+    if (st <= fmi2Warning && !size && nvr) { /* strings: NUL-separated, kept until the next call */
         free(c->strbuf);
         c->strbuf = r.payload;
         r.payload = NULL;
@@ -1131,13 +1131,12 @@ static fmi2Status get_values(Comp *c, int k, const char *kind, const fmi2ValueRe
 static fmi2Status set_values(Comp *c, int k, const char *kind, const fmi2ValueReference vr[],
                              size_t nvr, const void *vals, size_t size)
 {
-    if (nvr == 0)
-        return fmi2OK;
-    if (!vr || !vals) {
+    /* a zero-length set obeys the state machine like any other (see get_values) */
+    if (nvr && (!vr || !vals)) {
         logmsg(&c->cb, c->name, fmi2Error, "logStatusError", "fmi2Set: NULL array");
         return fmi2Error;
     }
-    if (size) {
+    if (size && nvr) {
         if (shared_set(c, k + 1, vr, nvr, vals))
             return fmi2OK;
         return fast_set(c, k, vr, nvr, vals, nvr * size);
