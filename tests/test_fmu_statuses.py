@@ -220,3 +220,15 @@ def test_the_load_coefficient_in_si_is_what_the_thesis_gives(fmus):
     si = float(sv[0].get("start")) * float(unit.find("BaseUnit").get("factor"))
     assert si == pytest.approx(4.479e-2 * 3.6 ** 2)
     assert si == pytest.approx(0.5805, rel=1e-3)
+
+
+def test_a_parameter_with_an_infinite_default_reads_and_takes_it(fmus):
+    """valves.rate = inf ("ideal valves") is read with fmi2OK (libcosim reads
+    every variable) and can be set back; an infinite output still cannot."""
+    f = Fmu(fmus["Transmission"], "inf-param")
+    f.f.setupExperiment(startTime=0.0)
+    f.f.enterInitializationMode()
+    assert f.get("valves.rate") == math.inf
+    f.set(**{"valves.rate": math.inf})
+    f.f.exitInitializationMode()
+    assert f.get("valves.rate") == math.inf

@@ -629,7 +629,9 @@ class Instance:
         found = self._plan(kind, vrb)[0]
         vals = [v[3].getter() for v in found]
         if kind == "Real":
-            bad = [v[1] for v, x in zip(found, vals) if not math.isfinite(x)]
+            # (a parameter whose default is infinite -- "no limit" -- reads as such)
+            bad = [v[1] for v, x in zip(found, vals)
+                   if x != x or (v[2] == "output" and not math.isfinite(x))]
             if bad:
                 raise _Refused(f"fmi2GetReal: {', '.join(bad)} not finite (the model "
                                "could not evaluate it; see the messages above)")
