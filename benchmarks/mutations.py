@@ -1,9 +1,10 @@
-"""A mutation run you can repeat (issue 15, item 7): physical mutations of
-listed parameters and laws, one at a time, each in a copy of src/ and
-tests/, against the fast physics and thesis tests; prints which test
-caught each mutant and the caught/total score.
+"""A mutation run you can repeat: physical mutations of listed parameters,
+laws and thresholds, FMI rules and the master, one at a time, each in a copy
+of src/ and tests/, against the fast physics and thesis tests (or the tests
+a mutant names: the FMU-level ones build the FMUs); prints which test caught
+each mutant and the caught/total score.
 
-Run: python benchmarks/mutations.py [name ...]    (about 15 min for all)
+Run: python benchmarks/mutations.py [name ...]    (about 30 min for all)
 A mutant is caught when pytest fails (the first failing test is named).  A
 parameter mutant caught by the transcription check (test_thesis_constants)
 is run again without it, so the score also says how many mutants a test of
@@ -24,7 +25,7 @@ TESTS = ["tests/test_thesis_constants.py", "tests/test_kinematics_inertias.py",
          "tests/test_converter_friction.py", "tests/test_driveline.py", "tests/test_engine.py",
          "tests/test_appendix3.py", "tests/test_mode_logic.py", "tests/test_kernels.py",
          "tests/test_regression_pins.py", "tests/test_reference_open_loop.py",
-         "tests/test_closed_loop.py"]
+         "tests/test_closed_loop.py", "tests/test_thresholds.py"]
 
 #: (name, file under src/hm440, text, replacement): each text occurs exactly once
 MUTANTS = [
@@ -101,6 +102,38 @@ MUTANTS = [
     ("eq. 4.1.2.10 eta2 term sign", "control/sliding_mode.py",
      "- self.cl.eta2 * sat(S2, self.cl.phi2)) / md.b_E",
      "+ self.cl.eta2 * sat(S2, self.cl.phi2)) / md.b_E"),
+    # thresholds, each moved a little or by orders of magnitude
+    ("static capacity +20 %", "physics/friction.py",
+     "return p * geometry_factor(elem, fr.mu_static)",
+     "return 1.2 * p * geometry_factor(elem, fr.mu_static)"),
+    ("break-away at 1.02x the capacity", "physics/transmission.py",
+     "worst, worst_v = None, 1.0 + 1e-12", "worst, worst_v = None, 1.02"),
+    ("locking band 1000x slip_zero", "physics/transmission.py",
+     "near_zero = abs(slip[n]) <= eps", "near_zero = abs(slip[n]) <= 1000 * eps"),
+    ("slip_zero 1e-9 -> 1e-6", "params.py", "slip_zero: float = 1e-9", "slip_zero: float = 1e-6"),
+    ("combustion at and below standstill", "physics/engine.py",
+     "        if x <= 0.0:\n            return 0.0\n", ""),
+    ("full combustion from 1.05x fire_speed", "physics/engine.py",
+     "        if x >= 1.0:", "        if x >= 1.05:"),
+    ("speed limit 1e4 -> 1e5 rad/s", "params.py", "SPEED_LIMIT = 1.0e4", "SPEED_LIMIT = 1.0e5"),
+    # chapter 4 after the shift: a 1 % engine-torque step at the shift end
+    ("engine torque held 1 % high after the 1-2", "control/sliding_mode.py",
+     'T_eng, T_C2 = (m["T_max"] if self.engine_limited else s.T_hold), None',
+     'T_eng, T_C2 = (m["T_max"] if self.engine_limited else 1.01 * s.T_hold), None'),
+    # FMI rules and the master (these build the FMUs: a few minutes each)
+    ("fmi2DoStep at any time", "fmu/slave.py",
+     "if abs(t - self._t) > 1e-9 * max(1.0, abs(t)):", "if False:",
+     ["tests/test_any_host.py::test_a_mistimed_step_and_the_first_reference_past_the_last_are_errors"]),
+    ("declared max not enforced", "fmu/slave.py",
+     "if kind == \"finite\" or lo <= x <= hi:", "if kind == \"finite\" or lo <= x:",
+     ["tests/test_fmu_statuses.py::test_every_declared_range_is_the_one_enforced"]),
+    ("master drops the last SSD connection", "cosim/master.py",
+     "        for a, b, c, d in self.sys.connections:",
+     "        for a, b, c, d in self.sys.connections[:-1]:",
+     ["tests/test_ssp_master.py::test_every_ssd_connection_is_made"]),
+    ("non-finite outputs served", "fmu/slave.py",
+     "    if x != x or x in (math.inf, -math.inf):", "    if False:",
+     ["tests/test_fmu_statuses.py::test_a_non_finite_output_is_an_error_never_ok"]),
 ]
 
 #: the transcription check: a parameter mutant it catches is also run without
@@ -139,12 +172,13 @@ def main(argv):
     if base[1] != "SURVIVED":
         raise SystemExit("the unmutated copy fails its tests: fix that first")
     caught = behaviour = 0
-    for name, rel, old, new in chosen:
-        n, res, dt = run_one(name, rel, old, new, python)
+    for name, rel, old, new, *own in chosen:
+        tests = own[0] if own else TESTS  # a mutant may name the tests of its kind
+        n, res, dt = run_one(name, rel, old, new, python, tests)
         caught += res.startswith("caught")
         line = f"{n:45s} {res} ({dt:.0f} s)"
         if CONSTANTS_TEST in res:  # also without the transcription check
-            others = [t for t in TESTS if t != CONSTANTS_TEST]
+            others = [t for t in tests if t != CONSTANTS_TEST]
             _, res2, dt2 = run_one(name, rel, old, new, python, others)
             behaviour += res2.startswith("caught")
             line += f"; without it: {res2} ({dt2:.0f} s)"

@@ -315,3 +315,28 @@ def test_valgrind_finds_no_invalid_access_in_our_binary(host, unzipped):
             if re.search(r"Invalid (read|write|free)|uninitialised|Mismatched free", b)
             and ("Engine.so" in b or "host.c" in b)]
     assert not ours, "\n\n".join(ours[:3])
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_a_mistimed_step_and_the_first_reference_past_the_last_are_errors(host, unzipped,
+                                                                         name):
+    """From the C host: fmi2DoStep whose currentCommunicationPoint is not the
+    FMU's time (ahead and behind), and the value reference one past the
+    highest this FMU declares, each fmi2Error with its message, nothing
+    changed: the next correct step runs."""
+    d, guid, vr = unzipped[name]
+    past = max(vr.values()) + 1
+    cmds = [f"load:{d}:{guid}", "setup:0", "enter", "exit", "stepat:0.5:0.001",
+            "step:2:0.001", "stepat:0.001:0.001", f"getr:{past}", f"setr:{past}:1",
+            f"getr:{max(vr.values())}", "step:1:0.001", "free"]
+    r, res = run(host, cmds)
+    assert r.returncode == 0, r.stdout + r.stderr
+    log = r.stdout
+    assert status(res, "stepat:0.5:0.001") == 3
+    assert "fmi2DoStep at t = 0.5 but the FMU is at t = 0.0" in log
+    assert res["step:2:0.001"][0] == "0 2 steps"  # the refused step changed nothing
+    assert status(res, "stepat:0.001:0.001") == 3  # behind the FMU's time (0.002)
+    assert "but the FMU is at t = 0.002" in log
+    assert status(res, f"getr:{past}") == 3 and status(res, f"setr:{past}:1") == 3
+    assert f"unknown value reference {past}" in log
+    assert res["step:1:0.001"][0] == "0 1 steps"

@@ -132,7 +132,10 @@ def test_closed_loop_in_every_master(built, master, closed_reference):
         assert within(key, ours), f"{master}: {describe(key, ours)}"
     # |eps1| within 0.05 % of T_S: about 3x the worst achieved at 1 ms (0.017 %, Jacobi)
     assert m["max_abs_eps1_rel"] <= 5e-4, f"{master}: |eps1|/T_S {m['max_abs_eps1_rel']:.4%}"
-    assert math.isfinite(m["T_S_peak_to_peak_after_Nm"])
+    # after the shift: the sampled loop's limit cycle in a co-simulation (the
+    # reference's 0.21 N.m is claimed in test_closed_loop), 9.2 N.m (Ecos) to
+    # 32.8 N.m (Jacobi, libcosim) achieved: bounded at 1.3x the largest
+    assert m["T_S_peak_to_peak_after_Nm"] <= 43.0, (master, m["T_S_peak_to_peak_after_Nm"])
 
 
 @pytest.mark.parametrize("schedule", ["gauss-seidel", "jacobi"])

@@ -299,3 +299,55 @@ def test_a_failed_run_leaves_nothing_behind(built, value, call, native):
             m.overrides.clear()
             assert len(m.run(stop_time=7.0)[1]) == 101  # after fmi2Reset
         assert not any(pathlib.Path(d).exists() for d in dirs)
+
+
+def _ssd_connections(pkg, ssd):
+    """The connections as the SSD file states them, read with lxml here (not
+    through the master's parser)."""
+    with zipfile.ZipFile(pkg) as z:
+        root = etree.fromstring(z.read(f"{ssd}.ssd"))
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
+    return {(c.get("startElement"), c.get("startConnector"), c.get("endElement"),
+             c.get("endConnector")) for c in root.iterfind(".//ssd:Connection", ns)}
+
+
+@pytest.mark.parametrize("pkg,ssd", [("HM440.ssp", "SystemStructure"),
+                                     ("HM440.ssp", "ClosedLoop12"),
+                                     ("ClosedLoopUpshifts.ssp", "SystemStructure")])
+@pytest.mark.parametrize("schedule", ["gauss-seidel", "jacobi"])
+def test_every_ssd_connection_is_made(built, pkg, ssd, schedule):
+    """Every connection of the SSD file is one the master makes, and after a
+    run each connected input, read back from its FMU, holds exactly the value
+    its source output delivered at the last communication point (the
+    recorded row): a dropped or miswired connection fails it, read or not."""
+    wanted = _ssd_connections(built[pkg], ssd)
+    assert len(wanted) > 20
+    with System(built[pkg], ssd) as s, Master(s, schedule=schedule) as m:
+        made = {(a, va.name, c, vc.name) for (a, va), (c, vc) in m.links}
+        assert made == wanted
+        t0 = s.start_time or 0.0
+        cols, rows = m.run(stop_time=t0 + 0.05)
+        last = dict(zip(cols, rows[-1]))
+        for (a, va), (c, vc) in m.links:
+            got = m.get(c, vc)
+            assert got == pytest.approx(last[f"{a}.{va.name}"], rel=0, abs=0), (a, va.name, c)
+
+
+def test_the_step_size_and_schedule_given_are_the_ones_used(built):
+    """A 2 ms step given to the master is the communication step of the run
+    (rows 2 ms apart, results not the 1 ms run's), and the two schedules give
+    different runs (Jacobi hands the Engine's torque on a step later)."""
+    runs = {}
+    for h, schedule in ((1e-3, "gauss-seidel"), (2e-3, "gauss-seidel"), (1e-3, "jacobi")):
+        with System(built["HM440.ssp"]) as s, Master(s, step_size=h, schedule=schedule) as m:
+            assert m.h == h and m.schedule == schedule
+            runs[(h, schedule)] = dict(zip(("cols", "rows"), m.run(stop_time=4.0)))
+    two = runs[(2e-3, "gauss-seidel")]["rows"]
+    assert len(two) == 2001 and all(abs(b[0] - a[0] - 2e-3) < 1e-12 for a, b in zip(two, two[1:]))
+    one = runs[(1e-3, "gauss-seidel")]
+    col = one["cols"].index("driveline.vehicle_speed")
+    assert one["rows"][4000][0] == two[2000][0] == 4.0
+    assert one["rows"][4000][col] != two[2000][col]
+    jac = runs[(1e-3, "jacobi")]["rows"]
+    te = one["cols"].index("transmission.T_E")
+    assert max(abs(a[te] - b[te]) for a, b in zip(one["rows"], jac)) > 0.1

@@ -146,11 +146,23 @@ CLAIMS = {
     # chapter 4, the closed-loop 1-2 shift
     "closed_loop.t1": Claim(7.248, "s", "section 4.2, the torque phase ends", "abs", 0.003,
                             "ours 7.248 s (the 1 ms decision grid)"),
+    # Table 4.2.2 per quantity at 2.5-3x the largest error of the reference and
+    # of every master at 1 ms (ours Gauss-Seidel and Jacobi, libcosim, Ecos)
     **{f"closed_loop.table_4_2_2.{k}": Claim(
-        TABLE_4_2_2[k], u, f"Table 4.2.2, {k} at t1", "rel", 0.0025, a)
-       for k, u, a in (("w_T", "rad/s", "ours +0.02 %"), ("w_CR", "rad/s", "ours -0.02 %"),
-                       ("T_S", "N.m", "ours +0.001 %"), ("dT_S", "N.m/s", "ours +0.07 %"),
-                       ("w_V", "rad/s", "ours -0.02 %"))},
+        TABLE_4_2_2[k], u, f"Table 4.2.2, {k} at t1", "rel", tol, a)
+       for k, u, tol, a in (
+           ("w_T", "rad/s", 4.5e-4, "ours +0.0178 % (2.5x)"),
+           ("w_CR", "rad/s", 4.5e-4, "ours -0.0165 % (2.7x)"),
+           ("T_S", "N.m", 3e-5, "ours +0.0011 % (2.7x)"),
+           ("dT_S", "N.m/s", 2e-3, "ours -0.052 % (Ecos) to -0.077 % (ours, Gauss-Seidel) "
+            "(2.6x)"),
+           ("w_V", "rad/s", 4.5e-4, "ours -0.0163 % (2.8x)"))},
+    # after the shift: Figure 4.2.3 shows T_S flat once the shift ends
+    "closed_loop.T_S_peak_to_peak_after": Claim(
+        0.0, "N.m", "Figure 4.2.3, T_S flat after the shift end (peak-to-peak over the 0.5 s "
+        "after it)", "abs", 0.6,
+        "ours 0.21 N.m, the monolithic reference (2.8x); co-simulated, the sampled loop holds a "
+        "limit cycle (9-33 N.m by master: a known limit, bounded separately in the tests)"),
     "closed_loop.phi": Claim(-0.0341, "rad", "section 4.2, phase of eq. 4.2.4", "abs", 2e-4,
                              "ours -0.03405 (the print rounds to 5e-5)"),
     "closed_loop.Delta": Claim(0.2968, "s", "section 4.2, period of eq. 4.2.4", "abs", 1e-4,

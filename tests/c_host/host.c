@@ -8,6 +8,8 @@
  *   setup:T  enter  exit  term  reset  free
  *   step:N:H         N fmi2DoStep of H from the current time (stops at the first
  *                    status > Warning)
+ *   stepat:T:H       one fmi2DoStep of H from communication point T (any T; the
+ *                    host's current time is not changed)
  *   setr:VR:X  seti:VR:N  setb:VR:0|1  sets:VR:TEXT
  *   getr:VR  geti:VR  gets:VR
  *   save             fmi2GetFMUstate + serialize (kept)
@@ -133,6 +135,8 @@ int main(int argc, char **argv)
                     t += h;
             }
             snprintf(val, sizeof val, "%d steps", k);
+        } else if (!strcmp(cmd, "stepat") && p1 && p2) { /* one step from a given time */
+            s = f.dostep(c, atof(p1), atof(p2), 1);
         } else if (!strcmp(cmd, "setr") && p1 && p2) {
             VR vr = (VR)atoi(p1);
             double x = strtod(p2, NULL);

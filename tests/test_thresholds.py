@@ -1,0 +1,144 @@
+"""Every threshold of the physics and the mode logic tested from both sides
+(just below and just above it), so that a threshold moved by a few per cent
+or by orders of magnitude fails: the break-away capacity of a locked clutch,
+the zero-slip band in which an element counts as stuck (friction and
+locking), the sprags' directions, the engine's combustion guard at and below
+standstill and its firing speed, the speed limit of a model step."""
+import math
+
+import pytest
+
+from conftest import first_gear_powertrain
+from hm440.models.powertrain import IX_TS
+from hm440.physics import friction as fr
+from hm440.physics.elements import SPRAG, carrier
+from hm440.physics.engine import EnginePhysics
+from hm440.physics.transmission import Mode, TransmissionPhysics
+
+
+def _second_gear(params):
+    """A powertrain after a 1-2 shift: C2 and B12 locked (as in test_mode_logic)."""
+    from test_mode_logic import run_shift
+
+    m, _ = run_shift(params)
+    assert m.mode[0].locked == {"C2", "B12"}
+    return m
+
+
+@pytest.fixture(scope="module")
+def second(params):
+    return _second_gear(params)
+
+
+@pytest.mark.parametrize("factor,stays", [(1.01, True), (0.99, False)])
+def test_break_away_at_the_static_capacity(second, params, factor, stays):
+    """C2 locked, its pressure set so that its static capacity -- eq. 2.2.3.1
+    with N, written out here: N P mu_static A R -- is 1 % above (below) its
+    reaction torque: the mode at the next step start keeps it locked
+    (releases it, slipping the way its reaction pushed)."""
+    m = second
+    t, x = m.t, list(m.x)
+    tp = m.trans
+    rt = tp.evaluate(x[:6], m.mode[0], m.engine_torque(t, x), x[IX_TS], m.pressures)[1][
+        "reactions"]["C2"]
+    assert rt > 10.0
+    c2 = params.clutches.C2
+    per_pa = c2.N * params.friction.mu_static * c2.A * c2.R
+    p = dict(m.pressures, C2=factor * abs(rt) / per_pa)
+    mode = tp.select_mode(x[:6], m.mode[0], m.engine_torque(t, x), x[IX_TS], p)
+    assert ("C2" in mode.locked) is stays
+    if not stays:
+        assert dict(mode.signs)["C2"] == 1.0  # the reaction's sign
+
+
+@pytest.mark.parametrize("factor,stuck", [(0.5, True), (2.0, False)])
+def test_the_zero_slip_band_of_the_friction_law(params, factor, stuck):
+    """|slip| <= friction.slip_zero: the static coefficient; beyond: the
+    dynamic law (0.1135 near zero)."""
+    eps = params.friction.slip_zero
+    for s in (factor * eps, -factor * eps):
+        mu = fr.mu(s, params.friction)
+        if stuck:
+            assert mu == params.friction.mu_static
+        else:
+            assert mu == pytest.approx(params.friction.mu_0 + params.friction.mu_1, rel=1e-6)
+
+
+@pytest.mark.parametrize("factor,locks", [(0.5, True), (2.0, False)])
+def test_an_element_locks_only_inside_the_zero_slip_band(second, params, factor, locks):
+    """From 2nd gear with C2 marked slipping: at a C2 slip of half (twice)
+    slip_zero the mode logic tries it locked and it holds (it stays
+    slipping: its slip has not reached zero)."""
+    m = second
+    eps = params.friction.slip_zero
+    x = list(m.x)
+    w = x[:6]
+    w[1] += factor * eps  # w_T ahead of w_RR: slip_C2 = factor * eps
+    w[2] += factor * eps  # (C1/C3's constraint w_T = w_SI kept)
+    slipping = Mode(frozenset({"B12"}), m.mode[0].signs)
+    mode = m.trans.select_mode(w, slipping, m.engine_torque(m.t, x), x[IX_TS], m.pressures)
+    assert ("C2" in mode.locked) is locks
+
+
+@pytest.mark.parametrize("name", sorted(SPRAG))
+def test_each_sprag_carries_one_direction_only(name):
+    """C1's sprag transmits positive torque only, C3's negative only: the
+    torque of the other sign is zeroed, and of the parallel pair the element
+    holding w_T = w_SI is the one whose sprag carries the reaction's sign."""
+    s = SPRAG[name]
+    assert fr.apply_sprag(name, 5.0 * s) == 5.0 * s
+    assert fr.apply_sprag(name, -5.0 * s) == 0.0
+    assert fr.apply_sprag(name, 1e-12 * s) == 1e-12 * s
+    assert fr.apply_sprag(name, -1e-12 * s) == 0.0
+    from hm440.physics.elements import CONSTRAINT
+
+    assert carrier(CONSTRAINT[name], 3.0 * s) == name
+    assert carrier(CONSTRAINT[name], -3.0 * s) != name
+
+
+def test_no_combustion_at_or_below_standstill(params):
+    """The air part of the engine torque is zero at N = 0 and for N < 0
+    (no combustion backwards), whatever the charge; the friction part
+    opposes rotation (negative for N > 0, positive for N < 0, zero at 0)."""
+    e = EnginePhysics(params.engine)
+    spark, afr = params.engine.spark_advance, params.engine.air_fuel_ratio
+    for N in (0.0, -1e-9, -1.0, -50.0):
+        assert e.combustion_factor(N) == 0.0
+        assert e.brake_torque(0.7, N, spark, afr) == e.motoring_torque(N, spark, afr)
+    assert e.brake_torque(0.7, 0.0, spark, afr) == 0.0
+    assert e.brake_torque(0.7, -20.0, spark, afr) > 0.0  # friction opposes backwards rotation
+    # above standstill combustion acts (at half the firing speed, half of it)
+    N = 0.5 * params.engine.fire_speed
+    assert e.brake_torque(0.7, N, spark, afr) > e.motoring_torque(N, spark, afr) + 10.0
+    assert e.brake_torque(0.0, 20.0, spark, afr) < 0.0
+
+
+@pytest.mark.parametrize("factor,full", [(0.99, False), (1.01, True), (1.0, True)])
+def test_combustion_is_full_from_the_firing_speed(params, factor, full):
+    e = EnginePhysics(params.engine)
+    c = e.combustion_factor(factor * params.engine.fire_speed)
+    if full:
+        assert c == 1.0
+    else:
+        assert 0.99 < c < 1.0  # smoothstep: 3x^2 - 2x^3 at x = 0.99
+
+
+@pytest.mark.parametrize("factor,fails", [(0.99, False), (1.01, True)])
+def test_a_step_fails_just_beyond_the_speed_limit(params, factor, fails):
+    """A state speed at 0.99 (1.01) times SPEED_LIMIT: the step is taken
+    (fails, keeping the last good state)."""
+    from hm440.integrate import IntegrationError
+    from hm440.models import DrivelineModel
+
+    lim = DrivelineModel.SPEED_LIMIT
+    m = DrivelineModel(params, w_V0=factor * lim / (1 + 1e-6))
+    m.set_inputs(T_S=0.0)
+    m.initialize()
+    x0 = list(m.x)
+    if fails:
+        with pytest.raises(IntegrationError, match="physical limit"):
+            m.advance(1e-3)
+        assert list(m.x) == x0
+    else:
+        m.advance(1e-3)
+        assert math.isfinite(m.x[0])
