@@ -275,6 +275,7 @@ def test_string_parameter_and_unknown_enumeration(host, unzipped):
     assert res["step:2:0.001"] == ["0 2 steps"]
 
 
+@pytest.mark.ci_only
 def test_fmpy_simulate_20_times_each_from_a_subprocess(built, tmp_path):
     """`fmpy simulate` of each FMU, 20 times each from a Python subprocess:
     every run exits 0 (pythonfmu's binary aborted at exit with 'corrupted

@@ -172,6 +172,7 @@ def test_stalled_engine_stays_stopped_restarts_when_driven_or_started():
     assert m.outputs()["engine_speed"] > 600 * RPM and not m.outputs()["stalled"]
 
 
+@pytest.mark.ci_only
 def test_thousand_seconds_energy_balance():
     """1000 s at 70 deg through every upshift, then cruising in 4th: the
     engine's work equals the change of stored energy (inertias, shaft spring,

@@ -282,9 +282,10 @@ def test_the_master_owns_its_instances(built):
 
 
 @pytest.mark.parametrize("native", [True, False])
-@pytest.mark.parametrize("value,call", [(1e9, "fmi2DoStep"), (float("nan"), "fmi2SetReal")])
+@pytest.mark.parametrize("value,call", [(1e6, "fmi2DoStep"), (float("nan"), "fmi2SetReal")])
 def test_a_failed_run_leaves_nothing_behind(built, value, call, native):
-    """An FMU error during a run -- an initial shaft torque of 1e9 N.m makes
+    """An FMU error during a run -- an initial shaft torque of 1e6 N.m (the top
+    of its declared range) makes
     the Transmission's first step leave the physical range; a NaN is refused
     at fmi2SetReal -- raises MasterError naming the FMU and the call (not
     fmpy's exception); the same master runs again after fmi2Reset; leaving

@@ -12,6 +12,9 @@ import pytest
 HOSTS = pathlib.Path(__file__).resolve().parents[1] / "third_party" / "hosts"
 REQUIRED = bool(os.environ.get("HM440_REQUIRE_THIRD_PARTY"))
 FMUS = ["Engine", "Transmission", "Driveline", "Controller"]
+#: the hosts build from source (a minute or two): run once in CI (.ci/run), not
+#: in the README's test command
+pytestmark = pytest.mark.ci_only
 
 
 def _build(script, tmp_path_factory):

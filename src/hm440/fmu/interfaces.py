@@ -41,7 +41,7 @@ BOUNDS = {"throttle": (0.0, THROTTLE_FULL), "initial_throttle": (0.0, THROTTLE_F
 #: refused before it can overflow an output
 UNIT_RANGES = {"rad/s": (-SPEED_LIMIT, SPEED_LIMIT), "rad/s2": (-1e7, 1e7),
                "N.m": (-1e6, 1e6), "N.m/s": (-1e9, 1e9), "Pa": (0.0, 1e8),
-               "mph": (-1e3, 1e3), "m/s2": (-1e3, 1e3)}
+               "mph": (-1e4, 1e4), "m/s2": (-1e4, 1e4)}
 #: display units: {unit: [(display unit, factor, offset)]} (display = factor
 #: x value + offset)
 DISPLAY_UNITS = {"rad/s": [("rpm", 1.0 / RPM, 0.0)],
