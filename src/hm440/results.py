@@ -31,6 +31,8 @@ import pathlib
 import socket
 import time
 
+from .tempdirs import pid_alive
+
 #: the running sidecar is padded to this size, so that the final status
 #: can be written over it in place when the disk has no room for a new file
 _SIDECAR_RESERVE = 4096
@@ -51,16 +53,6 @@ def status_path(path) -> pathlib.Path:
     return p.with_name(p.name + ".status.json")
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # another user's process
-        return True
-    return True
-
-
 def read_status(path) -> dict | None:
     """The sidecar of result ``path`` as a dict, None when there is none.
     A sidecar that says ``running`` for a process of this host that no
@@ -73,7 +65,7 @@ def read_status(path) -> dict | None:
     except (OSError, ValueError) as e:
         raise ResultFileError(f"{p}: not a readable status file ({e})") from None
     if (st.get("state") == "running" and st.get("host") == socket.gethostname()
-            and isinstance(st.get("pid"), int) and not _pid_alive(st["pid"])):
+            and isinstance(st.get("pid"), int) and not pid_alive(st["pid"])):
         st["state"] = "killed"
         st["error"] = (f"process {st['pid']} ended without closing the result "
                        "(killed, or the machine stopped)")

@@ -17,7 +17,8 @@ import tempfile
 _NAME = re.compile(r"^hm440-[a-z]+-(\d+)-")
 
 
-def _alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (another user's counts)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -37,7 +38,7 @@ def remove_orphans(root=None) -> list[pathlib.Path]:
         return gone
     for p in entries:
         m = _NAME.match(p.name)
-        if m and p.is_dir() and int(m.group(1)) != os.getpid() and not _alive(int(m.group(1))):
+        if m and p.is_dir() and int(m.group(1)) != os.getpid() and not pid_alive(int(m.group(1))):
             shutil.rmtree(p, ignore_errors=True)
             gone.append(p)
     return gone
