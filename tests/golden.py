@@ -37,13 +37,16 @@ def reference_runs():
     yield "closed_loop_sampled", cols, rows
 
 
-def master_runs(out: pathlib.Path):
+def master_runs(out: pathlib.Path, pkg=None):
+    """Our master's runs of every SSD of HM440.ssp: ``pkg`` (a built package),
+    else the FMUs and the package built into ``out``."""
     from hm440.cosim import ssp
     from hm440.cosim.master import simulate
     from hm440.fmu.build import ROOT, build_all
 
-    build_all(out / "fmus", progress=lambda *a: None)
-    pkg = ssp.package(out / "HM440.ssp", ROOT / "ssp", out / "fmus")
+    if pkg is None:
+        build_all(out / "fmus", progress=lambda *a: None)
+        pkg = ssp.package(out / "HM440.ssp", ROOT / "ssp", out / "fmus")
     for name, stop in MASTER_STOP.items():
         cols, rows = simulate(pkg, ssd=name, stop_time=stop)
         yield f"master_{name}", cols, rows

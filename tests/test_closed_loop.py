@@ -11,10 +11,8 @@ import pytest
 from hm440.analysis import Run, closed_loop_metrics
 from hm440.control.plant_model import shift_model_12
 from hm440.control.sliding_mode import ClosedLoop12Controller, sat
-from hm440.cosim import ssp
 from hm440.scenarios import SAMPLED_GAINS
 from hm440.cosim.master import simulate
-from hm440.fmu.build import ROOT, build_all
 from hm440.params import DEFAULT, with_values
 from hm440.reference import closed_loop, closed_loop_start, open_loop
 from hm440.thesis import TABLE_4_2_2, describe, within
@@ -29,11 +27,8 @@ def reference():
 
 
 @pytest.fixture(scope="module")
-def cosim(tmp_path_factory):
-    out = tmp_path_factory.mktemp("cl")
-    build_all(out / "fmus", progress=lambda *a: None)
-    pkg = ssp.package(out / "HM440.ssp", ROOT / "ssp", out / "fmus")
-    cols, rows = simulate(pkg, ssd="ClosedLoop12")
+def cosim(built):
+    cols, rows = simulate(built["HM440.ssp"], ssd="ClosedLoop12")
     run = Run(cols, rows)
     return run, closed_loop_metrics(run)
 

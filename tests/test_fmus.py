@@ -15,7 +15,7 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
 from hm440.control.schedule import OpenLoopController
-from hm440.fmu.build import build_all, runtime_name
+from hm440.fmu.build import runtime_name
 from hm440.models import DrivelineModel, EngineModel, TransmissionModel
 from hm440.params import DEFAULT, RPM
 from hm440.physics.gearbox import ELEMENTS, GEARS, GearboxSolver
@@ -25,10 +25,9 @@ HERE = pathlib.Path(__file__).resolve().parent
 
 
 @pytest.fixture(scope="session")
-def fmus(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
-    files = build_all(out, progress=lambda *a: None)
-    return {f.stem: str(f) for f in files}
+def fmus(built):
+    """The session's build (conftest.built): {name: path}."""
+    return {f.stem: str(f) for f in sorted(built["fmus"].glob("*.fmu"))}
 
 
 class Fmu:

@@ -15,8 +15,9 @@ def stored():
 
 
 @pytest.mark.parametrize("which", ["reference", "master"])
-def test_outputs_equal_the_golden_file(stored, which, tmp_path):
-    runs = golden.reference_runs() if which == "reference" else golden.master_runs(tmp_path)
+def test_outputs_equal_the_golden_file(stored, which, tmp_path, built):
+    runs = (golden.reference_runs() if which == "reference"
+            else golden.master_runs(tmp_path, built["HM440.ssp"]))
     bad = []
     for name, cols, rows in runs:
         bad += golden.compare(name, cols, rows, stored)

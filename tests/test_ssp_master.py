@@ -9,16 +9,14 @@ from lxml import etree
 from hm440.cosim import ssp
 from hm440.cosim.master import Master, MasterError, System
 from hm440.fmu import interfaces
-from hm440.fmu.build import ROOT, build_all
+from hm440.fmu.build import ROOT
 
 SSD_NS = ssp.NS["ssd"]
 
 
 @pytest.fixture(scope="module")
-def package(tmp_path_factory):
-    out = tmp_path_factory.mktemp("ssp")
-    build_all(out / "fmus", progress=lambda *a: None)
-    return ssp.package(out / "HM440.ssp", ROOT / "ssp", out / "fmus")
+def package(built):
+    return built["HM440.ssp"]
 
 
 @pytest.fixture(scope="module")

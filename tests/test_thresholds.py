@@ -8,12 +8,11 @@ import math
 
 import pytest
 
-from conftest import first_gear_powertrain
 from hm440.models.powertrain import IX_TS
 from hm440.physics import friction as fr
 from hm440.physics.elements import SPRAG, carrier
 from hm440.physics.engine import EnginePhysics
-from hm440.physics.transmission import Mode, TransmissionPhysics
+from hm440.physics.transmission import Mode
 
 
 def _second_gear(params):
