@@ -298,6 +298,7 @@ def test_fmpy_simulate_20_times_each_from_a_subprocess(built, tmp_path):
     assert not bad, bad[:3]
 
 
+@pytest.mark.ci_only
 def test_valgrind_finds_no_invalid_access_in_our_binary(host, unzipped):
     """valgrind (memcheck) on the C host through instantiate, steps, the
     bad-state paths, reset and free: no invalid read or write, invalid free

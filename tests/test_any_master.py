@@ -24,7 +24,11 @@ from hm440.cosim.masters import COMMAND_DELAY, run_master
 from hm440.thesis import TABLE_4_2_2, describe, within
 from hm440.reference import closed_loop, open_loop
 
-MASTERS = ["ours-gauss-seidel", "ours-jacobi", "libcosim", "ecos"]
+#: third-party masters run once in CI (marked ci_only: not in the README's
+#: test command, which keeps to about 10 min)
+_THIRD = pytest.mark.ci_only
+MASTERS = ["ours-gauss-seidel", "ours-jacobi", pytest.param("libcosim", marks=_THIRD),
+           pytest.param("ecos", marks=_THIRD)]
 _cache = {}
 
 

@@ -141,7 +141,11 @@ def test_the_map_interpolates_and_keeps_the_thesis_points():
     assert c.shift_speed(1, 100.0) == DEFAULT.shift_map.speeds_12[-1]
 
 
-MASTERS = ["gauss-seidel", "jacobi", "libcosim", "ecos"]
+#: third-party masters run once in CI (marked ci_only: not in the README's
+#: test command, which keeps to about 10 min)
+_THIRD = pytest.mark.ci_only
+MASTERS = ["gauss-seidel", "jacobi", pytest.param("libcosim", marks=_THIRD),
+           pytest.param("ecos", marks=_THIRD)]
 
 
 @pytest.mark.parametrize("master", MASTERS)
