@@ -16,11 +16,12 @@
 from __future__ import annotations
 
 import argparse
-from contextlib import nullcontext
 import json
+import math
 import pathlib
 import sys
 import time
+from contextlib import nullcontext
 
 from . import __version__
 from .interrupt import stop_on_signals
@@ -74,8 +75,6 @@ def _check_times(stop, h, interval, start=None, stop_name="--stop-time"):
     """The stop time (None: the scenario's own; after ``start`` unless that
     is None), step and output interval checked before a run; the rows per
     recorded row (None without a step); UsageError naming the option."""
-    import math
-
     if h is not None and not (0.0 < h < math.inf):
         raise UsageError(f"--step-size must be positive and finite, got {h!r}")
     if stop is not None and not math.isfinite(stop):
