@@ -566,3 +566,45 @@ def test_a_step_beyond_physics_ends_in_error_and_a_saved_state_goes_on(fmus, cap
     f.f.reset()
     f.init()
     f.f.doStep(0.0, 1e-3)
+
+
+def test_a_state_restored_across_a_gear_change_is_the_gear_it_was_saved_in(fmus):
+    """The Transmission alone from Table 4.2.1's 1st-gear state (wheel speed
+    held): a state saved in 1st gear, then C2 applied until 2nd gear; the
+    restored state reads 1st gear again (locked set, gear, T_C2 as saved),
+    and the shift run again from it equals the first one value for value
+    (a restore that kept the 2nd-gear mode would read gear 2 and C2
+    locked)."""
+    from hm440.reference import closed_loop_start
+
+    st = closed_loop_start(DEFAULT)
+    names = ["initial_w_P", "initial_w_T", "initial_w_SI", "initial_w_RR", "initial_w_SR",
+             "initial_w_CR"]
+    f = Fmu(fmus["Transmission"], "gear-restore").init(
+        **dict(zip(names, st["w"])), initial_shaft_torque=st["T_S"], wheel_speed=st["w_V"],
+        engine_torque=250.0, p_C1=1.5e6, p_B12=1.5e6, p_LU=1.5e6)
+    t, h = 0.0, 1e-3
+    for _ in range(20):
+        f.f.doStep(t, h)
+        t += h
+    saved, saved_t, before = f.f.getFMUstate(), t, f.outputs()
+    assert before["gear"] == 1 and not before["locked_C2"]
+
+    def shift(t):
+        f.set(p_C2=1.5e6)
+        rows = []
+        for _ in range(600):
+            f.f.doStep(t, h)
+            t += h
+            rows.append(f.outputs())
+            if rows[-1]["gear"] == 2 and len(rows) > 50:
+                break
+        return rows
+
+    first = shift(t)
+    assert first[-1]["gear"] == 2 and first[-1]["locked_C2"]
+    f.f.setFMUstate(saved)
+    f.set(p_C2=0.0)
+    assert f.outputs() == before
+    again = shift(saved_t)
+    assert again == first
