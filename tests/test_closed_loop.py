@@ -267,15 +267,38 @@ def test_a_slipping_lock_up_makes_the_converter_coefficients_matter():
     assert all(abs(e[fc]["t_end"] - 7.542) <= 0.003 for fc in e), [e[fc]["t_end"] for fc in e]
 
 
-def test_an_open_converter_is_outside_the_design():
+def test_an_open_converter_is_outside_the_design_and_the_controller_says_so():
     """With the lock-up released (p_LU = 0) the torque reaching the gearbox is
     the converter's, not the engine's: the controller, whose model has the
-    engine on the turbine (section 4.1), loses T_S (achieved |eps1| 59 % of
-    T_S).  A documented limit of the thesis's design (docs/modelling.md),
-    pinned so that a change of it shows."""
-    m = _mismatch_run(1.0, 1.0, p_LU=0.0)
-    assert m["locked_LU"] == 0.0
-    assert m["max_abs_eps1_rel"] > 0.3, m["max_abs_eps1_rel"]
+    engine on the turbine (section 4.1), loses T_S (|eps1| 59 % of T_S when it
+    kept on).  A documented limit of the thesis's design (docs/modelling.md).
+    It notices: |eps1| beyond LOST_FRACTION of T_S at LOST_SAMPLES decisions
+    in a row ends the closed loop with one warning, and C2 goes to line
+    pressure (the open-loop completion; with the converter open even that
+    does not hold C2: the warning is what tells)."""
+    from hm440.control.sliding_mode import LOST_FRACTION
+
+    gains = dict(SAMPLED_GAINS, p_LU=0.0)
+    nominal = replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop, **gains))
+    cols, rows, st = closed_loop(nominal, continuous=False)
+    run = Run(cols, rows)
+    m = closed_loop_metrics(run, st)
+    assert run["transmission.locked_LU"].max() == 0.0
+    assert st["fallback"] is True
+    assert [e[1] for e in st["log"]].count("fallback") == 1
+    assert m["max_abs_eps1_rel"] > LOST_FRACTION  # what it saw before it gave up
+    t_fb = next(e[0] for e in st["log"] if e[1] == "fallback")
+    after = run.t > t_fb + 1e-9
+    assert (run["controller.p_C2"][after] == nominal.open_loop.p_line).all()
+    assert (run["controller.eps1"][after] == 0.0).all()
+
+
+def test_a_loop_within_its_margin_never_falls_back():
+    """The shipped runs stay far inside the margin: the reference and a
+    measurement a sample old, told, keep the closed loop to its end."""
+    for kw in ({}, {"measurement_delay": 1}):
+        cols, rows, st = closed_loop(DEFAULT, continuous=False, **kw)
+        assert st["fallback"] is False and "fallback" not in [e[1] for e in st["log"]]
 
 
 @pytest.mark.parametrize("delay,known,limit", [(1, True, 5e-4), (2, True, 1e-3),
@@ -354,15 +377,23 @@ def test_the_thesis_plan_is_not_realizable_by_this_engine():
     """Issue 16: the thesis's 1-2 controller asks for 362 N.m at 3770 rpm
     where this engine's air path gives 216 N.m.  With the realizable actuator
     (engine.actuator = "realizable") the delivered torque never exceeds the
-    air path's (216 N.m), the requests wind up (thousands of N.m) and the
-    shift does not track (|eps1| far above 100 % of T_S).  The thesis's
+    air path's (216 N.m), the requests wind up (far above it) and the shift
+    does not track: |eps1| passes LOST_FRACTION of T_S, and the controller
+    gives the closed loop up with one warning (kept on, |eps1| grew beyond
+    100 % of T_S) and completes the shift open loop.  The thesis's
     trajectory needs the ideal actuator; the engine-limited one
     (tests/test_engine_limited.py) plans within the limits."""
+    from hm440.control.sliding_mode import LOST_FRACTION
+
     p = with_values(replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop, **SAMPLED_GAINS)),
                     {"engine.actuator": "realizable"})
     cols, rows, st = closed_loop(p, continuous=False)
     run = Run(cols, rows)
     m = closed_loop_metrics(run, st)
-    assert run["engine.engine_torque"].max() < 217.0
-    assert run["controller.torque_request"].max() > 1000.0
-    assert m["max_abs_eps1_rel"] > 1.0
+    t_fb = next(e[0] for e in st["log"] if e[1] == "fallback")
+    closed = run.t <= t_fb
+    assert run["engine.engine_torque"][closed].max() < 217.0
+    assert run["controller.torque_request"][closed].max() > 300.0
+    assert m["max_abs_eps1_rel"] > LOST_FRACTION
+    assert st["fallback"] is True and [e[1] for e in st["log"]].count("fallback") == 1
+    assert run["transmission.gear"][-1] == 2

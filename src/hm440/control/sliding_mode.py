@@ -46,6 +46,17 @@ from .trajectory import PhaseError, SlidingModeLaws, limited_T_SD, sat, solve_ph
 from .upshift import UpshiftController, UpshiftState
 
 
+#: the shaft-torque loop counts as lost when |eps1| exceeds this fraction of
+#: T_S at LOST_SAMPLES decisions in a row (every run within the delay margin
+#: stays below 1 %; slow clutch valves reach 5.4 %): the measurements or
+#: commands are delayed beyond what the predictor carries, and feedback on
+#: them would only drive the plant further off.  The shift is then completed
+#: open loop: C2 to line pressure, the engine torque held at its value at the
+#: shift command, with one warning; the shift is never left half done.
+LOST_FRACTION = 0.2
+LOST_SAMPLES = 3
+
+
 @dataclass
 class SlidingModeState:
     """The 1-2 controller's state (what an FMU state saves), typed: the phase
@@ -82,6 +93,11 @@ class SlidingModeState:
     #: the engine path's delay score for 0-5 samples (_estimate_delay)
     delay_score: list = field(default_factory=lambda: [0.0] * 6)
     d_T: int = 0  #: the engine path's delay, samples
+    #: N.m, the engine torque at the shift command (held if the loop is lost)
+    T_E0: float = math.nan
+    n_lost: int = 0  #: consecutive decisions with |eps1| beyond LOST_FRACTION of T_S
+    #: the loop was lost and the shift completed open loop (see LOST_FRACTION)
+    fallback: bool = False
     #: the engine-limited trajectory (closed_loop.trajectory): the torque
     #: phase's quintic T_SD in (t - t0) and its duration, s; the handover's
     #: C2 torque and T_S, N.m; the inertia phase's quintic in (t - t1), its
@@ -483,7 +499,8 @@ class ClosedLoop12Controller(SlidingModeLaws, SampledController):
                 s.int_e2 += s.e2_last * (t - s.t_last)
         self._update_friction_estimate(meas, float(meas["slip_C2"]), age)
         if s.phase == NONE and not s.done:
-            s.update(phase=TORQUE_PHASE, t0=t, T_S0=m["T_S"], dT_S0=m["dT_S"])
+            s.update(phase=TORQUE_PHASE, t0=t, T_S0=m["T_S"], dT_S0=m["dT_S"],
+                     T_E0=float(meas.get("T_E", math.nan)))
             if self.engine_limited:
                 self._plan_torque_phase(t, m)
             s.log.append((t, "command"))
@@ -505,6 +522,21 @@ class ClosedLoop12Controller(SlidingModeLaws, SampledController):
                 T_eng, T_C2, T_SD, e1, dw_tD, e2 = self._inertia(t, m)
                 if self.engine_limited:
                     T_eng = self._cut_to_limits(t, T_eng, m)
+        if s.phase in (TORQUE_PHASE, INERTIA_PHASE):
+            s.n_lost = s.n_lost + 1 if abs(e1) > LOST_FRACTION * abs(m["T_S"]) else 0
+            if s.n_lost >= LOST_SAMPLES:
+                self._warn(t, f"the shaft-torque loop is lost (|eps1| = {abs(e1):.0f} N.m, "
+                              f"{100 * abs(e1) / abs(m['T_S']):.0f} % of T_S, {s.n_lost} "
+                              f"decisions in a row; measurements {1e3 * age:g} ms old, engine "
+                              f"torque {s.d_T} sample(s) late): measurements or commands are "
+                              "delayed beyond the controller's margin; the shift is completed "
+                              "open loop (C2 to line pressure, engine torque held at its value "
+                              "at the shift command)")
+                s.update(phase=NONE, done=True, t_f=t, fallback=True,
+                         T_hold=s.T_E0 if math.isfinite(s.T_E0) else s.hist[0] if s.hist
+                         else T_eng)
+                s.log.append((t, "fallback"))
+                s.log.append((t, "end"))
         if s.phase == NONE:  # after the shift: engine torque held, C2 at line pressure
             # (engine-limited: the engine's air-path torque, its own again)
             T_eng, T_C2 = (m["T_max"] if self.engine_limited else s.T_hold), None
