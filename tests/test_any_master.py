@@ -21,6 +21,7 @@ import pytest
 
 from hm440.analysis import Run, closed_loop_metrics, metrics
 from hm440.cosim.masters import COMMAND_DELAY, run_master
+from hm440.params import DEFAULT
 from hm440.thesis import TABLE_4_2_2, describe, within
 from hm440.reference import closed_loop, open_loop
 
@@ -211,3 +212,22 @@ def test_delay_margin(built, schedule, step, delay, limit):
     assert within("closed_loop.t_end", m["t_end"]) or abs(m["t_end"] - 7.550) <= 1e-3
     assert m["max_abs_eps1_rel"] <= limit, f"|eps1|/T_S {m['max_abs_eps1_rel']:.4%}"
 
+
+
+@_THIRD
+def test_ecos_at_2_ms_gives_the_loop_up_and_completes_the_shift(built):
+    """Ecos at 2 ms hands every value on a step late (measurements 2 ms old,
+    the C2 pressure 2 ms and the engine torque 4 ms late): beyond the
+    ClosedLoop12 controller's margin.  It does not track (t1 146 ms early:
+    control through such delays is not done), but it no longer diverges
+    silently (|eps1| 86 % of T_S, T_S -13000..+19700 N.m before): it gives
+    the closed loop up (eps1 zero from then, C2 at line pressure) and the
+    run ends in 2nd gear with C2 locked."""
+    _need_ecos()
+    run = _run(built, "ecos", "closed", step=2e-3)
+    t = run.t
+    off = t > 7.3
+    assert (run["controller.eps1"][off] == 0.0).all()
+    assert (run["controller.p_C2"][off] == DEFAULT.open_loop.p_line).all()
+    assert run["transmission.gear"][-1] == 2 and run["transmission.locked_C2"][-1] == 1.0
+    assert (run["transmission.locked_C2"][t > 7.5] == 1.0).all()
