@@ -287,10 +287,15 @@ class Hm440Slave(Fmi2Slave):
         if self._phase != "run" or (self.feedthrough and self._u_dirty):
             self.apply_inputs(m, self._u)
             self._u_applied = True
+        self._out = self._checked_outputs(m)
+
+    def _checked_outputs(self, m) -> dict:
+        """:meth:`read_outputs` with every value checked finite (ArithmeticError
+        naming the first that is not)."""
         out = self.read_outputs(m, self._u)
         for n, x in out.items():
             _finite(n, x, self._t)
-        self._out = out
+        return out
 
     def prefetch_outputs(self):
         """The outputs evaluated now, with the inputs as set (see
@@ -330,21 +335,13 @@ class Hm440Slave(Fmi2Slave):
                 vals = self.live_output_list(m, names, u)
             else:
                 if self._out is None:  # with the held inputs (no feedthrough)
-                    self._evaluate_held()
+                    self._out = self._checked_outputs(m)
                 vals = list(map(self._out.__getitem__, names))
             for n, x in zip(names, vals):
                 _finite(n, x, self._t)
             return vals
         except (ValueError, ArithmeticError):
             return None
-
-    def _evaluate_held(self):
-        """The outputs with the inputs held over the last step (no
-        feedthrough), checked finite, into ``_out``."""
-        out = self.read_outputs(self._model, self._u)
-        for n, x in out.items():
-            _finite(n, x, self._t)
-        self._out = out
 
     # -- FMI calls ---------------------------------------------------------
     def _input_age(self) -> float:
