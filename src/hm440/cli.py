@@ -108,7 +108,7 @@ def _ended(tool, sink, e) -> int:
     print(f"{tool}: {e}", file=sys.stderr)
     print(f"{tool}: {sink.rows} rows up to {where} are in {sink.path}; "
           f"{sink.status_file.name} says {sink.state}", file=sys.stderr)
-    if getattr(sink, "status_error", None):
+    if sink.status_error:
         print(f"{tool}: {sink.status_error}", file=sys.stderr)
     return rc
 
@@ -233,11 +233,12 @@ def _simulate(args) -> int:
     from .interrupt import Interrupted, check
     from .results import CsvSink, ResultWriteError
 
-    every = _check_times(args.stop_time, args.step_size, args.output_interval)
+    # (what can be checked before the SSP is opened; again below with its step)
+    _check_times(args.stop_time, args.step_size, args.output_interval)
     made = {}
 
     def sink(columns):  # made once the FMUs have initialized
-        made["sink"] = CsvSink(args.output, columns, every or 1)
+        made["sink"] = CsvSink(args.output, columns, every)
         return made["sink"]
 
     try:
@@ -246,9 +247,7 @@ def _simulate(args) -> int:
                        logging=args.debug_logging) as m:
             start = system.start_time or 0.0
             stop = args.stop_time if args.stop_time is not None else system.stop_time
-            _check_times(stop, m.h, args.output_interval, start=start)
-            if every is None:
-                every = _check_times(None, m.h, args.output_interval)
+            every = _check_times(stop, m.h, args.output_interval, start=start)
             if m.h > MAX_QUIET_STEP * (1 + 1e-9):
                 print(f"hm440 simulate: warning: a {1e3 * m.h:g} ms communication step is "
                       f"coarser than the {1e3 * MAX_QUIET_STEP:g} ms the output shaft mode "

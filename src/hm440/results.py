@@ -91,6 +91,8 @@ class CsvSink:
         self.rows = 0  # data rows in the file (written and kept)
         self.last_time = None
         self.state = "running"
+        #: why the final sidecar could not be written (None: it was)
+        self.status_error = None
         self._closed = False
         self._pending: list[str] = []
         self._pending_bytes = 0
@@ -178,7 +180,6 @@ class CsvSink:
                   "ended": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
         if error is not None:
             status["error"] = error
-        self.status_error = None
         try:
             self._write_status(status)
         except OSError as e:

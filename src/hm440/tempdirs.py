@@ -3,7 +3,8 @@
 Each is named ``hm440-<kind>-<pid>-…`` in the system's temporary folder and
 removed when its owner closes, on every exit path Python controls (normal
 end, an error, SIGINT, SIGTERM).  A folder left by a process that was
-killed (SIGKILL, a crash) is removed by the next run that makes one: its
+killed (SIGKILL, a crash) is removed by the next run (each SSP read,
+:class:`hm440.cosim.master.System`, calls :func:`remove_orphans`): its
 process id no longer exists.
 """
 from __future__ import annotations
@@ -45,7 +46,5 @@ def remove_orphans(root=None) -> list[pathlib.Path]:
 
 
 def make(kind: str) -> str:
-    """A new temporary folder for ``kind`` ("ssp", "fmu") of this process
-    (orphans of killed processes removed first)."""
-    remove_orphans()
+    """A new temporary folder for ``kind`` ("ssp", "fmu") of this process."""
     return tempfile.mkdtemp(prefix=f"hm440-{kind}-{os.getpid()}-")

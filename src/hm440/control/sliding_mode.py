@@ -532,9 +532,10 @@ class ClosedLoop12Controller(SlidingModeLaws, SampledController):
                               "delayed beyond the controller's margin; the shift is completed "
                               "open loop (C2 to line pressure, engine torque held at its value "
                               "at the shift command)")
-                s.update(phase=NONE, done=True, t_f=t, fallback=True,
-                         T_hold=s.T_E0 if math.isfinite(s.T_E0) else s.hist[0] if s.hist
-                         else T_eng)
+                # held: the engine torque measured at the command, else the
+                # first commanded
+                held = s.T_E0 if math.isfinite(s.T_E0) else (s.hist[0] if s.hist else T_eng)
+                s.update(phase=NONE, done=True, t_f=t, fallback=True, T_hold=held)
                 s.log.append((t, "fallback"))
                 s.log.append((t, "end"))
         if s.phase == NONE:  # after the shift: engine torque held, C2 at line pressure

@@ -105,6 +105,7 @@ class System:
         if not self.path.exists():
             raise MasterError(f"no such SSP: {self.path}")
         self._tmp = None
+        tempdirs.remove_orphans()  # those of killed runs, once per system read
         if self.path.is_dir():
             self.root = self.path
         else:
