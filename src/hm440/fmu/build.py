@@ -154,7 +154,7 @@ def compile_binary(name: str, rt: str, work: pathlib.Path):
 
     cmd = [cc, "-std=gnu11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall",
            "-Wl,-z,nodelete", f"-ffile-prefix-map={C_SOURCE.parent}=.",
-           f"-I{C_SOURCE.parent}", f"-DHM440_MODEL={q(name)}", f"-DHM440_RUNTIME={q(rt)}",
+           f"-I{C_SOURCE.parents[1] / 'native'}", f"-DHM440_MODEL={q(name)}", f"-DHM440_RUNTIME={q(rt)}",
            f"-DHM440_BUILD_LIBPYTHON={q(lib)}", f"-DHM440_BUILD_HOME={q(home)}",
            "-o", str(out), str(C_SOURCE), "-ldl", "-lpthread"]
     r = subprocess.run(cmd, capture_output=True, text=True)
@@ -267,6 +267,12 @@ def _postprocess(src: pathlib.Path, dst: pathlib.Path, name: str, binary=None):
     md.set("guid", content_guid(entries))
     entries["modelDescription.xml"] = etree.tostring(md, xml_declaration=True, encoding="UTF-8",
                                                      pretty_print=True)
+    write_fmu(entries, dst)
+
+
+def write_fmu(entries: dict, dst: pathlib.Path) -> None:
+    """An FMU zip from {name: bytes}, reproducibly (sorted entries, fixed
+    timestamps and modes), replacing ``dst`` at once."""
     tmp = dst.with_suffix(".fmu.tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
         for fn in sorted(entries):
