@@ -32,27 +32,14 @@ class Engine(_slave.Hm440Slave):
                      request_active=u["torque_request_active"])
 
     def read_outputs(self, m, u):
-        # the limits read already at this point (live) are not evaluated again
-        same = getattr(self, "_limits_key", None) == self._key(m, u)
-        return m.outputs(limits=self._limits if same else None)
-
-    @staticmethod
-    def _key(m, u):
-        return (m.t, u["engine_speed"], u["spark_advance"], u["air_fuel_ratio"], u["start"],
-                m.x[0], len(m.hist_t), m.hist_t[-1] if m.hist_t else None)
-
-    def _limits_now(self, m, u):
-        key = self._key(m, u)
-        if getattr(self, "_limits_key", None) != key:
-            self._limits_key = key
-            self._limits = m.limits_at(u["engine_speed"], u["spark_advance"],
-                                       u["air_fuel_ratio"], u["start"])
-        return self._limits
+        return m.outputs()
 
     def live_output(self, m, name, u):
-        lo, hi = self._limits_now(m, u)
+        lo, hi = m.limits_at(u["engine_speed"], u["spark_advance"], u["air_fuel_ratio"],
+                             u["start"])
         return hi if name == "torque_max" else lo
 
     def live_output_list(self, m, names, u):
-        lo, hi = self._limits_now(m, u)
+        lo, hi = m.limits_at(u["engine_speed"], u["spark_advance"], u["air_fuel_ratio"],
+                             u["start"])
         return [hi if n == "torque_max" else lo for n in names]

@@ -40,7 +40,7 @@ from .slave import MAX_COMMUNICATION_STEP
 
 NATIVE = pathlib.Path(__file__).resolve().parent / "native"
 #: the native FMUs and their model sources (beside the shared ones)
-MODELS = {"Driveline": ["driveline.c"]}
+MODELS = {"Engine": ["engine.c"], "Driveline": ["driveline.c"]}
 SHARED_SOURCES = ["fmi2Functions.c", "hybrid.c"]
 HEADERS = ["common.h", "model.h", "hybrid.h", "fmi/fmi2Functions.h", "fmi/fmi2FunctionTypes.h",
            "fmi/fmi2TypesPlatform.h"]
@@ -148,6 +148,8 @@ def interface_header(name: str, guid: str = _GUID_PLACEHOLDER) -> str:
                 choice_lists.append(f"static const char *const {ident}[] = {{"
                                     + ", ".join(_c_string(x) for x in a) + "};")
                 n_choices, choices = len(a), ident
+                for k, x in enumerate(a):
+                    choice_lists.append(f"#define CHOICE_{c_ident(v.name)}_{c_ident(x)} {k}")
                 start = float(list(a).index(v.start))
             else:
                 start = float(v.start)
