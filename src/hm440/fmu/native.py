@@ -40,7 +40,7 @@ from .slave import MAX_COMMUNICATION_STEP
 
 NATIVE = pathlib.Path(__file__).resolve().parent / "native"
 #: the native FMUs and their model sources (beside the shared ones)
-MODELS = {"Engine": ["engine.c"], "Driveline": ["driveline.c"]}
+MODELS = {"Engine": ["engine.c"], "Transmission": ["transmission.c"], "Driveline": ["driveline.c"]}
 SHARED_SOURCES = ["fmi2Functions.c", "hybrid.c"]
 HEADERS = ["common.h", "model.h", "hybrid.h", "fmi/fmi2Functions.h", "fmi/fmi2FunctionTypes.h",
            "fmi/fmi2TypesPlatform.h"]
@@ -170,6 +170,8 @@ def interface_header(name: str, guid: str = _GUID_PLACEHOLDER) -> str:
             continue
         lo, hi, open_lo = rng
         checks.append(f"    {{{vr}, {_c_double(lo)}, {_c_double(hi)}, {1 if open_lo else 0}}},")
+    if name == "Transmission":
+        L += gearbox_data(table)
     L += ["/* value reference, lo, hi, lo exclusive: the physical range of each core parameter "
           "(params.param_range) */",
           "typedef struct { unsigned vr; double lo, hi; int open_lo; } ParamCheck;",
@@ -177,6 +179,63 @@ def interface_header(name: str, guid: str = _GUID_PLACEHOLDER) -> str:
           "static const ParamCheck PARAM_CHECKS[N_PARAM_CHECKS + 1] = {"] + checks + [
           "    {0, 0.0, 0.0, 0}", "};", "", "#endif", ""]
     return "\n".join(L)
+
+
+def gearbox_data(table) -> list[str]:
+    """The gearbox's structure as C data (hm440.physics.elements, planetary,
+    gearbox): the friction elements, their slip rows, constraints and sprags,
+    the gears' locked sets, and each element's value references."""
+    from ..params import Band, PlateClutch
+    from ..physics import elements as el
+    from ..physics import gearbox as gb
+    from ..physics import planetary as pl
+
+    vr = {v.name: i for i, v in enumerate(table)}
+    names = list(el.ELEMENTS)
+    cons = list(dict.fromkeys(el.CONSTRAINT[n] for n in names))
+
+    def arr(ctype, ident, values):
+        return f"static const {ctype} {ident}[] = {{" + ", ".join(map(str, values)) + "};"
+
+    kinds = []
+    for n in names:
+        g = getattr(DEFAULT.clutches, n)
+        kinds.append("1" if isinstance(g, Band) else "0")
+        if not isinstance(g, (Band, PlateClutch)):
+            raise BuildError(f"element {n}: unknown geometry {g!r}")
+    L = ["/* the gearbox (hm440.physics.elements, planetary, gearbox) */",
+         f"#define N_ELEM {len(names)}", f"#define N_CONSTRAINTS {len(cons)}",
+         "enum {" + ", ".join(f"W_{c[2:]} = {i}" for i, c in enumerate(pl.COORDS)) + "};",
+         "enum {" + ", ".join(f"E_{n} = {i}" for i, n in enumerate(names)) + "};",
+         arr("char *const", "ELEM_NAMES", [_c_string(n) for n in names]),
+         "/* slip_X = d_X . w (eqs. 2.2.3.3-7) */",
+         "static const double SLIP_ROWS[N_ELEM][6] = {"
+         + ", ".join("{" + ", ".join(repr(float(x)) for x in gb.SLIP_ROWS[n]) + "}"
+                     for n in names) + "};",
+         "/* the constraint each element closes when locked (C1 and C3 share one) and "
+         "each constraint's representative element */",
+         arr("int", "ELEM_CONSTRAINT", [cons.index(el.CONSTRAINT[n]) for n in names]),
+         arr("int", "CONSTRAINT_REP", [names.index(el.REPRESENTATIVE[c]) for c in cons]),
+         arr("char *const", "CONSTRAINT_NAMES", [_c_string(c) for c in cons]),
+         "/* the one-way sprag in series: +1, -1, 0 none */",
+         arr("double", "SPRAG", [repr(float(el.SPRAG.get(n, 0.0))) for n in names]),
+         "/* 0 plate clutch (eq. 2.2.3.1), 1 band (eq. 2.2.3.2) */",
+         arr("int", "ELEM_BAND", kinds),
+         "/* the elements in the order of their sorted names (the KKT system's rows) */",
+         arr("int", "SORTED_ELEMS", [names.index(n) for n in sorted(names)]),
+         "/* Table 2.2.1: (constraint mask of a gear's locked set, gear) */",
+         f"#define N_GEARS {len(gb.GEARS)}",
+         "static const int GEAR_SETS[N_GEARS][2] = {"
+         + ", ".join("{%d, %d}" % (sum(1 << cons.index(el.CONSTRAINT[n]) for n in lock), g)
+                     for g, lock in gb.GEARS.items()) + "};",
+         arr("int", "GEARBOX_ELEM", [1 if n in el.GEARBOX else 0 for n in names])]
+    for prefix, fmt in [("VR_P", "p_{}"), ("VR_T", "T_{}"), ("VR_SLIP", "slip_{}"),
+                        ("VR_LOCKED", "locked_{}"), ("VR_E", "E_{}")]:
+        L.append(arr("unsigned", prefix + "_ELEM", [vr[fmt.format(n)] for n in names]))
+    for field in ("N", "R", "A", "theta"):
+        L.append(arr("int", f"VR_GEOM_{field}",
+                     [vr.get(f"clutches.{n}.{field}", -1) for n in names]))
+    return L + [""]
 
 
 def source_files(name: str) -> list[str]:
