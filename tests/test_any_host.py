@@ -45,19 +45,29 @@ def host(tmp_path_factory):
     return exe
 
 
-@pytest.fixture(scope="module")
-def unzipped(built, tmp_path_factory):
-    """{name: (folder, guid, {variable: value reference})}; each folder is
-    named by the model identifier, as the host expects."""
-    root = tmp_path_factory.mktemp("unzipped")
+def _unzip_all(build, root):
     out = {}
     for n in NAMES:
-        fmu = built["fmus"] / f"{n}.fmu"
+        fmu = build["fmus"] / f"{n}.fmu"
         d = root / n
         zipfile.ZipFile(fmu).extractall(d)
         md = read_model_description(str(fmu))
         out[n] = (d, md.guid, {v.name: v.valueReference for v in md.modelVariables})
     return out
+
+
+@pytest.fixture(scope="module")
+def unzipped(any_build, tmp_path_factory):
+    """{name: (folder, guid, {variable: value reference})} of each build in
+    turn (the native plant, then all four Python); each folder is named by
+    the model identifier, as the host expects."""
+    return _unzip_all(any_build, tmp_path_factory.mktemp("unzipped"))
+
+
+@pytest.fixture(scope="module")
+def unzipped_python(built_python, tmp_path_factory):
+    """:func:`unzipped` of the Python build: what finding a libpython is about."""
+    return _unzip_all(built_python, tmp_path_factory.mktemp("unzipped-python"))
 
 
 def run(host, cmds, env=BARE, timeout=120, wrapper=()):
@@ -160,10 +170,11 @@ def _engine_torque(host, unzipped, env):
     return r, res.get(f"getr:{vr['engine_torque']}")
 
 
-def test_a_virtual_environments_pythonhome_does_not_kill_the_host(host, unzipped):
+def test_a_virtual_environments_pythonhome_does_not_kill_the_host(host, unzipped_python):
     """PYTHONHOME pointing at a venv (and a PYTHONPATH of nonsense) killed
     pythonfmu's binary ('Fatal Python error: init_fs_encoding'); the binary
     ignores the environment and uses the installation's own home."""
+    unzipped = unzipped_python
     _, clean = _engine_torque(host, unzipped, BARE)
     env = dict(BARE, PYTHONHOME=sys.prefix, PYTHONPATH="/nonexistent")
     r, got = _engine_torque(host, unzipped, env)
@@ -173,9 +184,10 @@ def test_a_virtual_environments_pythonhome_does_not_kill_the_host(host, unzipped
         assert f"home {sys.prefix})" not in r.stdout
 
 
-def test_another_libpython_through_HM440_LIBPYTHON(host, unzipped):
+def test_another_libpython_through_HM440_LIBPYTHON(host, unzipped_python):
     """Debian's libpython3.11 (not the one of the build) chosen with
     HM440_LIBPYTHON: its own home (/usr) is found beside it."""
+    unzipped = unzipped_python
     if not DEBIAN_LIBPYTHON.is_file():
         pytest.skip(f"{DEBIAN_LIBPYTHON} not installed (Debian package libpython3.11)")
     _, clean = _engine_torque(host, unzipped, BARE)
@@ -186,7 +198,8 @@ def test_another_libpython_through_HM440_LIBPYTHON(host, unzipped):
 
 @pytest.mark.parametrize("lib,why", [("/nonexistent/libpython3.11.so.1.0", "cannot open"),
                                      ("libm.so.6", "not a usable libpython")])
-def test_no_usable_python_gives_null_and_says_how_to_fix_it(host, unzipped, lib, why):
+def test_no_usable_python_gives_null_and_says_how_to_fix_it(host, unzipped_python, lib, why):
+    unzipped = unzipped_python
     d, guid, _ = unzipped["Engine"]
     r, res = run(host, [f"load:{d}:{guid}", "setup:0"], env=dict(BARE, HM440_LIBPYTHON=lib))
     assert r.returncode == 0, r.stdout + r.stderr

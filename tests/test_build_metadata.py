@@ -3,6 +3,8 @@ bytes (fixed zip timestamps, a GUID from the content), bounded variables carry
 min/max, speeds and pressures carry display units, units are right."""
 import zipfile
 
+import pytest
+
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 from lxml import etree
@@ -45,23 +47,30 @@ def test_min_max_display_units_and_default_experiment(built):
             assert (sv["control_mode"].get("min"), sv["control_mode"].get("max")) == ("0", "2")
 
 
-def test_the_linux_binary_is_ours_and_without_a_compiler_pythonfmus(built, tmp_path, monkeypatch,
-                                                                    capsys):
-    """With a C compiler the Linux binary is ours (it exports fmi2 functions,
-    links no libpython and carries the loader); without one the build says
-    so and keeps pythonfmu's binary, and the FMU still validates."""
+def test_the_linux_binary_is_ours_and_without_a_compiler_pythonfmus(built_python, tmp_path,
+                                                                    monkeypatch, capsys):
+    """With a C compiler the Python FMUs' Linux binary is ours (it exports
+    fmi2 functions, links no libpython and carries the loader); without one
+    the Python build says so and keeps pythonfmu's binary, and the FMU still
+    validates; the native build refuses and names both ways out."""
     import subprocess
 
     from hm440.fmu import build
 
-    so = zipfile.ZipFile(built["fmus"] / "Engine.fmu").read("binaries/linux64/Engine.so")
+    so = zipfile.ZipFile(built_python["fmus"] / "Engine.fmu").read("binaries/linux64/Engine.so")
     assert b"HM440_LIBPYTHON" in so
     path = tmp_path / "ours.so"
     path.write_bytes(so)
     deps = subprocess.run(["ldd", str(path)], capture_output=True, text=True).stdout
     assert "libpython" not in deps
     monkeypatch.setattr(build, "c_compiler", lambda: None)
-    [fmu] = build.build_all(tmp_path / "fallback", names=["Engine"], progress=lambda *a: None)
+    from hm440.fmu import native
+
+    monkeypatch.setattr(native, "c_compiler", lambda: None)
+    with pytest.raises(build.BuildError, match="C compiler.*--python"):
+        build.build_all(tmp_path / "none", names=["Engine"], progress=lambda *a: None)
+    [fmu] = build.build_all(tmp_path / "fallback", names=["Engine"], progress=lambda *a: None,
+                            python=True)
     assert "no C compiler" in capsys.readouterr().err
     fallback = zipfile.ZipFile(fmu).read("binaries/linux64/Engine.so")
     assert b"HM440_LIBPYTHON" not in fallback and fallback != so

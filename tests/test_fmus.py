@@ -25,9 +25,10 @@ HERE = pathlib.Path(__file__).resolve().parent
 
 
 @pytest.fixture(scope="session")
-def fmus(built):
-    """The session's build (conftest.built): {name: path}."""
-    return {f.stem: str(f) for f in sorted(built["fmus"].glob("*.fmu"))}
+def fmus(any_build):
+    """Each of the session's builds in turn (conftest.any_build: the native
+    plant, then all four Python): {name: path}."""
+    return {f.stem: str(f) for f in sorted(any_build["fmus"].glob("*.fmu"))}
 
 
 class Fmu:
@@ -371,8 +372,9 @@ def test_do_step_before_initialization_is_refused(fmus, capfd):
 
 
 # -- self-contained ------------------------------------------------------------
-def test_fmus_carry_a_private_runtime(fmus):
+def test_fmus_carry_a_private_runtime(built_python):
     import zipfile
+    fmus = {f.stem: str(f) for f in built_python["fmus"].glob("*.fmu")}
     for n in NAMES:
         rt = runtime_name(n)
         names = zipfile.ZipFile(fmus[n]).namelist()

@@ -201,15 +201,15 @@ def test_batched_exchange_equals_one_call_per_value(built, pkg, schedule, stop):
 @pytest.mark.parametrize("pkg,schedule,stop", [
     ("HM440.ssp", "gauss-seidel", 6.6), ("ClosedLoop12.ssp", "jacobi", 7.6),
     ("ClosedLoopUpshifts.ssp", "gauss-seidel", 7.6)])
-def test_a_step_in_one_call_equals_the_python_exchange(built, pkg, schedule, stop):
+def test_a_step_in_one_call_equals_the_python_exchange(built_python, pkg, schedule, stop):
     """A whole communication point run by the binary's hm440_batch (the
     exchange, the record and every fmi2DoStep in one ctypes call) gives the
     rows of the generated Python exchange to the last bit, over a shift."""
     rows = {}
     for native in (True, False):
-        with System(built[pkg]) as system, \
+        with System(built_python[pkg]) as system, \
                 Master(system, schedule=schedule, native=native) as m:
-            assert m._runner() is not None  # our binaries export it
+            assert m._runner() is not None  # our Python FMUs' binaries export it
             rows[native] = m.run(stop_time=stop)[1]
     assert len(rows[True]) > 100 and rows[True] == rows[False]
 
@@ -237,7 +237,7 @@ def test_record_a_selection_of_outputs(built):
                 m.run(stop_time=0.3, record=bad)
 
 
-def test_the_step_call_keeps_the_gil_only_among_our_fmus(built):
+def test_the_step_call_keeps_the_gil_only_among_our_fmus(built_python):
     """The step's one call (hm440_batch) keeps the GIL when every FMU of the
     system is ours, and releases it as ctypes calls any C function when a
     third-party FMU (no hm440_batch) is among them: such an FMU may wait for
@@ -246,7 +246,7 @@ def test_the_step_call_keeps_the_gil_only_among_our_fmus(built):
     import types
 
     pythonapi = 0x4  # ctypes' FUNCFLAG_PYTHONAPI: a PYFUNCTYPE, the GIL held
-    with System(built["HM440.ssp"]) as system, Master(system) as m:
+    with System(built_python["HM440.ssp"]) as system, Master(system) as m:
         ours = m._runner()
         assert type(ours)._flags_ & pythonapi
         other = types.SimpleNamespace(dll=ctypes.CDLL(None))  # (libc: no hm440_batch)

@@ -6,7 +6,8 @@
   DIR/report.md, DIR/figures/, DIR/metrics.json and the result CSVs;
 * ``hm440 tables``: the physics-core comparison with the thesis.
 
-* ``hm440 build``: the four FMUs into build/fmus/ and build/HM440.ssp;
+* ``hm440 build [--python]``: the four FMUs into build/fmus/ (the plant native
+  C, the Controller Python; ``--python``: all four Python) and the SSPs;
 * ``hm440 simulate SSP [--ssd NAME] [--stop-time T] [--step-size H]
   [--output-interval T] --output F.csv``: rows written as the run goes, a
   status sidecar F.csv.status.json, exit 1 with the reason on a failed step.
@@ -199,7 +200,7 @@ def _build(args) -> int:
 
     out = pathlib.Path(args.out)
     try:
-        built = build_all(out / "fmus")
+        built = build_all(out / "fmus", python=args.python)
     except BuildError as e:
         print(f"hm440 build: {e}", file=sys.stderr)
         return 2
@@ -313,8 +314,13 @@ def main(argv=None) -> int:
     p.set_defaults(func=_reproduce)
     p = sub.add_parser("tables", help="print the physics-core comparison with the thesis")
     p.set_defaults(func=_tables)
-    p = sub.add_parser("build", help="build the four FMUs into OUT/fmus (default build/)")
+    p = sub.add_parser("build", help="build the four FMUs into OUT/fmus (default build/) and "
+                                      "the SSP packages into OUT: the plant native C, the "
+                                      "Controller Python")
     p.add_argument("--out", default="build", help="output folder (default build)")
+    p.add_argument("--python", action="store_true",
+                   help="build the plant FMUs with pythonfmu too (they then need a libpython "
+                        "in the host)")
     p.set_defaults(func=_build)
     p = sub.add_parser("docs", help="regenerate the FMU interface tables in docs/fmus.md and "
                                      "README.md")

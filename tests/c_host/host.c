@@ -2,7 +2,8 @@
  * command language so that tests can drive any call sequence.
  *
  *   host CMD...      each CMD one argument, run in order, one output line each:
- *   load:DIR:GUID    dlopen DIR/binaries/linux64/<id>.so (id = last path part of DIR)
+ *   load:DIR:GUID    dlopen DIR/binaries/linux64/<id>.so (id = last path part of DIR;
+ *                    compiled for Windows: LoadLibrary of DIR/binaries/win64/<id>.dll)
  *                    and fmi2Instantiate it (resources = file://DIR/resources);
  *                    further commands act on this instance
  *   setup:T  enter  exit  term  reset  free
@@ -21,7 +22,21 @@
  * Exit code 0 when all commands ran (whatever their statuses), 2 for a
  * usage error.  A crash of the FMU shows as a signal exit.
  */
+#ifdef _WIN32
+#define __USE_MINGW_ANSI_STDIO 1
+#include <windows.h>
+#define PLATFORM "win64"
+#define SUFFIX ".dll"
+static void *dlopen(const char *p, int flags) { (void)flags; return (void *)LoadLibraryA(p); }
+static void *dlsym(void *h, const char *n) { return (void *)GetProcAddress((HMODULE)h, n); }
+static const char *dlerror(void) { return "LoadLibrary failed"; }
+#define RTLD_NOW 0
+#define RTLD_LOCAL 0
+#else
 #include <dlfcn.h>
+#define PLATFORM "linux64"
+#define SUFFIX ".so"
+#endif
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -81,7 +96,7 @@ int main(int argc, char **argv)
         if (!strcmp(cmd, "load") && p1 && p2) {
             const char *id = strrchr(p1, '/') ? strrchr(p1, '/') + 1 : p1;
             char so[2048], res[2048];
-            snprintf(so, sizeof so, "%s/binaries/linux64/%s.so", p1, id);
+            snprintf(so, sizeof so, "%s/binaries/" PLATFORM "/%s" SUFFIX, p1, id);
             snprintf(res, sizeof res, "file://%s/resources", p1);
             void *h = dlopen(so, RTLD_NOW | RTLD_LOCAL);
             if (!h) {

@@ -1,9 +1,11 @@
-"""``hm440 build``: the four FMUs into build/fmus/ (pythonfmu), each with a
-private copy of the runtime, and modelDescription.xml completed (units,
+"""``hm440 build``: the four FMUs into build/fmus/: the plant native
+(:mod:`hm440.fmu.native`), the Controller with pythonfmu (``--python``: all
+four with pythonfmu), and modelDescription.xml completed (units,
 dependencies, InitialUnknowns) so that ``fmpy validate`` passes.
 
-Each FMU carries the standard-library-only part of hm440 (params, physics,
-integrate, models, control, fmu.interfaces, fmu.slave) as a package named
+A Python FMU carries the standard-library-only part of hm440 (params,
+physics, integrate, models, control, fmu.interfaces, fmu.slave) as its
+runtime, a package named
 ``hm440_rt_<version>_<content hash>_<fmu>``: unique per FMU and build, so it
 never collides in sys.modules with another FMU, another build or an
 installed hm440 (all pythonfmu FMUs of a process share one interpreter).
@@ -283,10 +285,20 @@ def write_fmu(entries: dict, dst: pathlib.Path) -> None:
     tmp.replace(dst)
 
 
-def build_all(out_dir="build/fmus", names=None, progress=print) -> list[pathlib.Path]:
+def build_all(out_dir="build/fmus", names=None, progress=print,
+              python: bool = False) -> list[pathlib.Path]:
+    """The FMUs into ``out_dir``: the plant (Engine, Transmission, Driveline)
+    native C (:mod:`hm440.fmu.native`) and the Controller with pythonfmu;
+    ``python``: all four with pythonfmu (the plant then needs a libpython)."""
+    from . import native
+
     out = pathlib.Path(out_dir)
     built = []
     for n in names or FMU_SCRIPTS:
-        progress(f"  building {n}.fmu")
-        built.append(build_fmu(n, out))
+        if not python and n in native.MODELS:
+            progress(f"  building {n}.fmu (native C)")
+            built.append(native.build_native_fmu(n, out))
+        else:
+            progress(f"  building {n}.fmu (Python)")
+            built.append(build_fmu(n, out))
     return built

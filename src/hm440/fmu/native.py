@@ -266,13 +266,18 @@ def stage_sources(name: str, dest: pathlib.Path) -> str:
 def compile_library(sources: pathlib.Path, files: list[str], out: pathlib.Path,
                     cc: str, windows: bool = False) -> None:
     """One shared library from the staged sources."""
-    cmd = [cc] + CFLAGS + ["-shared", f"-I{sources}", "-o", str(out)]
+    # (run in the sources folder with relative names: nothing of the build's
+    # temporary folder ends up in the library, so a build is reproducible)
+    cmd = [cc] + CFLAGS + ["-shared", "-I.", "-o", str(out.resolve())]
     if windows:
-        cmd += ["-static-libgcc"]
+        # (no time stamp, no image base from the output path, no symbol table naming
+        # the temporary objects: a build is reproducible)
+        cmd += ["-static-libgcc", "-Wl,--no-insert-timestamp", "-Wl,--disable-auto-image-base",
+                "-s"]
     else:
         cmd += ["-fPIC", "-fvisibility=hidden"]
-    cmd += [str(sources / f) for f in files] + ["-lm"]
-    r = subprocess.run(cmd, capture_output=True, text=True)
+    cmd += list(files) + ["-lm"]
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=sources)
     if r.returncode != 0 or not out.is_file():
         raise BuildError(f"compiling {out.name} failed:\n{' '.join(cmd)}\n{r.stdout}\n{r.stderr}")
     if r.stderr.strip():

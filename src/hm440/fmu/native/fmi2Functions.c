@@ -155,11 +155,18 @@ static void logv(Comp *c, fmi2Status st, const char *fmt, va_list ap)
         return;
     static const char *const cats[] = {"logAll", "logStatusWarning", "logStatusDiscard",
                                        "logStatusError", "logStatusFatal", "logAll"};
-    char msg[2048];
+    char msg[2048], esc[4096];
     vsnprintf(msg, sizeof msg, fmt, ap);
-    /* the message is passed as an argument, never as a format */
-    c->logger(c->env, c->name, st, cats[st <= fmi2Fatal ? st : 5], "%s",
-                 msg);
+    /* the logger takes a printf format (and hosts such as fmpy pass it on
+     * without formatting): the message itself, its '%' escaped */
+    size_t k = 0;
+    for (const char *p = msg; *p && k < sizeof esc - 2; p++) {
+        esc[k++] = *p;
+        if (*p == '%')
+            esc[k++] = '%';
+    }
+    esc[k] = 0;
+    c->logger(c->env, c->name, st, cats[st <= fmi2Fatal ? st : 5], esc);
 }
 
 static void logf_(Comp *c, fmi2Status st, const char *fmt, ...) HM440_PRINTF(3, 4);
