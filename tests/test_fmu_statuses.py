@@ -22,8 +22,9 @@ NAMES = ["Engine", "Transmission", "Driveline", "Controller"]
 
 
 @pytest.fixture(scope="module")
-def fmus(built):
-    return {n: str(built["fmus"] / f"{n}.fmu") for n in NAMES}
+def fmus(any_build):
+    """Each build in turn (the native plant, then all four Python)."""
+    return {n: str(any_build["fmus"] / f"{n}.fmu") for n in NAMES}
 
 
 def _outside(x, side):

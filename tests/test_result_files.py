@@ -285,3 +285,28 @@ def test_a_sweep_reruns_lost_cases_and_failed_ones_only_when_asked(built, tmp_pa
     r = sweep.run_sweep(spec, out, workers=1, progress=False, plots=False, retry_failed=True)
     assert (r["ran"], r["skipped"]) == (1, 1)
     assert {row["status"] for row in sweep.read_results(out)} == {"ok"}
+
+
+def test_rows_are_formatted_in_bulk_and_read_back_to_the_last_bit(tmp_path):
+    """The sink formats its rows in blocks (not value by value in Python);
+    every double reads back as the same double, the awkward ones too, across
+    a block boundary."""
+    import random
+
+    from hm440.results import _BLOCK_ROWS, CsvSink, read_csv
+
+    rnd = random.Random(3)
+    special = [0.1, 1 / 3, -0.0, 0.0, 5e-324, 2.2250738585072014e-308, 1.7976931348623157e308,
+               -1e-7, 123456789012345680.0, 1e16, 0.30000000000000004, 2.0 ** 53 + 2]
+    rows = []
+    for i in range(2 * _BLOCK_ROWS + 17):
+        r = [i * 1e-3] + [rnd.choice(special) if rnd.random() < 0.3 else
+                          rnd.uniform(-1, 1) * 10.0 ** rnd.randint(-300, 300) for _ in range(9)]
+        rows.append(r)
+    with CsvSink(tmp_path / "r.csv", [f"c{j}" for j in range(10)]) as sink:
+        for r in rows:
+            sink.row(r)
+    cols, back = read_csv(tmp_path / "r.csv")
+    assert cols == [f"c{j}" for j in range(10)] and len(back) == len(rows)
+    for a, b in zip(rows, back):
+        assert [x.hex() for x in a] == [x.hex() for x in b]

@@ -15,8 +15,10 @@ from test_fmus import Fmu
 
 
 @pytest.fixture(scope="module")
-def fmus(built):
-    return {n: str(built["fmus"] / f"{n}.fmu") for n in ("Engine", "Transmission", "Driveline")}
+def fmus(built_python):
+    """The Python plant FMUs (the shared values are their binary's)."""
+    return {n: str(built_python["fmus"] / f"{n}.fmu") for n in ("Engine", "Transmission",
+                                                                  "Driveline")}
 
 
 def _engine(fmus, name="a"):

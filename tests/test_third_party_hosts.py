@@ -42,11 +42,11 @@ def fmuchecker(tmp_path_factory):
 
 
 @pytest.mark.parametrize("name", FMUS)
-def test_fmusim_runs_each_fmu_alone_for_10_s(built, fmusim, tmp_path, name):
+def test_fmusim_runs_each_fmu_alone_for_10_s(any_build, fmusim, tmp_path, name):
     out = tmp_path / f"{name}.csv"
     r = subprocess.run(["env", "-i", str(fmusim), "--interface-type", "cs", "--stop-time", "10",
                         "--output-interval", "0.001", "--output-file", str(out),
-                        str(built["fmus"] / f"{name}.fmu")],
+                        str(any_build["fmus"] / f"{name}.fmu")],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, (r.stdout[-2000:], r.stderr[-2000:])
     rows = out.read_text().splitlines()
@@ -54,9 +54,9 @@ def test_fmusim_runs_each_fmu_alone_for_10_s(built, fmusim, tmp_path, name):
     assert abs(float(rows[-1].split(",")[0]) - 10.0) < 1e-9
 
 @pytest.mark.parametrize("name", FMUS)
-def test_the_compliance_checker_finds_nothing(built, fmuchecker, tmp_path, name):
+def test_the_compliance_checker_finds_nothing(any_build, fmuchecker, tmp_path, name):
     r = subprocess.run([str(fmuchecker), "-k", "cs", "-s", "10", "-h", "0.001", "-l", "3",
-                        "-o", str(tmp_path / "out.csv"), str(built["fmus"] / f"{name}.fmu")],
+                        "-o", str(tmp_path / "out.csv"), str(any_build["fmus"] / f"{name}.fmu")],
                        capture_output=True, text=True, timeout=600, cwd=tmp_path)
     text = r.stdout + r.stderr
     assert r.returncode == 0, text[-3000:]

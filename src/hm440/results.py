@@ -30,13 +30,19 @@ import pathlib
 import socket
 import time
 
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+
 from .tempdirs import pid_alive
 
 #: the running sidecar is padded to this size, so that the final status
 #: can be written over it in place when the disk has no room for a new file
 _SIDECAR_RESERVE = 4096
 #: rows are handed to the operating system in blocks of about this many bytes
-_BLOCK = 1 << 16
+#: rows formatted and written at a time (about 400 kB at 82 columns): the file
+#: grows as the run goes, the formatting is in bulk
+_BLOCK_ROWS = 256
 
 
 class ResultWriteError(OSError):
@@ -94,7 +100,8 @@ class CsvSink:
         #: why the final sidecar could not be written (None: it was)
         self.status_error = None
         self._closed = False
-        self._pending: list[str] = []
+        self._pending: list[str] = []  # text to write (the header)
+        self._values: list = []  # rows not yet formatted
         self._pending_bytes = 0
         self._pending_rows = 0
         self._pending_last = None
@@ -116,18 +123,35 @@ class CsvSink:
         self.offered += 1
         if k % self.every:
             return
-        line = ",".join(map(repr, map(float, values))) + "\n"
-        self._pending.append(line)
-        self._pending_bytes += len(line)
+        if len(values) != len(self.columns):
+            raise ValueError(f"a row of {len(values)} values for {len(self.columns)} columns")
+        self._values.append(values)
         self._pending_rows += 1
-        self._pending_last = float(values[0])
-        if self._pending_bytes >= _BLOCK:
+        self._pending_last = values[0]
+        if len(self._values) >= _BLOCK_ROWS:
             self._flush()
+
+    def _format(self) -> str:
+        """The pending rows as CSV text, formatted in bulk (pyarrow's CSV
+        writer: each number as the shortest text that reads back as the same
+        double, like Python's repr)."""
+        rows, self._values = self._values, []
+        if not rows:
+            return ""
+        A = np.asarray(rows, dtype=float)
+        table = pa.Table.from_arrays([pa.array(A[:, j]) for j in range(A.shape[1])],
+                                     names=[f"c{j}" for j in range(A.shape[1])])
+        buf = pa.BufferOutputStream()
+        pacsv.write_csv(table, buf, pacsv.WriteOptions(include_header=False,
+                                                       quoting_style="none"))
+        return buf.getvalue().to_pybytes().decode()
 
     def _flush(self):
         """Hand the pending whole rows to the file; on a refused write the
         file is cut back to the rows before them and ResultWriteError says
         why (the sink is then closed with state ``write-error``)."""
+        if self._values:
+            self._pending.append(self._format())
         if not self._pending:
             return
         data = "".join(self._pending).encode()
@@ -151,7 +175,7 @@ class CsvSink:
         self._size += len(data)
         self.rows += rows
         if last is not None:
-            self.last_time = last
+            self.last_time = float(last)
 
     # -- closing ------------------------------------------------------------
     def close(self, error: str | None = None, state: str | None = None):
