@@ -60,15 +60,26 @@ def _outputs(ex, variables) -> tuple[list, list]:
     return cols, refs
 
 
-def _row(obs, t, refs) -> list:
-    row = [t]
-    for idx, ref, kind in refs:
-        if kind == "real":
-            row.append(obs.last_real_values(idx, [ref])[0])
-        elif kind == "integer":
-            row.append(float(obs.last_integer_values(idx, [ref])[0]))
-        else:
-            row.append(float(obs.last_boolean_values(idx, [ref])[0]))
+def _reader(obs, refs):
+    """row(t): the time and the observer's last values of ``refs``, in their
+    order, read with one call per component and type."""
+    groups = {}
+    for pos, (idx, ref, kind) in enumerate(refs):
+        groups.setdefault((idx, kind), ([], []))
+        groups[(idx, kind)][0].append(ref)
+        groups[(idx, kind)][1].append(pos + 1)
+    fns = {"real": obs.last_real_values, "integer": obs.last_integer_values,
+           "boolean": obs.last_boolean_values}
+    plan = [(fns[kind], idx, vrs, where) for (idx, kind), (vrs, where) in groups.items()]
+    width = len(refs) + 1
+
+    def row(t):
+        out = [0.0] * width
+        out[0] = t
+        for fn, idx, vrs, where in plan:
+            for pos, x in zip(where, fn(idx, vrs)):
+                out[pos] = float(x)
+        return out
     return row
 
 
@@ -95,9 +106,10 @@ def simulate(ssp_path, ssd: str = "SystemStructure", stop_time: float | None = N
             t_stop = stop_time if stop_time is not None else de.stop_time
         n = int(round((t_stop - t0) / step_size))
         rows = []
+        row = _reader(obs, refs)
         for k in range(1, n + 1):  # the first ex.step() also initializes
             ex.step()
-            rows.append(_row(obs, t0 + k * step_size, refs))
+            rows.append(row(t0 + k * step_size))
             if progress and k % 1000 == 0:
                 progress(t0 + k * step_size, n, k)
         return cols, rows

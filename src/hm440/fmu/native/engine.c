@@ -44,11 +44,18 @@ typedef struct {
     double speed, acc, t_in;
     double throttle, spark, afr, torque_request;
     int request_active, start;
-    int n_hist;
+    /* the charge history: entries [h0, h0 + n_hist) of the arrays, and the
+     * delayed requests: [r0, r0 + n_req); entries are appended at the end and
+     * dropped from the front by moving the start, so that a step changes
+     * nothing before the end of the entries it began with: the scalars
+     * above (saved before a step) restore a failed one */
+    int h0, n_hist, r0, n_req;
     double hist_t[HIST_CAP], hist_m[HIST_CAP];
-    int n_req;
     double req_t[REQ_CAP], req_v[REQ_CAP];
 } Engine;
+
+/* the part of the state a step must restore when it fails (see above) */
+#define ENGINE_SCALARS offsetof(Engine, hist_t)
 
 const size_t MODEL_STATE_SIZE = sizeof(Engine);
 const size_t MODEL_CACHE_SIZE = 0;
@@ -282,10 +289,11 @@ static int bisect_right(const double *a, int n, double x)
 static double request_at(const Engine *g, double t)
 {
     double t_q = t - g->request_delay + 1e-9;
+    const double *rt = g->req_t + g->r0, *rv = g->req_v + g->r0;
     for (int i = g->n_req - 1; i >= 0; i--)
-        if (g->req_t[i] <= t_q)
-            return g->req_v[i];
-    return g->n_req ? g->req_v[0] : g->torque_request;
+        if (rt[i] <= t_q)
+            return rv[i];
+    return g->n_req ? rv[0] : g->torque_request;
 }
 
 /* at each communication point: the delayed request in effect from now; the
@@ -298,32 +306,36 @@ static void after_advance(Engine *g)
         g->torque_request = request_at(g, g->t);
         double cut = g->t - g->request_delay;
         int k = 0;
-        while (g->n_req - k > 1 && g->req_t[k + 1] < cut)
+        while (g->n_req - k > 1 && g->req_t[g->r0 + k + 1] < cut)
             k++;
-        if (k) {
-            memmove(g->req_t, g->req_t + k, (size_t)(g->n_req - k) * sizeof(double));
-            memmove(g->req_v, g->req_v + k, (size_t)(g->n_req - k) * sizeof(double));
-            g->n_req -= k;
-        }
+        g->r0 += k;
+        g->n_req -= k;
     }
+}
+
+/* the history's entries moved to the front of the arrays (between steps) */
+static void compact_history(Engine *g)
+{
+    memmove(g->hist_t, g->hist_t + g->h0, (size_t)g->n_hist * sizeof(double));
+    memmove(g->hist_m, g->hist_m + g->h0, (size_t)g->n_hist * sizeof(double));
+    g->h0 = 0;
 }
 
 static int record(Engine *g, double t, double P_m, double N, ModelError *e)
 {
-    if (g->n_hist == HIST_CAP)
+    if (g->h0 + g->n_hist == HIST_CAP)
         return model_fail(e, "the engine's charge history is full (%d entries within the "
                           "induction-to-power delay): communication steps this short are not "
                           "supported by the native Engine; take steps of at least %.3g s",
                           HIST_CAP, 2.0 * (g->delay_angle / g->delay_min_speed + 4 * H_MAX) /
                           HIST_CAP);
-    g->hist_t[g->n_hist] = t;
-    g->hist_m[g->n_hist] = charge(g, P_m, N);
+    g->hist_t[g->h0 + g->n_hist] = t;
+    g->hist_m[g->h0 + g->n_hist] = charge(g, P_m, N);
     g->n_hist++;
     double horizon = g->delay_angle / g->delay_min_speed + 4 * H_MAX;
-    int cut = bisect_left(g->hist_t, g->n_hist, t - horizon) - 1;
+    int cut = bisect_left(g->hist_t + g->h0, g->n_hist, t - horizon) - 1;
     if (cut > 0) {
-        memmove(g->hist_t, g->hist_t + cut, (size_t)(g->n_hist - cut) * sizeof(double));
-        memmove(g->hist_m, g->hist_m + cut, (size_t)(g->n_hist - cut) * sizeof(double));
+        g->h0 += cut;
         g->n_hist -= cut;
     }
     return 0;
@@ -333,28 +345,28 @@ static int record(Engine *g, double t, double P_m, double N, ModelError *e)
 static double charge_at(const Engine *g, double t_query, double P_m, double N)
 {
     int n = g->n_hist;
-    const double *ts = g->hist_t;
+    const double *ts = g->hist_t + g->h0, *ms = g->hist_m + g->h0;
     if (!n || t_query >= ts[n - 1])
         return charge(g, P_m, N);
     int i = bisect_right(ts, n, t_query);
     if (i == 0)
-        return g->hist_m[0];
+        return ms[0];
     double t0 = ts[i - 1], t1 = ts[i];
     double f = t1 > t0 ? (t_query - t0) / (t1 - t0) : 1.0;
-    return g->hist_m[i - 1] + f * (g->hist_m[i] - g->hist_m[i - 1]);
+    return ms[i - 1] + f * (ms[i] - ms[i - 1]);
 }
 
 static double charge_rate_at(const Engine *g, double t_query, double P_m, double N, double dP)
 {
     (void)P_m;
     int n = g->n_hist;
-    const double *ts = g->hist_t;
+    const double *ts = g->hist_t + g->h0, *ms = g->hist_m + g->h0;
     if (!n || t_query >= ts[n - 1])
         return charge(g, dP, N); /* the charge is linear in P_m */
     int i = bisect_right(ts, n, t_query);
     if (i == 0 || ts[i] <= ts[i - 1])
         return 0.0;
-    return (g->hist_m[i] - g->hist_m[i - 1]) / (ts[i] - ts[i - 1]);
+    return (ms[i] - ms[i - 1]) / (ts[i] - ts[i - 1]);
 }
 
 static int air_torque(const Engine *g, double t, double P_m, double N, double *T, ModelError *e)
@@ -610,15 +622,21 @@ int model_apply_inputs(void *state, void *cache, const double *v, ModelError *e)
     double req = v[VR_torque_request];
     if (g->request_delay > 0.0) {
         double t = g->t;
-        if (g->n_req && g->req_t[g->n_req - 1] == t)
-            g->req_v[g->n_req - 1] = req;
+        int last = g->r0 + g->n_req - 1;
+        if (g->n_req && g->req_t[last] == t)
+            g->req_v[last] = req;
         else {
+            if (g->r0 + g->n_req == REQ_CAP) { /* (between steps: moved to the front) */
+                memmove(g->req_t, g->req_t + g->r0, (size_t)g->n_req * sizeof(double));
+                memmove(g->req_v, g->req_v + g->r0, (size_t)g->n_req * sizeof(double));
+                g->r0 = 0;
+            }
             if (g->n_req == REQ_CAP)
                 return model_fail(e, "more than %d torque requests within engine.request_delay "
                                   "= %g s: take longer communication steps", REQ_CAP,
                                   g->request_delay);
-            g->req_t[g->n_req] = t;
-            g->req_v[g->n_req] = req;
+            g->req_t[g->r0 + g->n_req] = t;
+            g->req_v[g->r0 + g->n_req] = req;
             g->n_req++;
         }
         g->torque_request = request_at(g, t);
@@ -642,12 +660,12 @@ int model_step(void *state, void *cache, double h, ModelError *e)
 {
     (void)cache;
     Engine *g = state;
-    Engine *backup = malloc(sizeof *backup); /* (large: not on the stack) */
-    if (!backup)
-        return model_fail(e, "out of memory");
-    memcpy(backup, g, sizeof *g);
-    HybridSystem s = {4, g, derivatives, select_mode, NULL, guard_values, on_event, after_step};
     int n = h == H_MAX ? 1 : substeps(h, H_MAX), mode = 0;
+    if (g->h0 + g->n_hist + n >= HIST_CAP) /* room for this step's entries */
+        compact_history(g);
+    unsigned char backup[ENGINE_SCALARS];
+    memcpy(backup, g, ENGINE_SCALARS);
+    HybridSystem s = {4, g, derivatives, select_mode, NULL, guard_values, on_event, after_step};
     double hs = h / n, t0 = g->t;
     g->t_in = t0;
     for (int i = 0; i < n; i++) {
@@ -661,11 +679,9 @@ int model_step(void *state, void *cache, double h, ModelError *e)
         model_fail(e, "non-finite state at t = %.6f s", g->t);
         goto fail;
     }
-    free(backup);
     return 0;
 fail:
-    memcpy(g, backup, sizeof *g);
-    free(backup);
+    memcpy(g, backup, ENGINE_SCALARS);
     return 1;
 }
 

@@ -382,10 +382,11 @@ static int evaluate(const Trans *m, Cache *c, const double *w, const Mode *mode,
         info->slipping[k] = !(locked_c >> ELEM_CONSTRAINT[k] & 1u);
         if (!info->slipping[k])
             continue;
-        double t = 0.0;
-        if (mode->sign[k] != 0)
-            t = p[k] * geometry_factor(m, k, mu_of(m, info->slip[k])) *
-                (mode->sign[k] > 0 ? 1.0 : -1.0);
+        double t = 0.0, sign = mode->sign[k] > 0 ? 1.0 : -1.0;
+        if (mode->sign[k] != 0 && p[k] == 0.0)
+            t = 0.0 * sign; /* no pressure: no torque (the product's zero, its sign too) */
+        else if (mode->sign[k] != 0)
+            t = p[k] * geometry_factor(m, k, mu_of(m, info->slip[k])) * sign;
         if (SPRAG[k] != 0.0 && t * SPRAG[k] < 0.0)
             t = 0.0;
         info->friction[k] = t;
