@@ -265,6 +265,20 @@ def studies_section(out: pathlib.Path, workers: int | None = None) -> str:
     return TEMPLATES["studies"].format(items="\n".join(items))
 
 
+def _build_of(fmu) -> str:
+    """What an FMU is built as: native C (its platforms, its sources) or
+    Python (pythonfmu)."""
+    import zipfile
+
+    with zipfile.ZipFile(fmu) as z:
+        names = z.namelist()
+    platforms = sorted({n.split("/")[1] for n in names if n.startswith("binaries/")
+                        and n.count("/") >= 2})
+    if any(n.startswith("sources/") for n in names):
+        return f"native C ({', '.join(platforms)}, sources)"
+    return f"Python, pythonfmu ({', '.join(platforms)})"
+
+
 def fmu_section(fmus) -> str:
     """The FMUs' sizes and fmpy validation, the SSP files' XSD validity."""
     from .cosim import ssp
@@ -272,11 +286,11 @@ def fmu_section(fmus) -> str:
     fmu_lines = []
     for f in fmus:
         problems = validate_fmu(str(f))
-        fmu_lines.append(f"| `{f.name}` | {f.stat().st_size // 1024} KiB | "
+        fmu_lines.append(f"| `{f.name}` | {_build_of(f)} | {f.stat().st_size // 1024} KiB | "
                          + ("no problem" if not problems else "; ".join(problems)) + " |")
     ssd_lines = [f"| `{rel}` | " + ("valid" if not ssp.validate(data, rel[-3:]) else "INVALID")
                  + " |" for rel, data in ssp.source_files().items()]
-    table = ("| FMU | size | fmpy validate |\n|---|---:|---|\n" + "\n".join(fmu_lines)
+    table = ("| FMU | build | size | fmpy validate |\n|---|---|---:|---|\n" + "\n".join(fmu_lines)
              + "\n\n| SSP file | SSP 1.0 XSD |\n|---|---|\n" + "\n".join(ssd_lines) + "\n")
     return TEMPLATES["fmus"].format(table=table)
 

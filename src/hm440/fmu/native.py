@@ -20,7 +20,6 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import math
-import os
 import pathlib
 import shutil
 import subprocess
@@ -355,6 +354,10 @@ def build_native_fmu(name: str, out_dir: pathlib.Path, windows: bool | None = No
         raise BuildError(f"{MINGW} not found (Debian package gcc-mingw-w64-x86-64)")
     if windows is None:
         windows = mingw is not None
+        if not windows:
+            print(f"  warning: {MINGW} not found: {name}.fmu gets no binaries/win64 (install "
+                  "Debian's gcc-mingw-w64-x86-64; its sources/ compile on Windows too)",
+                  file=sys.stderr)
     with tempfile.TemporaryDirectory(prefix=f"hm440-native-{name}-") as tmp:
         stage = pathlib.Path(tmp)
         src = stage / "sources"
