@@ -51,7 +51,9 @@ def simulate(ssp_path, stop_time: float | None = None, step_size: float = 1e-3,
         out = pathlib.Path(tmp) / "result.csv"
         sim = EcosSimulation(ssp_path=str(ssp_path), step_size=step_size)
         try:
-            sim.add_csv_writer(str(out))
+            # (the outputs only: Ecos logs every variable otherwise, parameters included)
+            sim.add_csv_writer(str(out), identifiers=sorted(n.replace(".", "::", 1)
+                                                            for n in OUTPUTS))
             sim.init(start_time=0.0, parameter_set=parameter_set)
             sim.step(n)
             sim.terminate()
