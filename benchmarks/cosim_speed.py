@@ -76,10 +76,12 @@ def plant_alone(fmus: pathlib.Path, tmp: pathlib.Path, steps: int) -> dict:
     return {line.split()[0]: float(line.split()[1]) for line in out.splitlines()}
 
 
-def cpu_of(fn) -> float:
-    t = time.process_time()
+def cpu_of(fn) -> tuple[float, float]:
+    """(CPU, wall) seconds of fn(): CPU counts every thread of this process
+    (libcosim and Ecos step FMUs in threads of their own)."""
+    t, w = time.process_time(), time.perf_counter()
     fn()
-    return time.process_time() - t
+    return time.process_time() - t, time.perf_counter() - w
 
 
 def our_master(pkg, stop, csv_path, every=1):
@@ -134,7 +136,7 @@ def main(argv=None):
         make = {"ours": lambda pkg, kind: our_master(pkg, args.stop, tmp / f"{kind}.csv"),
                 "libcosim": lambda pkg, kind: libcosim(pkg, args.stop),
                 "Ecos": lambda pkg, kind: ecos(pkg, args.stop)}
-        cpu = {}
+        cpu, wall = {}, {}
         alone = {}
         for r in range(args.repeats):
             for name, us in plant_alone(b["native"]["fmus"], tmp, args.alone_steps).items():
@@ -142,13 +144,15 @@ def main(argv=None):
             for master in masters:
                 for kind in ("native", "python"):
                     key = (master, kind)
-                    c = cpu_of(make[master](b[kind]["HM440.ssp"], kind))
+                    c, w = cpu_of(make[master](b[kind]["HM440.ssp"], kind))
                     cpu[key] = min(cpu.get(key, float("inf")), c)
-                    print(f"  repeat {r + 1}: {master:8s} {kind:6s} {c:7.2f} s CPU", flush=True)
+                    wall[key] = min(wall.get(key, float("inf")), w)
+                    print(f"  repeat {r + 1}: {master:8s} {kind:6s} {c:7.2f} s CPU, {w:7.2f} s "
+                          "wall", flush=True)
         long_cpu = None
         if args.long:
             long_cpu = cpu_of(our_master(b["native"]["HM440.ssp"], 1000.0, tmp / "long.csv",
-                                         every=100))
+                                         every=100))[0]
     load = os.getloadavg()
     print(f"\nload average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cores; "
           f"min of {args.repeats} interleaved repeats; CPU time")
@@ -164,6 +168,10 @@ def main(argv=None):
         a, p = cpu[(master, "native")], cpu[(master, "python")]
         print(f"  {master:10s} {a:11.2f} s  {p:11.2f} s  {p / a:6.1f}x   "
               f"({1e6 * a / n:.1f} vs {1e6 * p / n:.1f} us per step)")
+    print("  wall time:")
+    for master in masters:
+        a, p = wall[(master, "native")], wall[(master, "python")]
+        print(f"  {master:10s} {a:11.2f} s  {p:11.2f} s  {p / a:6.1f}x")
     if long_cpu is not None:
         print(f"\n1000 s of the open loop at --output-interval 0.1, native plant, our master: "
               f"{long_cpu:.1f} s CPU (real time x{1000.0 / long_cpu:.0f})")
