@@ -11,6 +11,8 @@ average printed with the results:
   every step into a CSV: native plant + Python Controller against all four
   Python FMUs;
 * libcosim and Ecos on the same two SSPs;
+* the monolithic Python reference run (no FMI) to the same stop time, the
+  yardstick of the Python-FMU co-simulation;
 * (``--long``) 1000 s of the open loop at ``--output-interval 0.1``, once,
   native plant.
 
@@ -138,7 +140,13 @@ def main(argv=None):
                 "Ecos": lambda pkg, kind: ecos(pkg, args.stop)}
         cpu, wall = {}, {}
         alone = {}
+        ref_cpu = float("inf")
         for r in range(args.repeats):
+            from hm440.reference import open_loop
+
+            c, _ = cpu_of(lambda: open_loop(stop_time=args.stop))
+            ref_cpu = min(ref_cpu, c)
+            print(f"  repeat {r + 1}: reference (monolithic Python) {c:7.2f} s CPU", flush=True)
             for name, us in plant_alone(b["native"]["fmus"], tmp, args.alone_steps).items():
                 alone[name] = min(alone.get(name, float("inf")), us)
             for master in masters:
@@ -168,6 +176,8 @@ def main(argv=None):
         a, p = cpu[(master, "native")], cpu[(master, "python")]
         print(f"  {master:10s} {a:11.2f} s  {p:11.2f} s  {p / a:6.1f}x   "
               f"({1e6 * a / n:.1f} vs {1e6 * p / n:.1f} us per step)")
+    print(f"  {'reference':10s} {ref_cpu:11.2f} s  (the monolithic Python model, no FMI; "
+          f"Python-FMU co-simulation / reference {cpu[('ours', 'python')] / ref_cpu:.2f})")
     print("  wall time:")
     for master in masters:
         a, p = wall[(master, "native")], wall[(master, "python")]
