@@ -17,6 +17,8 @@ import pathlib
 import shutil
 import tempfile
 
+import numpy as np
+
 from ..fmu import interfaces
 from .ssp import COMPONENTS, PARAMETER_SET
 
@@ -24,12 +26,6 @@ from .ssp import COMPONENTS, PARAMETER_SET
 OUTPUTS = {f"{c}.{v.name}" for c, fmu in COMPONENTS.items() for v in interfaces.ALL[fmu]
            if v.causality == "output"}
 
-
-def _number(v: str) -> float:
-    v = v.strip()
-    if v in ("true", "false"):
-        return float(v == "true")
-    return float(v)
 
 
 def simulate(ssp_path, stop_time: float | None = None, step_size: float = 1e-3,
@@ -60,15 +56,13 @@ def simulate(ssp_path, stop_time: float | None = None, step_size: float = 1e-3,
         finally:
             sim.free()
         with open(out, newline="") as f:
-            rd = csv.reader(f)
-            head = [h.strip() for h in next(rd)]
-            names = [h.replace("::", ".", 1).rpartition("[")[0] if "::" in h else h
-                     for h in head]
-            keep = [head.index("time")] + [i for i, h in enumerate(names) if h in OUTPUTS]
-            rows = [[_number(r[i]) for i in keep] for r in rd]
+            head = [h.strip() for h in next(csv.reader(f))]
+        names = [h.replace("::", ".", 1).rpartition("[")[0] if "::" in h else h for h in head]
+        keep = [head.index("time")] + [i for i, h in enumerate(names) if h in OUTPUTS]
+        # (parsed in bulk: numpy's reader, C; Ecos writes Booleans as 0 and 1)
+        data = np.loadtxt(out, delimiter=",", skiprows=1, usecols=keep, ndmin=2)
+        data[:, 0] += start
         cols = [names[i] for i in keep]
-        for r in rows:
-            r[0] += start
-        return cols, rows
+        return cols, data.tolist()
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
