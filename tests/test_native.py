@@ -134,8 +134,7 @@ def _unzip(fmu, dest):
 
 @pytest.mark.parametrize("name", PLANT)
 def test_native_fmus_need_no_python(built, name, tmp_path):
-    """linux64: libc and libm only; no Python symbol, no libpython; win64:
-    only the DLLs every Windows has."""
+    """linux64: libc and libm only; no Python symbol, no libpython."""
     d = _unzip(built["fmus"] / f"{name}.fmu", tmp_path)
     so = d / "binaries" / "linux64" / f"{name}.so"
     if shutil.which("ldd"):
@@ -151,8 +150,18 @@ def test_native_fmus_need_no_python(built, name, tmp_path):
         exported = subprocess.run(["nm", "-D", "--defined-only", str(so)], capture_output=True,
                                   text=True).stdout
         assert "fmi2DoStep" in exported and "hm440_batch" not in exported
+
+
+@pytest.mark.parametrize("name", PLANT)
+def test_native_win64_binaries_import_only_system_dlls(built, name, tmp_path):
+    """win64: a DLL that imports only what every Windows has (no python3.dll)."""
+    if native.mingw_compiler() is None:
+        if REQUIRED:
+            pytest.fail("gcc-mingw-w64-x86-64 is required here (.ci/run installs it)")
+        pytest.skip("no MinGW-w64: hm440 build made no win64 binaries (it warned)")
+    d = _unzip(built["fmus"] / f"{name}.fmu", tmp_path)
     dll = d / "binaries" / "win64" / f"{name}.dll"
-    assert dll.is_file(), "no win64 binary (hm440 build needs gcc-mingw-w64-x86-64)"
+    assert dll.is_file()
     if shutil.which("x86_64-w64-mingw32-objdump"):
         dump = subprocess.run(["x86_64-w64-mingw32-objdump", "-p", str(dll)], capture_output=True,
                               text=True).stdout
