@@ -102,7 +102,6 @@ class CsvSink:
         self._closed = False
         self._pending: list[str] = []  # text to write (the header)
         self._values: list = []  # rows not yet formatted
-        self._pending_bytes = 0
         self._pending_rows = 0
         self._pending_last = None
         self._started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
@@ -155,7 +154,7 @@ class CsvSink:
         if not self._pending:
             return
         data = "".join(self._pending).encode()
-        self._pending, self._pending_bytes = [], 0
+        self._pending = []
         rows, last = self._pending_rows, self._pending_last
         self._pending_rows, self._pending_last = 0, None
         view = memoryview(data)

@@ -34,7 +34,7 @@ from ..params import SPEED_LIMIT, flat_items, param_range, DEFAULT
 from . import interfaces
 from .build import (FMU_SCRIPTS, BuildError, c_compiler, complete_model_description,
                     fmu_sources, write_fmu)
-from .bridge import ALLOWED
+from .bridge import _FMI_NAMES, ALLOWED
 from .slave import MAX_COMMUNICATION_STEP
 
 NATIVE = pathlib.Path(__file__).resolve().parent / "native"
@@ -48,17 +48,15 @@ HEADERS = ["common.h", "model.h", "hybrid.h", "fmi/fmi2Functions.h", "fmi/fmi2Fu
 CFLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Wno-unused-parameter", "-ffp-contract=off",
           "-fno-fast-math"]
 MINGW = "x86_64-w64-mingw32-gcc"
-_CALLS = ["setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "do_step",
-          "terminate", "get", "set", "get_state", "set_state", "serialize", "deserialize",
-          "free_state", "reset", "set_debug_logging"]
-_CALL_NAMES = {"setup_experiment": "fmi2SetupExperiment", "do_step": "fmi2DoStep",
-               "enter_initialization_mode": "fmi2EnterInitializationMode",
-               "exit_initialization_mode": "fmi2ExitInitializationMode",
-               "terminate": "fmi2Terminate", "get": "fmi2Get", "set": "fmi2Set",
+#: the calls of the state machine, in the Python FMUs' table's order, and the
+#: FMI function each stands for in messages (bridge's names, and those it has none for)
+_CALLS = list(ALLOWED)
+_CALL_NAMES = {**_FMI_NAMES,
                "get_state": "fmi2GetFMUstate", "set_state": "fmi2SetFMUstate",
                "serialize": "fmi2SerializeFMUstate", "deserialize": "fmi2DeSerializeFMUstate",
                "free_state": "fmi2FreeFMUstate", "reset": "fmi2Reset",
                "set_debug_logging": "fmi2SetDebugLogging"}
+#: the FMI states in the order of fmi2Functions.c's FmiState
 _STATES = ["instantiated", "initializationMode", "stepComplete", "terminated", "error"]
 _GUID_PLACEHOLDER = "{00000000-0000-0000-0000-000000000000}"
 

@@ -10,7 +10,6 @@
  */
 #include "common.h"
 
-#include <stdio.h>
 #include <string.h>
 
 #include "hybrid.h"
@@ -189,30 +188,15 @@ int model_step(void *state, void *cache, double h, ModelError *e)
     Driveline *d = state;
     Driveline saved = *d;
     HybridSystem s = {3, d, derivatives, select_mode, guards, guard_values, on_event, NULL};
-    int n = h == H_MAX ? 1 : substeps(h, H_MAX);
-    double hs = h / n, t0 = d->t;
+    double t0 = d->t;
     d->t_in = t0; /* held inputs (and their ramps) apply from the step start */
-    for (int i = 0; i < n; i++) {
-        double t = t0 + i * hs;
-        if (hybrid_step(&s, t, d->x, &d->stuck, hs, e))
-            goto fail;
+    if (hybrid_advance(&s, t0, h, d->x, &d->stuck, e) ||
+        check_speeds(d->x, 1, t0 + h, SPEED_LIMIT, e)) {
+        *d = saved;
+        return 1;
     }
     d->t = t0 + h;
-    if (!all_finite(d->x, 3)) {
-        model_fail(e, "non-finite state at t = %.6f s", d->t);
-        goto fail;
-    }
-    if (fabs(d->x[0]) > SPEED_LIMIT) {
-        char r[32];
-        snprintf(r, sizeof r, "%.6g", d->x[0]);
-        model_fail(e, "a speed of %s rad/s at t = %.6f s is beyond the physical limit %g rad/s "
-                   "(an input out of all scale?)", r, d->t, SPEED_LIMIT);
-        goto fail;
-    }
     return 0;
-fail:
-    *d = saved;
-    return 1;
 }
 
 int model_outputs(void *state, void *cache, const double *vals, double *out, ModelError *e)

@@ -660,29 +660,21 @@ int model_step(void *state, void *cache, double h, ModelError *e)
 {
     (void)cache;
     Engine *g = state;
-    int n = h == H_MAX ? 1 : substeps(h, H_MAX), mode = 0;
-    if (g->h0 + g->n_hist + n >= HIST_CAP) /* room for this step's entries */
+    int mode = 0;
+    if (g->h0 + g->n_hist + internal_steps(h) >= HIST_CAP) /* room for this step's entries */
         compact_history(g);
     unsigned char backup[ENGINE_SCALARS];
     memcpy(backup, g, ENGINE_SCALARS);
     HybridSystem s = {4, g, derivatives, select_mode, NULL, guard_values, on_event, after_step};
-    double hs = h / n, t0 = g->t;
+    double t0 = g->t;
     g->t_in = t0;
-    for (int i = 0; i < n; i++) {
-        double t = t0 + i * hs;
-        if (hybrid_step(&s, t, g->x, &mode, hs, e))
-            goto fail;
+    if (hybrid_advance(&s, t0, h, g->x, &mode, e)) {
+        memcpy(g, backup, ENGINE_SCALARS);
+        return 1;
     }
     g->t = t0 + h;
     after_advance(g);
-    if (!all_finite(g->x, 4)) {
-        model_fail(e, "non-finite state at t = %.6f s", g->t);
-        goto fail;
-    }
     return 0;
-fail:
-    memcpy(g, backup, ENGINE_SCALARS);
-    return 1;
 }
 
 int model_outputs(void *state, void *cache, const double *v, double *out, ModelError *e)

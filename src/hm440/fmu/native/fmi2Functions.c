@@ -307,21 +307,34 @@ static void stored(Comp *c, int changed)
     }
 }
 
+/* Are vr[0..nvr) value references of variables of `type`?  (refused, naming the
+ * first that is not) */
+static int refs_ok(Comp *c, VarType type, const fmi2ValueReference vr[], size_t nvr,
+                   const void *values, const char *fn)
+{
+    if (nvr && (!vr || !values)) {
+        refuse(c, "%s: NULL array of %zu values", fn, nvr);
+        return 0;
+    }
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= N_VARS) {
+            refuse(c, "fmi2Get/Set%s: unknown value reference %u", fn + 7, vr[i]);
+            return 0;
+        }
+        if (VARS[vr[i]].type != type) {
+            refuse(c, "fmi2Get/Set%s: value reference %u (%s) is a %s", fn + 7, vr[i],
+                   VARS[vr[i]].name, TYPE_NAMES[VARS[vr[i]].type]);
+            return 0;
+        }
+    }
+    return 1;
+}
+
 static fmi2Status set_values(Comp *c, VarType type, const fmi2ValueReference vr[], size_t nvr,
                              const double *x, const char *fn)
 {
-    if (!allowed(c, CALL_SET))
+    if (!allowed(c, CALL_SET) || !refs_ok(c, type, vr, nvr, x, fn))
         return fmi2Error;
-    if (nvr && (!vr || !x))
-        return refuse(c, "%s: NULL array of %zu values", fn, nvr);
-    for (size_t i = 0; i < nvr; i++) {
-        if (vr[i] >= N_VARS)
-            return refuse(c, "fmi2Get/Set%s: unknown value reference %u", fn + 7, vr[i]);
-        const VarInfo *v = &VARS[vr[i]];
-        if (v->type != type)
-            return refuse(c, "fmi2Get/Set%s: value reference %u (%s) is a %s", fn + 7, vr[i],
-                          v->name, TYPE_NAMES[v->type]);
-    }
     for (size_t i = 0; i < nvr; i++) {
         const VarInfo *v = &VARS[vr[i]];
         char why[512];
@@ -354,6 +367,14 @@ static fmi2Status set_values(Comp *c, VarType type, const fmi2ValueReference vr[
     return fmi2OK;
 }
 
+/* e: output vr's value x is not finite */
+static int non_finite(const Comp *c, unsigned vr, double x, ModelError *e)
+{
+    char r[32], t[32];
+    return model_fail(e, "%s = %s at t = %s s is not finite (an input or parameter beyond this "
+                      "model's scale?)", VARS[vr].name, repr_double(x, r), repr_double(c->d.t, t));
+}
+
 /* the outputs evaluated into c->out (the slave's _evaluate and _checked_outputs) */
 static int evaluate(Comp *c, ModelError *e)
 {
@@ -366,15 +387,9 @@ static int evaluate(Comp *c, ModelError *e)
     }
     if (model_outputs(c->model, c->cache, c->d.vals, c->out, e))
         return 1;
-    for (unsigned vr = 0; vr < N_VARS; vr++) {
-        double x = c->out[vr];
-        if (VARS[vr].causality == VC_OUTPUT && !isfinite(x)) {
-            char r[32], t[32];
-            return model_fail(e, "%s = %s at t = %s s is not finite (an input or parameter "
-                              "beyond this model's scale?)", VARS[vr].name, repr_double(x, r),
-                              repr_double(c->d.t, t));
-        }
-    }
+    for (unsigned vr = 0; vr < N_VARS; vr++)
+        if (VARS[vr].causality == VC_OUTPUT && !isfinite(c->out[vr]))
+            return non_finite(c, vr, c->out[vr], e);
     c->out_valid = 1;
     return 0;
 }
@@ -410,13 +425,7 @@ static int output(Comp *c, unsigned vr, double *x, ModelError *e)
         double age = MODEL_USES_INPUT_AGE ? input_age(c) : 0.0;
         if (model_live(c->model, c->cache, c->d.vals, vr, age, x, e))
             return 1;
-        if (!isfinite(*x)) {
-            char r[32], t[32];
-            return model_fail(e, "%s = %s at t = %s s is not finite (an input or parameter "
-                              "beyond this model's scale?)", v->name, repr_double(*x, r),
-                              repr_double(c->d.t, t));
-        }
-        return 0;
+        return isfinite(*x) ? 0 : non_finite(c, vr, *x, e);
     }
     if (!c->out_valid && evaluate(c, e))
         return 1;
@@ -427,17 +436,8 @@ static int output(Comp *c, unsigned vr, double *x, ModelError *e)
 static fmi2Status get_values(Comp *c, VarType type, const fmi2ValueReference vr[], size_t nvr,
                              double *x, const char *fn)
 {
-    if (!allowed(c, CALL_GET))
+    if (!allowed(c, CALL_GET) || !refs_ok(c, type, vr, nvr, x, fn))
         return fmi2Error;
-    if (nvr && (!vr || !x))
-        return refuse(c, "%s: NULL array of %zu values", fn, nvr);
-    for (size_t i = 0; i < nvr; i++) {
-        if (vr[i] >= N_VARS)
-            return refuse(c, "fmi2Get/Set%s: unknown value reference %u", fn + 7, vr[i]);
-        if (VARS[vr[i]].type != type)
-            return refuse(c, "fmi2Get/Set%s: value reference %u (%s) is a %s", fn + 7, vr[i],
-                          VARS[vr[i]].name, TYPE_NAMES[VARS[vr[i]].type]);
-    }
     for (size_t i = 0; i < nvr; i++) {
         const VarInfo *v = &VARS[vr[i]];
         if (v->causality != VC_OUTPUT) {
@@ -574,9 +574,13 @@ FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c_)
     /* the slave's fmi_exit_initialization: build the model (every parameter
      * checked), its clock set to the FMU's, the inputs applied, initialized */
     ModelError e;
-    if (ensure_model(c, &e) || (model_set_time(c->model, c->d.t), 0) ||
-        model_apply_inputs(c->model, c->cache, c->d.vals, &e) ||
-        model_initialize(c->model, c->cache, &e)) {
+    int failed = ensure_model(c, &e);
+    if (!failed) {
+        model_set_time(c->model, c->d.t);
+        failed = model_apply_inputs(c->model, c->cache, c->d.vals, &e) ||
+                 model_initialize(c->model, c->cache, &e);
+    }
+    if (failed) {
         c->d.made = 0;
         return refuse(c, "initialization failed: %s", e.msg);
     }
@@ -723,17 +727,13 @@ FMI2_Export fmi2Status fmi2SetString(fmi2Component c_, const fmi2ValueReference 
                                      const fmi2String value[])
 {
     COMP(c);
-    if (!allowed(c, CALL_SET))
+    if (!allowed(c, CALL_SET) || !refs_ok(c, VT_STRING, vr, nvr, value, "fmi2SetString"))
         return fmi2Error;
-    if (nvr && (!vr || !value))
-        return refuse(c, "fmi2SetString: NULL array of %zu values", nvr);
     double stack[MAX_STACK] = {0}, *x = nvr <= MAX_STACK ? stack : malloc(nvr * sizeof *x);
     if (!x)
         return refuse(c, "fmi2SetString: out of memory");
     fmi2Status st = fmi2OK;
     for (size_t i = 0; i < nvr && st == fmi2OK; i++) {
-        if (vr[i] >= N_VARS || VARS[vr[i]].type != VT_STRING)
-            break; /* set_values names it */
         const VarInfo *v = &VARS[vr[i]];
         const char *s = value[i] ? value[i] : "";
         int k;
@@ -985,7 +985,7 @@ FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c_,
     if (!before)
         return refuse(c, "fmi2DeSerializeFMUstate: out of memory");
     snapshot(c, before);
-    int keep_valid = c->out_valid, keep_applied = c->d.u_applied;
+    int keep_applied = c->d.u_applied;
     ModelError e;
     int bad = restore(c, p + SER_HEAD, &e);
     if (!bad) {
@@ -993,7 +993,6 @@ FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c_,
         restore(c, before, &e2);
         c->d.u_applied = keep_applied;
         c->out_valid = 0;
-        (void)keep_valid;
     }
     free(before);
     if (bad)

@@ -2,6 +2,7 @@
  * operation. */
 #include "common.h"
 
+#include <stdio.h>
 #include <string.h>
 
 #include "hybrid.h"
@@ -154,4 +155,36 @@ int substeps(double h, double h_max)
 {
     double n = ceil(h / h_max - 1e-9);
     return n > 1.0 ? (int)n : 1;
+}
+
+int internal_steps(double h)
+{
+    return h == H_MAX ? 1 : substeps(h, H_MAX);
+}
+
+int hybrid_advance(const HybridSystem *s, double t0, double h, double *x, void *mode,
+                   ModelError *e)
+{
+    int n = internal_steps(h);
+    double hs = h / n;
+    for (int i = 0; i < n; i++)
+        if (hybrid_step(s, t0 + i * hs, x, mode, hs, e))
+            return 1;
+    if (!all_finite(x, s->n))
+        return model_fail(e, "non-finite state at t = %.6f s", t0 + h);
+    return 0;
+}
+
+int check_speeds(const double *x, int n, double t, double limit, ModelError *e)
+{
+    int worst = 0;
+    for (int i = 1; i < n; i++)
+        if (fabs(x[i]) > fabs(x[worst]))
+            worst = i;
+    if (!(fabs(x[worst]) > limit))
+        return 0;
+    char r[32];
+    snprintf(r, sizeof r, "%.6g", x[worst]);
+    return model_fail(e, "a speed of %s rad/s at t = %.6f s is beyond the physical limit %g rad/s "
+                      "(an input out of all scale?)", r, t, limit);
 }

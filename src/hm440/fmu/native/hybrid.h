@@ -50,6 +50,16 @@ int hybrid_step(const HybridSystem *s, double t, double *x, void *mode, double h
                 ModelError *e);
 /* number of equal internal steps of at most h_max in h (integrate.substeps) */
 int substeps(double h, double h_max);
+/* the internal steps of a communication step h (models.base.Hybrid.advance) */
+int internal_steps(double h);
+/* a communication step of h from t0 in internal_steps(h) equal steps, x and mode in
+ * place (the loop of models.base.Hybrid.advance); 1 with e set when a step fails or
+ * ends in a non-finite state (the caller restores its state) */
+int hybrid_advance(const HybridSystem *s, double t0, double h, double *x, void *mode,
+                   ModelError *e);
+/* every speed x[0..n) within +-limit at t (the speed slots of Hybrid.advance); 1 with e
+ * set naming the largest */
+int check_speeds(const double *x, int n, double t, double limit, ModelError *e);
 /* every value finite (integrate.all_finite) */
 int all_finite(const double *x, int n);
 

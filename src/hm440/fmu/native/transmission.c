@@ -777,39 +777,20 @@ int model_step(void *state, void *cache, double h, ModelError *e)
     Trans saved = *m;
     Ctx k = {m, cache};
     HybridSystem s = {N_X, &k, derivatives, select_mode, guards, guard_values, on_event, NULL};
-    int n = h == H_MAX ? 1 : substeps(h, H_MAX);
-    double hs = h / n, t0 = m->t;
+    double t0 = m->t;
     m->t_in = t0;
     if (!m->ideal_valves) { /* the applied pressures over this step */
         double p[N_ELEM];
         valve_pressures(m, m->p, m->p_cmd, h, p);
         memcpy(m->p, p, sizeof p);
     }
-    for (int i = 0; i < n; i++) {
-        double t = t0 + i * hs;
-        if (hybrid_step(&s, t, m->x, &m->mode, hs, e))
-            goto fail;
+    if (hybrid_advance(&s, t0, h, m->x, &m->mode, e) ||
+        check_speeds(m->x, 6, t0 + h, SPEED_LIMIT, e)) {
+        *m = saved;
+        return 1;
     }
     m->t = t0 + h;
-    if (!all_finite(m->x, N_X)) {
-        model_fail(e, "non-finite state at t = %.6f s", m->t);
-        goto fail;
-    }
-    int worst = 0;
-    for (int i = 1; i < 6; i++)
-        if (fabs(m->x[i]) > fabs(m->x[worst]))
-            worst = i;
-    if (fabs(m->x[worst]) > SPEED_LIMIT) {
-        char r[32];
-        snprintf(r, sizeof r, "%.6g", m->x[worst]);
-        model_fail(e, "a speed of %s rad/s at t = %.6f s is beyond the physical limit %g rad/s "
-                   "(an input out of all scale?)", r, m->t, SPEED_LIMIT);
-        goto fail;
-    }
     return 0;
-fail:
-    *m = saved;
-    return 1;
 }
 
 int model_outputs(void *state, void *cache, const double *v, double *out, ModelError *e)
@@ -833,12 +814,9 @@ int model_outputs(void *state, void *cache, const double *v, double *out, ModelE
     out[VR_gear] = gear_of(m->mode.locked);
     out[VR_tc_mode] = info.tc_mode;
     for (int n = 0; n < N_ELEM; n++) {
-        /* friction torque when slipping, reaction torque when locked */
-        double T = info.slipping[n] ? info.friction[n] : 0.0;
-        for (int r = 0; r < info.n_rt; r++)
-            if (info.rt_elem[r] == n)
-                T = info.rt[n];
-        out[VR_T_ELEM[n]] = T;
+        /* friction torque when slipping, reaction torque when locked (0 for the
+         * element of a locked constraint that does not carry it) */
+        out[VR_T_ELEM[n]] = info.slipping[n] ? info.friction[n] : info.rt[n];
         out[VR_SLIP_ELEM[n]] = info.slip[n];
         out[VR_LOCKED_ELEM[n]] = m->mode.locked >> n & 1u;
         out[VR_E_ELEM[n]] = m->x[6 + n];
