@@ -28,6 +28,3 @@ class Driveline(_slave.Hm440Slave):
 
     def live_output(self, m, name, u):
         return m.state_outputs()[name]
-
-    def live_output_list(self, m, names, u):
-        return list(map(m.state_outputs().__getitem__, names))

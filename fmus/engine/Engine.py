@@ -15,10 +15,6 @@ class Engine(_slave.Hm440Slave):
     #: request, and reading them alone spares a second evaluation of every
     #: output after the request is set
     live_outputs = ("torque_max", "torque_min")
-    #: the other outputs evaluated with the limits: in the open loop (and
-    #: outside a shift) the Controller sets the request it had, and a
-    #: Gauss-Seidel master's read of them is then served by the binary
-    prefetch_with_live = True
 
     def make_model(self, params, p):
         return _models.EngineModel(params, speed0=p["initial_engine_speed"],
@@ -38,8 +34,3 @@ class Engine(_slave.Hm440Slave):
         lo, hi = m.limits_at(u["engine_speed"], u["spark_advance"], u["air_fuel_ratio"],
                              u["start"])
         return hi if name == "torque_max" else lo
-
-    def live_output_list(self, m, names, u):
-        lo, hi = m.limits_at(u["engine_speed"], u["spark_advance"], u["air_fuel_ratio"],
-                             u["start"])
-        return [hi if n == "torque_max" else lo for n in names]

@@ -35,7 +35,10 @@ FMU_SCRIPTS = {"Engine": "engine/Engine.py", "Transmission": "transmission/Trans
 RUNTIME_FILES = ["__init__.py", "params.py", "integrate.py", "models/*.py", "physics/*.py",
                  "control/*.py", "fmu/__init__.py", "fmu/interfaces.py", "fmu/slave.py",
                  "fmu/bridge.py"]
-C_SOURCE = SRC / "fmu" / "c" / "hm440fmi2.c"
+#: the Python FMUs' binary: its sources (fmu/c/) and the headers it shares
+#: with the native FMUs (fmu/native/: the FMI headers, the unsupported calls)
+C_DIR = SRC / "fmu" / "c"
+C_SOURCES = ["python.c", "bridge_call.c", "fmi2Functions.c", "fmu_states.c"]
 
 
 class BuildError(RuntimeError):
@@ -135,7 +138,7 @@ def build_python():
 
 
 def compile_binary(name: str, rt: str, work: pathlib.Path):
-    """binaries/linux64/<name>.so compiled from fmu/c/hm440fmi2.c (our FMI
+    """binaries/linux64/<name>.so compiled from fmu/c/ (the Python FMUs' FMI
     2.0 binary, which finds a Python itself); None, with a warning, when
     no C compiler exists: the FMU then keeps pythonfmu's binary, which
     needs a preloaded libpython in a non-Python host."""
@@ -155,12 +158,12 @@ def compile_binary(name: str, rt: str, work: pathlib.Path):
         return '"' + x.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
     cmd = [cc, "-std=gnu11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall",
-           "-Wl,-z,nodelete", f"-ffile-prefix-map={C_SOURCE.parent}=.",
-           f"-I{C_SOURCE.parents[1] / 'native'}", f"-DHM440_MODEL={q(name)}", f"-DHM440_RUNTIME={q(rt)}",
+           "-Wextra", "-Wl,-z,nodelete", f"-ffile-prefix-map={C_DIR}=.",
+           f"-I{C_DIR.parent / 'native'}", f"-DHM440_MODEL={q(name)}", f"-DHM440_RUNTIME={q(rt)}",
            f"-DHM440_BUILD_LIBPYTHON={q(lib)}", f"-DHM440_BUILD_HOME={q(home)}",
-           "-o", str(out), str(C_SOURCE), "-ldl", "-lpthread"]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0 or not out.is_file():
+           "-o", str(out)] + C_SOURCES + ["-ldl", "-lpthread"]
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=C_DIR)
+    if r.returncode != 0 or not out.is_file() or r.stderr.strip():
         raise BuildError(f"compiling the FMI binary of {name} failed:\n{' '.join(cmd)}\n"
                          f"{r.stdout}\n{r.stderr}")
     return out.read_bytes()

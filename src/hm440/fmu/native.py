@@ -41,7 +41,7 @@ NATIVE = pathlib.Path(__file__).resolve().parent / "native"
 #: the native FMUs and their model sources (beside the shared ones)
 MODELS = {"Engine": ["engine.c"], "Transmission": ["transmission.c"], "Driveline": ["driveline.c"]}
 SHARED_SOURCES = ["fmi2Functions.c", "hybrid.c"]
-HEADERS = ["common.h", "model.h", "hybrid.h", "fmi/fmi2Functions.h", "fmi/fmi2FunctionTypes.h",
+HEADERS = ["common.h", "model.h", "hybrid.h", "fmi2_unsupported.h", "fmi/fmi2Functions.h", "fmi/fmi2FunctionTypes.h",
            "fmi/fmi2TypesPlatform.h"]
 #: flags of every native compile: C99, optimized, warnings on, IEEE arithmetic
 #: as written (no contraction into fused multiply-adds, no fast-math)

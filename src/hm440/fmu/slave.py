@@ -1,11 +1,16 @@
-"""pythonfmu base class of the four HM440 FMUs: registers the variables of
-:mod:`.interfaces`, validates every input, follows the FMI call order, and
-saves the whole internal state.  The wrappers in ``fmus/`` only say which
-model to build and how inputs and outputs map onto it.
+"""Base class of the HM440 Python FMUs: the variables of :mod:`.interfaces`,
+input and parameter validation, output evaluation, the step and the whole
+internal state.  The wrappers in ``fmus/`` only say which model to build and
+how inputs and outputs map onto it; :mod:`.bridge` turns FMI calls into calls
+of the methods below.
 
-Bad input never raises out of a setter (pythonfmu turns an exception into
-fmi2Fatal): the value is refused, an error naming the variable is logged,
-the previous value is kept, and the next fmi2DoStep returns fmi2Discard.
+Outputs.  An output is evaluated by the model when it is read: all of them
+at once, once per communication point and set of input values (a read after
+an input changed evaluates them again; a set of the values an input already
+has changes nothing).  ``live_outputs`` are evaluated each on its own, with
+the inputs as they are at the read (an FMU without feedthrough: those with
+declared dependencies).  A value that is not finite is never returned as
+valid: the read is an error naming it.
 """
 from __future__ import annotations
 
@@ -46,6 +51,14 @@ class FmiError(Exception):
         self.model_failed = model_failed
 
 
+class OutputError(Exception):
+    """An output the model cannot evaluate: ``name`` and the reason."""
+
+    def __init__(self, name, msg):
+        super().__init__(msg)
+        self.name = name
+
+
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 _CAUS = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
          "parameter": Fmi2Causality.parameter}
@@ -53,7 +66,7 @@ _CAUS = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
 
 class Hm440Slave(Fmi2Slave):
     """Subclasses set ``fmu_name`` and implement make_model, apply_inputs,
-    read_outputs (and optionally commit_step)."""
+    read_outputs, live_output (and optionally commit_step)."""
 
     fmu_name = ""
     #: outputs see inputs set since the last step (declared dependencies);
@@ -64,36 +77,21 @@ class Hm440Slave(Fmi2Slave):
     #: with feedthrough: outputs :meth:`live_output` gives without evaluating
     #: the others (e.g. the Controller's driver brake, a function of time)
     live_outputs: tuple = ()
-    #: with feedthrough: a get of live outputs in the run phase evaluates the
-    #: others too, with the inputs as they are then (:meth:`prefetch_outputs`),
-    #: for a master that sets the remaining inputs to the values they have
-    #: (the binary then serves the outputs without entering Python; a set
-    #: that changes a value makes them stale as always)
-    prefetch_with_live = False
     author = "HM440 FMU set"
     license = "see the project README"
     version = __version__
-    #: the chapter-3 run each FMU is part of: 25 s at the thesis's 1 ms
+    #: the chapter-3 run each FMU is part of: 25 s at 1 ms
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=25.0, step_size=0.001)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.description = self.__doc__.strip().splitlines()[0] if self.__doc__ else None
         table = interfaces.ALL[self.fmu_name]
-        cls = type(self)
-        if cls.__dict__.get("_vars_of") != self.fmu_name:
-            # the interface's variables and input checks: the class's (the
-            # same for every instance), so that an instance keeps few enough
-            # attributes for Python's per-class shared attribute keys (at
-            # most 30: beyond, each attribute and method look-up on it is a
-            # dict look-up)
-            cls._vars = {v.name: v for v in table}
-            cls._checks = {v.name: interfaces.checker(v) for v in table
-                           if v.causality in ("input", "parameter")}
-            cls._vars_of = self.fmu_name
+        self._vars = {v.name: v for v in table}
+        self._checks = {v.name: interfaces.checker(v) for v in table
+                        if v.causality in ("input", "parameter")}
         self._u = {v.name: v.start for v in table if v.causality == "input"}
         self._p = {v.name: v.start for v in table if v.causality == "parameter"}
-        self._bad = {}
         self._phase = "instantiated"
         self._model = None
         self._t = 0.0
@@ -102,7 +100,7 @@ class Hm440Slave(Fmi2Slave):
         self._u_applied = False  # the model holds the inputs _u (apply_inputs since a change)
         self._h_last = None
         self._age_warned = False
-        self._out = None
+        self._out = None  # the outputs evaluated at this point with these inputs
         self._live = set(self.live_outputs) if self.feedthrough else {
             v.name for v in table if v.causality == "output" and v.depends}
         for v in table:
@@ -110,30 +108,27 @@ class Hm440Slave(Fmi2Slave):
 
     # -- variables ---------------------------------------------------------
     def _register(self, v):
-        cls = _TYPES[v.type]
+        """The variable for pythonfmu (its build reads the getters for the
+        model description; values are read and written through
+        :mod:`.bridge`, not through pythonfmu)."""
         kw = dict(causality=_CAUS[v.causality], description=v.description)
         if v.causality == "parameter":
-            kw["variability"] = Fmi2Variability.fixed
-            kw["initial"] = Fmi2Initial.exact
-            kw["start"] = v.start
-            getter = lambda n=v.name: self._p[n]
-            setter = lambda x, n=v.name: self._set_param(n, x)
+            kw.update(variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact, start=v.start)
         elif v.causality == "input":
-            kw["variability"] = (Fmi2Variability.continuous if v.type == "Real"
-                                 else Fmi2Variability.discrete)
-            kw["start"] = v.start
-            getter = lambda n=v.name: self._u[n]
-            setter = lambda x, n=v.name: self._set_input(n, x)
+            kw.update(start=v.start, variability=Fmi2Variability.continuous
+                      if v.type == "Real" else Fmi2Variability.discrete)
         else:
-            kw["variability"] = (Fmi2Variability.continuous if v.type == "Real"
-                                 else Fmi2Variability.discrete)
-            kw["initial"] = Fmi2Initial.calculated
-            getter = lambda n=v.name: self._output(n)
-            setter = None
-        self.register_variable(cls(v.name, getter=getter, setter=setter, **kw))
+            kw.update(initial=Fmi2Initial.calculated, variability=Fmi2Variability.continuous
+                      if v.type == "Real" else Fmi2Variability.discrete)
+        self.register_variable(_TYPES[v.type](v.name, getter=lambda n=v.name: self.values([n])[0],
+                                              setter=None, **kw))
 
-    def _valid(self, name, x):
-        """(ok, value or message)."""
+    def causality(self, name) -> str:
+        return self._vars[name].causality
+
+    def validate(self, name, x):
+        """(True, the value as its type) or (False, the reason) for a value
+        of an input or parameter."""
         v = self._vars[name]
         if v.type == "Boolean":
             return True, bool(x)
@@ -159,52 +154,15 @@ class Hm440Slave(Fmi2Slave):
             return False, f"{name}: must not be negative, got {x!r}{unit} (range [0, {hi:g}])"
         return False, f"{name}: must lie in [{lo:g}, {hi:g}]{unit}, got {x!r}"
 
-    def _set_input(self, name, x):
-        ok, val = self._valid(name, x)
-        if not ok:
-            self._bad[name] = val
-            self.log(f"refused {val}; keeping {self._u[name]!r}", Fmi2Status.error)
-            return
-        self._bad.pop(name, None)
-        self.store_input(name, val)
-
-    def store_input(self, name, val):
-        """Store a validated input value (see :meth:`store_inputs`)."""
-        self.store_inputs((name,), (val,))
-
-    def store_inputs(self, names, vals):
-        """Store validated input values.  Outputs already evaluated at this
-        point stay valid when every value is the one they were evaluated with
-        (a master sets every input at every point; most do not change)."""
+    def set_inputs(self, names, vals):
+        """Store validated input values.  The outputs evaluated at this point
+        stay when every value is the one they were evaluated with."""
         u = self._u
         changed = False
         for n, x in zip(names, vals):
             if u[n] != x or type(u[n]) is not type(x):
                 u[n] = x
                 changed = True
-        self._stored(changed)
-
-    def store_changed(self, names, vals):
-        """Inputs set by the binary's shared values in the run phase (see
-        :mod:`hm440.fmu.bridge`): validated there, and ``names`` the ones
-        whose value changed (the others were set to the value they had).
-        The same effect as :meth:`store_inputs` without comparing again.
-        ``names``, ``vals``: iterables of at least one input (one pass);
-        :meth:`store_unchanged` when none changed."""
-        self._u.update(zip(names, vals))
-        self._stored(True)
-
-    def store_stored(self):
-        """Inputs set by the binary's shared values and stored into the
-        inputs by it (see :mod:`hm440.fmu.bridge`), at least one changed."""
-        self._stored(True)
-
-    def store_unchanged(self):
-        """Inputs set by the binary's shared values, none to a new value."""
-        self._stored(False)
-
-    def _stored(self, changed: bool):
-        """Inputs were set now (``changed``: a value differs from before)."""
         self._u_time = self._t
         self._u_dirty = True
         if changed:
@@ -212,24 +170,37 @@ class Hm440Slave(Fmi2Slave):
             if self.feedthrough or self._phase != "run":
                 self._out = None
 
-    def _set_param(self, name, x):
-        if self._phase == "run":
-            self._bad[name] = f"{name}: a fixed parameter cannot change after initialization"
-            self.log(self._bad[name], Fmi2Status.error)
-            return
-        ok, val = self._valid(name, x)
-        if not ok:
-            self._bad[name] = val
-            self.log(f"refused {val}; keeping {self._p[name]!r}", Fmi2Status.error)
-            return
-        self._bad.pop(name, None)
-        self.store_param(name, val)
-
-    def store_param(self, name, val):
+    def set_parameter(self, name, val):
         """Store a validated parameter value (before initialization ends)."""
         self._p[name] = val
         self._model = None
         self._out = None
+
+    def values(self, names) -> list:
+        """The values of the variables ``names``: inputs and parameters as
+        stored, live outputs each as :meth:`live_output` gives it, the other
+        outputs from one evaluation.  :class:`OutputError` names the first
+        output the model cannot evaluate or that is not finite."""
+        out = []
+        for n in names:
+            if n in self._u:
+                out.append(self._u[n])
+            elif n in self._p:
+                out.append(self._p[n])
+            elif self._is_live(n):
+                try:
+                    x = self.live_output(self._ensure_model(), n, self._u)
+                    out.append(_finite(n, x, self._t))
+                except (ValueError, ArithmeticError) as e:
+                    raise OutputError(n, f"cannot evaluate {n}: {e}") from None
+            else:
+                if self._out is None:
+                    try:
+                        self._evaluate()
+                    except (ValueError, ArithmeticError) as e:
+                        raise OutputError(n, f"cannot evaluate the outputs: {e}") from None
+                out.append(self._out[n])
+        return out
 
     # -- model -------------------------------------------------------------
     def _ensure_model(self):
@@ -240,108 +211,24 @@ class Hm440Slave(Fmi2Slave):
             self._u_applied = False
         return self._model
 
-    def _output(self, name):
-        """An output's value.  Reading never changes the model's state, time
-        or held inputs of a step already taken."""
+    def _is_live(self, name) -> bool:
         # (the explicitly live ones in initialization too: a master may read
         # them before it has set the inputs a decision needs)
-        if name in self._live and (self._phase == "run" or (
-                name in self.live_outputs and self._phase != "instantiated")):
-            try:
-                return _finite(name, self.live_output(self._ensure_model(), name, self._u),
-                               self._t)
-            except (ValueError, ArithmeticError) as e:
-                self.log(f"cannot evaluate {name}: {e}", Fmi2Status.error)
-                return math.nan
-        if self._out is None:
-            try:
-                self._evaluate()
-            except (ValueError, ArithmeticError) as e:
-                self.log(f"cannot evaluate the outputs: {e}", Fmi2Status.error)
-                return math.nan if self._vars[name].type == "Real" else 0
-        return self._out[name]
-
-    def output_values(self, names) -> list:
-        """The values of the outputs ``names``, each as :meth:`_output` gives
-        it: the live ones evaluated each, the others from one evaluation."""
-        live = self._live
-        vals = []
-        out = None
-        for n in names:
-            if n in live:
-                vals.append(self._output(n))
-            elif out is None:
-                vals.append(self._output(n))  # evaluates the outputs
-                out = self._out
-                if out is None:  # it failed: the rest one by one, as each reports
-                    return vals + [self._output(m) for m in names[len(vals):]]
-            else:
-                vals.append(out[n])
-        return vals
+        return name in self._live and (self._phase == "run" or (
+            name in self.live_outputs and self._phase != "instantiated"))
 
     def _evaluate(self):
-        """The outputs evaluated into ``_out``; the model's error raised."""
+        """The outputs evaluated into ``_out``, each checked finite."""
         m = self._ensure_model()
         # inputs set since the last step apply from now; otherwise the
         # model's held inputs (and their ramps) over the step stand
         if self._phase != "run" or (self.feedthrough and self._u_dirty):
             self.apply_inputs(m, self._u)
             self._u_applied = True
-        self._out = self._checked_outputs(m)
-
-    def _checked_outputs(self, m) -> dict:
-        """:meth:`read_outputs` with every value checked finite (ArithmeticError
-        naming the first that is not)."""
         out = self.read_outputs(m, self._u)
         for n, x in out.items():
             _finite(n, x, self._t)
-        return out
-
-    def prefetch_outputs(self):
-        """The outputs evaluated now, with the inputs as set (see
-        ``prefetch_with_live``); nothing, and nothing logged, when they
-        cannot be (a get evaluates them again and reports it)."""
-        if self._out is not None or self._phase != "run":
-            return
-        try:
-            self._evaluate()
-        except (ValueError, ArithmeticError):
-            self._out = None
-
-    def live_values(self, names) -> list:
-        """The live outputs ``names`` in the run phase, as :meth:`_output`
-        gives each; an error raises (the caller then reads them one by one,
-        each reporting)."""
-        return self.live_output_list(self._ensure_model(), names, self._u)
-
-    def step_outputs(self):
-        """The outputs that depend on no input (no declared dependency): in
-        an FMU without feedthrough every one not evaluated live, in one with
-        feedthrough the live ones.  Their values do not change until the next
-        step, whatever is set: :meth:`step_values` evaluates them at the end of
-        a step."""
-        outs = [v.name for v in self._vars.values() if v.causality == "output" and not v.depends]
-        if self.feedthrough:
-            return [n for n in outs if n in self._live]
-        return [n for n in outs if n not in self._live]
-
-    def step_values(self, names):
-        """The values of the step outputs ``names`` (see :meth:`step_outputs`)
-        at the end of a step, as a get would read them; None, and nothing
-        logged, when the model cannot evaluate them (a get then reports it)."""
-        m, u = self._model, self._u
-        try:
-            if self.feedthrough:  # the live ones
-                vals = self.live_output_list(m, names, u)
-            else:
-                if self._out is None:  # with the held inputs (no feedthrough)
-                    self._out = self._checked_outputs(m)
-                vals = list(map(self._out.__getitem__, names))
-            for n, x in zip(names, vals):
-                _finite(n, x, self._t)
-            return vals
-        except (ValueError, ArithmeticError):
-            return None
+        self._out = out
 
     # -- FMI calls ---------------------------------------------------------
     def _input_age(self) -> float:
@@ -369,14 +256,6 @@ class Hm440Slave(Fmi2Slave):
         self._phase = "init"
 
     def exit_initialization_mode(self):
-        try:
-            self.fmi_exit_initialization()
-        except FmiError as e:
-            self._bad["initialization"] = str(e)
-            self.log(self._bad["initialization"], Fmi2Status.error)
-        self._phase = "run"
-
-    def fmi_exit_initialization(self):
         """Build the model from the parameters (each checked against its
         range) and initialize it; FmiError naming what is wrong.  On failure
         the FMU stays in initialization mode (parameters may be corrected)."""
@@ -394,23 +273,6 @@ class Hm440Slave(Fmi2Slave):
         self._phase = "run"
 
     def do_step(self, current_time, step_size):
-        if self._phase != "run":
-            self.log(f"fmi2DoStep called before initialization was completed (state "
-                     f"{self._phase}); call fmi2EnterInitializationMode and "
-                     f"fmi2ExitInitializationMode first", Fmi2Status.error)
-            return False
-        if self._bad:
-            for msg in self._bad.values():
-                self.log(f"step refused: {msg}", Fmi2Status.error)
-            return False
-        try:
-            self.fmi_step(current_time, step_size)
-        except FmiError as e:
-            self.log(str(e), Fmi2Status.error)
-            return False
-        return True
-
-    def fmi_step(self, current_time, step_size):
         """One communication step; FmiError (the model keeps its last good
         state) for a bad step size, a time that is not the FMU's, or a step
         the model cannot take (non-finite or out-of-bounds state)."""
@@ -441,25 +303,23 @@ class Hm440Slave(Fmi2Slave):
         self._out = None
 
     # -- state ---------------------------------------------------------------
-    def _get_fmu_state(self):
+    def get_fmu_state(self) -> dict:
+        """Everything a restore needs, as plain data (JSON-serializable)."""
         m = self._model
-        return copy.deepcopy({"u": self._u, "p": self._p, "bad": self._bad,
-                              "phase": self._phase, "t": self._t, "u_time": self._u_time,
-                              "h_last": self._h_last,
+        return copy.deepcopy({"u": self._u, "p": self._p, "phase": self._phase, "t": self._t,
+                              "u_time": self._u_time, "h_last": self._h_last,
                               "model": None if m is None else m.get_state()})
 
-    def _set_fmu_state(self, state):
+    def set_fmu_state(self, state: dict):
         s = copy.deepcopy(state)
-        self._u, self._p, self._bad = s["u"], s["p"], s["bad"]
+        self._u, self._p = s["u"], s["p"]
         self._phase, self._t = s["phase"], s["t"]
         self._u_time, self._h_last = s["u_time"], s["h_last"]
-        self._decision = None
         self._model = None
         self._out = None
         self._u_applied = False
         if s["model"] is not None:
-            m = self._ensure_model()
-            m.set_state(s["model"])
+            self._ensure_model().set_state(s["model"])
 
     # -- hooks -----------------------------------------------------------------
     def make_model(self, params, p):
@@ -479,8 +339,3 @@ class Hm440Slave(Fmi2Slave):
 
     def live_output(self, model, name, u):
         raise NotImplementedError
-
-    def live_output_list(self, model, names, u) -> list:
-        """:meth:`live_output` of each of ``names`` (an FMU may evaluate
-        what they share once)."""
-        return [self.live_output(model, n, u) for n in names]

@@ -27,7 +27,6 @@ class EngineModel(Hybrid, EngineCore, Continuous):
         self.x = [nonnegative("manifold pressure", P), 0.0, 0.0, 0.0]
         self.mode = None
         self.events = []
-        self._point = None  # see outputs() and derivatives()
 
     def set_inputs(self, speed=None, acc=None, throttle=None, spark=None, afr=None,
                    torque_request=None, request_active=None, start=None):
@@ -39,7 +38,6 @@ class EngineModel(Hybrid, EngineCore, Continuous):
             self.acc = finite("engine acceleration", acc)
         self._set_engine_inputs(throttle, spark, afr, torque_request, request_active, start)
         self.t_in = self.t  # the inputs apply from now
-        self._point = None
 
     def limits_at(self, N, spark, afr, start) -> tuple[float, float]:
         """(torque_min, torque_max) now for inputs not yet applied (engine
@@ -56,22 +54,15 @@ class EngineModel(Hybrid, EngineCore, Continuous):
         return self.speed + self.acc * (t - self.t_in)
 
     def initialize(self):
-        self._point = None
         self.x[1] = self.torque_request
         self.t_in = self.t
         self._record(self.t, self.x[0], self.speed)
 
     def derivatives(self, t, x, mode):
         N = self.speed_at(t)
-        pt = self._point
-        if pt is not None and x is pt[0] and t == pt[1] and N == pt[2]:
-            # the first stage of a step from the point whose outputs were read:
-            # T_E, the idle opening and dP_m/dt as outputs() computed them
-            _, _, _, T_E, u, dP = pt
-        else:
-            T_E = self._delivered(t, x[0], N, x[1])
-            u = self.eng.idle_opening(x[3], N, self.throttle)
-            dP = self.eng.dP_m(max(x[0], 0.0), self.throttle, N, u)
+        T_E = self._delivered(t, x[0], N, x[1])
+        u = self.eng.idle_opening(x[3], N, self.throttle)
+        dP = self.eng.dP_m(max(x[0], 0.0), self.throttle, N, u)
         return [dP, self._lag_rate(x[1]), T_E * N, self.eng.idle_rate(x[3], N, self.throttle)]
 
     def after_step(self, t, x, mode):
@@ -91,9 +82,6 @@ class EngineModel(Hybrid, EngineCore, Continuous):
             lo, hi = limits
             T_air = hi
         T_E = self._delivered(self.t, P_m, N, self.x[1], T_air)
-        # with the inputs applied at this point, the next step's first stage
-        # (at this time and state, the speed as given) uses these values
-        self._point = (self.x, self.t, N, T_E, u, dP) if self.t_in == self.t else None
         return {"engine_torque": T_E, "torque_max": hi, "torque_min": lo,
                 "request_limited": self.request_active and T_E != (
                     self.x[1] if self._lag() > 0.0 else self.torque_request),
@@ -111,7 +99,6 @@ class EngineModel(Hybrid, EngineCore, Continuous):
                 "req_hist": [list(e) for e in self.req_hist]}
 
     def set_state(self, s: dict):
-        self._point = None
         self.t, self.x, self.speed = s["t"], list(s["x"]), s["speed"]
         self.acc, self.t_in = s["acc"]
         self.hist_t, self.hist_m = list(s["hist_t"]), list(s["hist_m"])
