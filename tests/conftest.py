@@ -14,24 +14,6 @@ def solver(params):
     return GearboxSolver(params)
 
 
-def first_gear_powertrain(params, w_T=369.71, w_P=400.0, T_S=1569.8, throttle=70.0,
-                          p_line=1.0e6):
-    """A PowertrainModel in 1st gear (C1 and B12 locked) at a kinematically
-    consistent state near the thesis's 1-2 shift point (Table 4.2.1)."""
-    from hm440.models import PowertrainModel
-    from hm440.physics.gearbox import GEARS, GearboxSolver
-    from hm440.physics import planetary as pl
-
-    s = GearboxSolver(params)
-    w = s.kinematic_speeds(GEARS[1], w_T)
-    w[pl.P] = w_P
-    w_V = params.planetary.R_D * w[pl.CR]
-    m = PowertrainModel(params, w0=w, T_S0=T_S, w_V0=w_V, throttle0=throttle)
-    m.set_inputs(pressures={"C1": p_line, "B12": p_line}, throttle=throttle)
-    m.initialize()
-    return m
-
-
 def _build(tmp_path_factory, python: bool):
     from hm440.cosim import ssp
     from hm440.fmu.build import ROOT, build_all

@@ -7,13 +7,12 @@ sets obey the state machine, and the model description says what a tool
 shows (unit factors, ascending dependencies, descriptions, allowed values,
 display units)."""
 import math
-import struct
 import time
 
 import pytest
 from fmpy.fmi1 import FMICallException
 from lxml import etree
-from test_fmus import Fmu
+from helpers import Fmu
 
 from hm440.fmu import bridge, interfaces
 from hm440.fmu.slave import MAX_COMMUNICATION_STEP, Hm440Slave
@@ -162,17 +161,17 @@ class _Overflowing(Hm440Slave):
 
 def test_a_non_finite_output_is_an_error_never_ok(tmp_path):
     inst = bridge.Instance(_Overflowing, "overflow", str(tmp_path), False, True)
-    for call in (lambda: inst.setup_experiment(0.0, False, 0.0, False, 0.0),
+    for call in (lambda: inst.setup_experiment(0.0, None, None),
                  inst.enter_initialization_mode, inst.exit_initialization_mode):
-        assert struct.unpack_from("<i", call())[0] == 0
+        assert call()[0] == 0
     by_name = {v[1]: vr for vr, v in inst.vars.items()}
     for names in (["vehicle_acceleration"], ["wheel_speed", "vehicle_acceleration"]):
-        reply = inst.get("Real", struct.pack(f"<{len(names)}I", *[by_name[n] for n in names]))
-        status = struct.unpack_from("<i", reply)[0]
-        assert status == 3, names
-        assert b"vehicle_acceleration = inf" in reply and b"not finite" in reply
-    ok = inst.get("Real", struct.pack("<I", by_name["wheel_speed"]))
-    assert struct.unpack_from("<i", ok)[0] == 3  # one evaluation: none of it is served
+        status, values, msgs = inst.get("Real", [by_name[n] for n in names])
+        assert status == 3 and values is None, names
+        text = " ".join(m[2] for m in msgs)
+        assert "vehicle_acceleration = inf" in text and "not finite" in text
+    # one evaluation: none of it is served
+    assert inst.get("Real", [by_name["wheel_speed"]])[0] == 3
 
 
 def _md(fmus, name):

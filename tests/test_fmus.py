@@ -9,9 +9,8 @@ import sys
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description, simulate_fmu
+from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
 from hm440.control.schedule import OpenLoopController
@@ -19,6 +18,7 @@ from hm440.fmu.build import runtime_name
 from hm440.models import DrivelineModel, EngineModel, TransmissionModel
 from hm440.params import DEFAULT, RPM
 from hm440.physics.gearbox import ELEMENTS, GEARS, GearboxSolver
+from helpers import Fmu
 
 NAMES = ("Engine", "Transmission", "Driveline", "Controller")
 HERE = pathlib.Path(__file__).resolve().parent
@@ -29,57 +29,6 @@ def fmus(any_build):
     """Each of the session's builds in turn (conftest.any_build: the native
     plant, then all four Python): {name: path}."""
     return {f.stem: str(f) for f in sorted(any_build["fmus"].glob("*.fmu"))}
-
-
-class Fmu:
-    """An instantiated FMU with name-based access (fmpy's FMU2Slave)."""
-
-    _unzipped = {}
-
-    def __init__(self, path, instance="a"):
-        self.md = read_model_description(path)
-        if path not in Fmu._unzipped:
-            Fmu._unzipped[path] = extract(path)
-        self.vars = {v.name: v for v in self.md.modelVariables}
-        self.f = FMU2Slave(guid=self.md.guid, unzipDirectory=Fmu._unzipped[path],
-                           modelIdentifier=self.md.coSimulation.modelIdentifier,
-                           instanceName=instance)
-        # fmpy's default logger prints the FMU's messages to stdout (capfd reads them)
-        self.f.instantiate(loggingOn=True)
-
-    def set(self, **values):
-        for name, v in values.items():
-            var = self.vars[name]
-            if var.type == "Real":
-                self.f.setReal([var.valueReference], [float(v)])
-            elif var.type == "Integer":
-                self.f.setInteger([var.valueReference], [int(v)])
-            elif var.type == "Boolean":
-                self.f.setBoolean([var.valueReference], [bool(v)])
-            else:
-                self.f.setString([var.valueReference], [str(v)])
-
-    def get(self, *names):
-        out = []
-        for name in names:
-            var = self.vars[name]
-            if var.type == "Real":
-                out.append(self.f.getReal([var.valueReference])[0])
-            elif var.type == "Integer":
-                out.append(self.f.getInteger([var.valueReference])[0])
-            else:
-                out.append(self.f.getBoolean([var.valueReference])[0])
-        return out if len(out) > 1 else out[0]
-
-    def init(self, **start):
-        self.f.setupExperiment(startTime=0.0)
-        self.f.enterInitializationMode()
-        self.set(**start)
-        self.f.exitInitializationMode()
-        return self
-
-    def outputs(self):
-        return {n: self.get(n) for n, v in self.vars.items() if v.causality == "output"}
 
 
 def test_all_four_validate(fmus):

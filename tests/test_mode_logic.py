@@ -2,27 +2,10 @@
 (M7), on a power-on 1-2 shift of the monolithic powertrain."""
 import pytest
 
-from conftest import first_gear_powertrain
+from helpers import first_gear_powertrain, run_shift
 from hm440.models.powertrain import IX_CONV, IX_E, IX_WE, IX_WL
 from hm440.physics.gearbox import ELEMENTS
 from hm440.physics.transmission import Mode, TransmissionPhysics
-
-
-def c2_ramp(m, t0, rate=4.0e6, p0=2.0e5, p_max=1.5e6):
-    return min(p_max, p0 + rate * (m.t - t0))
-
-
-def run_shift(params, seconds=1.5, h_max=None):
-    m = first_gear_powertrain(params)
-    if h_max is not None:
-        m.h_max = h_max
-    t0 = m.t
-    history = []
-    for _ in range(int(round(seconds / 1e-3))):
-        m.set_inputs(pressures={"C2": c2_ramp(m, t0)})
-        m.advance(1e-3)
-        history.append((m.t, frozenset(m.mode[0].locked)))
-    return m, history
 
 
 @pytest.fixture(scope="module")

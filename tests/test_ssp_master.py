@@ -189,29 +189,13 @@ def test_batched_exchange_equals_one_call_per_value(built, pkg, schedule, stop):
     for batched in (False, True):
         with System(built[pkg]) as system, \
                 Master(system, schedule=schedule, batched=batched) as m:
-            n_calls = None if not batched else len(m._plan(tuple(
-                (c, v.name) for c, v in m.outputs())))
+            n_calls = None if not batched else len(m.exchange(
+                [(c, v.name) for c, v in m.outputs()]).calls)
             rows[batched] = m.run(stop_time=stop)[1]
     assert len(rows[True]) > 100 and rows[True] == rows[False]
     # at most one get and one set per FMU and type (Jacobi), a few more along
     # the feedthrough order (Gauss-Seidel), instead of one per value
     assert n_calls <= (16 if schedule == "jacobi" else 30), n_calls
-
-
-@pytest.mark.parametrize("pkg,schedule,stop", [
-    ("HM440.ssp", "gauss-seidel", 6.6), ("ClosedLoop12.ssp", "jacobi", 7.6),
-    ("ClosedLoopUpshifts.ssp", "gauss-seidel", 7.6)])
-def test_a_step_in_one_call_equals_the_python_exchange(built_python, pkg, schedule, stop):
-    """A whole communication point run by the binary's hm440_batch (the
-    exchange, the record and every fmi2DoStep in one ctypes call) gives the
-    rows of the generated Python exchange to the last bit, over a shift."""
-    rows = {}
-    for native in (True, False):
-        with System(built_python[pkg]) as system, \
-                Master(system, schedule=schedule, native=native) as m:
-            assert m._runner() is not None  # our Python FMUs' binaries export it
-            rows[native] = m.run(stop_time=stop)[1]
-    assert len(rows[True]) > 100 and rows[True] == rows[False]
 
 
 def test_record_a_selection_of_outputs(built):
@@ -237,28 +221,6 @@ def test_record_a_selection_of_outputs(built):
                 m.run(stop_time=0.3, record=bad)
 
 
-def test_the_step_call_keeps_the_gil_only_among_our_fmus(built_python):
-    """The step's one call (hm440_batch) keeps the GIL when every FMU of the
-    system is ours, and releases it as ctypes calls any C function when a
-    third-party FMU (no hm440_batch) is among them: such an FMU may wait for
-    threads of its own that need the GIL."""
-    import ctypes
-    import types
-
-    pythonapi = 0x4  # ctypes' FUNCFLAG_PYTHONAPI: a PYFUNCTYPE, the GIL held
-    with System(built_python["HM440.ssp"]) as system, Master(system) as m:
-        ours = m._runner()
-        assert type(ours)._flags_ & pythonapi
-        other = types.SimpleNamespace(dll=ctypes.CDLL(None))  # (libc: no hm440_batch)
-        m.fmus = {**m.fmus, "third_party": other}
-        try:
-            mixed = m._runner()
-        finally:
-            del m.fmus["third_party"]
-        assert not type(mixed)._flags_ & pythonapi
-        assert ctypes.cast(mixed, ctypes.c_void_p).value == ctypes.cast(ours, ctypes.c_void_p).value
-
-
 def test_the_master_owns_its_instances(built):
     """A Master is a context manager that leaves nothing behind: after the
     block its extracted FMUs are gone and its instances freed; a second run
@@ -279,9 +241,9 @@ def test_the_master_owns_its_instances(built):
     assert not root.exists()
 
 
-@pytest.mark.parametrize("native", [True, False])
+@pytest.mark.parametrize("batched", [True, False])
 @pytest.mark.parametrize("value,call", [(1e6, "fmi2DoStep"), (float("nan"), "fmi2SetReal")])
-def test_a_failed_run_leaves_nothing_behind(built, value, call, native):
+def test_a_failed_run_leaves_nothing_behind(built, value, call, batched):
     """An FMU error during a run -- an initial shaft torque of 1e6 N.m (the top
     of its declared range) makes
     the Transmission's first step leave the physical range; a NaN is refused
@@ -290,7 +252,7 @@ def test_a_failed_run_leaves_nothing_behind(built, value, call, native):
     the block frees every instance and removes every extracted folder."""
     key = "transmission.initial_shaft_torque"
     with System(built["ClosedLoop12.ssp"]) as s:
-        with Master(s, overrides={key: value}, native=native) as m:
+        with Master(s, overrides={key: value}, batched=batched) as m:
             dirs = list(m._dirs)
             with pytest.raises(MasterError, match=f"transmission: {call}"):
                 m.run(stop_time=7.0)

@@ -17,7 +17,7 @@ from hm440.physics.transmission import Mode
 
 def _second_gear(params):
     """A powertrain after a 1-2 shift: C2 and B12 locked (as in test_mode_logic)."""
-    from test_mode_logic import run_shift
+    from helpers import run_shift
 
     m, _ = run_shift(params)
     assert m.mode[0].locked == {"C2", "B12"}
