@@ -354,7 +354,7 @@ def test_decide_is_a_pure_function_of_time_measurements_and_state():
     as it was: the same call twice gives the same commands; from a state
     handed in it continues that state; commit makes a decided state the
     controller's; the typed state refuses a field it does not have."""
-    from hm440.control.sliding_mode import SlidingModeState
+    from hm440.control.sliding_mode_state import SlidingModeState
     from hm440.scenarios import closed_loop_start
 
     st = closed_loop_start(DEFAULT)

@@ -70,14 +70,14 @@ def test_interface_contract(fmus):
 def test_interface_tables_are_consistent():
     """The FMU variable tables (hm440.fmu.interfaces): names unique per FMU,
     every Real has a known unit, every declared dependency is an input."""
-    from hm440.fmu import interfaces
+    from hm440.fmu import interfaces, unit_tables
 
     for fmu, table in interfaces.ALL.items():
         names = [v.name for v in table]
         assert len(names) == len(set(names)), f"{fmu}: duplicate variable names"
         inputs = {v.name for v in table if v.causality == "input"}
         for v in table:
-            assert v.type != "Real" or v.unit in interfaces.UNITS, f"{fmu}.{v.name}: {v.unit!r}"
+            assert v.type != "Real" or v.unit in unit_tables.UNITS, f"{fmu}.{v.name}: {v.unit!r}"
             assert set(v.depends) <= inputs, f"{fmu}.{v.name} depends on {v.depends}"
 
 

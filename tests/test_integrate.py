@@ -59,7 +59,8 @@ def test_events_are_located_inside_the_step():
     assert s.crossings[0] == pytest.approx(math.pi / 2, abs=1e-9)
 
 
-RUNTIME = ["params.py", "integrate.py", "models", "physics", "control", "fmu/interfaces.py"]
+RUNTIME = ["params.py", "params_engine.py", "params_control.py", "units.py", "integrate.py",
+           "models", "physics", "control", "fmu/interfaces.py", "fmu/unit_tables.py"]
 
 
 def _imports(path):

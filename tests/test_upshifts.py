@@ -15,7 +15,8 @@ import pytest
 
 from hm440.analysis import FLARE_LIMIT_RPM, TIE_UP_LIMIT_NM, Run, upshift_quality
 from hm440.control.plant_model import shift_model_12
-from hm440.control.upshift import ClosedLoopUpshifts, upshift_model
+from hm440.control.plant_model import upshift_model
+from hm440.control.upshift_sequence import ClosedLoopUpshifts
 from hm440.cosim.masters import COMMAND_DELAY, run_master
 from hm440.params import DEFAULT, with_values
 from hm440.reference import closed_loop_upshifts, open_loop

@@ -287,7 +287,7 @@ def _docs(args) -> int:
     return 0
 
 
-def main(argv=None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="hm440", description=__doc__.splitlines()[0])
     ap.add_argument("--version", action="version", version=f"hm440 {__version__}")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -352,7 +352,11 @@ def main(argv=None) -> int:
                    help="also run again the cases the model failed (cases lost with a "
                         "worker are always run again)")
     p.set_defaults(func=_sweep)
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
     t0 = time.time()
     tool = f"hm440 {args.cmd}"
     try:

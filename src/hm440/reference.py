@@ -119,7 +119,7 @@ def closed_loop_upshifts(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: fl
     actuator is ``params.engine.actuator`` (the realizable one is meant).
     Until ``after_last_shift`` past the 3-4 shift's end (or stop_time).
     Returns (columns, rows, controller state)."""
-    from .control.upshift import ClosedLoopUpshifts
+    from .control.upshift_sequence import ClosedLoopUpshifts
 
     ctl = ClosedLoopUpshifts(params, model_params)
     m = PowertrainModel(params, w0=[START_ENGINE_SPEED, 0.0, 0.0, 0.0, 0.0, 0.0],

@@ -20,6 +20,8 @@ from .plots import open_loop_figures
 from .reference import open_loop
 from .results import write_csv
 from .thesis import TABLE_3_1_ENERGY as TABLE_3_1
+from .report_beyond import realizable_section, upshifts_section
+from .report_text import TEMPLATES
 from .thesis import CLAIMS, tolerance_text, within
 
 
@@ -146,107 +148,6 @@ def _cosim_table(ref_m, cs_m, label) -> str:
 
 
 #: the report's fixed text, by section (str.format templates)
-TEMPLATES = {
-    "header": (
-        "# HM440 reproduction report\n\n"
-        "hm440 {version}; generated in {seconds:.0f} s{shortened}.  Thesis: *Modelling and "
-        "Control of an Automatic Transmission* (Hydramatic 440).  Rows marked **no** miss the "
-        "thesis value by more than the test tolerance; the reason follows the table.\n\n"),
-    "fmus": "## FMUs and SSP (`fmus/`, `HM440.ssp`)\n\n{table}",
-    "core": "\n## Physics core (chapter 2, section 3.1, section 4.1 coefficients)\n\n{table}",
-    "open_loop": (
-        "\n## Open-loop 1-4 upshifts (chapter 3), reference run\n\n"
-        "Scenario: rest, 800 rpm, C1+B12, 12 deg for 3 s then 70 deg, upshifts at 32.3, "
-        "52.8, 70.5 mph; h = 1 ms; {n_rows} rows in `open_loop_reference.csv`.\n\n"
-        "{claims}"
-        "\n### Shift metrics (metrics.json)\n\n"
-        "| shift | command (s) | torque phase end (s) | end (s) | E (kJ) | v at command (mph) |"
-        " w_T at end (rpm) | T_S at end (N.m) | T_S peak (N.m) |\n"
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|\n"
-        "{shifts}"
-        "\n### Co-simulation (four FMUs, `SystemStructure.ssd`, our master) against the "
-        "reference\n\n{cosim}"),
-    "shift_row": (
-        "| {shift} | {command_time:.3f} | {torque_phase_end_time:.3f} | {end_time:.3f} | "
-        "{E_kJ:.2f} | {vehicle_speed_mph_at_command:.2f} | {turbine_speed_rpm_at_end:.0f} | "
-        "{shaft_torque_at_end_Nm:.0f} | {shaft_torque_peak_Nm:.0f} |\n"),
-    "rms": "\nRMS T_S difference over the run: {rms:.2f} N.m, {pct:.3f} % of its {peak:.0f} N.m "
-           "peak.\n",
-    "masters": "\n### The same SSPs in other masters and at 2 ms\n\n{table}",
-    "closed_loop": (
-        "\n## Closed-loop 1-2 shift (chapter 4)\n\n"
-        "Start from Table 4.2.1 (w_CR, T_S, dT_S honoured; w_V and w_T derived), converter "
-        "locked.  Reference: the control law evaluated continuously, lambda = eta = 0 as in "
-        "the thesis.  Co-simulation: `ClosedLoop12.ssd`, the Controller FMU sampled at 1 ms "
-        "with robustness terms (docs/modelling.md).\n\n"
-        "{claims}"
-        "\nLargest tracking errors: reference |eps1| {r_eps1:.3f} N.m ({r_eps1_pct:.3f} % of "
-        "T_S), |eps2| {r_eps2:.4f} rad/s; co-simulation {c_eps1:.3f} N.m ({c_eps1_pct:.3f} %), "
-        "{c_eps2:.4f} rad/s (the tests' limits: |eps1| 0.25 % of T_S for both, |eps2| 0.01 "
-        "rad/s for the reference and 0.05 rad/s sampled).\n\n"
-        "### Open versus closed loop\n\n{comparison}"),
-    "comparison": (
-        "| | open loop (reference) | closed loop (reference) | closed loop (co-simulation) |\n"
-        "|---|---:|---:|---:|\n"
-        "| shift time, command to end (s) | {ol_time:.3f} | {cl_time:.3f} | {cs_time:.3f} |\n"
-        "| C2 clutch energy over the shift (kJ) | {ol_E:.2f} | {cl_E:.2f} | {cs_E:.2f} |\n"
-        "| T_S peak-to-peak, 0.5 s after the end (N.m) | {ol_ptp:.0f} | {cl_ptp:.1f} | "
-        "{cs_ptp:.1f} |\n"
-        "| largest T_S in the shift and 1 s after (N.m) | {ol_peak:.0f} | {cl_peak:.0f} | "
-        "{cs_peak:.0f} |\n"
-        "| largest jerk magnitude (m/s^3) | {ol_jerk:.1f} | {cl_jerk:.1f} | {cs_jerk:.1f} |\n"),
-    "figures": "\n## Figures\n\n{items}\n",
-    "realizable": (
-        "\n## The 1-2 shift this engine can make (issue 16)\n\n"
-        "The thesis's closed loop raises the engine torque in the torque phase beyond what "
-        "the engine's air path gives (its ideal actuator delivers any request).  The "
-        "engine-limited trajectory (closed_loop.trajectory = engine_limited, with "
-        "engine.actuator = realizable) plans within the engine's torque_min/torque_max "
-        "(thesis 4.4): the engine at its air-path torque in the torque phase while C2 "
-        "shapes T_S (it falls to the 2nd-gear level: the dip no engine torque can fill), "
-        "spark retard alone pulling the engine down in an inertia phase as long as that "
-        "needs, T_S ending at the engine's 2nd-gear torque with its slope.  Each run "
-        "starts from the open-loop run's own state at its 1-2 command (the converter "
-        "locked there, as section 4.1 assumes); all sampled at 1 ms; C2 energy from the "
-        "command to C2's lock; the engine's limit is its air-path torque at the peak.\n"
-        "{items}"),
-    "upshifts": (
-        "\n## Every upshift closed loop (issue 17)\n\n"
-        "The engine-limited sliding-mode controller for each upshift (control/upshift.py: "
-        "torque phase with the engine at its air-path torque and the on-coming element shaping "
-        "T_S until the off-going one's reaction is zero, the 1-2 band then vented; inertia phase "
-        "with engine retard and on-coming torque together; coefficients from the solver for "
-        "each shift's locked sets), the realizable engine, the shift map of params.ShiftMap "
-        "(ours but the 70-deg points), the converter locked before the first shift; "
-        "monolithic, sampled at 1 ms.  Flare: the turbine's most above its synchronous speed "
-        "of the gear being left (limit {flare:.0f} rpm); tie-up: the off-going element's most "
-        "torque against its reaction's sign at the command while it holds (limit {tie:.0f} "
-        "N.m).  Energy: the on-coming element's, command to lock; jerk: to 0.5 s after the "
-        "lock; T_S peak-to-peak: 0.5 s after the lock.  After the tip-out the closed loop "
-        "starts the 1-2 shift once the surge the tip-out excites has settled (converter locked, "
-        "|dT_S/dt| below shift_map.settle_rate for settle_time: about 2 s at 20 deg, where spark "
-        "retard has 27 N.m of authority); the open loop shifts at once.\n{tables}"),
-    "upshift_table": (
-        "\n### {name}\n\n"
-        "| shift | command open / closed (s) | time open / closed (s) | energy open / closed (kJ) | peak jerk open / closed "
-        "(m/s^3) | T_S ptp after open / closed (N.m) | flare open / closed (rpm) | tie-up open "
-        "/ closed (N.m) |\n|---|---|---|---|---|---|---|---|\n{rows}"),
-    "upshift_row": (
-        "| {shift} | {o_command_s:.3f} / {c_command_s:.3f} | {o_shift_time_s:.3f} / "
-        "{c_shift_time_s:.3f} | {o_oncoming_energy_kJ:.2f} / "
-        "{c_oncoming_energy_kJ:.2f} | {o_peak_jerk_m_s3:.1f} / {c_peak_jerk_m_s3:.1f} | "
-        "{o_T_S_peak_to_peak_after_Nm:.0f} / {c_T_S_peak_to_peak_after_Nm:.1f} | "
-        "{o_flare_rpm:.1f} / {c_flare_rpm:.1f} | {o_tie_up_Nm:.1f} / {c_tie_up_Nm:.1f} |\n"),
-    "realizable_throttle": (
-        "\n### {throttle:.0f} deg\n\n"
-        "Start t0 = {t0:.3f} s: w_T = {w_T:.1f} rad/s, T_S = {T_S:.1f} N.m (the open loop's "
-        "pump at {w_P:.1f} rad/s, its converter slipping).\n\n{table}"),
-    "studies": ("\n## Studies (small versions of `studies/*.toml`, `hm440 reproduce --studies`)\n\n"
-                "{items}"),
-    "study": "### `{name}` ({cases} cases, {failed} failed; `studies/{name}/`)\n\n{table}\n",
-}
-
-
 def studies_section(out: pathlib.Path, workers: int | None = None) -> str:
     """Run the shipped studies' small versions into out/studies/ (hm440.sweep)
     and tabulate their envelopes."""
@@ -351,146 +252,41 @@ def closed_loop_section(mcl: dict, mkc: dict, comparison: str) -> str:
         comparison=comparison)
 
 
-def realizable_section(fig_dir) -> tuple[str, dict, list]:
-    """Issue 16's table and figures: the 1-2 shift at 70 and 30 deg from the
-    open loop's own state, open loop against the thesis's closed loop (ideal
-    engine actuator) and the engine-limited ones (realizable engine, without
-    and with the shaft-torque observer)."""
-    from . import realizable
-    from .plots import realizable_figures
-
-    parts, metrics_, figs = [], {}, []
-    for th in realizable.THROTTLES:
-        res = realizable.runs(th)
-        text, rows = realizable.table(res)
-        st = res["start"]
-        parts.append(TEMPLATES["realizable_throttle"].format(
-            throttle=th, t0=st["t0"], w_T=st["w"][1], T_S=st["T_S"], w_P=st["w_P_open"],
-            table=text))
-        metrics_[f"{th:.0f}deg"] = rows
-        figs += realizable_figures(res, th, fig_dir)
-    return TEMPLATES["realizable"].format(items="".join(parts)), metrics_, figs
-
-
-def upshifts_section(fig_dir, open_run: Run) -> tuple[str, dict, list]:
-    """Issue 17's tables and figures: every upshift closed loop (engine-
-    limited, realizable engine, shift map) against the open loop, on the
-    chapter-3 drive and on a tip-out (70 deg, back to 20 deg at 5 s; the
-    open loop shifting by the same map)."""
-    from dataclasses import replace
-
-    from .analysis import FLARE_LIMIT_RPM, TIE_UP_LIMIT_NM, upshift_quality
-    from .params import with_values
-    from .plots import upshift_figures
-    from .reference import closed_loop_upshifts
-    from .scenarios import SAMPLED_GAINS
-
-    base = with_values(replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop, **SAMPLED_GAINS)),
-                       {"engine.actuator": "realizable"})
-    tip = {"open_loop.t_tip_out": 5.0, "open_loop.throttle_tip_out": 20.0}
-    c, r, _ = closed_loop_upshifts(base)
-    closed = Run(c, r)
-    oc, orow, _ = open_loop(with_values(DEFAULT, {**tip, "shift_map.in_open_loop": True}),
-                            stop_time=16.0)
-    tip_open = Run(oc, orow)
-    c, r, _ = closed_loop_upshifts(with_values(base, tip), stop_time=16.0)
-    tip_closed = Run(c, r)
-    parts, metrics_ = [], {}
-    for name, o, cl in (("chapter-3 drive (70 deg)", open_run, closed),
-                        ("tip-out: 70 deg, 20 deg from 5 s", tip_open, tip_closed)):
-        qo, qc = upshift_quality(o), upshift_quality(cl)
-        rows = []
-        for a, b in zip(qo, qc):
-            rows.append(TEMPLATES["upshift_row"].format(
-                shift=a["shift"], **{f"o_{k}": v for k, v in a.items() if k != "shift"},
-                **{f"c_{k}": v for k, v in b.items() if k != "shift"}))
-        parts.append(TEMPLATES["upshift_table"].format(name=name, rows="".join(rows)))
-        metrics_[name] = {"open_loop": qo, "closed_loop": qc}
-    figs = upshift_figures(open_run, closed, fig_dir, "drive")
-    figs += upshift_figures(tip_open, tip_closed, fig_dir, "tip_out")
-    text = TEMPLATES["upshifts"].format(flare=FLARE_LIMIT_RPM, tie=TIE_UP_LIMIT_NM,
-                                        tables="".join(parts))
-    return text, metrics_, figs
-
-
 def reproduce(out: pathlib.Path, short: bool = False, studies: bool = False) -> int:
     """The whole reproduction into ``out``: FMUs and SSPs, the reference and
     co-simulated runs of chapters 3 and 4 (and the other masters), the CSVs,
     metrics.json, the figures and report.md; with ``studies`` the shipped
     studies' small versions too (a dask LocalCluster)."""
-    from .cosim import masters, ssp
-    from .cosim.master import simulate
-    from .fmu.build import ROOT, build_all
-    from .plots import closed_loop_figures
-    from .reference import closed_loop
-
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.time()
     steps = 8 if studies else 7
-    stop = 8.0 if short else None
 
     def step(i, msg):
         print(f"[{i}/{steps}] {msg} ({time.time() - t_start:.0f} s)", flush=True)
 
-    step(1, "building and validating the FMUs and the SSP")
-    fmus = build_all(out / "fmus", progress=lambda m: print("   " + m, flush=True))
-    fmu_text = fmu_section(fmus)
-    pkg, pkg_closed = ssp.package_all(out, ROOT / "ssp", out / "fmus")[:2]
-    step(2, "physics core tables")
-    core = core_markdown(DEFAULT)
-    step(3, "open-loop reference run (chapter 3)" + (", to 8 s" if short else ""))
-    cols, rows, log = open_loop(DEFAULT, stop_time=stop)
-    write_csv(out / "open_loop_reference.csv", cols, rows)
-    run = Run(cols, rows)
-    m = metrics(run)
-    step(4, "open-loop co-simulation (our master; then libcosim, Ecos and 2 ms on both SSPs)")
-    cc, cr = simulate(pkg, stop_time=run.t[-1],
-                      progress=lambda t, n, k: print(f"      t = {t:5.1f} s", flush=True)
-                      if k % 5000 == 0 else None)
-    write_csv(out / "open_loop_cosim.csv", cc, cr)
-    cs = Run(cc, cr)
-    mcs = metrics(cs)
-    chosen = masters.MASTERS if not short else [x for x in masters.MASTERS
-                                                if x[0] == "ours, Jacobi"]
-    any_master = masters.compare(pkg, pkg_closed, run, m, chosen,
-                                 progress=lambda name: print(f"      {name}", flush=True))
-    cosim_text, rms = cosim_section(run, m, cs, mcs, any_master)
-    step(5, "closed-loop 1-2 shift (chapter 4): reference and co-simulation")
-    clc, clr, clst = closed_loop(DEFAULT)
-    write_csv(out / "closed_loop_reference.csv", clc, clr)
-    cl = Run(clc, clr)
-    mcl = closed_loop_metrics(cl, clst)
-    kc, kr = simulate(pkg_closed)
-    write_csv(out / "closed_loop_cosim.csv", kc, kr)
-    kcs = Run(kc, kr)
-    mkc = closed_loop_metrics(kcs)
-    step(6, "the 1-2 shift this engine can make (issue 16), from the open loop's own state; "
-            "figures")
-    real_text, real_m, real_figs = realizable_section(out / "figures")
-    up_text, up_m, up_figs = ("", {}, []) if short else upshifts_section(out / "figures", run)
-    figs = open_loop_figures(run, m["shifts"], out / "figures")
-    figs += (closed_loop_figures(cl, run, m["shifts"][0], out / "figures", kcs) + real_figs
-             + up_figs)
+    r = _runs(out, short, step)
     step(7, "report")
-    m["closed_loop"] = mcl
-    m["closed_loop_cosim"] = mkc
-    m["open_loop_cosim"] = {"shifts": mcs["shifts"], "resonance": mcs["resonance"],
-                            "rms_shaft_torque_difference_Nm": rms}
-    m["masters"] = any_master
-    m["realizable_12"] = real_m
-    m["upshifts"] = up_m
+    m = r["m"]
+    m["closed_loop"] = r["mcl"]
+    m["closed_loop_cosim"] = r["mkc"]
+    m["open_loop_cosim"] = {"shifts": r["mcs"]["shifts"], "resonance": r["mcs"]["resonance"],
+                            "rms_shaft_torque_difference_Nm": r["rms"]}
+    m["masters"] = r["any_master"]
+    m["realizable_12"] = r["real_m"]
+    m["upshifts"] = r["up_m"]
     (out / "metrics.json").write_text(json.dumps(m, indent=2))
     study_text = ""
     if studies:
         step(8, "studies (small versions of studies/*.toml on a dask LocalCluster)")
         study_text = studies_section(out)
+    run, figs = r["run"], r["figs"]
     text = (TEMPLATES["header"].format(version=__version__, seconds=time.time() - t_start,
                                        shortened=" (shortened scenario)" if short else "")
-            + fmu_text + TEMPLATES["core"].format(table=core)
-            + open_loop_section(run, len(rows), m, cosim_text)
-            + closed_loop_section(mcl, mkc, comparison_table(run, m["shifts"][0], cl, mcl,
-                                                             kcs, mkc))
-            + real_text + up_text
+            + r["fmu_text"] + TEMPLATES["core"].format(table=r["core"])
+            + open_loop_section(run, r["n_rows"], m, r["cosim_text"])
+            + closed_loop_section(r["mcl"], r["mkc"], comparison_table(
+                run, m["shifts"][0], r["cl"], r["mcl"], r["kcs"], r["mkc"]))
+            + r["real_text"] + r["up_text"]
             + study_text
             + TEMPLATES["figures"].format(items="\n".join(f"* [{f.name}](figures/{f.name})"
                                                           for f in figs)))
@@ -499,3 +295,58 @@ def reproduce(out: pathlib.Path, short: bool = False, studies: bool = False) -> 
     print(f"wrote {out / 'report.md'}, {out / 'metrics.json'}, {len(figs)} figures "
           f"in {time.time() - t_start:.0f} s")
     return 0
+
+
+def _runs(out: pathlib.Path, short: bool, step) -> dict:
+    """Steps 1-6 of :func:`reproduce`: the FMUs and SSPs built, every run
+    made (CSVs written), the metrics and the figures."""
+    from .cosim import masters, ssp
+    from .cosim.master import simulate
+    from .fmu.build import ROOT, build_all
+    from .plots import closed_loop_figures
+    from .reference import closed_loop
+
+    r = {}
+    stop = 8.0 if short else None
+    step(1, "building and validating the FMUs and the SSP")
+    fmus = build_all(out / "fmus", progress=lambda m: print("   " + m, flush=True))
+    r["fmu_text"] = fmu_section(fmus)
+    pkg, pkg_closed = ssp.package_all(out, ROOT / "ssp", out / "fmus")[:2]
+    step(2, "physics core tables")
+    r["core"] = core_markdown(DEFAULT)
+    step(3, "open-loop reference run (chapter 3)" + (", to 8 s" if short else ""))
+    cols, rows, log = open_loop(DEFAULT, stop_time=stop)
+    write_csv(out / "open_loop_reference.csv", cols, rows)
+    r["run"] = run = Run(cols, rows)
+    r["n_rows"] = len(rows)
+    r["m"] = m = metrics(run)
+    step(4, "open-loop co-simulation (our master; then libcosim, Ecos and 2 ms on both SSPs)")
+    cc, cr = simulate(pkg, stop_time=run.t[-1],
+                      progress=lambda t, n, k: print(f"      t = {t:5.1f} s", flush=True)
+                      if k % 5000 == 0 else None)
+    write_csv(out / "open_loop_cosim.csv", cc, cr)
+    cs = Run(cc, cr)
+    r["mcs"] = mcs = metrics(cs)
+    chosen = masters.MASTERS if not short else [x for x in masters.MASTERS
+                                                if x[0] == "ours, Jacobi"]
+    r["any_master"] = masters.compare(pkg, pkg_closed, run, m, chosen,
+                                      progress=lambda name: print(f"      {name}", flush=True))
+    r["cosim_text"], r["rms"] = cosim_section(run, m, cs, mcs, r["any_master"])
+    step(5, "closed-loop 1-2 shift (chapter 4): reference and co-simulation")
+    clc, clr, clst = closed_loop(DEFAULT)
+    write_csv(out / "closed_loop_reference.csv", clc, clr)
+    r["cl"] = cl = Run(clc, clr)
+    r["mcl"] = closed_loop_metrics(cl, clst)
+    kc, kr = simulate(pkg_closed)
+    write_csv(out / "closed_loop_cosim.csv", kc, kr)
+    r["kcs"] = kcs = Run(kc, kr)
+    r["mkc"] = closed_loop_metrics(kcs)
+    step(6, "the 1-2 shift this engine can make, from the open loop's own state; figures")
+    r["real_text"], r["real_m"], real_figs = realizable_section(out / "figures")
+    r["up_text"], r["up_m"], up_figs = (("", {}, []) if short
+                                        else upshifts_section(out / "figures", run))
+    figs = open_loop_figures(run, m["shifts"], out / "figures")
+    figs += (closed_loop_figures(cl, run, m["shifts"][0], out / "figures", kcs) + real_figs
+             + up_figs)
+    r["figs"] = figs
+    return r

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 from ..params import HM440
 from ..physics import planetary as pl
-from ..physics.gearbox import GEARS, SLIP_ROWS, GearboxSolver
+from ..physics.gearbox import GEARS, SLIP_ROWS, UPSHIFTS, GearboxSolver
 
 FIRST_LOCKED = frozenset({"C1", "B12", "LU"})
 INERTIA_PHASE_LOCKED = frozenset({"B12", "LU"})
@@ -69,3 +69,69 @@ def shift_model_12(params: HM440, solver: GearboxSolver | None = None) -> ShiftM
     return ShiftModel12(
         G_1=solver.gear_ratio(GEARS[1]), G_2=solver.gear_ratio(GEARS[2]),
         a_E=e1, a_C2=-c1, a_S=-s1, b_E=e2, c_C2=c2, c_S=-s2, d_E=e3, d_S=-s3)
+
+
+def _coefficients(solver, locked, row, on, sign):
+    """(d/dT_eng, d/dT_on, d/d(R_D T_S)) of the acceleration functional
+    row . dw/dt with ``locked`` locked and ``on`` slipping with friction torque
+    sign * T_on (T_on >= 0, against its slip)."""
+    S, _, _ = solver.response(locked)
+
+    def col(j):
+        return sum(row[i] * S[i][j] for i in range(6))
+
+    d = SLIP_ROWS[on]
+    return col(pl.P), -sign * sum(col(j) * d[j] for j in range(6)), -col(pl.CR)
+
+
+def _unit(i):
+    r = [0.0] * 6
+    r[i] = 1.0
+    return tuple(r)
+
+
+@dataclass(frozen=True)
+class UpshiftModel:
+    """The controller's model of one upshift, from the gearbox solver:
+    each triple (e, o, s) gives a rate as e T_eng + o T_on + s R_D T_S."""
+
+    shift: int  #: g of g -> g+1
+    on: str
+    off: str
+    sign: float  #: the on-coming slip's sign in gear g (its torque opposes it)
+    G_from: float  #: w_T / w_CR in gear g
+    G_to: float  #: in gear g+1
+    #: w_T = G_to w_CR + kappa slip_on in the inertia phase (2 degrees of freedom)
+    kappa: float
+    tp_CR: tuple  #: dw_CR/dt, torque phase (gear g locked, on slipping)
+    tp_slip: tuple  #: d slip_on/dt, torque phase
+    ip_CR: tuple  #: dw_CR/dt, inertia phase (off released)
+    ip_slip: tuple  #: d slip_on/dt, inertia phase
+    next_CR: tuple  #: dw_CR/dt in gear g+1 (o unused)
+    tp_locked: frozenset
+    ip_locked: frozenset
+
+
+def upshift_model(params: HM440, shift: int, solver: GearboxSolver | None = None) -> UpshiftModel:
+    """The coefficients of shift ``shift`` -> ``shift`` + 1, converter locked."""
+    solver = solver or GearboxSolver(params)
+    on, off = UPSHIFTS[shift]
+    tp = frozenset(GEARS[shift] | {"LU"}) if off in GEARS[shift] else None
+    if tp is None:  # 3rd gear's C13 constraint is held by C3 (GEARS lists it)
+        raise ValueError(f"{off} is not locked in gear {shift}")
+    ip = frozenset(tp - {off})
+    nxt = frozenset(GEARS[shift + 1] | {"LU"})
+    w = solver.kinematic_speeds(GEARS[shift], 1.0)
+    slip_g = sum(a * b for a, b in zip(SLIP_ROWS[on], w))  # slip_on / w_T in gear g
+    sign = 1.0 if slip_g > 0 else -1.0
+    G_from, G_to = solver.gear_ratio(GEARS[shift]), solver.gear_ratio(GEARS[shift + 1])
+    CR, slip = _unit(pl.CR), SLIP_ROWS[on]
+    return UpshiftModel(
+        shift=shift, on=on, off=off, sign=sign, G_from=G_from, G_to=G_to,
+        kappa=(G_from - G_to) / (slip_g * G_from),
+        tp_CR=_coefficients(solver, tp, CR, on, sign),
+        tp_slip=_coefficients(solver, tp, slip, on, sign),
+        ip_CR=_coefficients(solver, ip, CR, on, sign),
+        ip_slip=_coefficients(solver, ip, slip, on, sign),
+        next_CR=_coefficients(solver, nxt, CR, on, sign),
+        tp_locked=tp, ip_locked=ip)

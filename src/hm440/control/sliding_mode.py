@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict
 
 from ..params import HM440
 from ..physics import friction as fr
@@ -39,11 +39,14 @@ from ..physics.checks import finite
 from ..physics.driveline import DrivelinePhysics
 from ..physics.elements import ELEMENTS
 from ..physics.gearbox import GearboxSolver
+from .delay_compensation import DelayCompensation
 from .observer import ShaftTorqueObserver, SpeedPickup
 from .plant_model import FIRST_LOCKED, shift_model_12
 from .schedule import INERTIA_PHASE, NONE, TORQUE_PHASE, SampledController
 from .trajectory import PhaseError, SlidingModeLaws, limited_T_SD, sat, solve_phase
-from .upshift import UpshiftController, UpshiftState
+from .engine_limited_12 import EngineLimited12
+from .sliding_mode_state import SlidingModeState
+from .upshift import UpshiftController
 
 
 #: the shaft-torque loop counts as lost when |eps1| exceeds this fraction of
@@ -57,95 +60,8 @@ LOST_FRACTION = 0.2
 LOST_SAMPLES = 3
 
 
-@dataclass
-class SlidingModeState:
-    """The 1-2 controller's state (what an FMU state saves), typed: the phase
-    and its instants, the trajectory parameters fixed at t0 and t1, the
-    commands in effect, the friction estimate, the loop-delay estimate, the
-    event log and the last decision's warnings."""
-
-    phase: int = NONE  #: NONE, TORQUE_PHASE, INERTIA_PHASE
-    done: bool = False  #: the shift is over (engine torque held)
-    t0: float | None = None  #: s, the shift command
-    T_S0: float = 0.0  #: N.m, T_S at t0 (eq. 4.2.1)
-    dT_S0: float = 0.0  #: N.m/s, dT_S/dt at t0
-    t1: float | None = None  #: s, the torque phase's end
-    T_S1: float = 0.0  #: N.m, T_S at t1 (eq. 4.2.5)
-    dT_S1: float = 0.0
-    dd1: float = 0.0  #: N.m/s^2, d2T_SD/dt2 at t1
-    T: float = 0.0  #: s, eq. 4.2.5 as corrected
-    phi: float = 0.0  #: rad, eq. 4.2.4
-    delta: float = 0.0  #: s, eq. 4.2.4
-    A: float = 0.0  #: rad/s, eq. 4.2.4's amplitude
-    t_f: float | None = None  #: s, the shift end
-    state_t1: dict | None = None  #: the measurements at t1 (Table 4.2.2)
-    int_e2: float = 0.0  #: the integral of eps2 (eq. 4.1.2.7)
-    e2_last: float = 0.0
-    t_last: float | None = None  #: s, the last decision
-    h: float | None = None  #: s, the sample interval seen
-    T_eng: float = 0.0  #: N.m, the engine torque commanded
-    T_C2: float = 0.0  #: N.m, the C2 torque commanded
-    T_hold: float = 0.0  #: N.m, the engine torque held after the shift
-    mu_ratio: float = 1.0  #: the on-line friction estimate mu_plant / mu_model
-    hist_p: list = field(default_factory=list)  #: Pa, the last 8 p_C2 commands
-    hist: list = field(default_factory=list)  #: the last 12 engine torque commands
-    hist_C2: list = field(default_factory=list)  #: and the C2 torques they came with
-    #: the engine path's delay score for 0-5 samples (_estimate_delay)
-    delay_score: list = field(default_factory=lambda: [0.0] * 6)
-    d_T: int = 0  #: the engine path's delay, samples
-    #: N.m, the engine torque at the shift command (held if the loop is lost)
-    T_E0: float = math.nan
-    n_lost: int = 0  #: consecutive decisions with |eps1| beyond LOST_FRACTION of T_S
-    #: the loop was lost and the shift completed open loop (see LOST_FRACTION)
-    fallback: bool = False
-    #: the engine-limited trajectory (closed_loop.trajectory): the torque
-    #: phase's quintic T_SD in (t - t0) and its duration, s; the handover's
-    #: C2 torque and T_S, N.m; the inertia phase's quintic in (t - t1), its
-    #: duration D, s; the engine torque expected after the shift and T_S's
-    #: end value and slope
-    plan_tp: list = field(default_factory=list)
-    D_tp: float = 0.0
-    T_C2_h: float = 0.0
-    T_S_h: float = 0.0
-    plan: list = field(default_factory=list)
-    D: float = 0.0
-    dw_t1: float = 0.0  #: rad/s, the slip w_T - G_2 w_CR at t1
-    T_E_after: float = 0.0
-    T_S_end: float = 0.0
-    dT_S_end: float = 0.0
-    n_clipped: int = 0  #: decisions whose engine torque the limits cut
-    #: the shaft-torque observer's estimate [w_CR, T_S, w_V] and its pickups'
-    #: states (closed_loop.observer; None without it)
-    obs_x: list | None = None
-    pickups: dict | None = None
-    log: list = field(default_factory=list)  #: (t, event)
-    warn: list = field(default_factory=list)  #: the last decision's warnings
-    note: list = field(default_factory=list)  #: the last decision's information
-
-    def update(self, **kw):
-        """Set fields by name (an unknown name is an error, not a new key)."""
-        for k, v in kw.items():
-            if k not in self.__dataclass_fields__:
-                raise AttributeError(f"SlidingModeState has no field {k!r}")
-            setattr(self, k, v)
-
-    @property
-    def x1(self) -> float:
-        """The slip to remove at t1 (:func:`limited_T_SD`'s name for dw_t1)."""
-        return self.dw_t1
-
-    def copy(self) -> "SlidingModeState":
-        return replace(self, hist=list(self.hist), hist_C2=list(self.hist_C2),
-                       plan=list(self.plan), plan_tp=list(self.plan_tp),
-                       obs_x=None if self.obs_x is None else list(self.obs_x),
-                       pickups=None if self.pickups is None else copy.deepcopy(self.pickups),
-                       hist_p=list(self.hist_p),
-                       delay_score=list(self.delay_score),
-                       log=list(self.log), warn=list(self.warn), note=list(self.note),
-                       state_t1=None if self.state_t1 is None else dict(self.state_t1))
-
-
-class ClosedLoop12Controller(SlidingModeLaws, SampledController):
+class ClosedLoop12Controller(DelayCompensation, EngineLimited12, SlidingModeLaws,
+                             SampledController):
     """The chapter-4 controller, sampled: :meth:`step` takes the measurements
     at t and returns the commands held over the next step."""
 
@@ -220,41 +136,6 @@ class ClosedLoop12Controller(SlidingModeLaws, SampledController):
         T_eng = (md.a_C2 * T_C2 + md.a_S * self.R_D * m["T_S"] + md.G_1 / self.R_D * v) / md.a_E
         return T_eng, T_C2, T_SD, e1
 
-    def _first_gear_limited(self, t, m):
-        """Engine-limited torque phase (ours, after thesis 4.4): the engine
-        cannot raise its torque, so it gives its air-path torque (torque_max)
-        and C2 is the actuator of the T_S loop: eq. 4.1.1.14 solved for T_C2,
-        T_C2 = (a_E T_eng - a_S R_D T_S - (G_1/R_D) v) / a_C2, at least 0."""
-        md = self.model
-        T_eng = m["T_max"]
-        v, T_SD, e1 = self._torque_loop(t, m)
-        T_C2 = (md.a_E * T_eng - md.a_S * self.R_D * m["T_S"] - md.G_1 / self.R_D * v) / md.a_C2
-        return T_eng, max(T_C2, 0.0), T_SD, e1
-
-    def _plan_torque_phase(self, t, m):
-        """The engine-limited torque phase planned at t0 by the upshift
-        planner for shift 1 (:meth:`UpshiftController._plan_torque_phase`:
-        the handover where C1's reaction reaches zero, a quintic to just
-        beyond it)."""
-        p = self.planner
-        p.s = UpshiftState(t0=t)
-        p._plan_torque_phase(dict(m, throttle=self.throttle))
-        self.s.update(plan_tp=p.s.plan_tp, D_tp=p.s.D_tp, T_C2_h=p.s.T_on_h, T_S_h=p.s.T_S_h)
-
-    def _plan_inertia(self, t, m, dw_t1, ddw_t1):
-        """The engine-limited inertia phase planned at t1 by the upshift
-        planner for shift 1 (:meth:`UpshiftController._plan_inertia`).
-        Returns (D, phi, Delta, A)."""
-        s, p = self.s, self.planner
-        p.s = UpshiftState(t0=s.t0, plan_tp=list(s.plan_tp), D_tp=s.D_tp)
-        p._plan_inertia(t, dict(m, throttle=self.throttle), dw_t1, ddw_t1)
-        q = p.s
-        for msg in q.warn:
-            self._warn(t, msg.split(": ", 1)[1])
-        s.update(plan=q.plan, D=q.D, dw_t1=q.x1, T_S1=q.T_S1, T_S_end=q.T_S_end,
-                 dT_S_end=q.dT_S_end, T_E_after=q.T_E_after)
-        return q.D, q.phi, q.delta, q.A
-
     def _rt_C1(self, T_eng, T_C2, T_S):
         """C1's reaction in 1st gear (converter locked) for these torques."""
         Q = self.solver.generalized_forces(T_eng, 0.0, 0.0, T_S, {"C2": T_C2})
@@ -307,133 +188,6 @@ class ClosedLoop12Controller(SlidingModeLaws, SampledController):
             return dw_T, dw_T / md.G_1
         dw_T = md.b_E * (T_eng - T_C2)  # eq. 4.1.2.1
         return dw_T, md.c_C2 * T_C2 - md.c_S * self.R_D * m["T_S"]  # eq. 4.1.2.2
-
-    def _advance(self, m: dict, dt: float, T_eng: float, T_C2: float) -> dict:
-        """The measurements ``m`` carried forward by dt with the model and the
-        torques (T_eng, T_C2) acting over it (second order in dt)."""
-        dw_T, dw_CR = self._rates(m, T_eng, T_C2)
-        ddT_S = self.k * (self.R_D * dw_CR - m["dw_V"])  # d/dt of eq. 2.3.3
-        p = dict(m)
-        p["T_S"] = m["T_S"] + dt * (m["dT_S"] + 0.5 * dt * ddT_S)
-        p["dT_S"] = m["dT_S"] + dt * ddT_S
-        p["w_T"] = m["w_T"] + dt * dw_T
-        p["w_CR"] = m["w_CR"] + dt * dw_CR
-        p["slip_C2"] = m["slip_C2"] + dt * (dw_T - self.model.G_2 * dw_CR)  # = dw_t, B12 locked
-        p["w_V"] = m["w_V"] + dt * m["dw_V"]
-        return p
-
-    def _T_C2_at(self, t):
-        """The C2 torque acting at t: the torque phase's ramp, else the last command."""
-        s = self.s
-        if s.phase == TORQUE_PHASE:
-            return self.cl.T_C2_rate * max(t - s.t0, 0.0)
-        return s.T_C2
-
-    def _C2_command(self, offset: int, t: float) -> float:
-        """The C2 torque commanded ``offset`` decisions ago (1: the last), in
-        effect from then for a sample; before the history, :meth:`_T_C2_at`."""
-        hist = self.s.hist_C2
-        if offset > len(hist):
-            return self._T_C2_at(t)
-        return hist[-offset]
-
-    def _command(self, offset: int) -> float:
-        """The engine torque commanded ``offset`` decisions ago (1: the last)."""
-        hist = self.s.hist
-        if not hist:
-            return self.s.T_eng
-        return hist[-min(offset, len(hist))]
-
-    def _predict(self, m: dict, t: float, age: float, lead: int = 0) -> dict:
-        """The measurements ``m``, taken ``age`` seconds before t, carried
-        forward to t + lead samples with the model and the engine torque
-        that acted in each interval: the command of ``d_T`` decisions before
-        it, d_T the engine path's delay that :meth:`_estimate_delay` finds.
-        A measurement a communication step old (a Jacobi master) or an engine
-        torque arriving a step late (a Jacobi master passes it through the
-        Engine FMU) fed to the 380 rad/s shaft-torque loop as if current costs
-        the loop its phase margin (unstable at 2 ms)."""
-        s = self.s
-        if s.phase not in (TORQUE_PHASE, INERTIA_PHASE):
-            return m
-        h = s.h or self.cl.sample_time
-        n_m = int(round(age / h)) if h > 0.0 else 0
-        d = s.d_T
-        t_m = t - age
-        rest = age - n_m * h  # a measurement age that is not whole samples
-        if rest > 0.0:
-            m = self._advance(m, rest, self._command(n_m + d + 1),
-                              self._C2_command(n_m + 1, t_m))
-            t_m += rest
-        for i in range(n_m):  # the past: measured instant to now, the commands then
-            m = self._advance(m, h, self._command(n_m - i + d),
-                              self._C2_command(n_m - i, t_m + i * h))
-        for i in range(lead):  # the future: commands already on their way
-            m = self._advance(m, h, self._command(d - i), self._T_C2_at(t + i * h))
-        return m
-
-    def _observe(self, t: float, m: dict) -> tuple[float, float]:
-        """T_S and dT_S/dt from the shaft-torque observer on the speed pickups
-        (closed_loop.observer): the pickups measure w_CR and w_V at t; the
-        estimate is carried over the last sample with the model and the
-        commands in effect, then corrected.  At the first decision the
-        estimate starts from the plant (the observer has run through the
-        steady drive before the shift)."""
-        s, ob = self.s, self.observer
-        if s.pickups is None:
-            s.pickups = {"w_CR": self.pickup.new_state(), "w_V": self.pickup_V.new_state()}
-        y_CR = self.pickup.update(s.pickups["w_CR"], t, m["w_CR"])
-        y_V = self.pickup_V.update(s.pickups["w_V"], t, m["w_V"])
-        if s.obs_x is None or s.t_last is None:
-            s.obs_x = [m["w_CR"], m["T_S"], m["w_V"]]
-            return m["T_S"], m["dT_S"]
-        h = t - s.t_last
-        phase = INERTIA_PHASE if s.phase == INERTIA_PHASE else TORQUE_PHASE
-        # the same T_S correction per rad/s of carrier speed error in both
-        # phases (p^2/g fixed): the torque phase's weak coupling (the whole
-        # 1st-gear drivetrain on the carrier) gets the slower pole
-        g = self.g[phase]
-        ob.set_gains(g, self.cl.observer_pole * math.sqrt(g / self.g[INERTIA_PHASE]))
-        x = s.obs_x
-        dw_CR = self._rates({"T_S": x[1]}, self._command(1 + s.d_T), s.T_C2)[1]
-        T_L = self.road.load_magnitude(x[2])
-        # a pickup's speed is the mean over its last tooth period: carried to t
-        # with the estimate's accelerations
-        y_CR += dw_CR * self.pickup.age(s.pickups["w_CR"], t)
-        y_V += (x[1] - T_L) / self.road.I_V * self.pickup_V.age(s.pickups["w_V"], t)
-        s.obs_x = ob.step(x, h, dw_CR, T_L, y_CR, y_V)
-        return s.obs_x[1], ob.rate(s.obs_x)
-
-    def _estimate_delay(self, t: float, meas: dict, age: float):
-        """d_T, the engine path's delay in samples: the offset in the command
-        history that the engine torque the transmission applied (measured
-        T_E) matches best, scored with forgetting while the commands vary."""
-        s = self.s
-        h = s.h or self.cl.sample_time
-        T_E = meas.get("T_E")
-        hist = s.hist
-        if T_E is None or h <= 0.0 or len(hist) < 5:
-            return
-        n_m = int(round(age / h))
-        if max(hist[-5:]) - min(hist[-5:]) < 1.0:
-            return  # constant commands: any delay fits
-        sc = s.delay_score
-        scored = [d for d in range(len(sc)) if n_m + 1 + d <= len(hist)]  # offsets held
-        for d in scored:
-            sc[d] = 0.8 * sc[d] + 0.2 * abs(float(T_E) - hist[-(n_m + 1 + d)])
-        best = min(scored, key=lambda d: (sc[d], d))
-        # an engine torque that is a delayed copy of the commands (matched to
-        # 1e-6 of them: a transport delay, a master's one-step lag) sets the
-        # delay, up to 5 samples; one that follows them through a lag is
-        # approximated by at most 2 samples (predicting a 5 ms lag as a 5-sample
-        # delay costs |eps1| 62 % of T_S; as 2 samples, 0.012 %)
-        if sc[best] > 1e-6 * max(abs(x) for x in hist[-5:]):
-            best = min((d for d in scored if d <= 2), key=lambda d: (sc[d], d))
-        if best != s.d_T and sc[best] < 0.5 * sc[s.d_T]:
-            if best:  # (a master's lag or a transport delay: handled as designed)
-                self.s.note.append(f"t = {t:.4f} s: the engine torque arrives {best} "
-                                   "sample(s) after its command: predicting over that delay")
-            s.d_T = best
 
     def _start_inertia_phase(self, t, m):
         """t1: the C1 sprag lets go; the inertia-phase trajectory (4.1.2.13-19,
@@ -494,9 +248,8 @@ class ClosedLoop12Controller(SlidingModeLaws, SampledController):
         m_now = self._predict(m, t, age) if (age > 0.0 or s.d_T) else m
         m_lead = self._predict(m, t, age, s.d_T) if s.d_T else m_now
         m = m_now
-        if s.t_last is not None:
-            if s.phase == INERTIA_PHASE:
-                s.int_e2 += s.e2_last * (t - s.t_last)
+        if s.t_last is not None and s.phase == INERTIA_PHASE:
+            s.int_e2 += s.e2_last * (t - s.t_last)
         self._update_friction_estimate(meas, float(meas["slip_C2"]), age)
         if s.phase == NONE and not s.done:
             s.update(phase=TORQUE_PHASE, t0=t, T_S0=m["T_S"], dT_S0=m["dT_S"],
@@ -504,8 +257,22 @@ class ClosedLoop12Controller(SlidingModeLaws, SampledController):
             if self.engine_limited:
                 self._plan_torque_phase(t, m)
             s.log.append((t, "command"))
-        dw_tD = e2 = 0.0
-        T_C2 = None
+        T_eng, T_C2, T_SD, e1, dw_tD, e2 = self._phase_law(t, m, m_lead, meas)
+        if s.phase in (TORQUE_PHASE, INERTIA_PHASE):
+            self._check_loop(t, e1, m["T_S"], age, T_eng)
+        if s.phase == NONE:  # after the shift: engine torque held, C2 at line pressure
+            # (engine-limited: the engine's air-path torque, its own again)
+            T_eng, T_C2 = (m["T_max"] if self.engine_limited else s.T_hold), None
+            T_SD, e1 = m["T_S"], 0.0
+        return self._commit_commands(t, m, T_eng, T_C2, e2, {
+            "T_SD": T_SD, "dw_tD": dw_tD, "eps1": e1, "eps2": e2})
+
+    def _phase_law(self, t, m, m_lead, meas):
+        """(T_eng, T_C2, T_SD, e1, dw_tD, e2) of the phase at t, moving to the
+        inertia phase at t1 and to the end at t_f (T_eng, T_C2 None after)."""
+        s = self.s
+        T_eng = T_C2 = T_SD = None
+        e1 = dw_tD = e2 = 0.0
         if s.phase == TORQUE_PHASE:
             T_eng, T_C2, T_SD, e1 = self._first_gear(t, m)
             if s.d_T and not self.engine_limited:  # the engine torque acts d_T samples from now
@@ -522,26 +289,32 @@ class ClosedLoop12Controller(SlidingModeLaws, SampledController):
                 T_eng, T_C2, T_SD, e1, dw_tD, e2 = self._inertia(t, m)
                 if self.engine_limited:
                     T_eng = self._cut_to_limits(t, T_eng, m)
-        if s.phase in (TORQUE_PHASE, INERTIA_PHASE):
-            s.n_lost = s.n_lost + 1 if abs(e1) > LOST_FRACTION * abs(m["T_S"]) else 0
-            if s.n_lost >= LOST_SAMPLES:
-                self._warn(t, f"the shaft-torque loop is lost (|eps1| = {abs(e1):.0f} N.m, "
-                              f"{100 * abs(e1) / abs(m['T_S']):.0f} % of T_S, {s.n_lost} "
-                              f"decisions in a row; measurements {1e3 * age:g} ms old, engine "
-                              f"torque {s.d_T} sample(s) late): measurements or commands are "
-                              "delayed beyond the controller's margin; the shift is completed "
-                              "open loop (C2 to line pressure, engine torque held at its value "
-                              "at the shift command)")
-                # held: the engine torque measured at the command, else the
-                # first commanded
-                held = s.T_E0 if math.isfinite(s.T_E0) else (s.hist[0] if s.hist else T_eng)
-                s.update(phase=NONE, done=True, t_f=t, fallback=True, T_hold=held)
-                s.log.append((t, "fallback"))
-                s.log.append((t, "end"))
-        if s.phase == NONE:  # after the shift: engine torque held, C2 at line pressure
-            # (engine-limited: the engine's air-path torque, its own again)
-            T_eng, T_C2 = (m["T_max"] if self.engine_limited else s.T_hold), None
-            T_SD, e1 = m["T_S"], 0.0
+        return T_eng, T_C2, T_SD, e1, dw_tD, e2
+
+    def _check_loop(self, t, e1, T_S, age, T_eng):
+        """The shift completed open loop (one warning) when |eps1| has stayed
+        beyond LOST_FRACTION of T_S for LOST_SAMPLES decisions."""
+        s = self.s
+        s.n_lost = s.n_lost + 1 if abs(e1) > LOST_FRACTION * abs(T_S) else 0
+        if s.n_lost < LOST_SAMPLES:
+            return
+        self._warn(t, f"the shaft-torque loop is lost (|eps1| = {abs(e1):.0f} N.m, "
+                      f"{100 * abs(e1) / abs(T_S):.0f} % of T_S, {s.n_lost} "
+                      f"decisions in a row; measurements {1e3 * age:g} ms old, engine "
+                      f"torque {s.d_T} sample(s) late): measurements or commands are "
+                      "delayed beyond the controller's margin; the shift is completed "
+                      "open loop (C2 to line pressure, engine torque held at its value "
+                      "at the shift command)")
+        # held: the engine torque measured at the command, else the first commanded
+        held = s.T_E0 if math.isfinite(s.T_E0) else (s.hist[0] if s.hist else T_eng)
+        s.update(phase=NONE, done=True, t_f=t, fallback=True, T_hold=held)
+        s.log.append((t, "fallback"))
+        s.log.append((t, "end"))
+
+    def _commit_commands(self, t, m, T_eng, T_C2, e2, signals) -> dict:
+        """The pressures for T_C2 (None: line pressure), the commands kept in
+        the histories, and the decision's outputs."""
+        s = self.s
         p = {n: 0.0 for n in ELEMENTS}
         p.update(C1=self.p_line, B12=self.p_line, LU=self.cl.p_LU)
         _, rate, acc = self.desired_dw_t(t) if s.phase == INERTIA_PHASE else (0, 0, 0)
@@ -561,24 +334,7 @@ class ClosedLoop12Controller(SlidingModeLaws, SampledController):
                 # engine-limited: the engine's own torque (its air path) but in
                 # the inertia phase, where the request retards it
                 "torque_request_active": not self.engine_limited or s.phase == INERTIA_PHASE,
-                "T_SD": T_SD, "dw_tD": dw_tD,
-                "eps1": e1, "eps2": e2}
-
-    @staticmethod
-    def _limits(meas: dict, m: dict):
-        """The engine's limits (its torque_min, torque_max outputs) into m;
-        the engine-limited trajectory cannot plan without them."""
-        hint = ("(connect the Engine FMU's torque_max and torque_min to the controller's "
-                "inputs)")
-        if "torque_max" not in meas or "torque_min" not in meas:
-            raise ValueError(f"the engine-limited trajectory needs the engine's torque limits "
-                             f"{hint}")
-        lo, hi = finite("torque_min", meas["torque_min"]), finite("torque_max", meas["torque_max"])
-        if not hi > lo:
-            raise ValueError(
-                f"the engine-limited trajectory needs the engine's torque limits with "
-                f"torque_max > torque_min {hint}, got torque_min {lo!r}, torque_max {hi!r}")
-        m["T_min"], m["T_max"] = lo, hi
+                **signals}
 
     def law(self, t: float, meas: dict):
         """(T_eng, p_C2) of the current phase for measurements ``meas`` at t,

@@ -1,4 +1,4 @@
-"""Engine-limited sliding-mode control of every upshift (issue 17; ours,
+"""Engine-limited sliding-mode control of every upshift (ours,
 the structure of thesis chapter 4 and the engine-limited trajectory of
 thesis 4.4 carried from the 1-2 shift to the 2-3 and 3-4 shifts).
 
@@ -27,93 +27,18 @@ mode, written for any shift.  Standard library only.
 """
 from __future__ import annotations
 
-import copy
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 
 from ..params import HM440
 from ..physics import friction as fr
-from ..physics import planetary as pl
-from ..physics.checks import finite
 from ..physics.driveline import DrivelinePhysics
-from ..physics.elements import ELEMENTS, SPRAG
+from ..physics.elements import SPRAG
 from ..physics.engine import EnginePhysics
-from ..physics.gearbox import APPLIED, GEARS, SLIP_ROWS, UPSHIFTS, GearboxSolver
-from .schedule import (
-    INERTIA_PHASE,
-    NONE,
-    TORQUE_PHASE,
-    OpenLoopController,
-    SampledController,
-    map_speed,
-)
+from ..physics.gearbox import GearboxSolver
+from .plant_model import UpshiftModel, upshift_model
+from .schedule import INERTIA_PHASE, NONE, TORQUE_PHASE
 from .trajectory import SlidingModeLaws, _progress, limited_T_SD, quintic, sat, solve_phase
-
-
-def _coefficients(solver, locked, row, on, sign):
-    """(d/dT_eng, d/dT_on, d/d(R_D T_S)) of the acceleration functional
-    row . dw/dt with ``locked`` locked and ``on`` slipping with friction torque
-    sign * T_on (T_on >= 0, against its slip)."""
-    S, _, _ = solver.response(locked)
-
-    def col(j):
-        return sum(row[i] * S[i][j] for i in range(6))
-
-    d = SLIP_ROWS[on]
-    return col(pl.P), -sign * sum(col(j) * d[j] for j in range(6)), -col(pl.CR)
-
-
-def _unit(i):
-    r = [0.0] * 6
-    r[i] = 1.0
-    return tuple(r)
-
-
-@dataclass(frozen=True)
-class UpshiftModel:
-    """The controller's model of one upshift, from the gearbox solver:
-    each triple (e, o, s) gives a rate as e T_eng + o T_on + s R_D T_S."""
-
-    shift: int  #: g of g -> g+1
-    on: str
-    off: str
-    sign: float  #: the on-coming slip's sign in gear g (its torque opposes it)
-    G_from: float  #: w_T / w_CR in gear g
-    G_to: float  #: in gear g+1
-    #: w_T = G_to w_CR + kappa slip_on in the inertia phase (2 degrees of freedom)
-    kappa: float
-    tp_CR: tuple  #: dw_CR/dt, torque phase (gear g locked, on slipping)
-    tp_slip: tuple  #: d slip_on/dt, torque phase
-    ip_CR: tuple  #: dw_CR/dt, inertia phase (off released)
-    ip_slip: tuple  #: d slip_on/dt, inertia phase
-    next_CR: tuple  #: dw_CR/dt in gear g+1 (o unused)
-    tp_locked: frozenset
-    ip_locked: frozenset
-
-
-def upshift_model(params: HM440, shift: int, solver: GearboxSolver | None = None) -> UpshiftModel:
-    """The coefficients of shift ``shift`` -> ``shift`` + 1, converter locked."""
-    solver = solver or GearboxSolver(params)
-    on, off = UPSHIFTS[shift]
-    tp = frozenset(GEARS[shift] | {"LU"}) if off in GEARS[shift] else None
-    if tp is None:  # 3rd gear's C13 constraint is held by C3 (GEARS lists it)
-        raise ValueError(f"{off} is not locked in gear {shift}")
-    ip = frozenset(tp - {off})
-    nxt = frozenset(GEARS[shift + 1] | {"LU"})
-    w = solver.kinematic_speeds(GEARS[shift], 1.0)
-    slip_g = sum(a * b for a, b in zip(SLIP_ROWS[on], w))  # slip_on / w_T in gear g
-    sign = 1.0 if slip_g > 0 else -1.0
-    G_from, G_to = solver.gear_ratio(GEARS[shift]), solver.gear_ratio(GEARS[shift + 1])
-    CR, slip = _unit(pl.CR), SLIP_ROWS[on]
-    return UpshiftModel(
-        shift=shift, on=on, off=off, sign=sign, G_from=G_from, G_to=G_to,
-        kappa=(G_from - G_to) / (slip_g * G_from),
-        tp_CR=_coefficients(solver, tp, CR, on, sign),
-        tp_slip=_coefficients(solver, tp, slip, on, sign),
-        ip_CR=_coefficients(solver, ip, CR, on, sign),
-        ip_slip=_coefficients(solver, ip, slip, on, sign),
-        next_CR=_coefficients(solver, nxt, CR, on, sign),
-        tp_locked=tp, ip_locked=ip)
 
 
 def _rate(c, T_eng, T_on, RT_S):
@@ -449,154 +374,4 @@ class UpshiftController(SlidingModeLaws):
                 "T_SD": T_SD, "e1": e1, "e2": e2, "slip_D": slip_D}
 
 
-def measurements(meas: dict, r: float) -> dict:
-    """The controller's view of the FMU inputs (checked finite)."""
-    return {"T_S": finite("shaft_torque", meas["shaft_torque"]),
-            "dT_S": finite("shaft_torque_rate", meas["shaft_torque_rate"]),
-            "dw_V": finite("vehicle_acceleration", meas["vehicle_acceleration"]) / r,
-            "w_T": finite("turbine_speed", meas["turbine_speed"]),
-            "w_CR": finite("w_CR", meas["w_CR"]),
-            "w_V": finite("wheel_speed", meas["wheel_speed"])}
-
-
-class ClosedLoopUpshifts(SampledController):
-    """Closed-loop 1-2-3-4 upshifts (issue 17): the driver of the open loop
-    (OpenLoop's throttle profile, tip-out included), a shift map (upshift
-    speed against throttle, :class:`hm440.params.ShiftMap`), the converter
-    locked before the first shift (lock-up applied from lockup_fraction of
-    the 1-2 speed, ramped), and each upshift under an
-    :class:`UpshiftController` with the realizable engine's limits.  An
-    upshift starts only once the converter has been locked settle_time;
-    between shifts the surge damper retards the engine on a rising T_S."""
-
-    def __init__(self, params: HM440, model_params: HM440 | None = None):
-        self.params, self.model_params = params, model_params
-        self.ol, self.map, self.cl = params.open_loop, params.shift_map, params.closed_loop
-        self.r = params.driveline.tire_radius
-        self.driver = OpenLoopController(params)
-        self.gear = 1
-        self.up: UpshiftController | None = None
-        self.t_lockup: float | None = None  #: s, when the lock-up was applied
-        self.t_done: float | None = None
-        #: s, since when the converter is locked and T_S's rate below settle_rate
-        self.t_locked: float | None = None
-        self.log: list = []  # (time, event, gear)
-        self.warn: list = []
-
-    def shift_speed(self, gear: int, throttle: float) -> float:
-        """mph: the upshift from ``gear`` at ``throttle`` (the map)."""
-        return map_speed(self.map, gear, throttle)
-
-    def step(self, t: float, meas: dict, age: float = 0.0) -> dict:
-        t = finite("time", t)
-        v = finite("vehicle_speed_mph", meas["vehicle_speed_mph"])
-        theta = self.driver.throttle(t)
-        self.warn = []
-        g = self.gear
-        if self.t_lockup is None and (g > 1 or v >= self.map.lockup_fraction
-                                      * self.shift_speed(1, theta)):
-            self.t_lockup = t
-            self.log.append((t, "lockup", g))
-        cmd_up = None
-        calm = meas.get("locked_LU", False) and abs(
-            finite("shaft_torque_rate", meas["shaft_torque_rate"])) <= self.map.settle_rate
-        if calm:
-            if self.t_locked is None:
-                self.t_locked = t
-        else:
-            self.t_locked = None
-        # settled: converter locked and T_S's rate below settle_rate throughout
-        # the last settle_time
-        settled = self.t_locked is not None and t - self.t_locked >= self.map.settle_time - 1e-9
-        if self.up is None and g < 4 and v >= self.shift_speed(g, theta) and settled:
-            self.up = UpshiftController(self.params, g, self.model_params)
-            self.t_done = None
-            self.log.append((t, "command", g))
-        if self.up is not None:
-            on = self.up.model.on
-            m = measurements(meas, self.r)
-            m["slip"] = finite(f"slip_{on}", meas[f"slip_{on}"])
-            m["throttle"] = theta
-            lo = finite("torque_min", meas.get("torque_min", math.nan))
-            hi = finite("torque_max", meas.get("torque_max", math.nan))
-            if not hi > lo:
-                raise ValueError("the closed-loop upshifts need the engine's torque limits "
-                                 "(connect the Engine FMU's torque_max and torque_min), got "
-                                 f"torque_min {lo!r}, torque_max {hi!r}")
-            m["T_min"], m["T_max"] = lo, hi
-            cmd_up = self.up.step(t, m, meas, age)
-            self.warn += self.up.s.warn
-            for e in self.up.s.warn:
-                self.log.append((t, "warning", g))
-            if self.up.s.done:
-                if self.t_done is None:
-                    self.t_done = t
-                    self.log.append((t, "end", g))
-                if meas.get(f"locked_{on}", False) or t - self.t_done > 0.2:
-                    self.gear = g + 1
-                    self.log.append((t, "gear", g + 1))
-                    self.up, cmd_up = None, None
-        g_p = self.gear if self.up is None else g
-        p = {n: 0.0 for n in ELEMENTS}
-        for n in APPLIED[g_p]:
-            p[n] = self.ol.p_line_C4 if n == "C4" else self.ol.p_line
-        if self.t_lockup is not None:
-            p["LU"] = self.cl.p_LU * min((t - self.t_lockup) / self.map.lockup_ramp, 1.0) \
-                if self.map.lockup_ramp > 0 else self.cl.p_LU
-        phase = NONE
-        T_req, active = float(meas.get("torque_max", 0.0)), False
-        if self.up is None and meas.get("locked_LU", False) and self.map.surge_damping > 0.0:
-            # the anti-jerk damper (ShiftMap.surge_damping): retard on a rising T_S
-            dT_S = finite("shaft_torque_rate", meas["shaft_torque_rate"])
-            lo = float(meas.get("torque_min", T_req))
-            cut = self.map.surge_damping * max(dT_S, 0.0)
-            if cut > 0.0 and T_req > lo:
-                T_req, active = max(T_req - cut, lo), True
-        out = {"T_SD": 0.0, "eps1": 0.0, "eps2": 0.0, "dw_tD": 0.0}
-        if self.up is not None:
-            md = self.up.model
-            if md.shift == 2:
-                p["C1"] = 0.0  # not applied in 3rd (Table 2.2.1); shares C3's constraint
-            p[md.on] = (self.ol.p_line_C4 if md.on == "C4" else self.ol.p_line) \
-                if cmd_up is None or cmd_up["p_on"] is None else cmd_up["p_on"]
-            if cmd_up is not None:
-                if cmd_up["p_off"] is not None:
-                    p[md.off] = cmd_up["p_off"]
-                phase = cmd_up["phase"]
-                if cmd_up["T_eng"] is not None:
-                    T_req, active = cmd_up["T_eng"], True
-                out = {"T_SD": cmd_up["T_SD"], "eps1": cmd_up["e1"], "eps2": cmd_up["e2"],
-                       "dw_tD": cmd_up["slip_D"]}
-            elif self.up.s.done and md.off not in SPRAG:
-                p[md.off] = 0.0
-        return {"throttle": theta, "pressures": p, "shift_phase": phase,
-                "gear_command": g, "torque_request": T_req, "torque_request_active": active,
-                "brake_torque": self.driver.brake(t), **out}
-
-    def brake(self, t: float) -> float:
-        return self.driver.brake(t)
-
-    def get_state(self) -> dict:
-        return {"gear": self.gear, "t_lockup": self.t_lockup, "t_done": self.t_done,
-                "t_locked": self.t_locked,
-                "log": [list(e) for e in self.log], "warn": list(self.warn),
-                "up": None if self.up is None else (self.up.model.shift,
-                                                    asdict(self.up.s))}
-
-    def set_state(self, st: dict):
-        self.gear, self.t_lockup, self.t_done = st["gear"], st["t_lockup"], st["t_done"]
-        self.t_locked = st["t_locked"]
-        self.log = [tuple(e) for e in st["log"]]
-        self.warn = list(st.get("warn", ()))
-        if st["up"] is None:
-            self.up = None
-        else:
-            shift, s = st["up"]
-            if self.up is None or self.up.model.shift != shift:
-                self.up = UpshiftController(self.params, shift, self.model_params)
-            u = UpshiftState(**copy.deepcopy(s))
-            u.log = [tuple(e) for e in u.log]
-            self.up.s = u
-
-
-__all__ = ["ClosedLoopUpshifts", "UpshiftController", "UpshiftModel", "upshift_model"]
+__all__ = ["UpshiftController", "UpshiftModel", "UpshiftState", "upshift_model"]

@@ -16,7 +16,7 @@ import zipfile
 
 from lxml import etree
 
-from ..fmu import interfaces
+from ..fmu import interfaces, unit_tables
 from ..scenarios import parameter_sets
 
 NS = {
@@ -109,7 +109,7 @@ def _units(parent, units, prefix):
     u = etree.SubElement(parent, _q(prefix, "Units"))
     for name in units:
         e = etree.SubElement(u, _q("ssc", "Unit"), name=name)
-        etree.SubElement(e, _q("ssc", "BaseUnit"), **interfaces.unit_attributes(name))
+        etree.SubElement(e, _q("ssc", "BaseUnit"), **unit_tables.unit_attributes(name))
 
 
 def ssd_document(ssd: str) -> bytes:

@@ -26,15 +26,15 @@ import zipfile
 from lxml import etree
 
 from .. import __version__
-from . import interfaces
+from . import interfaces, unit_tables
 
 SRC = pathlib.Path(__file__).resolve().parents[1]  # src/hm440
 ROOT = SRC.parents[1]
 FMU_SCRIPTS = {"Engine": "engine/Engine.py", "Transmission": "transmission/Transmission.py",
                "Driveline": "driveline/Driveline.py", "Controller": "controller/Controller.py"}
-RUNTIME_FILES = ["__init__.py", "params.py", "integrate.py", "models/*.py", "physics/*.py",
-                 "control/*.py", "fmu/__init__.py", "fmu/interfaces.py", "fmu/slave.py",
-                 "fmu/bridge.py"]
+RUNTIME_FILES = ["__init__.py", "params.py", "params_engine.py", "params_control.py", "units.py",
+                 "integrate.py", "models/*.py", "physics/*.py", "control/*.py", "fmu/__init__.py",
+                 "fmu/interfaces.py", "fmu/unit_tables.py", "fmu/slave.py", "fmu/bridge.py"]
 #: the Python FMUs' binary: its sources (fmu/c/) and the headers it shares
 #: with the native FMUs (fmu/native/: the FMI headers, the unsupported calls)
 C_DIR = SRC / "fmu" / "c"
@@ -173,8 +173,8 @@ def _unit_definitions(units) -> etree._Element:
     ud = etree.Element("UnitDefinitions")
     for u in sorted(units):
         e = etree.SubElement(ud, "Unit", name=u)
-        etree.SubElement(e, "BaseUnit", **interfaces.unit_attributes(u))
-        for d, f, off in interfaces.DISPLAY_UNITS.get(u, ()):
+        etree.SubElement(e, "BaseUnit", **unit_tables.unit_attributes(u))
+        for d, f, off in unit_tables.DISPLAY_UNITS.get(u, ()):
             etree.SubElement(e, "DisplayUnit", name=d, factor=repr(f),
                              **({"offset": repr(off)} if off else {}))
     return ud
@@ -206,8 +206,8 @@ def complete_model_description(xml: bytes, name: str) -> bytes:
         if v.type == "Real":
             child.set("unit", v.unit)
             units.add(v.unit)
-            if v.unit in interfaces.DISPLAY_DEFAULT:
-                child.set("displayUnit", interfaces.DISPLAY_DEFAULT[v.unit])
+            if v.unit in unit_tables.DISPLAY_DEFAULT:
+                child.set("displayUnit", unit_tables.DISPLAY_DEFAULT[v.unit])
         lo, hi = interfaces.bounds(v)
         if v.type in ("Real", "Integer"):
             if lo is not None:

@@ -90,6 +90,41 @@ def _c_string(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
+def _variable_rows(name, table, live, live_explicit):
+    """(choice-list lines, VARS rows) of interface.h: each variable's name,
+    type, causality, unit, start, range, live flags and string choices."""
+    choice_lists, rows = [], []
+    for vr, v in enumerate(table):
+        t = {"Real": "VT_REAL", "Integer": "VT_INTEGER", "Boolean": "VT_BOOLEAN",
+             "String": "VT_STRING"}[v.type]
+        c = {"input": "VC_INPUT", "output": "VC_OUTPUT", "parameter": "VC_PARAMETER"}[v.causality]
+        has_range, lo, hi = 0, 0.0, 0.0
+        n_choices, choices = 0, "NULL"
+        start = 0.0
+        if v.causality != "output":
+            kind, a, b = interfaces.checker(v)
+            if v.type == "String":
+                if kind != "choice":
+                    raise BuildError(f"{name}: string {v.name} has no fixed choices (the "
+                                     "native FMUs take choice strings only)")
+                ident = f"CHOICES_{c_ident(v.name)}"
+                choice_lists.append(f"static const char *const {ident}[] = {{"
+                                    + ", ".join(_c_string(x) for x in a) + "};")
+                n_choices, choices = len(a), ident
+                for k, x in enumerate(a):
+                    choice_lists.append(f"#define CHOICE_{c_ident(v.name)}_{c_ident(x)} {k}")
+                start = float(list(a).index(v.start))
+            else:
+                start = float(v.start)
+                if kind == "range":
+                    has_range, lo, hi = 1, a, b
+        rows.append(f"    {{{_c_string(v.name)}, {t}, {c}, {_c_string(v.unit or '')}, "
+                    f"{_c_double(start)}, {has_range}, {_c_double(lo)}, {_c_double(hi)}, "
+                    f"{1 if v.name in live else 0}, {1 if v.name in live_explicit else 0}, "
+                    f"{n_choices}, {choices}}},")
+    return choice_lists, rows
+
+
 def interface_header(name: str, guid: str = _GUID_PLACEHOLDER) -> str:
     """``interface.h`` of one native FMU (see the module docstring)."""
     cls = wrapper_class(name)
@@ -126,36 +161,7 @@ def interface_header(name: str, guid: str = _GUID_PLACEHOLDER) -> str:
           + ", ".join(str(sum(1 << _STATES.index(s) for s in ALLOWED[c])) + "u" for c in _CALLS)
           + "};",
           'static const char *const TYPE_NAMES[] = {"Real", "Integer", "Boolean", "String"};', ""]
-    choice_lists = []
-    rows = []
-    for vr, v in enumerate(table):
-        t = {"Real": "VT_REAL", "Integer": "VT_INTEGER", "Boolean": "VT_BOOLEAN",
-             "String": "VT_STRING"}[v.type]
-        c = {"input": "VC_INPUT", "output": "VC_OUTPUT", "parameter": "VC_PARAMETER"}[v.causality]
-        has_range, lo, hi = 0, 0.0, 0.0
-        n_choices, choices = 0, "NULL"
-        start = 0.0
-        if v.causality != "output":
-            kind, a, b = interfaces.checker(v)
-            if v.type == "String":
-                if kind != "choice":
-                    raise BuildError(f"{name}: string {v.name} has no fixed choices (the "
-                                     "native FMUs take choice strings only)")
-                ident = f"CHOICES_{c_ident(v.name)}"
-                choice_lists.append(f"static const char *const {ident}[] = {{"
-                                    + ", ".join(_c_string(x) for x in a) + "};")
-                n_choices, choices = len(a), ident
-                for k, x in enumerate(a):
-                    choice_lists.append(f"#define CHOICE_{c_ident(v.name)}_{c_ident(x)} {k}")
-                start = float(list(a).index(v.start))
-            else:
-                start = float(v.start)
-                if kind == "range":
-                    has_range, lo, hi = 1, a, b
-        rows.append(f"    {{{_c_string(v.name)}, {t}, {c}, {_c_string(v.unit or '')}, "
-                    f"{_c_double(start)}, {has_range}, {_c_double(lo)}, {_c_double(hi)}, "
-                    f"{1 if v.name in live else 0}, {1 if v.name in live_explicit else 0}, "
-                    f"{n_choices}, {choices}}},")
+    choice_lists, rows = _variable_rows(name, table, live, live_explicit)
     L += choice_lists + ["", "static const VarInfo VARS[N_VARS] = {"] + rows + ["};", ""]
     # the parameters' physical ranges (params.check, at initialization)
     checks = []

@@ -7,7 +7,7 @@ steady-state torque peaks at 262 N.m (thesis) at 2000 rpm (thesis) and is
 110 hp at 3800 rpm, and the thesis has "a 3.8 liter carbureted engine"): the
 value at which the open-loop run reaches the 1-2 shift point with the shaft
 torque of Table 4.2.1.
-Run: python benchmarks/engine_calibration.py
+Run: python tools/engine_calibration.py
 """
 from scipy.optimize import fsolve, minimize_scalar
 

@@ -4,7 +4,7 @@ of src/ and tests/, against the fast physics and thesis tests (or the tests
 a mutant names: the FMU-level ones build the FMUs); prints which test caught
 each mutant and the caught/total score.
 
-Run: python benchmarks/mutations.py [name ...]    (about 30 min for all)
+Run: python tools/mutations.py [name ...]    (about 30 min for all)
 A mutant is caught when pytest fails (the first failing test is named).  A
 parameter mutant caught by the transcription check (test_thesis_constants)
 is run again without it, so the score also says how many mutants a test of
