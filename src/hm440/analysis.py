@@ -1,4 +1,4 @@
-"""Shift metrics of a run (DESIGN.md 4, metrics.json): shift times, clutch
+"""Shift metrics of a run(metrics.json): shift times, clutch
 energy (eq. 3.1), speeds and torques at the shift points, the shaft
 resonance frequencies measured from the simulated T_S, jerk."""
 from __future__ import annotations
@@ -171,7 +171,7 @@ def shift_metrics(run: Run) -> list[dict]:
     return out
 
 
-#: issue 17's limits (ours): the turbine never more than this above its
+#: the upshift quality limits (ours): the turbine never more than this above its
 #: synchronous speed of the gear being left (a flare: the off-going element
 #: let go before the on-coming one carries the torque), rpm ...
 FLARE_LIMIT_RPM = 50.0

@@ -1,4 +1,4 @@
-"""Command line: ``hm440 <command>`` (DESIGN.md 4).
+"""Command line: ``hm440 <command>``.
 
 * ``hm440 reference open-loop --output F.csv``: the chapter-3 run without FMI;
 * ``hm440 report F.csv --output metrics.json``: shift metrics of a result;

@@ -1,5 +1,5 @@
 """Regression pins: what the thesis does not give but a change should not
-move silently (issue 15): every open-loop shift's command, torque-phase end
+move silently: every open-loop shift's command, torque-phase end
 and end time, clutch energy, shaft-torque peak and turbine speed at the end;
 the vehicle speed at every whole second of the open-loop reference run; the
 closed loop's t1, end, phi, Delta and tracking errors.

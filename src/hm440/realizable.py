@@ -1,4 +1,4 @@
-"""The 1-2 shift as this engine can make it (issue 16): the open loop, the
+"""The 1-2 shift as this engine can make it: the open loop, the
 thesis's closed loop (ideal engine actuator), the engine-limited closed loop
 (realizable actuator, closed_loop.trajectory = engine_limited) and the same
 with the shaft-torque observer, each started from the open-loop run's own

@@ -7,7 +7,7 @@ powertrain is one state vector (:class:`hm440.models.PowertrainModel`); the
 controller is sampled every step (1 ms) like the Controller FMU.
 
 Results have the columns of a co-simulation: ``time`` and
-``<component>.<variable>`` with the FMU variable names of DESIGN.md 4.
+``<component>.<variable>`` with the FMU variable names.
 """
 from __future__ import annotations
 
@@ -140,7 +140,7 @@ def closed_loop_upshifts(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: fl
 def open_loop_12(params: HM440 = DEFAULT, after: float = 1.5):
     """The chapter-3 run (at ``params.open_loop.throttle`` after the warm-up)
     until ``after`` seconds past its 1-2 shift's end, and the closed loop's
-    start from its own state at its 1-2 command (issue 16: not Table
+    start from its own state at its 1-2 command (not Table
     4.2.1's): w_T, w_CR (1st gear), T_S and w_V as they are; the converter
     locked as section 4.1 assumes, the pump brought to the turbine's speed
     (the open loop's converter still slips there: the engine speed steps

@@ -52,7 +52,7 @@ TEMPLATES = {
         "| largest jerk magnitude (m/s^3) | {ol_jerk:.1f} | {cl_jerk:.1f} | {cs_jerk:.1f} |\n"),
     "figures": "\n## Figures\n\n{items}\n",
     "realizable": (
-        "\n## The 1-2 shift this engine can make (issue 16)\n\n"
+        "\n## The 1-2 shift this engine can make\n\n"
         "The thesis's closed loop raises the engine torque in the torque phase beyond what "
         "the engine's air path gives (its ideal actuator delivers any request).  The "
         "engine-limited trajectory (closed_loop.trajectory = engine_limited, with "
@@ -66,7 +66,7 @@ TEMPLATES = {
         "command to C2's lock; the engine's limit is its air-path torque at the peak.\n"
         "{items}"),
     "upshifts": (
-        "\n## Every upshift closed loop (issue 17)\n\n"
+        "\n## Every upshift closed loop\n\n"
         "The engine-limited sliding-mode controller for each upshift (control/upshift.py: "
         "torque phase with the engine at its air-path torque and the on-coming element shaping "
         "T_S until the off-going one's reaction is zero, the 1-2 band then vented; inertia phase "

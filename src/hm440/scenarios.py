@@ -54,7 +54,7 @@ def parameter_sets() -> dict:
         "controller": {"control_mode": 0, "initial_gear": 1},
         "driveline": {"initial_wheel_speed": 0.0},
     }
-    # issue 17: the chapter-3 drive with every upshift closed loop (the
+    # the chapter-3 drive with every upshift closed loop (the
     # realizable engine, the engine-limited controllers, the shift map)
     upshifts = {k: dict(v) for k, v in open_.items()}
     upshifts["controller"] = {"control_mode": 2, **{f"closed_loop.{k}": v
@@ -64,7 +64,7 @@ def parameter_sets() -> dict:
         "ClosedLoopUpshifts": {"name": "HM440_ClosedLoopUpshifts", "start": 0.0, "stop": 25.0,
                                "params": upshifts,
                                "description": "The 1-4 drive of chapter 3 with every upshift "
-                                              "closed loop within the engine's limits (issue 17)"},
+                                              "closed loop within the engine's limits"},
         "SystemStructure": {"name": "HM440_OpenLoop", "start": 0.0, "stop": 25.0,
                             "params": open_,
                             "description": "Open-loop 1-4 upshifts of thesis chapter 3"},

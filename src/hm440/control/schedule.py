@@ -129,7 +129,7 @@ class OpenLoopController(SampledController):
 
     def shift_speed(self, g: int, t: float) -> float:
         """mph: chapter 3's fixed point of upshift g, or with
-        shift_map.in_open_loop the map's at the throttle now (issue 17)."""
+        shift_map.in_open_loop the map's at the throttle now."""
         if self.map.in_open_loop:
             return map_speed(self.map, g, self.throttle(t))
         return self.ol.upshift_mph[g - 1]

@@ -3,7 +3,7 @@ closed-loop 1-2 start of section 4.2), the parameter sets (.ssv) and the
 .ssp package; reading and XSD validation with lxml.
 
 Layout of ``HM440.ssp``: ``SystemStructure.ssd`` (open loop) and
-``ClosedLoop12.ssd`` and ``ClosedLoopUpshifts.ssd`` (issue 17) at the root; ``resources/`` holds the four FMUs and one
+``ClosedLoop12.ssd`` and ``ClosedLoopUpshifts.ssd`` at the root; ``resources/`` holds the four FMUs and one
 .ssv per component and scenario, bound at component level (libcosim applies
 only those), all with the one set name ``initialValues`` (Ecos applies sets by
 name).  ``ClosedLoop12.ssp`` and ``ClosedLoopUpshifts.ssp`` have those as

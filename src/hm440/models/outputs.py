@@ -1,4 +1,4 @@
-"""The FMU contract's output names (DESIGN.md 4) for the transmission and the
+"""The FMU contract's output names for the transmission and the
 vehicle, shared by the unit models and the monolithic powertrain."""
 from __future__ import annotations
 

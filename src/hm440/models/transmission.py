@@ -26,7 +26,7 @@ class TransmissionModel(Hybrid, ClutchPressures):
     h/2, e.g. the engine's torque at a tip-in, or w_V under 9 rad/s2, which
     biases dT_S by k dw_V h / 2 = 33 N.m/s), and the seven pressures (held).  The cut at the
     vehicle puts the stiff shaft mode (160 rad/s) inside this model; only the
-    slow 170 kg.m2 vehicle is sampled (DESIGN.md 4, docs/cosim.md).
+    slow 170 kg.m2 vehicle is sampled(docs/cosim.md).
     """
 
     N_E = len(ELEMENTS)

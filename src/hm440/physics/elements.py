@@ -40,7 +40,7 @@ def _row(**coef) -> tuple:
     return tuple(d)
 
 
-#: the seven elements, in the interface contract's order (DESIGN.md 4)
+#: the seven elements, in the interface contract's order
 SPEC = (
     FrictionElement("C1", "clutch", _row(T=1.0, SI=-1.0), "C13", +1.0),  # eq. 2.2.3.6
     FrictionElement("C2", "clutch", _row(T=1.0, RR=-1.0), "C2"),  # eq. 2.2.3.7
