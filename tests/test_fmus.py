@@ -559,3 +559,23 @@ def test_a_state_restored_across_a_gear_change_is_the_gear_it_was_saved_in(fmus)
     assert f.outputs() == before
     again = shift(saved_t)
     assert again == first
+
+
+def test_each_binary_exports_the_fmi_api_and_nothing_else(fmus, tmp_path):
+    """The linux64 binary of every FMU of both builds defines the fmi2
+    functions and no other symbol (no entry point besides FMI's)."""
+    import shutil
+    import zipfile
+
+    if not shutil.which("nm"):
+        pytest.skip("nm (binutils) not installed")
+    for name, path in fmus.items():
+        so = tmp_path / f"{name}.so"
+        so.write_bytes(zipfile.ZipFile(path).read(f"binaries/linux64/{name}.so"))
+        out = subprocess.run(["nm", "-D", "--defined-only", str(so)], capture_output=True,
+                             text=True, check=True).stdout
+        symbols = {line.split()[-1] for line in out.splitlines()
+                   if line.split()[-2:-1] in (["T"], ["D"], ["B"], ["R"], ["W"])}
+        assert "fmi2DoStep" in symbols, name
+        assert all(s.startswith("fmi2") for s in symbols), (name, sorted(
+            s for s in symbols if not s.startswith("fmi2")))
