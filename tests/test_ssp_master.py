@@ -181,16 +181,17 @@ def test_parameter_binding_precedence(unpacked, tmp_path):
     ("HM440.ssp", "gauss-seidel", 6.6), ("HM440.ssp", "jacobi", 6.6),
     ("ClosedLoop12.ssp", "gauss-seidel", 7.6), ("ClosedLoop12.ssp", "jacobi", 7.6)])
 def test_batched_exchange_equals_one_call_per_value(built, pkg, schedule, stop):
-    """One FMI call per FMU, type and direction (straight through ctypes,
-    the record from the values fetched) gives the results of one call per
-    value to the last bit: over the open loop's 1-2 shift (about 6.3 s) and
-    the closed loop's shift."""
+    """One FMI call per FMU, type and direction (the point run by the C
+    stepper, the record from the values fetched) gives the results of one
+    call per value to the last bit: over the open loop's 1-2 shift (about
+    6.3 s) and the closed loop's shift."""
     rows = {}
     for batched in (False, True):
         with System(built[pkg]) as system, \
                 Master(system, schedule=schedule, batched=batched) as m:
-            n_calls = None if not batched else len(m.exchange(
-                [(c, v.name) for c, v in m.outputs()]).calls)
+            n_calls = None if not batched else sum(
+                1 for label in m.point([(c, v.name) for c, v in m.outputs()]).labels
+                if label is not None and label[1] != "fmi2DoStep")
             rows[batched] = m.run(stop_time=stop)[1]
     assert len(rows[True]) > 100 and rows[True] == rows[False]
     # at most one get and one set per FMU and type (Jacobi), a few more along

@@ -28,3 +28,6 @@ class Driveline(_slave.Hm440Slave):
 
     def live_output(self, m, name, u):
         return m.state_outputs()[name]
+
+    def live_values(self, m, names, u):
+        return list(map(m.state_outputs().__getitem__, names))

@@ -34,3 +34,8 @@ class Engine(_slave.Hm440Slave):
         lo, hi = m.limits_at(u["engine_speed"], u["spark_advance"], u["air_fuel_ratio"],
                              u["start"])
         return hi if name == "torque_max" else lo
+
+    def live_values(self, m, names, u):
+        lo, hi = m.limits_at(u["engine_speed"], u["spark_advance"], u["air_fuel_ratio"],
+                             u["start"])
+        return [hi if n == "torque_max" else lo for n in names]

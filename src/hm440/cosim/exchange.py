@@ -7,20 +7,19 @@ Gauss-Seidel: in rounds along the declared direct feedthrough: the outputs
 whose inputs are all set, then the inputs whose sources are read, until all
 are exchanged.
 
-:class:`Exchange` runs a plan at every point: the values of each type in one
-array, a get writing into its slice, a set gathering its values from it, the
-record taken from it (the values exchanged, not a second read).  It calls
-the FMUs' fmi2Get/Set functions through ctypes, so it works for any FMU.
+:class:`Point` runs a plan at every point through the master's C stepper
+(one call per point: the exchange, the record and every fmi2DoStep), calling
+the FMUs' FMI functions through their pointers, so it works for any FMU.
 """
 from __future__ import annotations
 
 import ctypes
 from dataclasses import dataclass
 
-import numpy as np
+from . import stepper
 
-#: the arrays each FMI type's values live in (fmi2Boolean is an int)
-_DTYPE = {"Real": np.float64, "Integer": np.int32, "Boolean": np.int32}
+#: the C type of each FMI type's values (fmi2Boolean is an int)
+_CTYPE = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}
 
 
 @dataclass
@@ -95,87 +94,94 @@ def plan(schedule, links, deps, type_of, record=()) -> list[Batch]:
     return out + _group("set", late, type_of)
 
 
-class _Call:
-    """One batch bound to its FMU: the value references and the slice of the
-    values it reads or writes, the FMU's function as a raw ctypes pointer."""
+class Point:
+    """A plan bound to the FMUs and run by the stepper (``stepper.c``):
+    ``point(t, step)`` makes the point's exchange calls in order (and with
+    ``step`` every FMU's fmi2DoStep from t over h) in one call and returns
+    the row ``[t, recorded values...]`` (floats).  The values of each type
+    live in one array: a get writes into its slice, a set's buffer is
+    gathered from it, the row is taken from it (the values exchanged, not a
+    second read)."""
 
-    def __init__(self, batch: Batch, fmu, vrs, values, at, src):
-        self.batch = batch
-        self.name = f"fmi2{batch.kind.capitalize()}{batch.typ}"
-        self.fmu = fmu
-        self.vr = (ctypes.c_uint * len(vrs))(*vrs)
-        self.n = ctypes.c_size_t(len(vrs))
-        if batch.typ == "String":
-            self.values, self.at, self.src = values, at, src
-            return
-        self.fn = fmu.dll[self.name]  # a pointer of our own: no argument conversion
-        self.fn.restype = ctypes.c_int
-        self.cf = ctypes.c_void_p(fmu.component)
-        if batch.kind == "get":
-            self.buf = values[at:at + len(vrs)]  # a view: the get writes into the values
-        else:
-            self.buf = np.zeros(len(vrs), dtype=values.dtype)
-            self.values, self.src = values, np.array(src, dtype=np.intp)
-        self.ptr = ctypes.c_void_p(self.buf.ctypes.data)
-
-    def __call__(self) -> int:
-        if self.batch.typ == "String":  # fmpy's own conversion of strings
-            if self.batch.kind == "get":
-                self.values[self.at:self.at + len(self.vr)] = self.fmu.getString(list(self.vr))
-            else:
-                self.fmu.setString(list(self.vr), [self.values[i] for i in self.src])
-            return 0
-        if self.batch.kind == "set":
-            np.take(self.values, self.src, out=self.buf)
-        return self.fn(self.cf, self.vr, self.n, self.ptr)
-
-
-class Exchange:
-    """A plan bound to the FMUs: ``exchange(t)`` makes the point's calls in
-    order and returns the row ``[t, recorded values...]`` (floats)."""
-
-    def __init__(self, batches, fmus, vr_of, record, fail):
-        """``fmus``: {comp: fmpy FMU2Slave}; ``vr_of(key)``: a variable's
-        value reference; ``record``: [(comp, name)] of the row; ``fail(comp,
-        call, status)``: raises for a call whose status is above warning."""
+    def __init__(self, run, batches, fmus, vr_of, record, h, fail):
+        """``run``: the stepper's function; ``fmus``: {comp: fmpy FMU2Slave};
+        ``vr_of(key)``: a variable's value reference; ``record``: [(comp,
+        name)] of the row; ``fail(comp, call, status)`` raises for a call
+        whose status is above warning."""
+        self.run, self.h, self.fail = run, h, fail
         size = {}
         for b in batches:
             if b.kind == "get":
                 size[b.typ] = size.get(b.typ, 0) + len(b.keys)
-        self.values = {typ: [None] * n if typ == "String" else np.zeros(n, dtype=_DTYPE[typ])
-                       for typ, n in size.items()}
-        where, fill, self.calls = {}, dict.fromkeys(size, 0), []
+        self.store = {typ: (_CTYPE[typ] * n)() for typ, n in size.items()}
+        self.keep, ops, self.labels, where, fill = [], [], [], {}, dict.fromkeys(size, 0)
         for b in batches:
-            vals = self.values.get(b.typ)
+            fmu, ctype = fmus[b.comp], _CTYPE[b.typ]
+            vr = self._array(ctypes.c_uint, [vr_of(k) for k in b.keys])
+            fn = _address(fmu.dll[f"fmi2{b.kind.capitalize()}{b.typ}"])
+            store = ctypes.addressof(self.store[b.typ]) if b.typ in self.store else None
             if b.kind == "get":
                 for i, key in enumerate(b.keys):
                     where[key] = (b.typ, fill[b.typ] + i)
-                call = _Call(b, fmus[b.comp], [vr_of(k) for k in b.keys], vals, fill[b.typ], None)
+                dst = store + fill[b.typ] * ctypes.sizeof(ctype)
                 fill[b.typ] += len(b.keys)
             else:
-                call = _Call(b, fmus[b.comp], [vr_of(k) for k in b.keys], vals, 0,
-                             [where[s][1] for s in b.sources])
-            self.calls.append(call)
-        self.fail = fail
-        #: the row's columns by type: (positions in the row, indices in the values)
-        self.columns = {}
-        for pos, key in enumerate(record, start=1):
-            typ, i = where[key]
-            self.columns.setdefault(typ, ([], []))
-            self.columns[typ][0].append(pos)
-            self.columns[typ][1].append(i)
-        self.columns = {typ: (np.array(pos, dtype=np.intp), np.array(idx, dtype=np.intp))
-                        for typ, (pos, idx) in self.columns.items()}
-        self.width = len(record) + 1
+                buf = self._array(ctype, [0] * len(b.keys))
+                idx = self._array(ctypes.c_longlong, [where[s][1] for s in b.sources])
+                gather = stepper.OP_GATHER_REAL if b.typ == "Real" else stepper.OP_GATHER_INT
+                ops.append(stepper.Op(gather, 0, None, None, None, len(b.keys),
+                                      ctypes.addressof(buf), store, ctypes.addressof(idx), None))
+                self.labels.append(None)
+                dst = ctypes.addressof(buf)
+            ops.append(stepper.Op(stepper.OP_GET if b.kind == "get" else stepper.OP_SET, 0, fn,
+                                  _component(fmu), ctypes.addressof(vr), len(b.keys), dst, None,
+                                  None, None))
+            self.labels.append((b.comp, f"fmi2{b.kind.capitalize()}{b.typ}"))
+        self.row = (ctypes.c_double * (len(record) + 1))()
+        ops.append(stepper.Op(stepper.OP_TIME, 0, None, None, None, 1,
+                              ctypes.addressof(self.row), None, None, None))
+        self.labels.append(None)
+        for typ in self.store:
+            cols = [(pos, where[k][1]) for pos, k in enumerate(record, start=1)
+                    if where[k][0] == typ]
+            if cols:
+                pos = self._array(ctypes.c_longlong, [c[0] for c in cols])
+                idx = self._array(ctypes.c_longlong, [c[1] for c in cols])
+                ops.append(stepper.Op(stepper.OP_ROW_REAL if typ == "Real" else stepper.OP_ROW_INT,
+                                      0, None, None, None, len(cols), ctypes.addressof(self.row),
+                                      ctypes.addressof(self.store[typ]), ctypes.addressof(idx),
+                                      ctypes.addressof(pos)))
+                self.labels.append(None)
+        self.n_exchange = len(ops)
+        for comp, fmu in fmus.items():
+            ops.append(stepper.Op(stepper.OP_STEP, 0, _address(fmu.dll.fmi2DoStep),
+                                  _component(fmu), None, 0, None, None, None, None))
+            self.labels.append((comp, "fmi2DoStep"))
+        self.ops = (stepper.Op * len(ops))(*ops)
+        self.status = ctypes.c_int()
 
-    def __call__(self, t: float) -> list:
-        for call in self.calls:
-            st = call()
-            if st > 1:
-                self.fail(call.batch.comp, call.name, st)
-        row = np.empty(self.width)
-        row[0] = t
-        for typ, (pos, idx) in self.columns.items():
-            vals = self.values[typ]
-            row[pos] = vals[idx] if typ != "String" else [float(vals[i]) for i in idx]
-        return row.tolist()
+    def _array(self, ctype, values):
+        a = (ctype * max(len(values), 1))(*values)
+        self.keep.append(a)  # (the operations point into it)
+        return a
+
+    def __call__(self, t: float, step: bool = False, emit_failed=None) -> list:
+        n = len(self.ops) if step else self.n_exchange
+        i = self.run(self.ops, n, t, self.h, ctypes.byref(self.status))
+        if i < 0:
+            return self.row[:]
+        comp, call = self.labels[i]
+        if i >= self.n_exchange:  # a step failed: the point's row is complete
+            if emit_failed is not None:
+                emit_failed(self.row[:])
+            call = f"{call} at t = {t:.6f} s"
+        self.fail(comp, call, self.status.value)
+
+
+def _address(fn) -> int:
+    return ctypes.cast(fn, ctypes.c_void_p).value
+
+
+def _component(fmu) -> int:
+    c = fmu.component
+    return c.value if hasattr(c, "value") else c

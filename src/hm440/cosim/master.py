@@ -1,19 +1,16 @@
-"""Co-simulation master on fmpy's FMU2Slave.
-
-* reads an SSD (:class:`.system.System`);
-* checks every connection: known components and connectors, output to input,
-  matching types and units; refuses an algebraic loop among direct-feedthrough
-  outputs (from the FMUs' declared dependencies);
-* applies parameters before initialization, exchanges values in
-  initialization mode in dependency order, then at every communication point
-  propagates outputs to inputs along the feedthrough order ("gauss-seidel")
-  or with all outputs read before any input is set ("jacobi", the plain
-  one-step-delay schedule, for comparison);
-* counts steps as integers, records ``time`` and ``<component>.<variable>``
-  for every output at every communication point, shows progress;
-* exchanges in batches (:mod:`.exchange`): one fmi2Get/Set call per FMU, type
-  and round of the feedthrough order.  ``batched=False``: one call per value,
-  the plain reading of the schedule; the same results to the last bit (tested).
+"""Co-simulation master on fmpy's FMU2Slave: reads an SSD
+(:class:`.system.System`), checks its connections and refuses an algebraic
+loop among direct-feedthrough outputs (:mod:`.connections`), applies the
+parameters before initialization, exchanges values in initialization mode
+in dependency order, then at every communication point propagates outputs
+to inputs along the feedthrough order ("gauss-seidel") or reads every output
+before it sets any input ("jacobi", the plain one-step-delay schedule),
+records ``time`` and ``<component>.<variable>`` of every output and steps
+every FMU; steps are counted as integers.  The exchange is batched
+(:mod:`.exchange`: one fmi2Get/Set call per FMU, type and round, a whole
+point in one call of the C stepper); ``batched=False`` makes one call per
+value, the plain reading of the schedule, with the same results to the last
+bit (tested).
 """
 from __future__ import annotations
 
@@ -25,12 +22,11 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
 from .. import tempdirs
-from . import fmi_log
+from . import fmi_log, stepper
 from .connections import Wiring
-from .exchange import Exchange, plan
-from .system import MasterError, System
+from .exchange import Point, plan
+from .system import MasterError, System  # noqa: F401 (part of this module's API)
 
-__all__ = ["Master", "MasterError", "System", "simulate"]
 
 
 class Master:
@@ -177,15 +173,21 @@ class Master:
         what = f"returned status {status}" if cause is None else f"failed ({cause})"
         raise MasterError(f"{comp}: {call} {what}" + (f": {why}" if why else "")) from cause
 
-    def exchange(self, record=(), schedule=None) -> Exchange:
-        """The exchange of a communication point under ``schedule`` (the
-        master's by default), recording the outputs ``record`` ([(comp,
-        name)]): one fmi2Get/Set call per FMU, type and round."""
+    def point(self, record=(), schedule=None):
+        """The batched communication point under ``schedule`` (the master's by
+        default), recording the outputs ``record`` ([(comp, name)]): one
+        fmi2Get/Set call per FMU, type and round, run by the C stepper
+        (:class:`.exchange.Point`).  None where it cannot run: without
+        ``batched``, without a C compiler, or with String connections (then
+        :meth:`propagate` exchanges one value per call)."""
         links = [((a, va.name), (c, vc.name)) for (a, va), (c, vc) in self.links]
         batches = plan(schedule or self.schedule, links, self.wiring.feedthrough(),
                        lambda k: self.vars[k[0]][k[1]].type, record)
-        return Exchange(batches, self.fmus, lambda k: self.vars[k[0]][k[1]].valueReference,
-                        record, self._failed)
+        run = stepper.library() if self.batched else None
+        if run is None or any(b.typ == "String" for b in batches):
+            return None
+        return Point(run, batches, self.fmus, lambda k: self.vars[k[0]][k[1]].valueReference,
+                     record, self.h, self._failed)
 
     def apply_parameters(self):
         """Component-level bindings, then system-level ones ("comp.name"), which
@@ -300,8 +302,9 @@ class Master:
         self.apply_parameters()
         for comp, f in self.fmus.items():
             self._call(comp, "fmi2EnterInitializationMode", f.enterInitializationMode)
-        if self.batched:
-            self.exchange(schedule="gauss-seidel")(t0)
+        point = self.point(schedule="gauss-seidel")
+        if point is not None:
+            point(t0)
         else:
             schedule, self.schedule = self.schedule, "gauss-seidel"
             try:
@@ -315,28 +318,25 @@ class Master:
         """The communication points t0 + k h, k = 0 .. n: the exchange, the
         row to ``emit`` (None: no record), then every FMU's step."""
         keys = [(c, v.name) for c, v in outputs]
-        if self.batched:
-            exchange = self.exchange(keys)
-        else:
-            def exchange(t):
-                values = self.propagate(outputs)
-                # the values exchanged, not a second read (a read after the
-                # inputs were set can differ from what was delivered)
-                return [t] + [float(values[k]) for k in keys]
-        steps = [(comp, f.dll.fmi2DoStep, f.component) for comp, f in self.fmus.items()]
+        point = self.point(keys)
         h, next_report = self.h, 1.0
         for k in range(n + 1):
             t = t0 + k * h
-            row = exchange(t)
-            if emit is not None:
-                emit(row)
-            if k == n:
-                break
-            for comp, do_step, cf in steps:
-                st = do_step(cf, t, h, 1)
-                if st > 1:
-                    self._failed(comp, f"fmi2DoStep at t = {t:.6f} s", st)
-            if progress and t - t0 >= next_report:
+            if point is not None:  # the exchange, the row and the steps in one call
+                row = point(t, k < n, emit)
+                if emit is not None:
+                    emit(row)
+            else:
+                values = self.propagate(outputs)
+                if emit is not None:
+                    # the values exchanged, not a second read (a read after the
+                    # inputs were set can differ from what was delivered)
+                    emit([t] + [float(values[key]) for key in keys])
+                for comp, f in self.fmus.items() if k < n else ():
+                    st = f.dll.fmi2DoStep(f.component, t, h, 1)
+                    if st > 1:
+                        self._failed(comp, f"fmi2DoStep at t = {t:.6f} s", st)
+            if progress and k < n and t - t0 >= next_report:
                 progress(t, n, k)
                 next_report += 1.0
 

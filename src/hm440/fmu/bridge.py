@@ -36,9 +36,7 @@ fixed-parameter rule, the FMU state and its serialization.  The model side
 """
 from __future__ import annotations
 
-import hashlib
 import importlib.util
-import json
 import math
 import os
 import sys
@@ -47,11 +45,11 @@ import urllib.parse
 import urllib.request
 import xml.etree.ElementTree as ET
 
+from . import fmu_state
 from .slave import FmiError, OutputError
 
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 _STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal")
-_STATE_MAGIC = b"HM440-FMUSTATE-1\n"
 
 # FMI 2.0 co-simulation states and the calls each allows (section 4.2.4,
 # table of allowed function calls; stepFailed/stepCanceled do not occur:
@@ -169,6 +167,13 @@ class Instance:
                      visible=self.visible)
         #: value reference -> (type, name, causality)
         self.vars = {vr: (type(v).__name__, v.name, v.causality.name) for vr, v in s.vars.items()}
+        #: type -> {value reference: (name, causality, its validation or None,
+        #: (lo, hi) within which every float is valid or None)}: the variables
+        #: a call of that type may name
+        self.refs = {kind: {} for kind in _CONVERT}
+        for vr, (kind, name, caus) in self.vars.items():
+            check = s.validator(name) if caus != "output" else None
+            self.refs[kind][vr] = (name, caus, check, s.valid_range(name) if check else None)
         return s
 
     # -- plumbing -----------------------------------------------------------
@@ -178,11 +183,14 @@ class Instance:
     def _drain(self):
         """The messages of this call: ours and the slave's (those with status
         OK only when debug logging is on)."""
-        for m in self.slave.log_queue:
+        queue = self.slave.log_queue
+        if not queue and not self._msgs:
+            return []
+        for m in queue:
             st = int(m.status)
             if st != OK or self.logging_on:
                 self._msgs.append((st, m.category or "logAll", str(m.msg)))
-        self.slave.log_queue.clear()
+        queue.clear()
         out, self._msgs = self._msgs, []
         return out
 
@@ -206,7 +214,7 @@ class Instance:
             self._log(ERROR, f"internal error in {what}: {type(e).__name__}: {e}\n"
                              f"{traceback.format_exc()}")
         msgs = self._drain()
-        if status == OK and any(st == WARNING for st, _, _ in msgs):
+        if msgs and status == OK and any(st == WARNING for st, _, _ in msgs):
             status = WARNING
         return status, (result if status <= WARNING else None), msgs
 
@@ -257,29 +265,34 @@ class Instance:
 
     # -- values -----------------------------------------------------------------
     def _lookup(self, kind, vrs):
-        """[(name, causality)] of the value references (each known and of the
-        type asked for)."""
-        out = []
-        for vr in vrs:
-            v = self.vars.get(vr)
-            if v is None:
-                raise _Refused(f"fmi2Get/Set{kind}: unknown value reference {vr}")
-            if v[0] != kind:
-                raise _Refused(f"fmi2Get/Set{kind}: value reference {vr} ({v[1]}) is a {v[0]}")
-            out.append((v[1], v[2]))
-        return out
+        """[(name, causality, validation, valid range)] of the value references
+        (each known and of the type asked for)."""
+        table = self.refs[kind]
+        try:
+            return [table[vr] for vr in vrs]
+        except (KeyError, TypeError):
+            for vr in vrs:
+                v = self.vars.get(vr)
+                if v is None:
+                    raise _Refused(f"fmi2Get/Set{kind}: unknown value reference {vr}") from None
+                if v[0] != kind:
+                    raise _Refused(f"fmi2Get/Set{kind}: value reference {vr} ({v[1]}) is a "
+                                   f"{v[0]}") from None
+            raise
 
     def get(self, kind, vrs):
-        def f():
-            names = [name for name, _ in self._lookup(kind, vrs)]
-            try:
-                vals = self.slave.values(names)
-            except OutputError as e:
-                self._log(ERROR, str(e))
-                raise _Refused(f"fmi2Get{kind}: {e.name} not finite (the model could not "
-                               "evaluate it; see the messages above)") from None
-            return [_CONVERT[kind](x) for x in vals]
-        return self._run("get", f)
+        return self._run("get", self._get, kind, vrs)
+
+    def _get(self, kind, vrs):
+        found = self._lookup(kind, vrs)
+        try:
+            vals = self.slave.values([v[0] for v in found])
+        except OutputError as e:
+            self._log(ERROR, str(e))
+            raise _Refused(f"fmi2Get{kind}: {e.name} not finite (the model could not "
+                           "evaluate it; see the messages above)") from None
+        # (Real values are floats already: checked finite where they are outputs)
+        return vals if kind == "Real" else list(map(_CONVERT[kind], vals))
 
     def set(self, kind, vrs, values):
         return self._run("set", self._set, kind, vrs, values)
@@ -289,27 +302,30 @@ class Instance:
         found = self._lookup(kind, vrs)
         if len(values) != len(found):
             raise _Refused(f"fmi2Set{kind}: {len(found)} value references, {len(values)} values")
-        s = self.slave
-        inputs, params = ([], []), []
-        for (name, caus), x in zip(found, values):
-            if caus == "output":
+        fixed = self.state not in ("instantiated", "initializationMode")
+        names, vals, params = [], [], []
+        for (name, caus, check, bounds), x in zip(found, values):
+            if check is None:
                 raise _Refused(f"fmi2Set{kind}: {name} is an output; it cannot be set")
-            if caus == "parameter" and self.state not in ("instantiated", "initializationMode"):
+            if caus == "parameter" and fixed:
                 raise _Refused(f"fmi2Set{kind}: {name} is a fixed parameter; set it before "
                                "fmi2ExitInitializationMode (or after fmi2Reset). Nothing "
                                "was changed")
-            ok, val = s.validate(name, x)
-            if not ok:
-                raise _Refused(f"fmi2Set{kind}: refused {val}; nothing was changed")
+            if bounds is not None and type(x) is float and bounds[0] <= x <= bounds[1]:
+                val = x  # (inside the valid range: the validation's verdict too)
+            else:
+                ok, val = check(x)
+                if not ok:
+                    raise _Refused(f"fmi2Set{kind}: refused {val}; nothing was changed")
             if caus == "parameter":
                 params.append((name, val))
             else:
-                inputs[0].append(name)
-                inputs[1].append(val)
+                names.append(name)
+                vals.append(val)
         for name, val in params:
-            s.set_parameter(name, val)
-        if inputs[0]:
-            s.set_inputs(*inputs)
+            self.slave.set_parameter(name, val)
+        if names:
+            self.slave.set_inputs(names, vals)
 
     # -- FMU state ----------------------------------------------------------------
     def _snapshot(self):
@@ -351,39 +367,21 @@ class Instance:
         def f():
             if sid not in self._states:
                 raise _Refused(f"fmi2SerializeFMUstate: {sid} is not a state of this instance")
-            body = json.dumps(self._states[sid], sort_keys=True).encode()
-            digest = hashlib.sha256(body).hexdigest()[:32].encode()
-            return _STATE_MAGIC + self.guid.encode() + b"\n" + digest + b"\n" + body
+            return fmu_state.pack(self.guid, self._states[sid])
         return self._run("serialize", f)
 
     def deserialize(self, blob):
         def f():
-            snap = self._unpack_state(bytes(blob))
+            try:
+                snap = fmu_state.unpack(self.guid, bytes(blob))
+            except ValueError as e:
+                raise _Refused(f"fmi2DeSerializeFMUstate: {e}") from None
             self._restore_check(snap)  # a state that does not fit is refused here
             sid = self._next_id
             self._next_id += 1
             self._states[sid] = snap
             return sid
         return self._run("deserialize", f)
-
-    def _unpack_state(self, blob):
-        parts = blob.split(b"\n", 3)
-        if len(parts) != 4 or parts[0] + b"\n" != _STATE_MAGIC:
-            raise _Refused("fmi2DeSerializeFMUstate: not a serialized HM440 FMU state "
-                           f"({len(blob)} bytes)")
-        _, guid, digest, body = parts
-        if guid.decode("utf-8", "replace") != self.guid:
-            raise _Refused("fmi2DeSerializeFMUstate: the state is of another FMU or build "
-                           f"(GUID {guid.decode('utf-8', 'replace')}, this FMU {self.guid})")
-        if hashlib.sha256(body).hexdigest()[:32].encode() != digest:
-            raise _Refused("fmi2DeSerializeFMUstate: the state is corrupted (checksum mismatch)")
-        try:
-            snap = json.loads(body)
-        except ValueError as e:
-            raise _Refused(f"fmi2DeSerializeFMUstate: unreadable state ({e})") from None
-        if not isinstance(snap, dict) or "slave" not in snap:
-            raise _Refused("fmi2DeSerializeFMUstate: unreadable state (no slave part)")
-        return snap
 
     def _restore_check(self, snap):
         before = self._snapshot()

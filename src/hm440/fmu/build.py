@@ -34,7 +34,8 @@ FMU_SCRIPTS = {"Engine": "engine/Engine.py", "Transmission": "transmission/Trans
                "Driveline": "driveline/Driveline.py", "Controller": "controller/Controller.py"}
 RUNTIME_FILES = ["__init__.py", "params.py", "params_engine.py", "params_control.py", "units.py",
                  "integrate.py", "models/*.py", "physics/*.py", "control/*.py", "fmu/__init__.py",
-                 "fmu/interfaces.py", "fmu/unit_tables.py", "fmu/slave.py", "fmu/bridge.py"]
+                 "fmu/interfaces.py", "fmu/unit_tables.py", "fmu/slave.py", "fmu/bridge.py",
+                 "fmu/fmu_state.py"]
 #: the Python FMUs' binary: its sources (fmu/c/) and the headers it shares
 #: with the native FMUs (fmu/native/: the FMI headers, the unsupported calls)
 C_DIR = SRC / "fmu" / "c"

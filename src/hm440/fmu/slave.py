@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import copy
 import math
+import sys
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.default_experiment import DefaultExperiment
@@ -64,6 +65,42 @@ _CAUS = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
          "parameter": Fmi2Causality.parameter}
 
 
+def _validator(v):
+    """check(x) -> (True, x as v's type) or (False, the reason): the rule of
+    :func:`hm440.fmu.interfaces.checker` for the input or parameter ``v``."""
+    kind, lo, hi = interfaces.checker(v)
+    name = v.name
+    if v.type == "Boolean":
+        return lambda x: (True, bool(x))
+    if v.type == "String":
+        def check_string(x):
+            x = str(x)
+            if kind == "choice" and x not in lo:
+                return False, f"{name}: must be one of {', '.join(map(repr, lo))}, got {x!r}"
+            return True, x
+        return check_string
+    real = v.type == "Real"
+    convert = float if real else int
+    # (a parameter whose default is infinite -- "never", "no limit" -- takes that value back)
+    infinite_ok = v.start if real and v.causality == "parameter" and not math.isfinite(
+        v.start) else None
+    unit = f" {v.unit}" if v.unit and v.unit != "1" else ""
+
+    def check(x):
+        try:
+            x = convert(x)
+        except (TypeError, ValueError):
+            return False, f"{name}: not a number ({x!r})"
+        if real and not math.isfinite(x) and x != infinite_ok:
+            return False, f"{name}: must be finite, got {x!r}"
+        if kind == "finite" or lo <= x <= hi:
+            return True, x
+        if lo == 0.0 and x < 0.0:
+            return False, f"{name}: must not be negative, got {x!r}{unit} (range [0, {hi:g}])"
+        return False, f"{name}: must lie in [{lo:g}, {hi:g}]{unit}, got {x!r}"
+    return check
+
+
 class Hm440Slave(Fmi2Slave):
     """Subclasses set ``fmu_name`` and implement make_model, apply_inputs,
     read_outputs, live_output (and optionally commit_step)."""
@@ -88,8 +125,9 @@ class Hm440Slave(Fmi2Slave):
         self.description = self.__doc__.strip().splitlines()[0] if self.__doc__ else None
         table = interfaces.ALL[self.fmu_name]
         self._vars = {v.name: v for v in table}
-        self._checks = {v.name: interfaces.checker(v) for v in table
-                        if v.causality in ("input", "parameter")}
+        #: each input's and parameter's validation rule as a function of the value
+        self._validators = {v.name: _validator(v) for v in table
+                            if v.causality in ("input", "parameter")}
         self._u = {v.name: v.start for v in table if v.causality == "input"}
         self._p = {v.name: v.start for v in table if v.causality == "parameter"}
         self._phase = "instantiated"
@@ -103,6 +141,7 @@ class Hm440Slave(Fmi2Slave):
         self._out = None  # the outputs evaluated at this point with these inputs
         self._live = set(self.live_outputs) if self.feedthrough else {
             v.name for v in table if v.causality == "output" and v.depends}
+        self._live_init = self._live & set(self.live_outputs)
         for v in table:
             self._register(v)
 
@@ -126,33 +165,21 @@ class Hm440Slave(Fmi2Slave):
     def causality(self, name) -> str:
         return self._vars[name].causality
 
-    def validate(self, name, x):
-        """(True, the value as its type) or (False, the reason) for a value
-        of an input or parameter."""
+    def valid_range(self, name):
+        """(lo, hi): every float x with lo <= x <= hi is a valid value of the
+        Real input or parameter ``name`` (finite bounds: NaN and infinities
+        are outside); None for other types."""
         v = self._vars[name]
-        if v.type == "Boolean":
-            return True, bool(x)
-        kind, lo, hi = self._checks[name]
-        if v.type == "String":
-            x = str(x)
-            if kind == "choice" and x not in lo:
-                return False, f"{name}: must be one of {', '.join(map(repr, lo))}, got {x!r}"
-            return True, x
-        try:
-            x = float(x) if v.type == "Real" else int(x)
-        except (TypeError, ValueError):
-            return False, f"{name}: not a number ({x!r})"
-        if v.type == "Real" and not math.isfinite(x) and not (
-                v.causality == "parameter" and x == v.start):
-            # (a parameter whose default is infinite -- "never", "no limit" --
-            # takes that value back)
-            return False, f"{name}: must be finite, got {x!r}"
-        if kind == "finite" or lo <= x <= hi:
-            return True, x
-        unit = f" {v.unit}" if v.unit and v.unit != "1" else ""
-        if lo == 0.0 and x < 0.0:
-            return False, f"{name}: must not be negative, got {x!r}{unit} (range [0, {hi:g}])"
-        return False, f"{name}: must lie in [{lo:g}, {hi:g}]{unit}, got {x!r}"
+        if v.type != "Real":
+            return None
+        kind, lo, hi = interfaces.checker(v)
+        big = sys.float_info.max
+        return (max(lo, -big), min(hi, big)) if kind == "range" else (-big, big)
+
+    def validator(self, name):
+        """check(x) -> (True, x as its type) or (False, the reason): the
+        validation of the input or parameter ``name``."""
+        return self._validators[name]
 
     def set_inputs(self, names, vals):
         """Store validated input values.  The outputs evaluated at this point
@@ -178,29 +205,39 @@ class Hm440Slave(Fmi2Slave):
 
     def values(self, names) -> list:
         """The values of the variables ``names``: inputs and parameters as
-        stored, live outputs each as :meth:`live_output` gives it, the other
-        outputs from one evaluation.  :class:`OutputError` names the first
-        output the model cannot evaluate or that is not finite."""
-        out = []
+        stored, the live outputs asked for from one :meth:`live_values`, the
+        other outputs from one evaluation.  :class:`OutputError` names the
+        first output the model cannot evaluate or that is not finite."""
+        u, p, live_now = self._u, self._p, self._live_now()
+        got = self._live_values([n for n in names if n in live_now]) \
+            if not live_now.isdisjoint(names) else {}
+        out, res = self._out, []
         for n in names:
-            if n in self._u:
-                out.append(self._u[n])
-            elif n in self._p:
-                out.append(self._p[n])
-            elif self._is_live(n):
-                try:
-                    x = self.live_output(self._ensure_model(), n, self._u)
-                    out.append(_finite(n, x, self._t))
-                except (ValueError, ArithmeticError) as e:
-                    raise OutputError(n, f"cannot evaluate {n}: {e}") from None
+            if n in got:
+                res.append(got[n])
+            elif n in u:
+                res.append(u[n])
+            elif n in p:
+                res.append(p[n])
             else:
-                if self._out is None:
+                if out is None:
                     try:
                         self._evaluate()
                     except (ValueError, ArithmeticError) as e:
                         raise OutputError(n, f"cannot evaluate the outputs: {e}") from None
-                out.append(self._out[n])
-        return out
+                    out = self._out
+                res.append(out[n])
+        return res
+
+    def _live_values(self, live) -> dict:
+        """{name: value} of the live outputs ``live``, each checked finite."""
+        try:
+            got = dict(zip(live, self.live_values(self._ensure_model(), live, self._u)))
+            for n, x in got.items():
+                _finite(n, x, self._t)
+        except (ValueError, ArithmeticError) as e:
+            raise OutputError(live[0], f"cannot evaluate {live[0]}: {e}") from None
+        return got
 
     # -- model -------------------------------------------------------------
     def _ensure_model(self):
@@ -211,11 +248,13 @@ class Hm440Slave(Fmi2Slave):
             self._u_applied = False
         return self._model
 
-    def _is_live(self, name) -> bool:
-        # (the explicitly live ones in initialization too: a master may read
-        # them before it has set the inputs a decision needs)
-        return name in self._live and (self._phase == "run" or (
-            name in self.live_outputs and self._phase != "instantiated"))
+    def _live_now(self):
+        """The outputs evaluated live in this phase (the explicitly live ones
+        in initialization too: a master may read them before it has set the
+        inputs a decision needs)."""
+        if self._phase == "run":
+            return self._live
+        return self._live_init if self._phase != "instantiated" else frozenset()
 
     def _evaluate(self):
         """The outputs evaluated into ``_out``, each checked finite."""
@@ -339,3 +378,8 @@ class Hm440Slave(Fmi2Slave):
 
     def live_output(self, model, name, u):
         raise NotImplementedError
+
+    def live_values(self, model, names, u) -> list:
+        """The live outputs ``names`` with the inputs ``u`` (a wrapper whose
+        live outputs share work evaluates it once here)."""
+        return [self.live_output(model, n, u) for n in names]
