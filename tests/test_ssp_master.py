@@ -313,3 +313,25 @@ def test_the_step_size_and_schedule_given_are_the_ones_used(built):
     jac = runs[(1e-3, "jacobi")]["rows"]
     te = one["cols"].index("transmission.T_E")
     assert max(abs(a[te] - b[te]) for a, b in zip(one["rows"], jac)) > 0.1
+
+
+def test_without_a_c_compiler_the_master_says_so_and_exchanges_one_value_per_call(
+        built, monkeypatch, capsys):
+    """No C compiler for the master's stepper: one line on stderr, once, and
+    the per-value exchange, with the stepper's rows to the last bit."""
+    from hm440.cosim import stepper
+    from hm440.fmu import build
+
+    with System(built["ClosedLoop12.ssp"]) as system, Master(system) as m:
+        assert m.point() is not None
+        with_stepper = m.run(stop_time=7.05)[1]
+    monkeypatch.setattr(stepper, "_LOADED", {})
+    monkeypatch.setattr(build, "c_compiler", lambda: None)
+    capsys.readouterr()
+    with System(built["ClosedLoop12.ssp"]) as system, Master(system) as m:
+        assert m.point() is None
+        without = m.run(stop_time=7.05)[1]
+        m.run(stop_time=7.05)
+    err = capsys.readouterr().err
+    assert err.count("no C compiler") == 1 and "one value per FMI call" in err
+    assert len(without) == 151 and without == with_stepper  # (6.9 s to 7.05 s)

@@ -63,9 +63,10 @@ def library():
 
     fn = None
     cc = c_compiler() if sys.platform.startswith("linux") else None
-    if cc is None:
-        print("hm440: no C compiler ($CC, gcc or cc): the co-simulation master exchanges one "
-              "value per FMI call (the same results, slower)", file=sys.stderr)
+    if cc is None or not SOURCE.is_file():
+        why = f"{SOURCE} is missing" if cc else "no C compiler ($CC, gcc or cc)"
+        print(f"hm440: {why}: the co-simulation master exchanges one value per FMI call (the "
+              "same results, slower)", file=sys.stderr)
     else:
         digest = hashlib.sha256(SOURCE.read_bytes() + cc.encode()).hexdigest()[:16]
         out = _cache_dir() / f"hm440_stepper_{digest}.so"
