@@ -88,3 +88,26 @@ def test_build_command(tmp_path):
         "Controller.fmu", "Driveline.fmu", "Engine.fmu", "Transmission.fmu"]
     names = zipfile.ZipFile(tmp_path / "HM440.ssp").namelist()
     assert "SystemStructure.ssd" in names and "resources/Engine.fmu" in names
+
+
+def test_simulate_sets_a_parameter_from_the_command_line(built, tmp_path):
+    """``--set driveline.mass=2000`` (a name two FMUs carry: the plant's
+    vehicle and the controller's model of it) runs with the heavier car in
+    both: a lower vehicle speed at 5 s than the default run; the same run with
+    the two component-qualified names gives the same rows."""
+    from hm440.results import read_csv
+
+    runs = {}
+    for key, sets in {"default": [], "mass": ["driveline.mass=2000"],
+                      "qualified": ["driveline.driveline.mass=2000",
+                                    "controller.driveline.mass=2000"]}.items():
+        out = tmp_path / f"{key}.csv"
+        args = ["simulate", str(built["HM440.ssp"]), "--stop-time", "5", "--output", str(out)]
+        for item in sets:
+            args += ["--set", item]
+        assert main(args) == 0
+        runs[key] = read_csv(out)
+    cols, rows = runs["default"]
+    v = cols.index("driveline.vehicle_speed")
+    assert runs["mass"][1][-1][v] < 0.99 * rows[-1][v]
+    assert runs["qualified"][1] == runs["mass"][1]

@@ -1,18 +1,7 @@
-"""Command line: ``hm440 <command>``.
+"""HM440 shift-control model and FMUs: build, run, report, reproduce the thesis.
 
-* ``hm440 reference open-loop --output F.csv``: the chapter-3 run without FMI;
-* ``hm440 report F.csv --output metrics.json``: shift metrics of a result;
-* ``hm440 reproduce --out DIR``: everything reproduced so far, with
-  DIR/report.md, DIR/figures/, DIR/metrics.json and the result CSVs;
-* ``hm440 tables``: the physics-core comparison with the thesis.
-
-* ``hm440 build [--python]``: the four FMUs into build/fmus/ (the plant native
-  C, the Controller Python; ``--python``: all four Python) and the SSPs;
-* ``hm440 simulate SSP [--ssd NAME] [--stop-time T] [--step-size H]
-  [--output-interval T] --output F.csv``: rows written as the run goes, a
-  status sidecar F.csv.status.json, exit 1 with the reason on a failed step.
-
-* ``hm440 reference closed-loop --output F.csv``: section 4.2 without FMI.
+``hm440 --help`` and ``hm440 <command> --help`` list the commands and their
+options; the README's "Command line" table says what each does.
 """
 from __future__ import annotations
 
@@ -227,6 +216,17 @@ def _ssp_sources(args) -> int:
     return 0
 
 
+def _settings(items) -> dict:
+    """{name: value text} of the --set options."""
+    out = {}
+    for item in items:
+        name, eq, value = item.partition("=")
+        if not eq or not name.strip():
+            raise UsageError(f"--set {item!r}: give NAME=VALUE (e.g. driveline.mass=2000)")
+        out[name.strip()] = value
+    return out
+
+
 def _simulate(args) -> int:
     import zipfile
 
@@ -245,7 +245,7 @@ def _simulate(args) -> int:
     try:
         with System(args.ssp, args.ssd) as system, \
                 Master(system, step_size=args.step_size, schedule=args.schedule,
-                       logging=args.debug_logging) as m:
+                       logging=args.debug_logging, overrides=_settings(args.set)) as m:
             start = system.start_time or 0.0
             stop = args.stop_time if args.stop_time is not None else system.stop_time
             every = _check_times(stop, m.h, args.output_interval, start=start)
@@ -339,6 +339,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--output-interval", type=float, default=None,
                    help="record every this many seconds (a multiple of the step; default: "
                         "every step)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a parameter or input before initialization, over the SSP's "
+                        "(repeatable): component.variable, or a variable name for every FMU "
+                        "that has it (driveline.mass=2000 sets the vehicle mass of the plant "
+                        "and of the controller's model)")
     p.set_defaults(func=_simulate)
     p = sub.add_parser("sweep", help="a parametric study of an SSP on dask (see studies/)")
     p.add_argument("spec", help="the study, a TOML file (hm440.sweep documents it)")

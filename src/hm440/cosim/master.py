@@ -22,7 +22,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
 from .. import tempdirs
-from . import fmi_log, stepper
+from . import fmi_log, parameters, stepper
 from .connections import Wiring
 from .exchange import Point, plan
 from .system import MasterError, System  # noqa: F401 (part of this module's API)
@@ -190,35 +190,10 @@ class Master:
                      record, self.h, self._failed)
 
     def apply_parameters(self):
-        """Component-level bindings, then system-level ones ("comp.name"), which
-        win (SSP: a higher level wins; a later binding at one level wins), then
-        the master's own ``overrides`` ({"comp.name": value}), which win over
-        both (a name that matches no variable is an error there)."""
-        values = {}
-        for comp, c in self.sys.components.items():
-            for b in c["bindings"]:
-                for name, val in b.items():
-                    values[(comp, name)] = val
-        for b in self.sys.system_bindings:
-            for name, val in b.items():
-                comp, _, var = name.partition(".")
-                if comp in self.sys.components:
-                    values[(comp, var)] = val
-        for key, val in self.overrides.items():
-            comp, _, var = key.partition(".")
-            v = self.vars.get(comp, {}).get(var)
-            if v is None or v.causality not in ("parameter", "input"):
-                raise MasterError(f"override {key}: no such parameter or input")
-            values[(comp, var)] = (v.type, val, None)
-        for (comp, name), (kind, val, unit) in values.items():
-            v = self.vars[comp].get(name)
-            if v is None or v.variability == "constant" or v.initial not in (None, "exact", "approx"):
-                continue  # unmatched names are ignored (SSP)
-            if v.causality not in ("parameter", "input"):
-                continue
-            if v.type == "Real" and unit and v.unit and unit != v.unit:
-                raise MasterError(f"parameter {comp}.{name}: unit {unit} but the FMU has {v.unit}")
-            self.set(comp, v, val)
+        """Set every parameter value of :func:`.parameters.values` (the SSD's
+        bindings and the master's ``overrides``)."""
+        for (comp, name), val in parameters.values(self.sys, self.vars, self.overrides).items():
+            self.set(comp, self.vars[comp][name], val)
 
     # -- run ---------------------------------------------------------------
     def outputs(self):
