@@ -579,3 +579,34 @@ def test_each_binary_exports_the_fmi_api_and_nothing_else(fmus, tmp_path):
         assert "fmi2DoStep" in symbols, name
         assert all(s.startswith("fmi2") for s in symbols), (name, sorted(
             s for s in symbols if not s.startswith("fmi2")))
+
+
+def test_pythonfmus_own_binary_calls_work(tmp_path):
+    """pythonfmu's own binary (the Windows build of the Python FMUs) calls
+    the slave through pythonfmu's API: values through the registered getters
+    and setters (a refused value logged, the old one kept), do_step returning
+    a bool, the state hooks."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("engine_wrapper_src",
+                                                  HERE.parent / "fmus" / "engine" / "Engine.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    s = mod.Engine(instance_name="e", resources=str(tmp_path))
+    vr = {v.name: k for k, v in s.vars.items()}
+    s.setup_experiment(0.0)
+    s.enter_initialization_mode()
+    s.set_real([vr["throttle"]], [70.0])
+    s.exit_initialization_mode()
+    assert s.do_step(0.0, 1e-3) is True
+    torque = s.get_real([vr["engine_torque"]])[0]
+    assert math.isfinite(torque) and torque > 0.0
+    s.set_real([vr["throttle"]], [200.0])
+    assert s.get_real([vr["throttle"]])[0] == 70.0
+    assert any("refused throttle" in str(m.msg) for m in s.log_queue)
+    state = s._get_fmu_state()
+    assert s.do_step(1e-3, 1e-3) is True
+    s._set_fmu_state(state)
+    assert s.get_real([vr["engine_torque"]])[0] == torque
+    assert s.do_step(5.0, 1e-3) is False  # not the FMU's time: refused, said
+    assert any("is at t = 0.001" in str(m.msg) for m in s.log_queue)

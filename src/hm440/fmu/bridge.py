@@ -234,12 +234,12 @@ class Instance:
 
     def exit_initialization_mode(self):
         def f():
-            self.slave.exit_initialization_mode()
+            self.slave.fmi_exit_initialization()
             self.state = "stepComplete"
         return self._run("exit_initialization_mode", f)
 
     def do_step(self, t, h):
-        return self._run("do_step", self.slave.do_step, t, h)
+        return self._run("do_step", self.slave.fmi_step, t, h)
 
     def terminate(self):
         def f():

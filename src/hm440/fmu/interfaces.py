@@ -326,3 +326,39 @@ def checker(var: Var):
     if lo is None and hi is None:
         return ("finite", None, None)
     return ("range", -math.inf if lo is None else lo, math.inf if hi is None else hi)
+
+
+def validator(v):
+    """check(x) -> (True, x as v's type) or (False, the reason): the rule of
+    :func:`checker` for the input or parameter ``v``."""
+    kind, lo, hi = checker(v)
+    name = v.name
+    if v.type == "Boolean":
+        return lambda x: (True, bool(x))
+    if v.type == "String":
+        def check_string(x):
+            x = str(x)
+            if kind == "choice" and x not in lo:
+                return False, f"{name}: must be one of {', '.join(map(repr, lo))}, got {x!r}"
+            return True, x
+        return check_string
+    real = v.type == "Real"
+    convert = float if real else int
+    # (a parameter whose default is infinite -- "never", "no limit" -- takes that value back)
+    infinite_ok = v.start if real and v.causality == "parameter" and not math.isfinite(
+        v.start) else None
+    unit = f" {v.unit}" if v.unit and v.unit != "1" else ""
+
+    def check(x):
+        try:
+            x = convert(x)
+        except (TypeError, ValueError):
+            return False, f"{name}: not a number ({x!r})"
+        if real and not math.isfinite(x) and x != infinite_ok:
+            return False, f"{name}: must be finite, got {x!r}"
+        if kind == "finite" or lo <= x <= hi:
+            return True, x
+        if lo == 0.0 and x < 0.0:
+            return False, f"{name}: must not be negative, got {x!r}{unit} (range [0, {hi:g}])"
+        return False, f"{name}: must lie in [{lo:g}, {hi:g}]{unit}, got {x!r}"
+    return check

@@ -65,42 +65,6 @@ _CAUS = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
          "parameter": Fmi2Causality.parameter}
 
 
-def _validator(v):
-    """check(x) -> (True, x as v's type) or (False, the reason): the rule of
-    :func:`hm440.fmu.interfaces.checker` for the input or parameter ``v``."""
-    kind, lo, hi = interfaces.checker(v)
-    name = v.name
-    if v.type == "Boolean":
-        return lambda x: (True, bool(x))
-    if v.type == "String":
-        def check_string(x):
-            x = str(x)
-            if kind == "choice" and x not in lo:
-                return False, f"{name}: must be one of {', '.join(map(repr, lo))}, got {x!r}"
-            return True, x
-        return check_string
-    real = v.type == "Real"
-    convert = float if real else int
-    # (a parameter whose default is infinite -- "never", "no limit" -- takes that value back)
-    infinite_ok = v.start if real and v.causality == "parameter" and not math.isfinite(
-        v.start) else None
-    unit = f" {v.unit}" if v.unit and v.unit != "1" else ""
-
-    def check(x):
-        try:
-            x = convert(x)
-        except (TypeError, ValueError):
-            return False, f"{name}: not a number ({x!r})"
-        if real and not math.isfinite(x) and x != infinite_ok:
-            return False, f"{name}: must be finite, got {x!r}"
-        if kind == "finite" or lo <= x <= hi:
-            return True, x
-        if lo == 0.0 and x < 0.0:
-            return False, f"{name}: must not be negative, got {x!r}{unit} (range [0, {hi:g}])"
-        return False, f"{name}: must lie in [{lo:g}, {hi:g}]{unit}, got {x!r}"
-    return check
-
-
 class Hm440Slave(Fmi2Slave):
     """Subclasses set ``fmu_name`` and implement make_model, apply_inputs,
     read_outputs, live_output (and optionally commit_step)."""
@@ -126,7 +90,7 @@ class Hm440Slave(Fmi2Slave):
         table = interfaces.ALL[self.fmu_name]
         self._vars = {v.name: v for v in table}
         #: each input's and parameter's validation rule as a function of the value
-        self._validators = {v.name: _validator(v) for v in table
+        self._validators = {v.name: interfaces.validator(v) for v in table
                             if v.causality in ("input", "parameter")}
         self._u = {v.name: v.start for v in table if v.causality == "input"}
         self._p = {v.name: v.start for v in table if v.causality == "parameter"}
@@ -147,9 +111,9 @@ class Hm440Slave(Fmi2Slave):
 
     # -- variables ---------------------------------------------------------
     def _register(self, v):
-        """The variable for pythonfmu (its build reads the getters for the
-        model description; values are read and written through
-        :mod:`.bridge`, not through pythonfmu)."""
+        """The variable for pythonfmu: its build reads the getters for the
+        model description, its own (Windows) binary reads and writes through
+        them; our binary goes through :mod:`.bridge`."""
         kw = dict(causality=_CAUS[v.causality], description=v.description)
         if v.causality == "parameter":
             kw.update(variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact, start=v.start)
@@ -159,8 +123,9 @@ class Hm440Slave(Fmi2Slave):
         else:
             kw.update(initial=Fmi2Initial.calculated, variability=Fmi2Variability.continuous
                       if v.type == "Real" else Fmi2Variability.discrete)
+        setter = None if v.causality == "output" else (lambda x, n=v.name: self._set_one(n, x))
         self.register_variable(_TYPES[v.type](v.name, getter=lambda n=v.name: self.values([n])[0],
-                                              setter=None, **kw))
+                                              setter=setter, **kw))
 
     def causality(self, name) -> str:
         return self._vars[name].causality
@@ -294,7 +259,7 @@ class Hm440Slave(Fmi2Slave):
     def enter_initialization_mode(self):
         self._phase = "init"
 
-    def exit_initialization_mode(self):
+    def fmi_exit_initialization(self):
         """Build the model from the parameters (each checked against its
         range) and initialize it; FmiError naming what is wrong.  On failure
         the FMU stays in initialization mode (parameters may be corrected)."""
@@ -311,7 +276,7 @@ class Hm440Slave(Fmi2Slave):
             raise FmiError(f"initialization failed: {e}") from None
         self._phase = "run"
 
-    def do_step(self, current_time, step_size):
+    def fmi_step(self, current_time, step_size):
         """One communication step; FmiError (the model keeps its last good
         state) for a bad step size, a time that is not the FMU's, or a step
         the model cannot take (non-finite or out-of-bounds state)."""
@@ -341,6 +306,32 @@ class Hm440Slave(Fmi2Slave):
         self._u_dirty = False
         self._out = None
 
+    # -- pythonfmu's own binary (the Windows build) calls these ------------------
+    def exit_initialization_mode(self):
+        try:
+            self.fmi_exit_initialization()
+        except FmiError as e:
+            self.log(str(e), Fmi2Status.error)
+
+    def do_step(self, current_time, step_size) -> bool:
+        try:
+            self.fmi_step(current_time, step_size)
+        except FmiError as e:
+            self.log(str(e), Fmi2Status.error)
+            return False
+        return True
+
+    def _set_one(self, name, x):
+        """pythonfmu's setter of ``name``: the value validated, stored or
+        refused with an error message (the previous value kept)."""
+        ok, val = self._validators[name](x)
+        if not ok:
+            self.log(f"refused {val}", Fmi2Status.error)
+        elif self._vars[name].causality == "parameter":
+            self.set_parameter(name, val)
+        else:
+            self.set_inputs([name], [val])
+
     # -- state ---------------------------------------------------------------
     def get_fmu_state(self) -> dict:
         """Everything a restore needs, as plain data (JSON-serializable)."""
@@ -359,6 +350,8 @@ class Hm440Slave(Fmi2Slave):
         self._u_applied = False
         if s["model"] is not None:
             self._ensure_model().set_state(s["model"])
+
+    _get_fmu_state, _set_fmu_state = get_fmu_state, set_fmu_state  # (pythonfmu's names)
 
     # -- hooks -----------------------------------------------------------------
     def make_model(self, params, p):
