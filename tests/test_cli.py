@@ -1,5 +1,6 @@
 """The command line of DESIGN.md 4, end to end on a shortened scenario."""
 import json
+import re
 
 import pytest
 
@@ -46,10 +47,24 @@ def test_reference_closed_loop_and_its_report(tmp_path):
         assert isinstance(cl[key], float)
 
 
-def test_reproduce_short(tmp_path):
+def test_reproduce_short(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["reproduce", "--out", str(out), "--short"]) == 0
     text = (out / "report.md").read_text()
+    printed = capsys.readouterr().out
+    # the terminal gets the verdict and where the report is, not the report
+    verdict = re.search(r"^thesis rows: (\d+) of (\d+) met, (\d+) missed .*, (\d+) without "
+                        r"a numeric target$", printed, re.M)
+    assert verdict, printed[-2000:]
+    met, n, missed, free = map(int, verdict.groups())
+    table_rows = re.findall(r"^\|.*\| (yes|\*\*no\*\*|-) \|$", text, re.M)
+    assert n == met + missed + free and (met, missed) == (table_rows.count("yes"),
+                                                          table_rows.count("**no**"))
+    assert verdict.group(0) in text.split("\n## ")[0]  # at the top of the report
+    assert "Table 2.2.1" not in printed and f"report: {out / 'report.md'}" in printed
+    # every figure embedded in the report, each one that exists
+    embedded = re.findall(r"!\[[^]]*\]\(figures/([^)]+)\)", text)
+    assert sorted(embedded) == sorted(p.name for p in (out / "figures").glob("*.png"))
     assert "Table 2.2.1" in text and "Table 3.1 clutch energy 1-2" in text
     assert (out / "metrics.json").exists() and (out / "open_loop_reference.csv").exists()
     assert sorted(p.name for p in (out / "fmus").glob("*.fmu")) == [

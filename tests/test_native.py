@@ -24,6 +24,7 @@ import pytest
 from hm440.analysis import Run
 from hm440.cosim.master import simulate
 from hm440.fmu import native
+from hm440.params import DEFAULT
 
 PLANT = tuple(native.MODELS)
 REQUIRED = bool(os.environ.get("HM440_REQUIRE_THIRD_PARTY"))
@@ -285,3 +286,38 @@ def test_win64_binaries_give_the_linux64_numbers_under_wine(built, tmp_path):
         for x, y in zip(a, b):
             assert math.isfinite(x) and (abs(x - y) <= 1e-12 * abs(x) or abs(x - y) <= 1e-9), (
                 name, x, y)
+
+
+def _engine_run(path, w, start, throttle=10.0, steps=20):
+    """[[every output] per step] of an Engine FMU held at speed w."""
+    from helpers import Fmu
+
+    f = Fmu(str(path)).init(throttle=throttle, engine_speed=w, start=start)
+    names = sorted(n for n, v in f.vars.items() if v.causality == "output")
+    rows = []
+    for k in range(steps):
+        f.f.doStep(k * 1e-3, 1e-3)
+        rows.append([float(f.get(n)) for n in names])
+    f.f.terminate()
+    f.f.freeInstance()
+    return names, rows
+
+
+@pytest.mark.parametrize("start", [False, True])
+def test_native_engine_equals_the_python_one_on_each_side_of_its_thresholds(built, built_python,
+                                                                            start):
+    """The scenarios seldom hold the engine near a threshold of its speed:
+    the native Engine against the Python one at 0.99x and 1.01x of each
+    (standstill, the stall flag's half firing speed, the firing speed where
+    combustion is full, the drag's scale speed, idle), starter off and on,
+    every output of 20 steps at 1e-12."""
+    en = DEFAULT.engine
+    speeds = [-1.0, -1e-6, 0.0, 1e-6]
+    for w in (0.5 * en.fire_speed, en.fire_speed, en.drag_speed, en.idle_speed):
+        speeds += [0.99 * w, w, 1.01 * w]
+    for w in speeds:
+        py = _engine_run(built_python["fmus"] / "Engine.fmu", w, start)
+        na = _engine_run(built["fmus"] / "Engine.fmu", w, start)
+        rows = [[k * 1e-3] + r for k, r in enumerate(py[1])]
+        rows_n = [[k * 1e-3] + r for k, r in enumerate(na[1])]
+        assert_equal_runs((["t"] + py[0], rows), (["t"] + na[0], rows_n))

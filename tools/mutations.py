@@ -51,7 +51,7 @@ MUTANTS = [
      "mu_static: float = 0.14"),
     ("pump coefficient w_P^2 +5 %", "params.py", "pump: tuple = (3.4325e-3,",
      "pump: tuple = (3.604125e-3,"),
-    ("engine air coefficient +2 %", "params.py", "c_ma: float = 379.36",
+    ("engine air coefficient +2 %", "params_engine.py", "c_ma: float = 379.36",
      "c_ma: float = 386.9472"),
     ("band law: exp(mu theta) - 1 -> mu theta", "physics/friction.py",
      "return elem.A * elem.R * math.expm1(mu_value * elem.theta)",
@@ -79,7 +79,7 @@ MUTANTS = [
      "turbine: tuple = (6.05388e-3,"),
     ("coupling coefficient w_P w_T +5 %", "params.py",
      "coupling: tuple = (-6.7644e-3, 3.20084e-2,", "coupling: tuple = (-6.7644e-3, 3.360882e-2,"),
-    ("manifold volume +20 % (ours, M8)", "params.py", "V_m: float = 3.0e-3",
+    ("manifold volume +20 % (ours)", "params_engine.py", "V_m: float = 3.0e-3",
      "V_m: float = 3.6e-3"),
     ("shaft spring law sign", "physics/driveline.py",
      "return self.dl.k * (w_o - w_V), dw_V, T_L  # eq. 2.3.3",
@@ -115,7 +115,7 @@ MUTANTS = [
      "        if x <= 0.0:\n            return 0.0\n", ""),
     ("full combustion from 1.05x fire_speed", "physics/engine.py",
      "        if x >= 1.0:", "        if x >= 1.05:"),
-    ("speed limit 1e4 -> 1e5 rad/s", "params.py", "SPEED_LIMIT = 1.0e4", "SPEED_LIMIT = 1.0e5"),
+    ("speed limit 1e4 -> 1e5 rad/s", "units.py", "SPEED_LIMIT = 1.0e4", "SPEED_LIMIT = 1.0e5"),
     # chapter 4 after the shift: a 1 % engine-torque step at the shift end
     ("engine torque held 1 % high after the 1-2", "control/sliding_mode.py",
      'T_eng, T_C2 = (m["T_max"] if self.engine_limited else s.T_hold), None',
@@ -124,12 +124,12 @@ MUTANTS = [
     ("fmi2DoStep at any time", "fmu/slave.py",
      "if abs(t - self._t) > 1e-9 * max(1.0, abs(t)):", "if False:",
      ["tests/test_any_host.py::test_a_mistimed_step_and_the_first_reference_past_the_last_are_errors"]),
-    ("declared max not enforced", "fmu/slave.py",
+    ("declared max not enforced", "fmu/interfaces.py",
      "if kind == \"finite\" or lo <= x <= hi:", "if kind == \"finite\" or lo <= x:",
      ["tests/test_fmu_statuses.py::test_every_declared_range_is_the_one_enforced"]),
-    ("master drops the last SSD connection", "cosim/master.py",
-     "        for a, b, c, d in self.sys.connections:",
-     "        for a, b, c, d in self.sys.connections[:-1]:",
+    ("master drops the last SSD connection", "cosim/connections.py",
+     "        for a, b, c, d in self.system.connections:",
+     "        for a, b, c, d in self.system.connections[:-1]:",
      ["tests/test_ssp_master.py::test_every_ssd_connection_is_made"]),
     ("a state restore keeps the gear mode", "models/transmission.py",
      '        self.mode = Mode(frozenset(s["locked"]), tuple(tuple(v) for v in s["signs"]))\n',
@@ -138,6 +138,24 @@ MUTANTS = [
     ("non-finite outputs served", "fmu/slave.py",
      "    if x != x or x in (math.inf, -math.inf):", "    if False:",
      ["tests/test_fmu_statuses.py::test_a_non_finite_output_is_an_error_never_ok"]),
+    # the native plant FMUs: their FMI layer, and their C physics (the twin of
+    # the Python model, caught by the native-against-Python comparison)
+    ("native: fmi2DoStep at any time", "fmu/native/fmi2Functions.c",
+     "if (!(fabs(t - c->d.t) <= 1e-9 * fmax(1.0, fabs(t))))", "if (0)",
+     ["tests/test_any_host.py::test_a_mistimed_step_and_the_first_reference_past_the_last_are_errors"]),
+    ("native: the first reference past the last taken", "fmu/native/fmi2Functions.c",
+     "if (vr[i] >= N_VARS) {", "if (vr[i] > N_VARS) {",
+     ["tests/test_any_host.py::test_a_mistimed_step_and_the_first_reference_past_the_last_are_errors"]),
+    ("native: declared max not enforced", "fmu/native/fmi2Functions.c",
+     "(v->lo <= x && x <= v->hi)", "(v->lo <= x)",
+     ["tests/test_fmu_statuses.py::test_every_declared_range_is_the_one_enforced"]),
+    ("native: full combustion from 1.05x fire_speed", "fmu/native/engine.c",
+     "    if (x >= 1.0)\n        return 1.0;", "    if (x >= 1.05)\n        return 1.0;",
+     ["tests/test_native.py::test_native_plant_equals_the_python_model",
+      "tests/test_native.py::test_native_engine_equals_the_python_one_on_each_side_of_its_thresholds"]),
+    ("native: converter without its coupling phase", "fmu/native/transmission.c",
+     "    if (t_t < t_p) {", "    if (0) {",
+     ["tests/test_native.py::test_native_plant_equals_the_python_model"]),
 ]
 
 #: the transcription check: a parameter mutant it catches is also run without
@@ -171,7 +189,7 @@ def main(argv):
     python = sys.executable
     chosen = [m for m in MUTANTS if not argv or any(a in m[0] for a in argv)]
     # the unmutated copy must pass, or no mutant means anything
-    base = run_one("(none)", "params.py", "RPM = 2.0", "RPM = 2.0", python)
+    base = run_one("(none)", "params.py", "mass: float = 1644.0", "mass: float = 1644.0", python)
     print(f"{'unmutated':45s} {base[1] if base[1] != 'SURVIVED' else 'passes'} ({base[2]:.0f} s)")
     if base[1] != "SURVIVED":
         raise SystemExit("the unmutated copy fails its tests: fix that first")

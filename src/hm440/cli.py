@@ -16,6 +16,7 @@ from contextlib import nullcontext
 from . import __version__
 from .interrupt import stop_on_signals
 from .params import DEFAULT
+from .progress import Progress
 
 
 #: coarsest communication step the stiff shaft mode tolerates without a
@@ -33,22 +34,6 @@ def _every(interval, h) -> int:
         raise ValueError(f"--output-interval {interval!r} s must be a positive whole multiple "
                          f"of the step {h!r} s")
     return int(round(n))
-
-
-class _Bar:
-    """A tqdm progress bar on a terminal (stderr), nothing otherwise."""
-
-    def __init__(self, total, unit):
-        from tqdm import tqdm
-
-        self.bar = tqdm(total=total, unit=unit, disable=not sys.stderr.isatty(),
-                        file=sys.stderr, mininterval=0.5)
-
-    def to(self, k):
-        self.bar.update(max(k - self.bar.n, 0))
-
-    def close(self):
-        self.bar.close()
 
 
 #: exit codes (README, "Command line"): a usage or input error, a run
@@ -115,7 +100,8 @@ def _reference(args) -> int:
     every = _check_times(args.stop_time, args.step_size, args.output_interval, start=t0)
     stop = args.stop_time if args.stop_time is not None else (8.5 if closed else None)
     sink = CsvSink(args.output, CLOSED_LOOP_COLUMNS if closed else COLUMNS, every)
-    bar = _Bar(None if stop is None else stop - t0, "s")
+    bar = Progress("hm440 reference", None if stop is None else stop - t0, "s simulated",
+                   quiet=args.quiet)
 
     def progress(t, gear):
         bar.to(t - t0)
@@ -167,7 +153,8 @@ def _sweep(args) -> int:
 
     try:
         r = run_sweep(args.spec, args.out, scheduler=args.scheduler, workers=args.workers,
-                      csv=args.csv, retry_failed=args.retry_failed)
+                      csv=args.csv, retry_failed=args.retry_failed,
+                      progress=not args.quiet)
     except (SpecError, OSError) as e:
         print(f"hm440 sweep: {e}", file=sys.stderr)
         return 2
@@ -254,10 +241,10 @@ def _simulate(args) -> int:
                       f"coarser than the {1e3 * MAX_QUIET_STEP:g} ms the output shaft mode "
                       "(160 rad/s) tolerates: shift times and T_S peaks lose accuracy "
                       "(docs/cosim.md, \"Step size\", has the measured errors)", file=sys.stderr)
-            bar = _Bar(int(round((stop - start) / m.h)), "step")
+            bar = Progress("hm440 simulate", stop - start, "s simulated", quiet=args.quiet)
 
             def progress(t, n, k):
-                bar.to(k)
+                bar.to(t - start)
                 check()
 
             try:
@@ -297,6 +284,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--stop-time", type=float, default=None,
                    help="stop time, s (default: 3 s after the 3-4 shift)")
     p.add_argument("--step-size", type=float, default=1e-3, help="step, s (default 0.001)")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress (otherwise a bar on a terminal, else a line on stderr at "
+                        "every 10 %% and at least every 30 s)")
     p.add_argument("--output-interval", type=float, default=None,
                    help="record every this many seconds (a multiple of the step; default: "
                         "every step)")
@@ -334,6 +324,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--stop-time", type=float, default=None)
     p.add_argument("--step-size", type=float, default=None, help="default: the SSD's (1 ms)")
     p.add_argument("--schedule", choices=["gauss-seidel", "jacobi"], default="gauss-seidel")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress (otherwise a bar on a terminal, else a line on stderr at "
+                        "every 10 %% and at least every 30 s)")
     p.add_argument("--debug-logging", action="store_true", help="FMU logging on")
     p.add_argument("--output", required=True, help="result CSV (written as the run goes)")
     p.add_argument("--output-interval", type=float, default=None,
@@ -353,6 +346,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=None,
                    help="LocalCluster worker processes (default: the CPU count)")
     p.add_argument("--csv", action="store_true", help="also write results.csv")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress (otherwise a bar on a terminal, else a line on stderr at "
+                        "every 10 %% and at least every 30 s)")
     p.add_argument("--retry-failed", action="store_true",
                    help="also run again the cases the model failed (cases lost with a "
                         "worker are always run again)")

@@ -109,6 +109,16 @@ def open_loop_rows(run: Run, m: dict) -> list[dict]:
     return rows
 
 
+def verdict(rows) -> str:
+    """One line: how many of the thesis rows the report compares are met,
+    missed (each with its reason in the report) and without a target."""
+    met = sum(r["ok"] is True for r in rows)
+    missed = sum(r["ok"] is False for r in rows)
+    free = sum(r["ok"] is None for r in rows)
+    return (f"thesis rows: {met} of {len(rows)} met, {missed} missed (each with its reason in "
+            f"the report), {free} without a numeric target")
+
+
 def rows_markdown(rows) -> str:
     lines = ["| quantity | thesis | ours | difference | unit | target | met |",
              "|---|---:|---:|---:|---|---|---|"]
@@ -280,20 +290,23 @@ def reproduce(out: pathlib.Path, short: bool = False, studies: bool = False) -> 
         step(8, "studies (small versions of studies/*.toml on a dask LocalCluster)")
         study_text = studies_section(out)
     run, figs = r["run"], r["figs"]
+    line = verdict(open_loop_rows(run, m) + closed_loop_rows(r["mcl"], "reference")
+                   + closed_loop_rows(r["mkc"], "co-simulation"))
     text = (TEMPLATES["header"].format(version=__version__, seconds=time.time() - t_start,
-                                       shortened=" (shortened scenario)" if short else "")
+                                       shortened=" (shortened scenario)" if short else "",
+                                       verdict=line)
             + r["fmu_text"] + TEMPLATES["core"].format(table=r["core"])
             + open_loop_section(run, r["n_rows"], m, r["cosim_text"])
             + closed_loop_section(r["mcl"], r["mkc"], comparison_table(
                 run, m["shifts"][0], r["cl"], r["mcl"], r["kcs"], r["mkc"]))
             + r["real_text"] + r["up_text"]
             + study_text
-            + TEMPLATES["figures"].format(items="\n".join(f"* [{f.name}](figures/{f.name})"
-                                                          for f in figs)))
+            + TEMPLATES["figures"].format(items="\n\n".join(
+                f"![{f.stem}](figures/{f.name})\n*{f.name}*" for f in figs)))
     (out / "report.md").write_text(text)
-    print(text)
-    print(f"wrote {out / 'report.md'}, {out / 'metrics.json'}, {len(figs)} figures "
-          f"in {time.time() - t_start:.0f} s")
+    print(line)
+    print(f"report: {out / 'report.md'} (with {len(figs)} figures in {out / 'figures'}); "
+          f"metrics: {out / 'metrics.json'}; {time.time() - t_start:.0f} s")
     return 0
 
 

@@ -47,6 +47,7 @@ import pathlib
 import time
 
 # the spec's part of this module's API (hm440 sweep, the report's studies)
+from .progress import Progress
 from .sweep_spec import BUILTIN, SpecError, case_id, cases, load_spec, small_version  # noqa: F401
 
 
@@ -170,7 +171,6 @@ def run_sweep(spec_path, out_dir, scheduler: str | None = None, workers: int | N
     the model failed (status ``error``) only with ``retry_failed``.  Returns
     a summary {cases, ran, skipped, failed, wall_s}."""
     from dask.distributed import Client, LocalCluster, as_completed
-    from tqdm import tqdm
 
     t_start = time.monotonic()
     if workers is not None and workers < 1:
@@ -201,7 +201,8 @@ def run_sweep(spec_path, out_dir, scheduler: str | None = None, workers: int | N
             futures = {client.submit(run_case, *args, c, spec["timeout"],
                                      tuple(spec["metrics"]), spec["kind"], pure=False): c
                        for c in todo}
-            bar = tqdm(total=len(todo), unit="case", disable=not progress)
+            finished = 0
+            bar = Progress("hm440 sweep", len(todo), "cases", quiet=not progress)
             for fut in as_completed(futures):
                 params = futures[fut]
                 try:
@@ -213,7 +214,8 @@ def run_sweep(spec_path, out_dir, scheduler: str | None = None, workers: int | N
                            "wall_s": math.nan}
                 failed += row["status"] != "ok"
                 _write_row(out / "cases" / f"{row['case']}.parquet", row)
-                bar.update(1)
+                finished += 1
+                bar.to(finished)
             bar.close()
         finally:
             client.close()
