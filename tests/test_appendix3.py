@@ -1,4 +1,4 @@
-"""The generic solver (M3) against the closed forms of Appendix III.
+"""The generic solver ("Gearbox solver") against the closed forms of Appendix III.
 
 The closed forms are implemented here independently, with numpy, from the
 Appendix II moduli A-F (written out again below from eqs. II.3-II.8) and the

@@ -1,4 +1,4 @@
-"""Torque converter (2.2.5, M5) and friction elements (2.2.3, M1)."""
+"""Torque converter (2.2.5, "Torque converter") and friction elements (2.2.3, "Clutch torque")."""
 import math
 
 import numpy as np
@@ -83,7 +83,8 @@ def test_friction_coefficient(params):
 
 
 def test_plate_clutch_uses_the_number_of_surfaces(params):
-    """M1: T = N P mu A R.  Second clutch at 1 MPa, static: 10 x 1e6 x
+    """Clutch torque (docs/modelling.md): T = N P mu A R.  Second clutch at 1 MPa,
+    static: 10 x 1e6 x
     0.1545 x 0.0075 x 0.055 = 637.3 N.m (without N: 63.7 N.m, below the
     ~250 N.m it must carry in 2nd gear)."""
     cap = fr.static_capacity(params.clutches.C2, 1.0e6, params.friction)

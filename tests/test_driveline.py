@@ -1,4 +1,4 @@
-"""Driveline of 2.3 and the road load of M6."""
+"""Driveline of 2.3 and the road load (docs/modelling.md, "Driveline and road load")."""
 import pytest
 
 from hm440.models import DrivelineModel

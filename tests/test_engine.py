@@ -1,4 +1,4 @@
-"""Mean-value engine of M8."""
+"""Mean-value engine (docs/modelling.md, "Engine")."""
 import math
 
 import pytest

@@ -1,4 +1,4 @@
-"""The hybrid RK4 stepper (M7) and the standard-library-only rule for the
+"""The hybrid RK4 stepper ("Integration") and the standard-library-only rule for the
 code the FMUs carry."""
 import ast
 import math

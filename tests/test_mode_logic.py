@@ -1,5 +1,5 @@
-"""Locked/slipping logic of 2.2.4 (M4) and lock-up at a slip zero crossing
-(M7), on a power-on 1-2 shift of the monolithic powertrain."""
+"""Locked/slipping logic of 2.2.4 ("Mode logic") and lock-up at a slip zero crossing
+("Integration"), on a power-on 1-2 shift of the monolithic powertrain."""
 import pytest
 
 from helpers import first_gear_powertrain, run_shift

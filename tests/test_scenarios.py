@@ -81,7 +81,8 @@ def test_tip_out_in_first_brake_to_a_stop_engine_idles():
     creep torque), never rolls back; the engine idles against the stalled
     converter.
 
-    Known model limit (docs/modelling.md, M5/M6): held at rest, the gearbox
+    Known model limit (docs/modelling.md, "Torque converter" and "Driveline and
+    road load"): held at rest, the gearbox
     rings on the undamped shaft with slowly growing amplitude (20 N.m p-p
     after the stop, 180 N.m after a minute): the thesis's turbine polynomial
     has dT_T/dw_T = c2 w_P > 0 for w_T below 0.029 w_P, a slight negative

@@ -67,9 +67,9 @@ def comparison_rows(params: HM440) -> list[dict]:
     curve = [(e.steady_torque(90.0, r * RPM), r) for r in range(800, 6001, 25)]
     T_max, r_max = max(curve)
     rows.append(dict(quantity="engine peak torque (full throttle)", thesis=262.0, ours=T_max,
-                     unit="N.m", note="M8 calibration"))
+                     unit="N.m", note="our engine's calibration"))
     rows.append(dict(quantity="engine speed at peak torque", thesis=2000.0, ours=float(r_max),
-                     unit="rpm", note="M8 calibration"))
+                     unit="rpm", note="our engine's calibration"))
     return rows
 
 

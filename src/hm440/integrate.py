@@ -1,4 +1,4 @@
-"""Fixed-step RK4 for hybrid (mode-switching) systems, decision M7.
+"""Fixed-step RK4 for hybrid (mode-switching) systems, docs/modelling.md, "Integration".
 
 The mode is decided at the start of each step (thesis chapter 3: "at the
 start of each time step, a check is performed to determine the mode of

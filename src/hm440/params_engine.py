@@ -91,7 +91,7 @@ class Engine:
     #: is set, whole communication steps at a time
     request_delay: float = 0.0
     # -- standstill, idle and start (ours; not in the thesis, whose engine
-    #    never leaves 650-6000 rpm): see docs/modelling.md, M8 --------------
+    #    never leaves 650-6000 rpm): see docs/modelling.md, "Engine" --------------
     #: the regression's air-free part (friction and pumping, -37 N.m at
     #: 800 rpm) is scaled by tanh(N / drag_speed): it opposes rotation and
     #: vanishes at standstill, smoothly (no chattering at zero), rad/s

@@ -28,7 +28,8 @@ from .thesis import CLAIMS, tolerance_text, within
 
 REASONS = {
     "command": (
-        "The thesis's engine equations are not given.  Ours (M8) is calibrated to its one "
+        "The thesis's engine equations are not given.  Ours (docs/modelling.md, Engine) "
+        "is calibrated to its one "
         "published point (262 N.m at 2000 rpm) and to the shaft torque of Table 4.2.1 at "
         "the shift; with it the 70 deg launch after the 12 deg warm-up reaches 32.3 mph "
         "sooner.  The launch runs near the converter stall speed (2000-2600 rpm), at the "
@@ -41,12 +42,14 @@ REASONS = {
         "synchronous speed at the vehicle speed then), as the thesis's, from "
         "{ours_end:.0f} rpm: at our lock the on-coming clutch has pulled w_CR up less than "
         "in the thesis (section 3.1's jerk mechanism is weaker here, and so is the "
-        "post-shift T_S peak).  The on-coming profile (M9, Figure 3.1 missing) is chosen "
+        "post-shift T_S peak).  The on-coming profile (docs/modelling.md, Open-loop shift "
+        "control; Figure 3.1 missing) is chosen "
         "to meet Table 3.1 and the T_S targets; a harder end of shift raises both the "
         "turbine speed at the lock and the peak, but then T_S at the end exceeds 1500 N.m."),
     "peak": (
         "Our post-shift peak is lower and our T_S at the shift end is lower or higher "
-        "with the oscillation's phase at the lock; the on-coming profile (M9) is chosen "
+        "with the oscillation's phase at the lock; the on-coming profile (docs/modelling.md, "
+        "Open-loop shift control) is chosen "
         "to meet Table 3.1 and both character targets at once."),
 }
 

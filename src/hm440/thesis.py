@@ -115,7 +115,8 @@ CLAIMS = {
     # chapter 3, the open-loop run
     "open_loop.t0_1_2": Claim(
         6.90, "s", "section 3.1 / Table 4.2.1, 1-2 shift command", "abs", 0.15,
-        "ours 6.413 s: a documented miss, the launch with our engine (M8) reaches 32.3 mph "
+        "ours 6.413 s: a documented miss, the launch with our engine (docs/modelling.md, "
+        "Engine) reaches 32.3 mph "
         "sooner", miss=True),
     **{f"open_loop.table_4_2_1.{k}": Claim(
         TABLE_4_2_1[k], u, f"Table 4.2.1, {k} at the 1-2 command", "rel", tol, a)
@@ -142,7 +143,8 @@ CLAIMS = {
         "ours 1297 N.m"),
     "open_loop.T_S_peak_1_2": Claim(
         2700.0, "N.m", "section 3.1, T_S peak after the 1-2 shift (Figure 3.1.4)", "rel", 0.10,
-        "ours -7.9 %: the on-coming profile (M9) meets Table 3.1 and the bound above at once"),
+        "ours -7.9 %: the on-coming profile (docs/modelling.md, Open-loop shift control) "
+        "meets Table 3.1 and the bound above at once"),
     # chapter 4, the closed-loop 1-2 shift
     "closed_loop.t1": Claim(7.248, "s", "section 4.2, the torque phase ends", "abs", 0.003,
                             "ours 7.248 s (the 1 ms decision grid)"),

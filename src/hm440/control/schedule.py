@@ -1,4 +1,4 @@
-"""Open-loop shift control of thesis chapter 3 (decision M9).
+"""Open-loop shift control of thesis chapter 3 (docs/modelling.md, "Open-loop shift control").
 
 Throttle 12 deg for the first 3 s, then 70 deg; upshifts when the vehicle
 passes 32.3, 52.8 and 70.5 mph.  Each upshift has a torque phase (the

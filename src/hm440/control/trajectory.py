@@ -144,7 +144,7 @@ class SlidingModeLaws:
         return v, T_SD, e1
 
     def _pressure(self, T_on, slip, slip_rate=0.0, slip_acc=0.0):
-        """The on-coming pressure for T_on (eq. 2.2.3.1 with M1): mu(slip)
+        """The on-coming pressure for T_on (eq. 2.2.3.1 with "Clutch torque"): mu(slip)
         averaged over the coming sample along slip + slip_rate tau + slip_acc
         tau^2 / 2 (Simpson, 4 intervals), the friction estimate applied.  Near
         the end of the inertia phase the slip falls by 1 rad/s per sample while

@@ -10,7 +10,8 @@ and the monolithic powertrain the reference runs on.
   sample-and-hold between them): the accuracy yardstick.
 
 Every model integrates with RK4 in internal steps of at most ``h_max``
-(1 ms, M10), the mode decided at each step start (M7).  Standard library only.
+(1 ms), the mode decided at each step start (docs/modelling.md, "Integration").
+Standard library only.
 
 One file per model: :mod:`.transmission`, :mod:`.driveline`, :mod:`.engine`,
 :mod:`.powertrain`; the stepping driver in :mod:`.base`, the contract's output

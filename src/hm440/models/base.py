@@ -1,5 +1,5 @@
-"""The stepping driver of every model (M7, M10): RK4 in internal steps of at
-most ``h_max`` (1 ms), the mode decided at each step start, a failed step
+"""The stepping driver of every model (docs/modelling.md, "Integration"): RK4
+in internal steps of at most ``h_max`` (1 ms), the mode decided at each step start, a failed step
 undone."""
 from __future__ import annotations
 

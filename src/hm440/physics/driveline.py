@@ -1,5 +1,5 @@
-"""Driveline of thesis 2.3 (eqs. 2.3.1-4, decision M6): output shaft spring,
-vehicle inertia I_V = m r^2, road load.  The shaft spring (eq. 2.3.3) is
+"""Driveline of thesis 2.3 (eqs. 2.3.1-4; docs/modelling.md, "Driveline and road
+load"): output shaft spring, vehicle inertia I_V = m r^2, road load.  The shaft spring (eq. 2.3.3) is
 integrated by the transmission's model (the FMU cut is at the vehicle, see
 docs/cosim.md); the vehicle side here.
 

@@ -1,4 +1,4 @@
-"""Mean-value engine of decision M8 (3.8 L V6, peak 262 N.m near 2000 rpm).
+"""Mean-value engine of docs/modelling.md, "Engine" (3.8 L V6, peak 262 N.m near 2000 rpm).
 
 Air path: throttle mass flow m_ai = f(theta) g(P_m) (the throttle
 characteristic of the Crossley-Cook / Moskwa-Hedrick model), manifold filling

@@ -1,5 +1,5 @@
-"""Clutch and band torques (thesis 2.2.3, eqs. 2.2.3.1-2, decision M1) and the
-sprag rules of 2.2.4."""
+"""Clutch and band torques (thesis 2.2.3, eqs. 2.2.3.1-2; docs/modelling.md,
+"Clutch torque") and the sprag rules of 2.2.4."""
 from __future__ import annotations
 
 import math
@@ -21,7 +21,7 @@ def mu(slip: float, fr: Friction) -> float:
 def geometry_factor(elem, mu_value: float) -> float:
     """Torque per unit pressure at friction coefficient ``mu_value``, m^3.
 
-    Plate clutch (eq. 2.2.3.1 with M1): N mu A R.
+    Plate clutch (eq. 2.2.3.1 with "Clutch torque"): N mu A R.
     Band (eq. 2.2.3.2): A R (exp(mu theta) - 1).
     """
     if isinstance(elem, PlateClutch):

@@ -1,4 +1,4 @@
-"""Generic constrained-inertia solver for the HM440 gearbox (decision M3).
+"""Generic constrained-inertia solver for the HM440 gearbox (docs/modelling.md, "Gearbox solver").
 
 One formulation serves every mode of Appendix III (III.1-III.10), reverse and
 the locked converter.  The six generalized speeds are those of
@@ -135,7 +135,7 @@ class GearboxSolver:
     def projector(self, locked):
         """Matrix P with w+ = P w: the speeds projected onto the constraints of
         ``locked`` preserving generalized momentum (an inelastic lock-up,
-        M7): w+ = w - M^-1 G^T (G M^-1 G^T)^-1 G w."""
+        "Integration"): w+ = w - M^-1 G^T (G M^-1 G^T)^-1 G w."""
         key = self._key(locked)
         P = self._proj_cache.get(key)
         if P is None:

@@ -1,4 +1,4 @@
-"""Torque converter (thesis 2.2.5, eqs. 2.2.4.1-3, decision M5).
+"""Torque converter (thesis 2.2.5, eqs. 2.2.4.1-3, docs/modelling.md, "Torque converter").
 
 Forward flow (pump faster than turbine, both turning forward): converter mode
 (eqs. 2.2.4.1-2) unless its turbine torque falls below its pump torque, then

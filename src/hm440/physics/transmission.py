@@ -1,9 +1,9 @@
-"""Converter + gearbox with the locked/slipping logic of thesis 2.2.4 (M4).
+"""Converter + gearbox with the locked/slipping logic of thesis 2.2.4 ("Mode logic").
 
 :class:`TransmissionPhysics` evaluates the speed derivatives for a mode (the
 set of locked elements plus the breakaway signs of elements that slip from
 rest), decides the mode at a step start, and performs a lock-up at a slip
-zero crossing (momentum-preserving projection, M7).  It holds no state of
+zero crossing (momentum-preserving projection, "Integration").  It holds no state of
 its own: the hybrid systems of :mod:`hm440.systems` carry the state.
 """
 from __future__ import annotations
@@ -32,7 +32,7 @@ class Mode(NamedTuple):
     #: friction torque over the step, the sign of its slip, or at zero slip
     #: the sign of the reaction torque at breakaway (section 2.2.4).  Freezing
     #: it over the step keeps the RK4 stages smooth; a slip that crosses zero
-    #: inside the step is an event (M7).
+    #: inside the step is an event ("Integration").
     signs: tuple = ()
 
     def sign(self, name: str) -> float:
@@ -134,7 +134,7 @@ class TransmissionPhysics:
         out.update(info["reactions"])
         return out
 
-    # -- mode logic (2.2.4, M4) -------------------------------------------
+    # -- mode logic (2.2.4, "Mode logic") -------------------------------------------
     def _violation(self, name: str, rt: float, pressures: dict) -> float:
         """|RT| / static capacity (> 1: the element breaks away) of the element
         that holds ``name``'s constraint with this reaction (of C1 and C3, the
@@ -252,7 +252,7 @@ class TransmissionPhysics:
         return out
 
     def lock_up(self, w, mode: Mode, T_E, T_S, pressures, keys):
-        """Lock-up at a slip zero crossing (M7): try the elements ``keys``
+        """Lock-up at a slip zero crossing ("Integration"): try the elements ``keys``
         locked; those that pass the capacity test are locked and the speeds
         are projected onto the new constraints preserving generalized
         momentum.  Returns (w, mode, {element: energy lost in the projection})."""
