@@ -44,3 +44,20 @@ def built_python(tmp_path_factory):
 def any_build(request):
     """Each build in turn: a test of FMU behaviour runs on both."""
     return request.getfixturevalue("built" if request.param == "native" else "built_python")
+
+
+@pytest.fixture(scope="session")
+def short_reproduction(tmp_path_factory):
+    """``hm440 reproduce --out DIR --short``, run once for the session:
+    (DIR, what it printed)."""
+    import contextlib
+    import io
+
+    from hm440.cli import main
+
+    out = tmp_path_factory.mktemp("reproduce") / "out"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["reproduce", "--out", str(out), "--short"])
+    assert rc == 0, buf.getvalue()[-3000:]
+    return out, buf.getvalue()

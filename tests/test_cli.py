@@ -47,11 +47,9 @@ def test_reference_closed_loop_and_its_report(tmp_path):
         assert isinstance(cl[key], float)
 
 
-def test_reproduce_short(tmp_path, capsys):
-    out = tmp_path / "out"
-    assert main(["reproduce", "--out", str(out), "--short"]) == 0
+def test_reproduce_short(short_reproduction):
+    out, printed = short_reproduction
     text = (out / "report.md").read_text()
-    printed = capsys.readouterr().out
     # the terminal gets the verdict and where the report is, not the report
     verdict = re.search(r"^thesis rows: (\d+) of (\d+) met, (\d+) missed .*, (\d+) without "
                         r"a numeric target$", printed, re.M)
@@ -61,7 +59,7 @@ def test_reproduce_short(tmp_path, capsys):
     assert n == met + missed + free and (met, missed) == (table_rows.count("yes"),
                                                           table_rows.count("**no**"))
     assert verdict.group(0) in text.split("\n## ")[0]  # at the top of the report
-    assert "Table 2.2.1" not in printed and f"report: {out / 'report.md'}" in printed
+    assert "Table 2.2.1" not in printed and f"report: {out / 'report.html'}" in printed
     # every figure embedded in the report, each one that exists
     embedded = re.findall(r"!\[[^]]*\]\(figures/([^)]+)\)", text)
     assert sorted(embedded) == sorted(p.name for p in (out / "figures").glob("*.png"))

@@ -112,7 +112,7 @@ def test_the_check_fails_on_a_message_not_listed():
     assert not _listed("a brand-new warning nobody documented: …", rows)
 
 
-_LABEL = re.compile(r"DESIGN\.md|\bM(?:10|[1-9])\b|\bissues? \d+|\bissue-\d+|\bsession \d+")
+_LABEL = re.compile(r"DESIGN\.md|\bM(?:10|[1-9])\b|\b(?i:issues?)[ -]\d+|\b(?i:session) \d+")
 
 
 def test_no_internal_labels_in_what_a_user_reads():

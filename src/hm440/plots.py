@@ -84,19 +84,24 @@ def open_loop_figures(run: Run, shifts: list[dict], out_dir) -> list[pathlib.Pat
     files = []
 
     def marks(ax, window=None):
+        """The shifts' command (dotted) and end (dashed) lines, each kind
+        named once in the legend."""
+        named = set()
         for s in shifts:
-            for key, style in (("command_time", ":"), ("end_time", "--")):
+            for key, style, label in (("command_time", ":", "shift command"),
+                                      ("end_time", "--", "shift end")):
                 x = s[key]
                 if window is None or window[0] <= x <= window[1]:
-                    ax.axvline(x, color="grey", ls=style, lw=0.8)
+                    ax.axvline(x, color="grey", ls=style, lw=0.8,
+                               label=None if label in named else label)
+                    named.add(label)
 
     def figure(path, title, ylabel, series, m=slice(None), window=None):
         fig, ax = _fig(plt, title, ylabel)
         for label, y in series:
             ax.plot(t[m], y[m], label=label)
         marks(ax, window)
-        if len(series) > 1:
-            ax.legend()
+        ax.legend(fontsize="small")
         files.append(_save(fig, path))
 
     def columns(series):
@@ -131,8 +136,7 @@ def closed_loop_figures(cl: Run, ol: Run, ol_shift: dict, out_dir,
         f, ax = _fig(plt, title, ylabel)
         for label, tt, y in series:
             ax.plot(tt, y, label=label)
-        if len(series) > 1:
-            ax.legend()
+        ax.legend(fontsize="small")
         files.append(_save(f, out / name))
 
     co = [] if cl_cosim is None else [cl_cosim]
@@ -172,7 +176,7 @@ def closed_loop_figures(cl: Run, ol: Run, ol_shift: dict, out_dir,
 
 
 def realizable_figures(results: dict, throttle: float, out_dir) -> list[pathlib.Path]:
-    """Issue 16: the 1-2 shift at ``throttle`` (:func:`hm440.realizable.runs`),
+    """The 1-2 shift at ``throttle`` (:func:`hm440.realizable.runs`),
     open loop and the closed-loop variants aligned at the 1-2 command: shaft
     torque, engine torque with the engine's limits, C2 slip."""
     from .realizable import VARIANTS
@@ -205,7 +209,7 @@ def realizable_figures(results: dict, throttle: float, out_dir) -> list[pathlib.
 
 
 def upshift_figures(ol: Run, cl: Run, out_dir, tag: str) -> list[pathlib.Path]:
-    """Issue 17: open loop against every upshift closed loop over the drive:
+    """Open loop against every upshift closed loop over the drive:
     shaft torque, turbine speed, engine torque (with the engine's limits)."""
     plt = _plt()
     out = pathlib.Path(out_dir)

@@ -112,7 +112,7 @@ UPSHIFT_COLUMNS = (list(COLUMNS) + [f"controller.{v}" for v in CLOSED_LOOP_OUT]
 def closed_loop_upshifts(params: HM440 = DEFAULT, h: float = 1e-3, stop_time: float | None = None,
                          after_last_shift: float = 3.0, max_time: float = 60.0,
                          model_params: HM440 | None = None, sink=None):
-    """Issue 17: the chapter-3 drive (from rest, the driver's throttle of
+    """The chapter-3 drive (from rest, the driver's throttle of
     ``params.open_loop``, tip-out included) with every upshift under the
     engine-limited sliding-mode controllers (:class:`ClosedLoopUpshifts`;
     the shift map of ``params.shift_map``), sampled every h.  The engine's

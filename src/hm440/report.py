@@ -17,10 +17,12 @@ from .analysis import Run, closed_loop_metrics, jerk, metrics
 from .core_tables import markdown as core_markdown
 from .params import DEFAULT, RPM
 from .plots import open_loop_figures
+from .plots_shift import shift_panels
 from .reference import open_loop
 from .results import write_csv
 from .thesis import TABLE_3_1_ENERGY as TABLE_3_1
 from .report_beyond import realizable_section, upshifts_section
+from .report_html import write_html
 from .report_text import TEMPLATES
 from .thesis import CLAIMS, tolerance_text, within
 
@@ -58,12 +60,33 @@ def _pct(ours, thesis):
     return 100.0 * (ours - thesis) / abs(thesis)
 
 
+#: the figure that shows each claim's quantity: (key prefix, figure stem), the
+#: first match wins
+CLAIM_FIGURES = [
+    ("open_loop.table_3_1.", "fig_3_1_3_clutch_torques"),
+    ("open_loop.table_4_2_1.w_", "fig_3_1_1_speeds"),
+    ("open_loop.table_4_2_1.dT_S", "fig_3_1_7_shaft_torque_rate"),
+    ("open_loop.resonance", "fig_3_5_shaft_torque"),
+    ("open_loop.", "fig_3_1_4_shaft_torque"),
+    ("closed_loop.table_4_2_2.w_T", "fig_4_2_1_turbine_speed"),
+    ("closed_loop.phi", "fig_4_2_1_turbine_speed"),
+    ("closed_loop.Delta", "fig_4_2_1_turbine_speed"),
+    ("closed_loop.", "fig_4_2_2_shaft_torque"),
+]
+
+
+def figure_of(key: str) -> str:
+    """The figure stem that shows claim ``key``."""
+    return next(stem for prefix, stem in CLAIM_FIGURES if key.startswith(prefix))
+
+
 def _claim(key: str, quantity: str, ours: float, reason: str = "") -> dict:
     """A report row for claim ``key`` of :data:`hm440.thesis.CLAIMS`: the
     tolerance and the verdict are the tests' own."""
     c = CLAIMS[key]
     return dict(quantity=quantity, thesis=c.thesis, ours=ours, unit=c.unit,
-                tol=tolerance_text(key), ok=within(key, ours), reason=reason or c.achieved)
+                tol=tolerance_text(key), ok=within(key, ours), reason=reason or c.achieved,
+                figure=figure_of(key))
 
 
 def open_loop_rows(run: Run, m: dict) -> list[dict]:
@@ -112,6 +135,20 @@ def open_loop_rows(run: Run, m: dict) -> list[dict]:
     return rows
 
 
+#: the figures shown first: the 1-4 run's shaft torque, the 1-2 shift open
+#: versus closed loop
+GLANCE = ("fig_3_5_shaft_torque", "fig_compare_shaft_torque")
+
+
+def _glance(figs) -> str:
+    """The first figures, side by side where the viewer allows (raw HTML,
+    which markdown viewers and report.html both show)."""
+    names = {f.stem: f.name for f in figs}
+    imgs = [f'<img alt="{stem}" src="figures/{names[stem]}" width="48%">'
+            for stem in GLANCE if stem in names]
+    return f'<div class="glance">{"".join(imgs)}</div>\n\n' if imgs else ""
+
+
 def verdict(rows) -> str:
     """One line: how many of the thesis rows the report compares are met,
     missed (each with its reason in the report) and without a target."""
@@ -123,13 +160,15 @@ def verdict(rows) -> str:
 
 
 def rows_markdown(rows) -> str:
-    lines = ["| quantity | thesis | ours | difference | unit | target | met |",
-             "|---|---:|---:|---:|---|---|---|"]
+    lines = ["| quantity | thesis | ours | difference | unit | target | figure | met |",
+             "|---|---:|---:|---:|---|---|---|---|"]
     notes = []
     for r in rows:
         met = {True: "yes", False: "**no**", None: "-"}[r["ok"]]
+        fig = f"[{r['figure']}](#{r['figure']})" if r.get("figure") else "-"
         lines.append(f"| {r['quantity']} | {r['thesis']:.6g} | {r['ours']:.6g} | "
-                     f"{_pct(r['ours'], r['thesis']):+.1f} % | {r['unit']} | {r['tol']} | {met} |")
+                     f"{_pct(r['ours'], r['thesis']):+.1f} % | {r['unit']} | {r['tol']} | "
+                     f"{fig} | {met} |")
         if r.get("reason") and r["ok"] is not True:
             notes.append(f"* **{r['quantity']}**: {r['reason']}")
     return "\n".join(lines) + ("\n\n" + "\n".join(notes) if notes else "") + "\n"
@@ -297,7 +336,7 @@ def reproduce(out: pathlib.Path, short: bool = False, studies: bool = False) -> 
                    + closed_loop_rows(r["mkc"], "co-simulation"))
     text = (TEMPLATES["header"].format(version=__version__, seconds=time.time() - t_start,
                                        shortened=" (shortened scenario)" if short else "",
-                                       verdict=line)
+                                       verdict=line, glance=_glance(figs))
             + r["fmu_text"] + TEMPLATES["core"].format(table=r["core"])
             + open_loop_section(run, r["n_rows"], m, r["cosim_text"])
             + closed_loop_section(r["mcl"], r["mkc"], comparison_table(
@@ -305,10 +344,12 @@ def reproduce(out: pathlib.Path, short: bool = False, studies: bool = False) -> 
             + r["real_text"] + r["up_text"]
             + study_text
             + TEMPLATES["figures"].format(items="\n\n".join(
-                f"![{f.stem}](figures/{f.name})\n*{f.name}*" for f in figs)))
+                f'<a id="{f.stem}"></a>\n![{f.stem}](figures/{f.name})\n*{f.name}*'
+                for f in figs)))
     (out / "report.md").write_text(text)
+    write_html(out / "report.html", text, out)
     print(line)
-    print(f"report: {out / 'report.md'} (with {len(figs)} figures in {out / 'figures'}); "
+    print(f"report: {out / 'report.html'} and {out / 'report.md'} ({len(figs)} figures); "
           f"metrics: {out / 'metrics.json'}; {time.time() - t_start:.0f} s")
     return 0
 
@@ -364,5 +405,10 @@ def _runs(out: pathlib.Path, short: bool, step) -> dict:
     figs = open_loop_figures(run, m["shifts"], out / "figures")
     figs += (closed_loop_figures(cl, run, m["shifts"][0], out / "figures", kcs) + real_figs
              + up_figs)
+    # a panel per shift: the open loop's, its 1-2 with the closed loop's over it
+    cl_shift = {"shift": "1-2", "command_time": r["mcl"]["t0"], "end_time": r["mcl"]["t_end"]}
+    figs += shift_panels(run, m["shifts"], out / "figures", "open_loop",
+                         "open loop (reference); closed loop dashed",
+                         {"1-2": ("closed loop", cl, cl_shift)})
     r["figs"] = figs
     return r

@@ -3,7 +3,7 @@ in by :mod:`hm440.report`."""
 
 TEMPLATES = {
     "header": (
-        "# HM440 reproduction report\n\n**{verdict}**\n\n"
+        "# HM440 reproduction report\n\n**{verdict}**\n\n{glance}"
         "hm440 {version}; generated in {seconds:.0f} s{shortened}.  Thesis: *Modelling and "
         "Control of an Automatic Transmission* (Hydramatic 440).  Rows marked **no** miss the "
         "thesis value by more than the test tolerance; the reason follows the table.\n\n"),
