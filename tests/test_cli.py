@@ -36,15 +36,47 @@ def test_report_of_a_bad_file_is_a_clear_error(tmp_path, capsys):
     assert "no column" in capsys.readouterr().err
 
 
-def test_reference_closed_loop_and_its_report(tmp_path):
+def test_reference_closed_loop_and_its_report(tmp_path, capsys):
     csv = tmp_path / "cl.csv"
     assert main(["reference", "closed-loop", "--output", str(csv)]) == 0
     out = tmp_path / "m.json"
+    capsys.readouterr()
     assert main(["report", str(csv), "--output", str(out)]) == 0
-    cl = json.loads(out.read_text())["closed_loop"]
+    m = json.loads(out.read_text())
+    cl = m["closed_loop"]
     assert set(cl["state_t1"]) == {"w_T", "w_CR", "T_S", "dT_S", "w_V"}
     for key in ("t0", "t1", "t_end", "max_abs_eps1_Nm", "max_abs_eps2_rad_s"):
         assert isinstance(cl[key], float)
+    # the controlled shift is found although the run starts inside it (at
+    # t0 = 6.9 s, in the torque phase): commanded then, C2 locked at the end
+    (s,) = m["shifts"]
+    assert (s["shift"], s["kind"], s["oncoming"], s["offgoing"]) == ("1-2", "up", "C2", "C1")
+    assert s["command_time"] == cl["t0"] and abs(s["end_time"] - cl["t_lock_C2"]) < 1e-9
+    (q,) = m["quality"]
+    assert q["shift_time_s"] == s["end_time"] - s["command_time"]
+    # and a table for a person
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[0].split()[:4] == ["shift", "kind", "command", "(s)"]
+    assert printed[1].split()[:4] == ["1-2", "up", f"{cl['t0']:.3f}", f"{s['end_time']:.3f}"]
+    assert printed[2].startswith("closed loop: t0 6.900 s, t1 7.24")
+
+
+def test_report_finds_a_downshift(tmp_path):
+    """A run whose gear goes 2 -> 1 (the gear column of an upshift run read
+    backwards in gear, the rows as they are): one downshift, C1 on-coming,
+    C2 off-going."""
+    from hm440.analysis import Run
+    from hm440.reference import open_loop
+    from hm440.shifts import find_shifts
+
+    cols, rows, _ = open_loop(stop_time=8.0)
+    run = Run(cols, rows)
+    g = cols.index("transmission.gear")
+    for r in rows:
+        r[g] = {1.0: 2.0, 2.0: 1.0}.get(r[g], r[g])
+    (s,) = find_shifts(Run(cols, rows))
+    assert (s["shift"], s["kind"], s["oncoming"], s["offgoing"]) == ("2-1", "down", "C1", "C2")
+    assert find_shifts(run)[0]["i_command"] == s["i_command"]
 
 
 def test_reproduce_short(short_reproduction):

@@ -314,3 +314,25 @@ def test_rows_are_formatted_in_bulk_and_read_back_to_the_last_bit(tmp_path):
     assert cols == [f"c{j}" for j in range(10)] and len(back) == len(rows)
     for a, b in zip(rows, back):
         assert [x.hex() for x in a] == [x.hex() for x in b]
+
+
+def test_the_sidecar_gives_every_columns_unit(tmp_path):
+    """The sidecar's "units": the SI unit of each Real column with one, from
+    the FMUs' interface; counts and flags are not listed."""
+    from hm440.cli import main
+    from hm440.fmu import interfaces
+
+    csv = tmp_path / "r.csv"
+    assert main(["reference", "open-loop", "--stop-time", "0.05", "--output", str(csv),
+                 "--quiet"]) == 0
+    status = json.loads(csv.with_name(csv.name + ".status.json").read_text())
+    units = status["units"]
+    header = csv.read_text().splitlines()[0].split(",")
+    assert set(units) <= set(header)
+    assert units["time"] == "s" and units["transmission.shaft_torque"] == "N.m"
+    assert units["transmission.turbine_speed"] == "rad/s" and units["controller.p_C2"] == "Pa"
+    assert "transmission.gear" not in units and "transmission.locked_C2" not in units
+    by_name = {f"{c.lower()}.{v.name}": v for c, vs in interfaces.ALL.items() for v in vs}
+    for col in header[1:]:
+        v = by_name[col]
+        assert (col in units) == (v.type == "Real" and v.unit not in ("", "1")), col

@@ -8,12 +8,8 @@ import math
 import numpy as np
 
 from .params import DEFAULT, RPM
-from .physics.gearbox import UPSHIFTS
+from .shifts import find_shifts
 
-#: the on-coming and off-going element of the upshift from gear g (Table 2.2.1)
-ONCOMING = {g: on for g, (on, _) in UPSHIFTS.items()}
-OFFGOING = {g: off for g, (_, off) in UPSHIFTS.items()}
-SHIFT_NAMES = {1: "1-2", 2: "2-3", 3: "3-4"}
 
 
 class Run:
@@ -143,10 +139,12 @@ def shift_metrics(run: Run) -> list[dict]:
     the end (the on-coming slip reaching zero) are located between samples."""
     out = []
     t = run.t
-    for k, ev in enumerate(shift_events(run), start=1):
-        on, off = ONCOMING[k], OFFGOING[k]
-        t0 = ev["command_time"]
-        i0 = int(np.searchsorted(t, t0))
+    for sh in find_shifts(run):
+        on, off = sh["oncoming"], sh["offgoing"]
+        if on is None:  # (a skip shift: no single on-coming element to measure)
+            continue
+        i0 = sh["i_command"]
+        t0 = float(t[i0])
         lk = run[f"transmission.locked_{on}"]
         i_end = i0 + int(np.argmax(lk[i0:] > 0.5))
         t1 = _crossing(t, run[f"transmission.slip_{on}"], i_end)
@@ -158,7 +156,8 @@ def shift_metrics(run: Run) -> list[dict]:
         t_tp = _crossing(t, T_off, i_tp)
         after = (t >= t1) & (t <= t1 + 1.0)
         out.append({
-            "shift": SHIFT_NAMES[k], "oncoming": on,
+            "shift": sh["shift"], "kind": sh["kind"], "from_gear": sh["from_gear"],
+            "to_gear": sh["to_gear"], "oncoming": on, "offgoing": off,
             "command_time": t0,
             "torque_phase_end_time": t_tp,
             "end_time": t1,
@@ -182,11 +181,11 @@ TIE_UP_LIMIT_NM = 20.0
 
 
 def upshift_quality(run: Run, shifts: list[dict] | None = None) -> list[dict]:
-    """Per upshift (:func:`shift_metrics`, open or closed loop): shift time
+    """Per shift (:func:`shift_metrics`, up or down, open or closed loop): shift time
     (command to the on-coming's lock), on-coming energy, peak |jerk| from
     the command to 0.5 s after the lock, T_S peak-to-peak over 0.5 s after
-    the lock, the flare (the turbine's most above G_g w_CR, gear g's
-    synchronous speed, rpm) and the tie-up (the off-going element's most
+    the lock, the flare (the turbine's most above G_g w_CR, the synchronous
+    speed of the lower gear g of the two, rpm) and the tie-up (the off-going element's most
     torque against its reaction's sign at the command while it is locked,
     N.m)."""
     from .physics.gearbox import GEARS, GearboxSolver
@@ -195,12 +194,14 @@ def upshift_quality(run: Run, shifts: list[dict] | None = None) -> list[dict]:
     shifts = shift_metrics(run) if shifts is None else shifts
     t, j = run.t, jerk(run)
     out = []
-    for k, sh in enumerate(shifts, start=1):
+    for sh in shifts:
         t0, te = sh["command_time"], sh["end_time"]
         w = (t >= t0) & (t <= te)
-        G = solver.gear_ratio(GEARS[k])
+        # the synchronous speed of the lower of the two gears: an upshift's old
+        # gear, a downshift's new one
+        G = solver.gear_ratio(GEARS[min(sh["from_gear"], sh["to_gear"])])
         flare = np.max(run["transmission.turbine_speed"][w] - G * run["transmission.w_CR"][w])
-        off = OFFGOING[k]
+        off = sh["offgoing"]
         T_off = run[f"transmission.T_{off}"][w]
         sign0 = 1.0 if T_off[0] >= 0 else -1.0
         held = run[f"transmission.locked_{off}"][w] > 0.5

@@ -122,23 +122,20 @@ def _reference(args) -> int:
 
 
 def _report(args) -> int:
-    from .analysis import Run, closed_loop_metrics, metrics
+    from .analysis import Run
     from .results import read_csv
+    from .run_report import summarize, text
 
     try:
-        cols, rows = read_csv(args.result)
-        run = Run(cols, rows)
-        if "controller.torque_request_active" in cols:  # a co-simulation: all outputs
-            closed = run["controller.torque_request_active"].max() > 0.5
-        else:  # a reference run: the closed loop has the tracking errors
-            closed = "controller.eps1" in cols
-        m = ({"shifts": [], "resonance": {}, "closed_loop": closed_loop_metrics(run)}
-             if closed else metrics(run))
+        run = Run(*read_csv(args.result))
+        m = summarize(run)
     except (OSError, KeyError, ValueError) as e:
         print(f"hm440 report: {e}", file=sys.stderr)
         return 2
-    pathlib.Path(args.output).write_text(json.dumps(m, indent=2))
-    print(f"wrote {args.output}")
+    print(text(m))
+    if args.output:
+        pathlib.Path(args.output).write_text(json.dumps(m, indent=2))
+        print(f"wrote {args.output}")
     return 0
 
 
@@ -291,9 +288,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="record every this many seconds (a multiple of the step; default: "
                         "every step)")
     p.set_defaults(func=_reference)
-    p = sub.add_parser("report", help="metrics.json from a result CSV")
+    p = sub.add_parser("report", help="the shifts of a result CSV, as a table (and metrics.json)")
     p.add_argument("result")
-    p.add_argument("--output", required=True)
+    p.add_argument("--output", default=None, help="also write the metrics as JSON here")
     p.set_defaults(func=_report)
     p = sub.add_parser("reproduce", help="reproduce the thesis into a folder")
     p.add_argument("--out", required=True, help="output folder")

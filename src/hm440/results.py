@@ -38,7 +38,7 @@ from .tempdirs import pid_alive
 
 #: the running sidecar is padded to this size, so that the final status
 #: can be written over it in place when the disk has no room for a new file
-_SIDECAR_RESERVE = 4096
+_SIDECAR_RESERVE = 16384
 #: rows are handed to the operating system in blocks of about this many bytes
 #: rows formatted and written at a time (about 400 kB at 82 columns): the file
 #: grows as the run goes, the formatting is in bulk
@@ -93,6 +93,10 @@ class CsvSink:
         self.status_file = status_path(self.path)
         self.every = int(every)
         self.columns = list(columns)
+        from .fmu.interfaces import column_units
+
+        #: {column: unit} of the Real columns with a unit (the sidecar's "units")
+        self.units = column_units(self.columns)
         self.offered = 0
         self.rows = 0  # data rows in the file (written and kept)
         self.last_time = None
@@ -107,7 +111,8 @@ class CsvSink:
         self._started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         self._write_status({"state": "running", "complete": False, "pid": os.getpid(),
                             "host": socket.gethostname(), "started": self._started,
-                            "rows": 0, "last_time": None, "columns": len(self.columns)},
+                            "rows": 0, "last_time": None, "columns": len(self.columns),
+                            "units": self.units},
                            reserve=True)
         self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
         self._size = 0  # bytes of whole rows in the file
@@ -199,7 +204,7 @@ class CsvSink:
             pass
         status = {"state": state, "complete": state == "complete", "rows": self.rows,
                   "last_time": self.last_time, "columns": len(self.columns),
-                  "pid": os.getpid(), "host": socket.gethostname(), "started": self._started,
+                  "units": self.units, "pid": os.getpid(), "host": socket.gethostname(), "started": self._started,
                   "ended": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
         if error is not None:
             status["error"] = error

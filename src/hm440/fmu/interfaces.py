@@ -286,6 +286,17 @@ ALL = {"Engine": ENGINE, "Transmission": TRANSMISSION, "Driveline": DRIVELINE,
        "Controller": CONTROLLER}
 
 
+def column_units(columns) -> dict:
+    """{column: unit} of a result's columns (``time`` and
+    ``<component>.<variable>``, component the FMU's name in lower case):
+    every Real column with a unit; the others (gear, modes, flags, and
+    dimensionless Reals) are not listed."""
+    units = {f"{comp.lower()}.{v.name}": v.unit for comp, vs in ALL.items() for v in vs
+             if v.type == "Real" and v.unit and v.unit != "1"}
+    return {c: ("s" if c == "time" else units[c]) for c in columns
+            if c == "time" or c in units}
+
+
 def params_from(values: dict):
     """An HM440 parameter set from FMU parameter values {dotted name: value}
     (tuple entries as name[i]); names not of the core are ignored."""

@@ -1,0 +1,56 @@
+"""``hm440 report``: the metrics of any result CSV (a reference or a
+co-simulation, open or closed loop, up- and downshifts) for machines
+(metrics.json) and as a table for a person."""
+from __future__ import annotations
+
+from .analysis import Run, closed_loop_metrics, resonance, shift_metrics, upshift_quality
+
+
+def is_closed_loop(run: Run) -> bool:
+    """A run of the chapter-4 controller: its torque request was active (a
+    co-simulation records every output), or it has the tracking errors (a
+    reference run records what it ran)."""
+    if "controller.torque_request_active" in run.columns:
+        return bool(run["controller.torque_request_active"].max() > 0.5)
+    return "controller.eps1" in run.columns
+
+
+def summarize(run: Run) -> dict:
+    """{"shifts", "quality", "resonance", and "closed_loop" for a closed loop}."""
+    shifts = shift_metrics(run)
+    out = {"shifts": shifts, "quality": upshift_quality(run, shifts),
+           "resonance": resonance(run, shifts) if shifts else {}}
+    if is_closed_loop(run):
+        out["closed_loop"] = closed_loop_metrics(run)
+    return out
+
+
+#: the table's columns: (header, key in shifts or quality, format)
+_COLUMNS = [("shift", "shift", "{}"), ("kind", "kind", "{}"),
+            ("command (s)", "command_time", "{:.3f}"), ("end (s)", "end_time", "{:.3f}"),
+            ("shift time (s)", "shift_time_s", "{:.3f}"),
+            ("on-coming", "oncoming", "{}"), ("energy (kJ)", "oncoming_energy_kJ", "{:.2f}"),
+            ("T_S peak after (N.m)", "shaft_torque_peak_Nm", "{:.0f}"),
+            ("peak jerk (m/s^3)", "peak_jerk_m_s3", "{:.1f}"),
+            ("flare (rpm)", "flare_rpm", "{:.1f}"), ("tie-up (N.m)", "tie_up_Nm", "{:.1f}")]
+
+
+def text(m: dict) -> str:
+    """The summary as a table for a person."""
+    lines = []
+    if not m["shifts"]:
+        lines.append("no shift in this run (no change of transmission.gear)")
+    else:
+        rows = [[fmt.format({**s, **q}[key]) for _, key, fmt in _COLUMNS]
+                for s, q in zip(m["shifts"], m["quality"])]
+        heads = [h for h, _, _ in _COLUMNS]
+        width = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(heads)]
+        lines.append("  ".join(h.rjust(w) for h, w in zip(heads, width)))
+        lines += ["  ".join(c.rjust(w) for c, w in zip(r, width)) for r in rows]
+    cl = m.get("closed_loop")
+    if cl:
+        lines.append(f"closed loop: t0 {cl['t0']:.3f} s, t1 {cl['t1']:.4f} s (torque phase end), "
+                     f"end {cl['t_end']:.4f} s; max |eps1| {cl['max_abs_eps1_Nm']:.2f} N.m "
+                     f"({100 * cl['max_abs_eps1_rel']:.3f} % of T_S), max |eps2| "
+                     f"{cl['max_abs_eps2_rad_s']:.3f} rad/s")
+    return "\n".join(lines)
