@@ -16,6 +16,7 @@ from contextlib import nullcontext
 from . import __version__
 from .interrupt import stop_on_signals
 from .params import DEFAULT
+from .cli_build import _build, _ssp_sources
 from .progress import Progress
 
 
@@ -167,42 +168,17 @@ def _tables(args) -> int:
     return 0
 
 
-def _build(args) -> int:
-    from .cosim import ssp
-    from .fmu.build import ROOT, BuildError, build_all
+def _settings(items, files=()) -> dict:
+    """{name: value} of the --parameters files, in order, then the --set
+    options (text values), which win."""
+    from .calibration import CalibrationError, load
 
-    out = pathlib.Path(args.out)
-    try:
-        built = build_all(out / "fmus", python=args.python)
-    except BuildError as e:
-        print(f"hm440 build: {e}", file=sys.stderr)
-        return 2
-    for f in built:
-        print(f"wrote {f}")
-    src = ROOT / "ssp"
-    stale = [rel for rel, data in ssp.source_files().items()
-             if not (src / rel).exists() or (src / rel).read_bytes() != data]
-    if stale:
-        print(f"hm440 build: ssp/ sources are not current ({', '.join(stale)}); "
-              "run `hm440 ssp-sources`", file=sys.stderr)
-        return 2
-    for p in ssp.package_all(out, src, out / "fmus"):
-        print(f"wrote {p}")
-    return 0
-
-
-def _ssp_sources(args) -> int:
-    from .cosim import ssp
-    from .fmu.build import ROOT
-
-    for p in ssp.write_sources(ROOT / "ssp"):
-        print(f"wrote {p}")
-    return 0
-
-
-def _settings(items) -> dict:
-    """{name: value text} of the --set options."""
     out = {}
+    for f in files:
+        try:
+            out.update(load(f))
+        except CalibrationError as e:
+            raise UsageError(f"--parameters {e}") from None
     for item in items:
         name, eq, value = item.partition("=")
         if not eq or not name.strip():
@@ -229,7 +205,8 @@ def _simulate(args) -> int:
     try:
         with System(args.ssp, args.ssd) as system, \
                 Master(system, step_size=args.step_size, schedule=args.schedule,
-                       logging=args.debug_logging, overrides=_settings(args.set)) as m:
+                       logging=args.debug_logging,
+                       overrides=_settings(args.set, args.parameters)) as m:
             start = system.start_time or 0.0
             stop = args.stop_time if args.stop_time is not None else system.stop_time
             every = _check_times(stop, m.h, args.output_interval, start=start)
@@ -305,6 +282,9 @@ def _parser() -> argparse.ArgumentParser:
                                       "the SSP packages into OUT: the plant native C, the "
                                       "Controller Python")
     p.add_argument("--out", default="build", help="output folder (default build)")
+    p.add_argument("--calibration", default=None, metavar="FILE",
+                   help="write this calibration (.toml or .ssv) into the SSP packages' "
+                        "parameter sets (default: the thesis's, calibrations/thesis.toml)")
     p.add_argument("--python", action="store_true",
                    help="build the plant FMUs with pythonfmu too (they then need a libpython "
                         "in the host)")
@@ -313,7 +293,8 @@ def _parser() -> argparse.ArgumentParser:
                                      "README.md")
     p.add_argument("--file", action="append", help="file to update (default both)")
     p.set_defaults(func=_docs)
-    p = sub.add_parser("ssp-sources", help="regenerate the ssp/ sources (.ssd, .ssv)")
+    p = sub.add_parser("ssp-sources", help="regenerate the ssp/ sources (.ssd, .ssv) and "
+                       "calibrations/thesis.toml")
     p.set_defaults(func=_ssp_sources)
     p = sub.add_parser("simulate", help="co-simulate an SSP with the fmpy master")
     p.add_argument("ssp", help=".ssp file or unpacked folder")
@@ -329,6 +310,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--output-interval", type=float, default=None,
                    help="record every this many seconds (a multiple of the step; default: "
                         "every step)")
+    p.add_argument("--parameters", action="append", default=[], metavar="FILE",
+                   help="parameter values from a .toml or .ssv file (repeatable; over the "
+                        "SSP's, under --set); see calibrations/thesis.toml")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="set a parameter or input before initialization, over the SSP's "
                         "(repeatable): component.variable, or a variable name for every FMU "

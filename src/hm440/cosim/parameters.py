@@ -57,9 +57,16 @@ def override_targets(vars_, key) -> list:
 
 
 def typed(v, val, key):
-    """An override's value as the variable's type (a text parsed: Booleans as
-    true/false/1/0)."""
-    if not isinstance(val, str) or v.type == "String":
+    """An override's value as the variable's type: a text parsed (Booleans as
+    true/false/1/0), a number or Boolean (from a parameter file) checked."""
+    if not isinstance(val, str):
+        ok = {"Real": isinstance(val, (int, float)), "Integer": isinstance(val, int),
+              "Boolean": isinstance(val, bool)}.get(v.type, False) and \
+            (v.type == "Boolean" or not isinstance(val, bool))
+        if not ok:
+            raise MasterError(f"{key} = {val!r}: not a {v.type}")
+        return float(val) if v.type == "Real" else val
+    if v.type == "String":
         return val
     text = val.strip()
     try:

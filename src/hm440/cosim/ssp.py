@@ -112,7 +112,9 @@ def _units(parent, units, prefix):
         etree.SubElement(e, _q("ssc", "BaseUnit"), **unit_tables.unit_attributes(name))
 
 
-def ssd_document(ssd: str) -> bytes:
+def ssd_document(ssd: str, calibrated=frozenset()) -> bytes:
+    """The SSD ``ssd``; components in ``calibrated`` have a parameter set
+    whether the scenario sets any of their parameters or not."""
     sc = parameter_sets()[ssd]
     root = etree.Element(_q("ssd", "SystemStructureDescription"),
                          nsmap={k: NS[k] for k in ("ssd", "ssc", "ssv", "osp", "oms")},
@@ -137,8 +139,7 @@ def ssd_document(ssd: str) -> bytes:
             etree.SubElement(con, _q("ssc", typ), **attrs)
             if v.type == "Real":
                 units.add(v.unit)
-        params = sc["params"].get(comp)
-        if params:
+        if sc["params"].get(comp) or comp in calibrated:
             pb = etree.SubElement(e, _q("ssd", "ParameterBindings"))
             etree.SubElement(pb, _q("ssd", "ParameterBinding"),
                              source=f"resources/{ssd}_{comp}.ssv")
@@ -162,21 +163,29 @@ def ssd_document(ssd: str) -> bytes:
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
-def source_files() -> dict[str, bytes]:
-    """{relative path: content} of the ssp/ sources (the .ssd and .ssv files)."""
+def source_files(calibration: dict | None = None) -> dict[str, bytes]:
+    """{relative path: content} of the ssp/ sources (the .ssd and .ssv files):
+    each SSD's scenario parameters, then the calibration's ({name: value},
+    :mod:`hm440.calibration`; default the thesis's) for every parameter the
+    scenario does not set."""
+    from .. import calibration as cal
+
+    extra = cal.by_component(cal.thesis() if calibration is None else calibration)
     out = {}
     for ssd, sc in parameter_sets().items():
-        out[f"{ssd}.ssd"] = ssd_document(ssd)
-        for comp, values in sc["params"].items():
-            out[f"resources/{ssd}_{comp}.ssv"] = ssv_document(
-                PARAMETER_SET, values, interfaces.ALL[COMPONENTS[comp]])
+        out[f"{ssd}.ssd"] = ssd_document(ssd, calibrated=set(extra))
+        for comp in COMPONENTS:
+            values = {**extra.get(comp, {}), **sc["params"].get(comp, {})}
+            if values:
+                out[f"resources/{ssd}_{comp}.ssv"] = ssv_document(
+                    PARAMETER_SET, values, interfaces.ALL[COMPONENTS[comp]])
     return out
 
 
-def write_sources(folder) -> list[pathlib.Path]:
+def write_sources(folder, calibration: dict | None = None) -> list[pathlib.Path]:
     folder = pathlib.Path(folder)
     written = []
-    for rel, data in source_files().items():
+    for rel, data in source_files(calibration).items():
         p = folder / rel
         p.parent.mkdir(parents=True, exist_ok=True)
         p.write_bytes(data)
