@@ -2,6 +2,7 @@
 sweep on a LocalCluster of worker processes, resume, a failing case that
 does not stop the study, the spec's checks, seeded sampling."""
 import math
+import re
 
 import pytest
 
@@ -51,6 +52,20 @@ def test_a_four_case_sweep_on_a_local_cluster(study):
         assert (out / f).exists(), f
     assert (out / "spec.toml").read_text() == spec.read_text()
     assert len(list((out / "plots").glob("*.png"))) == len(METRICS) * 2 + len(METRICS)
+    # the summary: units, every case, the figures; the same as one page
+    text = (out / "summary.md").read_text()
+    assert "| max_abs_eps1_rel | fraction |" in text and "| t_end | s |" in text
+    assert "| T_S_peak_to_peak_after_Nm | N.m |" in text
+    table = text.split("## Every case")[1].split("##")[0]
+    head = table.strip().splitlines()[0]
+    assert "transmission.inertias.I_T (kg.m2)" in head and "t_end (s)" in head
+    assert sum(line.startswith("| `") for line in table.splitlines()) == 4
+    for r in rows:
+        assert f"| `{r['case']}` |" in table
+    figs = sorted(p.name for p in (out / "plots").glob("*.png"))
+    assert sorted(re.findall(r"\(plots/([^)]+)\)", text)) == figs
+    page = (out / "summary.html").read_text()
+    assert page.count('src="data:image/png;base64,') == len(figs) and "<table>" in page
 
 
 def test_resume_skips_finished_cases(study):

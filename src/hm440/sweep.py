@@ -34,7 +34,7 @@ case timed out), ``lost`` when its worker died or the task was lost.  ``DIR`` re
 ``spec.toml`` and ``study.json`` (the spec and the package version),
 ``cases/<id>.parquet`` (one row per finished case: parameters, metrics,
 status, error, wall time; written as it arrives), ``results.parquet`` (and
-``results.csv`` on request), ``summary.md`` and ``plots/``.  Running the same
+``results.csv`` on request), ``summary.md``, ``summary.html`` and ``plots/``.  Running the same
 spec into the same DIR again skips the finished cases (resume): the ``lost``
 ones run again, the ``error`` ones only with ``--retry-failed``.
 """
@@ -48,6 +48,7 @@ import time
 
 # the spec's part of this module's API (hm440 sweep, the report's studies)
 from .progress import Progress
+from .sweep_report import study_plots, summary_markdown, write_html  # noqa: F401
 from .sweep_spec import BUILTIN, SpecError, case_id, cases, load_spec, small_version  # noqa: F401
 
 
@@ -223,10 +224,11 @@ def run_sweep(spec_path, out_dir, scheduler: str | None = None, workers: int | N
                 cluster.close()
     rows = read_results(out)
     _combine(rows, out, csv)
-    if plots:
-        study_plots(rows, list(spec["parameters"]), spec["metrics"], out / "plots")
-    (out / "summary.md").write_text(summary_markdown(rows, list(spec["parameters"]),
-                                                     spec["metrics"]))
+    figs = study_plots(rows, list(spec["parameters"]), spec["metrics"], out / "plots") \
+        if plots else []
+    text = summary_markdown(rows, list(spec["parameters"]), spec["metrics"], figs)
+    (out / "summary.md").write_text(text)
+    write_html(out, text)
     return {"cases": len(all_cases), "ran": len(todo), "skipped": len(all_cases) - len(todo),
             "failed": sum(r["status"] != "ok" for r in rows), "wall_s": time.monotonic() - t_start}
 
@@ -243,60 +245,3 @@ def _combine(rows, out: pathlib.Path, csv: bool):
         import pyarrow.csv as pcsv
 
         pcsv.write_csv(table, out / "results.csv")
-
-
-def summary_markdown(rows, params, metrics) -> str:
-    """Cases, failures, and each metric's quantiles over the study (the
-    robustness envelope)."""
-    import numpy as np
-
-    ok = [r for r in rows if r["status"] == "ok"]
-    lines = [f"# Study: {len(rows)} cases, {len(rows) - len(ok)} failed\n",
-             "Varied: " + ", ".join(f"`{p}`" for p in params) + "\n",
-             "| metric | min | 5 % | median | 95 % | max |", "|---|---:|---:|---:|---:|---:|"]
-    for m in metrics:
-        v = np.array([r[m] for r in ok], dtype=float)
-        v = v[np.isfinite(v)]
-        if v.size:
-            q = np.quantile(v, [0.0, 0.05, 0.5, 0.95, 1.0])
-            lines.append(f"| {m} | " + " | ".join(f"{x:.6g}" for x in q) + " |")
-    bad = [r for r in rows if r["status"] != "ok"]
-    if bad:
-        lines += ["", "Failed cases:", ""]
-        lines += [f"* `{r['case']}`: {r['error']}" for r in bad[:20]]
-    return "\n".join(lines) + "\n"
-
-
-def study_plots(rows, params, metrics, out_dir) -> list[pathlib.Path]:
-    """Each metric against each varied parameter (failed cases marked on
-    the axis), and the envelope: each metric's distribution over the study."""
-    import numpy as np
-
-    from .plots import _fig, _plt, _save
-
-    plt = _plt()
-    out = pathlib.Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    files = []
-    ok = [r for r in rows if r["status"] == "ok"]
-    bad = [r for r in rows if r["status"] != "ok"]
-    for m in metrics:
-        for p in params:
-            fig, ax = _fig(plt, f"{m} against {p}", m, xlabel=p)
-            ax.plot([r[p] for r in ok], [r[m] for r in ok], "o", ms=4, label="completed")
-            if bad:
-                ax.plot([r[p] for r in bad], [np.nan] * len(bad), "x")
-                for r in bad:
-                    ax.axvline(r[p], color="red", lw=0.6, alpha=0.5)
-            files.append(_save(fig, out / f"{_safe(m)}__{_safe(p)}.png"))
-        v = np.array([r[m] for r in ok], dtype=float)
-        v = v[np.isfinite(v)]
-        if v.size:
-            fig, ax = _fig(plt, f"envelope of {m} over {len(v)} cases", m, xlabel="")
-            ax.boxplot(v, whis=(5, 95))
-            files.append(_save(fig, out / f"envelope__{_safe(m)}.png"))
-    return files
-
-
-def _safe(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
