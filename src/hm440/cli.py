@@ -258,9 +258,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--stop-time", type=float, default=None,
                    help="stop time, s (default: 3 s after the 3-4 shift)")
     p.add_argument("--step-size", type=float, default=1e-3, help="step, s (default 0.001)")
-    p.add_argument("--quiet", action="store_true",
-                   help="no progress (otherwise a bar on a terminal, else a line on stderr at "
-                        "every 10 %% and at least every 30 s)")
+    _quiet(p)
     p.add_argument("--output-interval", type=float, default=None,
                    help="record every this many seconds (a multiple of the step; default: "
                         "every step)")
@@ -296,15 +294,25 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("ssp-sources", help="regenerate the ssp/ sources (.ssd, .ssv) and "
                        "calibrations/thesis.toml")
     p.set_defaults(func=_ssp_sources)
+    _run_parsers(sub)
+    return ap
+
+
+def _quiet(p):
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress (otherwise a bar on a terminal, else a line on stderr at "
+                        "every 10 %% and at least every 30 s)")
+
+
+def _run_parsers(sub):
+    """The parsers of the co-simulation commands: simulate and sweep."""
     p = sub.add_parser("simulate", help="co-simulate an SSP with the fmpy master")
     p.add_argument("ssp", help=".ssp file or unpacked folder")
     p.add_argument("--ssd", default=None, help="SSD in the package (default SystemStructure)")
     p.add_argument("--stop-time", type=float, default=None)
     p.add_argument("--step-size", type=float, default=None, help="default: the SSD's (1 ms)")
     p.add_argument("--schedule", choices=["gauss-seidel", "jacobi"], default="gauss-seidel")
-    p.add_argument("--quiet", action="store_true",
-                   help="no progress (otherwise a bar on a terminal, else a line on stderr at "
-                        "every 10 %% and at least every 30 s)")
+    _quiet(p)
     p.add_argument("--debug-logging", action="store_true", help="FMU logging on")
     p.add_argument("--output", required=True, help="result CSV (written as the run goes)")
     p.add_argument("--output-interval", type=float, default=None,
@@ -327,14 +335,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=None,
                    help="LocalCluster worker processes (default: the CPU count)")
     p.add_argument("--csv", action="store_true", help="also write results.csv")
-    p.add_argument("--quiet", action="store_true",
-                   help="no progress (otherwise a bar on a terminal, else a line on stderr at "
-                        "every 10 %% and at least every 30 s)")
+    _quiet(p)
     p.add_argument("--retry-failed", action="store_true",
                    help="also run again the cases the model failed (cases lost with a "
                         "worker are always run again)")
     p.set_defaults(func=_sweep)
-    return ap
 
 
 def main(argv=None) -> int:

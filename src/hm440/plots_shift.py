@@ -1,5 +1,5 @@
 """One panel per shift, on one time base, for a shift calibrator: the clutch
-pressures commanded, the slips of the elements that move, the output shaft
+pressures commanded and applied (through the valves), the slips of the elements that move, the output shaft
 torque, the vehicle jerk, and the engine torque with the engine's limits
 (where the run has them); another run of the same shift overlaid (the open
 loop against the closed loop), aligned at the shift command.  The shift
@@ -57,8 +57,12 @@ def shift_panel(run: Run, shift: dict, path, title: str, other=None) -> pathlib.
         style = dict(ls="--", lw=1.0) if label else dict(lw=1.2)
         tag = f" ({label})" if label else ""
         for e in _pressures(r, rm):
-            p_ax.plot(rx, r[f"controller.p_{e}"][rm] / 1e5, label=f"p_{e} commanded{tag}",
-                      **style)
+            line, = p_ax.plot(rx, r[f"controller.p_{e}"][rm] / 1e5,
+                              label=f"p_{e} commanded{tag}", **style)
+            applied = f"transmission.p_{e}_applied"
+            if not label and applied in r.columns:
+                p_ax.plot(rx, r[applied][rm] / 1e5, ls="-.", lw=0.9, color=line.get_color(),
+                          label=f"p_{e} applied (valve)")
         for e in _shifting(r, shift, rm):
             s_ax.plot(rx, r[f"transmission.slip_{e}"][rm] / RPM, label=f"slip {e}{tag}", **style)
         T_ax.plot(rx, r["transmission.shaft_torque"][rm], label=f"T_S{tag}", **style)

@@ -25,7 +25,8 @@ TRANSMISSION_OUT = (
     ("engine_speed", "turbine_speed", "w_SI", "w_RR", "w_SR", "w_CR", "output_speed",
      "pump_torque", "turbine_torque")
     + tuple(f"{q}_{n}" for n in ELEMENTS for q in ("T", "slip", "locked", "E"))
-    + ("gear", "tc_mode", "shaft_torque", "shaft_torque_rate"))
+    + ("gear", "tc_mode", "shaft_torque", "shaft_torque_rate")
+    + tuple(f"p_{n}_applied" for n in ELEMENTS))
 DRIVELINE_OUT = ("wheel_speed", "vehicle_speed", "vehicle_speed_mph", "vehicle_acceleration",
                  "load_torque")
 CONTROLLER_OUT = ("throttle",) + tuple(f"p_{n}" for n in ELEMENTS) + ("shift_phase",

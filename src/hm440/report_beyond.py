@@ -65,6 +65,16 @@ def upshifts_section(fig_dir, open_run: Run) -> tuple[str, dict, list]:
         metrics_[name] = {"open_loop": qo, "closed_loop": qc}
     figs = upshift_figures(open_run, closed, fig_dir, "drive")
     figs += upshift_figures(tip_open, tip_closed, fig_dir, "tip_out")
+    # a panel per upshift, closed loop, the open loop's same shift dashed over it
+    from .analysis import shift_metrics
+    from .plots_shift import shift_panels
+
+    for tag, caption, o, cl in (("closed_upshifts", "every upshift closed loop", open_run, closed),
+                                ("closed_tip_out", "closed loop, tip-out at 5 s", tip_open,
+                                 tip_closed)):
+        osh = {s["shift"]: ("open loop", o, s) for s in shift_metrics(o)}
+        figs += shift_panels(cl, shift_metrics(cl), fig_dir, tag,
+                             f"{caption}; open loop dashed", osh)
     text = TEMPLATES["upshifts"].format(flare=FLARE_LIMIT_RPM, tie=TIE_UP_LIMIT_NM,
                                         tables="".join(parts))
     return text, metrics_, figs

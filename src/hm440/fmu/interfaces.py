@@ -174,6 +174,10 @@ for _n in ELEMENTS:
         Var(f"slip_{_n}", "Real", "output", "rad/s", f"{ELEMENT_DESC[_n]}: slip speed"),
         Var(f"locked_{_n}", "Boolean", "output", "", f"{ELEMENT_DESC[_n]}: locked"),
         Var(f"E_{_n}", "Real", "output", "J", f"{ELEMENT_DESC[_n]}: heat since start (eq. 3.1)"),
+        Var(f"p_{_n}_applied", "Real", "output", "Pa",
+            f"{ELEMENT_DESC[_n]}: pressure applied through its valve (the command p_{_n} "
+            "after the valve's rate limit and resolution, transmission.valves; equal to it "
+            "with ideal valves)"),
     ]
 _T_OUT += [
     Var("gear", "Integer", "output", "", "gear: 1-4, -1 reverse, 0 between gears"),

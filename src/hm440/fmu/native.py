@@ -233,7 +233,8 @@ def gearbox_data(table) -> list[str]:
                      for g, lock in gb.GEARS.items()) + "};",
          arr("int", "GEARBOX_ELEM", [1 if n in el.GEARBOX else 0 for n in names])]
     for prefix, fmt in [("VR_P", "p_{}"), ("VR_T", "T_{}"), ("VR_SLIP", "slip_{}"),
-                        ("VR_LOCKED", "locked_{}"), ("VR_E", "E_{}")]:
+                        ("VR_LOCKED", "locked_{}"), ("VR_E", "E_{}"),
+                        ("VR_PA", "p_{}_applied")]:
         L.append(arr("unsigned", prefix + "_ELEM", [vr[fmt.format(n)] for n in names]))
     for field in ("N", "R", "A", "theta"):
         L.append(arr("int", f"VR_GEOM_{field}",

@@ -17,9 +17,10 @@ def dissipation(info: dict, w) -> list:
 
 
 def gearbox_outputs(phys: TransmissionPhysics, R_D: float, w, mode: Mode, info: dict,
-                     energies) -> dict:
+                     energies, pressures) -> dict:
     """The Transmission's contract outputs for speeds w in mode (``info`` from
-    TransmissionPhysics.evaluate, ``energies`` the seven E_X)."""
+    TransmissionPhysics.evaluate, ``energies`` the seven E_X, ``pressures``
+    the applied ones, through the valves)."""
     torque = phys.element_torque_outputs(info)
     out = {
         "engine_speed": w[pl.P], "turbine_speed": w[pl.T], "w_SI": w[pl.SI],
@@ -33,6 +34,7 @@ def gearbox_outputs(phys: TransmissionPhysics, R_D: float, w, mode: Mode, info: 
         out[f"slip_{n}"] = info["slip"][n]
         out[f"locked_{n}"] = n in mode.locked
         out[f"E_{n}"] = energies[i]
+        out[f"p_{n}_applied"] = pressures[n]
     return out
 
 

@@ -138,7 +138,7 @@ class PowertrainModel(Hybrid, EngineCore, ClutchPressures):
         dT_S, dw_V, T_L = self.drive.derivatives(
             T_S, w_V, self.params.planetary.R_D * w[pl.CR], stuck, self.brake)
         out = gearbox_outputs(self.trans, self.params.planetary.R_D, w, tm, info,
-                               x[IX_E:IX_E + len(ELEMENTS)])
+                               x[IX_E:IX_E + len(ELEMENTS)], self.pressures)
         out.update(vehicle_outputs(w_V, dw_V, T_L, self.params.driveline.tire_radius),
                    shaft_torque=T_S, shaft_torque_rate=dT_S)
         lo, hi = self.torque_range(self.t, x[IX_PM], w[pl.P], T_air)

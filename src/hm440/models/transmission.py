@@ -120,7 +120,8 @@ class TransmissionModel(Hybrid, ClutchPressures):
         w, x = self.x[:6], self.x
         acc, info = self.phys.evaluate(w, self.mode, self.engine_torque(self.t), x[self.IX_TS],
                                        self.pressures)
-        out = gearbox_outputs(self.phys, self.R_D, w, self.mode, info, x[6:self.IX_CONV])
+        out = gearbox_outputs(self.phys, self.R_D, w, self.mode, info, x[6:self.IX_CONV],
+                              self.pressures)
         out.update(converter_loss=x[self.IX_CONV], shaft_torque=x[self.IX_TS],
                    engine_acceleration=acc[pl.P], T_E=self.engine_torque(self.t),
                    shaft_torque_rate=self.shaft_torque_rate(self.wheel_speed(self.t)),

@@ -820,6 +820,7 @@ int model_outputs(void *state, void *cache, const double *v, double *out, ModelE
         out[VR_SLIP_ELEM[n]] = info.slip[n];
         out[VR_LOCKED_ELEM[n]] = m->mode.locked >> n & 1u;
         out[VR_E_ELEM[n]] = m->x[6 + n];
+        out[VR_PA_ELEM[n]] = m->p[n]; /* applied, through the valve */
     }
     out[VR_converter_loss] = m->x[IX_CONV];
     out[VR_shaft_torque] = m->x[IX_TS];
