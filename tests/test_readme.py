@@ -27,7 +27,11 @@ def test_the_first_commands_are_the_ones_ci_runs():
                        ".venv/bin/python -m pytest"
     assert "python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && " \
            ".venv/bin/python -m pytest\n" in ci
-    assert first[0].endswith(".venv/bin/hm440 reproduce --out out")
+    assert first[0] == "python3 -m venv .venv && .venv/bin/pip install -e '.[test]' && " \
+                       ".venv/bin/hm440 reproduce --out out"
+    # and the main job as written, after the tests
+    assert "python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && " \
+           ".venv/bin/hm440 reproduce --out out\n" in ci
 
 
 def test_the_one_fmu_example_writes_its_file_and_plot(tmp_path):
