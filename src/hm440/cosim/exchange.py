@@ -91,7 +91,29 @@ def plan(schedule, links, deps, type_of, record=()) -> list[Batch]:
         out += _group("set", ready_s + ready_late, type_of)
         done_get |= set(ready_g)
         done_set |= {k for k, _ in ready_s}
-    return out + _group("set", late, type_of)
+    return _merged(out + _group("set", late, type_of))
+
+
+def _merged(batches) -> list[Batch]:
+    """Each set joined to a later set of the same FMU and type when no get of
+    that FMU comes between (no output it has can have read the inputs yet):
+    one call instead of two, the same values set before the same reads."""
+    out = list(batches)
+    i = 0
+    while i < len(out):
+        b = out[i]
+        if b.kind == "set":
+            for j in range(i + 1, len(out)):
+                c = out[j]
+                if c.comp == b.comp and c.kind == "get":
+                    break
+                if c.comp == b.comp and c.kind == "set" and c.typ == b.typ:
+                    out[j] = Batch(c.comp, "set", c.typ, b.keys + c.keys, b.sources + c.sources)
+                    del out[i]
+                    i -= 1
+                    break
+        i += 1
+    return out
 
 
 class Point:
