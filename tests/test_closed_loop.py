@@ -99,6 +99,25 @@ def test_cosimulation_reproduces_the_shift(cosim):
     assert run["transmission.gear"][-1] == 2
 
 
+def test_the_controller_fmu_says_its_trajectory(cosim, reference):
+    """Section 4.2's phi and Delta are Controller outputs (with t1), so that a
+    run in any master can be checked against the thesis's (-0.0341 rad,
+    0.2968 s): the co-simulation's are within the thesis's rounding and
+    equal to the reference's to 2-3x what is achieved; 0 before t1."""
+    run, m = cosim
+    _, mr = reference
+    # the co-simulated shift starts its inertia phase at the same sample; the
+    # trajectory differs from the reference's by what the sampled loop
+    # measures at t1 (achieved 4.3e-6 rad and 4.0e-7 s)
+    LIMIT = {"phi_rad": 1e-5, "Delta_s": 1e-6}
+    for key, name in (("closed_loop.phi", "phi_rad"), ("closed_loop.Delta", "Delta_s")):
+        assert within(key, m[name]), describe(key, m[name])
+        assert abs(m[name] - mr[name]) <= LIMIT[name], (name, m[name], mr[name])
+    before = run.t < m["t1"] - 1e-9
+    assert (run["controller.phi"][before] == 0.0).all() and (run["controller.t1"][before] == 0.0).all()
+    assert abs(run["controller.t1"][-1] - m["t1"]) <= 1e-9  # (m["t1"]: the row of phase 2)
+
+
 def test_open_loop_swings_where_the_closed_loop_is_flat(reference):
     """The open-loop 1-2 shift's T_S swings by more than 1000 N.m after its
     end; the closed loop's by 2 % of T_S at most (test above)."""

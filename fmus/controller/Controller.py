@@ -11,7 +11,8 @@ _sliding = importlib.import_module(_RT + ".control.sliding_mode")
 _upshift = importlib.import_module(_RT + ".control.upshift_sequence")
 ELEMENTS = importlib.import_module(_RT + ".physics.elements").ELEMENTS
 _P_KEYS = tuple(f"p_{n}" for n in ELEMENTS)
-_OPTIONAL = ("torque_request", "T_SD", "dw_tD", "eps1", "eps2", "brake_torque")
+_OPTIONAL = ("torque_request", "T_SD", "dw_tD", "eps1", "eps2", "brake_torque", "t1", "phi",
+             "Delta")
 #: the outputs a decision may leave out, at their default
 _DEFAULTS = {**dict.fromkeys(_OPTIONAL, 0.0), "torque_request_active": False}
 

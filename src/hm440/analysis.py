@@ -270,4 +270,8 @@ def closed_loop_metrics(run: Run, ctl_state: dict | None = None) -> dict:
     if ctl_state:
         out["phi_rad"] = ctl_state.get("phi")
         out["Delta_s"] = ctl_state.get("delta")
+    elif "controller.phi" in run.columns and run["controller.t1"][-1] > 0.0:
+        # a co-simulation: the Controller FMU's outputs, fixed at t1
+        out["phi_rad"] = float(run["controller.phi"][-1])
+        out["Delta_s"] = float(run["controller.Delta"][-1])
     return out

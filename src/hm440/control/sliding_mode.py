@@ -334,7 +334,9 @@ class ClosedLoop12Controller(DelayCompensation, EngineLimited12, SlidingModeLaws
                 # engine-limited: the engine's own torque (its air path) but in
                 # the inertia phase, where the request retards it
                 "torque_request_active": not self.engine_limited or s.phase == INERTIA_PHASE,
-                **signals}
+                # section 4.2's trajectory, fixed at t1: what a run in any master
+                # is checked against (the thesis's phi and Delta)
+                "t1": s.t1 or 0.0, "phi": s.phi, "Delta": s.delta, **signals}
 
     def law(self, t: float, meas: dict):
         """(T_eng, p_C2) of the current phase for measurements ``meas`` at t,

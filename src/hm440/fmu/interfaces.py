@@ -276,7 +276,13 @@ CONTROLLER = [
         ("T_SD", "Real", "N.m", "desired shaft torque (closed loop)"),
         ("dw_tD", "Real", "rad/s", "desired turbine speed change (closed loop)"),
         ("eps1", "Real", "N.m", "shaft torque tracking error (closed loop)"),
-        ("eps2", "Real", "rad/s", "turbine speed tracking error (closed loop)")]
+        ("eps2", "Real", "rad/s", "turbine speed tracking error (closed loop)"),
+        ("t1", "Real", "s", "control_mode 1: the torque phase's end, where the inertia phase "
+                            "starts (section 4.2; 0 before)"),
+        ("phi", "Real", "rad", "control_mode 1: the inertia-phase trajectory's phase phi, "
+                               "eq. 4.2.4 (fixed at t1; 0 before)"),
+        ("Delta", "Real", "s", "control_mode 1: the inertia-phase trajectory's period Delta, "
+                               "eq. 4.2.4 (fixed at t1; 0 before)")]
 ] + [
     Var("control_mode", "Integer", "parameter", "",
         "0 open loop (chapter 3), 1 sliding-mode 1-2 shift from the start time (chapter 4), "
