@@ -231,3 +231,34 @@ def test_ecos_at_2_ms_gives_the_loop_up_and_completes_the_shift(built):
     assert (run["controller.p_C2"][off] == DEFAULT.open_loop.p_line).all()
     assert run["transmission.gear"][-1] == 2 and run["transmission.locked_C2"][-1] == 1.0
     assert (run["transmission.locked_C2"][t > 7.5] == 1.0).all()
+
+
+@_THIRD
+def test_ecos_at_2_ms_tracks_with_the_loop_gains_lowered(built, tmp_path):
+    """The documented way through Ecos at 2 ms (docs/cosim.md): the
+    shaft-torque loop's gains lowered to a 100 rad/s loop by a calibration
+    built into the packages.  ClosedLoop12: t1 and the end within 5 ms of the
+    reference, |eps1| within 1 % of T_S (achieved 0.23 %); ClosedLoopUpshifts:
+    all three upshifts, each ending within 20 ms of our master at 1 ms on the
+    shipped package (achieved 8.6 ms), the run ending in 4th gear."""
+    _need_ecos()
+    from hm440.analysis import shift_metrics
+    from hm440.cli import main
+    from hm440.cosim.ecos import simulate as ecos
+    from hm440.cosim.master import simulate as ours
+
+    f = tmp_path / "delayed_master.toml"
+    f.write_text("[controller.closed_loop]\nlambda1 = 100.0\neta1 = 2.0e6\n")
+    out = tmp_path / "b"
+    assert main(["build", "--out", str(out), "--calibration", str(f)]) == 0
+    run = Run(*ecos(out / "ClosedLoop12.ssp", step_size=2e-3))
+    m = closed_loop_metrics(run)
+    assert abs(m["t1"] - 7.248) <= 5e-3 and abs(m["t_end"] - 7.548) <= 5e-3, m
+    assert m["max_abs_eps1_rel"] <= 0.01, m["max_abs_eps1_rel"]
+    up = Run(*ecos(out / "ClosedLoopUpshifts.ssp", step_size=2e-3))
+    ref = Run(*ours(built["ClosedLoopUpshifts.ssp"]))
+    a, b = shift_metrics(ref), shift_metrics(up)
+    assert [s["shift"] for s in b] == ["1-2", "2-3", "3-4"]
+    for x, y in zip(a, b):
+        assert abs(y["end_time"] - x["end_time"]) <= 0.02, (x["shift"], x["end_time"], y["end_time"])
+    assert up["transmission.gear"][-1] == 4

@@ -165,9 +165,9 @@ def ssd_document(ssd: str, calibrated=frozenset()) -> bytes:
 
 def source_files(calibration: dict | None = None) -> dict[str, bytes]:
     """{relative path: content} of the ssp/ sources (the .ssd and .ssv files):
-    each SSD's scenario parameters, then the calibration's ({name: value},
-    :mod:`hm440.calibration`; default the thesis's) for every parameter the
-    scenario does not set."""
+    each SSD's scenario parameters and the calibration's ({name: value},
+    :mod:`hm440.calibration`; default the thesis's, which sets none of the
+    scenarios' parameters), the calibration's winning where both set one."""
     from .. import calibration as cal
 
     extra = cal.by_component(cal.thesis() if calibration is None else calibration)
@@ -175,7 +175,7 @@ def source_files(calibration: dict | None = None) -> dict[str, bytes]:
     for ssd, sc in parameter_sets().items():
         out[f"{ssd}.ssd"] = ssd_document(ssd, calibrated=set(extra))
         for comp in COMPONENTS:
-            values = {**extra.get(comp, {}), **sc["params"].get(comp, {})}
+            values = {**sc["params"].get(comp, {}), **extra.get(comp, {})}
             if values:
                 out[f"resources/{ssd}_{comp}.ssv"] = ssv_document(
                     PARAMETER_SET, values, interfaces.ALL[COMPONENTS[comp]])
