@@ -156,3 +156,24 @@ def test_simulate_sets_a_parameter_from_the_command_line(built, tmp_path):
     v = cols.index("driveline.vehicle_speed")
     assert runs["mass"][1][-1][v] < 0.99 * rows[-1][v]
     assert runs["qualified"][1] == runs["mass"][1]
+
+
+def test_report_gives_the_fuel_used(built, tmp_path, capsys):
+    """A co-simulation records the Engine's fuel_rate; hm440 report gives the
+    fuel used (the rate integrated over the rows) and says it."""
+    import numpy as np
+
+    csv = tmp_path / "r.csv"
+    assert main(["simulate", str(built["HM440.ssp"]), "--stop-time", "1", "--quiet",
+                 "--output", str(csv)]) == 0
+    out = tmp_path / "m.json"
+    capsys.readouterr()
+    assert main(["report", str(csv), "--output", str(out)]) == 0
+    f = json.loads(out.read_text())["fuel"]
+    cols, rows = read_csv(csv)
+    a = np.asarray(rows)
+    t, q = a[:, cols.index("time")], a[:, cols.index("engine.fuel_rate")]
+    assert f["fuel_used_kg"] == pytest.approx(float(np.sum(0.5 * (q[1:] + q[:-1]) * np.diff(t))),
+                                              rel=1e-12)
+    assert 1e-4 < f["fuel_used_kg"] < 1e-2 and f["duration_s"] == pytest.approx(1.0)
+    assert "fuel used: " in capsys.readouterr().out

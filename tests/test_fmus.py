@@ -610,3 +610,21 @@ def test_pythonfmus_own_binary_calls_work(tmp_path):
     assert s.get_real([vr["engine_torque"]])[0] == torque
     assert s.do_step(5.0, 1e-3) is False  # not the FMU's time: refused, said
     assert any("is at t = 0.001" in str(m.msg) for m in s.log_queue)
+
+
+def test_the_engine_says_its_fuel_rate(fmus):
+    """fuel_rate is the port air flow over the air-fuel ratio (every intake
+    event fuelled): checked against the physics from the FMU's own manifold
+    pressure, at two mixtures, in each build; and hm440 report integrates it."""
+    from hm440.physics.engine import EnginePhysics
+
+    phys = EnginePhysics(DEFAULT.engine)
+    for afr in (14.7, 12.0):
+        f = Fmu(fmus["Engine"]).init(throttle=30.0, engine_speed=250.0, air_fuel_ratio=afr)
+        for k in range(50):
+            f.f.doStep(k * 1e-3, 1e-3)
+        P_m, q = f.get("manifold_pressure", "fuel_rate")
+        assert q == pytest.approx(phys.port_flow(P_m, 250.0) / afr, rel=1e-12)
+        assert 1e-4 < q < 1e-2  # kg/s: grams per second at part throttle
+        f.f.terminate()
+        f.f.freeInstance()

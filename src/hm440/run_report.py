@@ -22,7 +22,21 @@ def summarize(run: Run) -> dict:
            "resonance": resonance(run, shifts) if shifts else {}}
     if is_closed_loop(run):
         out["closed_loop"] = closed_loop_metrics(run)
+    if "engine.fuel_rate" in run.columns:
+        out["fuel"] = fuel(run)
     return out
+
+
+def fuel(run: Run) -> dict:
+    """The fuel the engine burnt over the run (the fuel_rate output
+    integrated, trapezoidal over the recorded rows) and its mean rate."""
+    import numpy as np
+
+    t, q = run.t, run["engine.fuel_rate"]
+    used = float(np.sum(0.5 * (q[1:] + q[:-1]) * np.diff(t))) if len(t) > 1 else 0.0
+    span = float(t[-1] - t[0])
+    return {"fuel_used_kg": used, "mean_fuel_rate_g_s": 1e3 * used / span if span else 0.0,
+            "duration_s": span}
 
 
 #: the table's columns: (header, key in shifts or quality, format)
@@ -47,6 +61,10 @@ def text(m: dict) -> str:
         width = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(heads)]
         lines.append("  ".join(h.rjust(w) for h, w in zip(heads, width)))
         lines += ["  ".join(c.rjust(w) for c, w in zip(r, width)) for r in rows]
+    if "fuel" in m:
+        f = m["fuel"]
+        lines.append(f"fuel used: {1e3 * f['fuel_used_kg']:.1f} g over {f['duration_s']:.1f} s "
+                     f"({f['mean_fuel_rate_g_s']:.2f} g/s)")
     cl = m.get("closed_loop")
     if cl:
         lines.append(f"closed loop: t0 {cl['t0']:.3f} s, t1 {cl['t1']:.4f} s (torque phase end), "

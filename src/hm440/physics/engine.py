@@ -65,6 +65,11 @@ class EnginePhysics:
         en = self.en
         return self.eta_v(N) * en.V_d * N * P_m / (4.0 * math.pi * en.R_air * en.T_m)
 
+    def fuel_rate(self, P_m: float, N: float, afr: float) -> float:
+        """kg/s of fuel: the port air flow over the air-fuel ratio (every
+        intake event fuelled, no cut-off at closed throttle)."""
+        return self.port_flow(P_m, N) / afr
+
     def charge(self, P_m: float, N: float) -> float:
         """m_a, g of air per cylinder per intake event."""
         en = self.en

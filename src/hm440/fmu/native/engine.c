@@ -697,6 +697,7 @@ int model_outputs(void *state, void *cache, const double *v, double *out, ModelE
     out[VR_engine_torque_rate] = rate;
     out[VR_manifold_pressure] = P_m;
     out[VR_air_charge] = charge(g, P_m, N);
+    out[VR_fuel_rate] = port_flow(g, P_m, N) / g->afr; /* EnginePhysics.fuel_rate */
     out[VR_engine_work] = g->x[2];
     out[VR_idle_air] = u;
     out[VR_stalled] = N < 0.5 * g->fire_speed;
