@@ -309,11 +309,13 @@ def test_native_engine_equals_the_python_one_on_each_side_of_its_thresholds(buil
     """The scenarios seldom hold the engine near a threshold of its speed:
     the native Engine against the Python one at 0.99x and 1.01x of each
     (standstill, the stall flag's half firing speed, the firing speed where
-    combustion is full, the drag's scale speed, idle), starter off and on,
+    combustion is full, the drag's scale speed, idle, the rev limiter's
+    start and cut), starter off and on,
     every output of 20 steps at 1e-12."""
     en = DEFAULT.engine
     speeds = [-1.0, -1e-6, 0.0, 1e-6]
-    for w in (0.5 * en.fire_speed, en.fire_speed, en.drag_speed, en.idle_speed):
+    for w in (0.5 * en.fire_speed, en.fire_speed, en.drag_speed, en.idle_speed, en.rev_limit,
+              en.rev_cut):
         speeds += [0.99 * w, w, 1.01 * w]
     for w in speeds:
         py = _engine_run(built_python["fmus"] / "Engine.fmu", w, start)

@@ -141,3 +141,27 @@ def test_a_step_fails_just_beyond_the_speed_limit(params, factor, fails):
     else:
         m.advance(1e-3)
         assert math.isfinite(m.x[0])
+
+
+def test_the_rev_limiter_cuts_fuel_and_combustion_between_its_two_speeds(params):
+    """Full combustion and fuel up to rev_limit (6200 rpm), linearly less to
+    none at rev_cut (6500 rpm): each side of each speed; above the cut the
+    engine gives only its drag (negative torque) and burns no fuel."""
+    from hm440.physics.engine import EnginePhysics
+
+    en = params.engine
+    e = EnginePhysics(en)
+    assert e.fuel_factor(0.99 * en.rev_limit) == 1.0 == e.combustion_factor(en.rev_limit)
+    mid = 0.5 * (en.rev_limit + en.rev_cut)
+    assert e.combustion_factor(mid) == pytest.approx(0.5, rel=1e-12)
+    assert 0.0 < e.fuel_factor(1.01 * en.rev_limit) < 1.0
+    # linear between 6200 and 6500 rpm: at 0.99 x 6500 rpm, 65 of the 300 rpm left
+    assert e.fuel_factor(0.99 * en.rev_cut) == pytest.approx(65.0 / 300.0, rel=1e-9)
+    assert e.fuel_factor(en.rev_cut) == 0.0 == e.fuel_factor(1.01 * en.rev_cut)
+    m_a, P_m = 0.6, 9.0e4
+    below, above = 0.99 * en.rev_limit, 1.01 * en.rev_cut
+    assert e.brake_torque(m_a, below, 20.0, 14.7) > 100.0
+    assert e.brake_torque(m_a, above, 20.0, 14.7) == e.brake_torque(0.0, above, 20.0, 14.7) < 0.0
+    assert e.fuel_rate(P_m, above, 14.7) == 0.0 < e.fuel_rate(P_m, below, 14.7)
+    assert e.fuel_rate(P_m, mid, 14.7) == pytest.approx(
+        0.5 * e.port_flow(P_m, mid) / 14.7, rel=1e-12)

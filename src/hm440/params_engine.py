@@ -99,6 +99,12 @@ class Engine:
     #: combustion needs a turning engine: its torque is scaled by a smoothstep
     #: from 0 at standstill to 1 at fire_speed (143 rpm, cranking speed), rad/s
     fire_speed: float = 15.0
+    #: the rev limiter, a fuel cut-off (ours): combustion and fuel fade
+    #: linearly from rev_limit to nothing at rev_cut (a hard cut at rev_limit
+    #: when rev_cut is not above it); the chapter-3 run peaks at 3930 rpm,
+    #: rad/s
+    rev_limit: float = 6200.0 * RPM
+    rev_cut: float = 6500.0 * RPM
     #: idle-speed control: a bypass (idle air) valve, opening u in [0, 1],
     #: flow u idle_max_flow through the throttle's pressure-ratio law:
     #: u = idle_base (with the throttle closed, below idle_throttle: the ECU's

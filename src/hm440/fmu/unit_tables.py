@@ -45,6 +45,7 @@ PARAM_UNITS = {
     "engine.delay_angle": "rad", "engine.delay_min_speed": "rad/s", "engine.spark_advance": "deg",
     "engine.throttle_max": "deg", "engine.request_lag": "s", "engine.request_min": "N.m",
     "engine.request_max": "N.m", "engine.retard_lag": "s", "engine.request_delay": "s", "engine.drag_speed": "rad/s", "engine.fire_speed": "rad/s",
+    "engine.rev_limit": "rad/s", "engine.rev_cut": "rad/s",
     "engine.idle_speed": "rad/s", "engine.idle_max_flow": "kg/s", "engine.idle_kp": "s/rad",
     "engine.idle_ki": "1/rad", "engine.idle_throttle": "deg", "engine.starter_torque": "N.m", "engine.starter_speed": "rad/s",
     "engine.": "1",

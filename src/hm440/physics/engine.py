@@ -66,9 +66,10 @@ class EnginePhysics:
         return self.eta_v(N) * en.V_d * N * P_m / (4.0 * math.pi * en.R_air * en.T_m)
 
     def fuel_rate(self, P_m: float, N: float, afr: float) -> float:
-        """kg/s of fuel: the port air flow over the air-fuel ratio (every
-        intake event fuelled, no cut-off at closed throttle)."""
-        return self.port_flow(P_m, N) / afr
+        """kg/s of fuel: the port air flow over the air-fuel ratio, cut by the
+        rev limiter (every other intake event fuelled: no cut-off at closed
+        throttle)."""
+        return self.port_flow(P_m, N) / afr * self.fuel_factor(N)
 
     def charge(self, P_m: float, N: float) -> float:
         """m_a, g of air per cylinder per intake event."""
@@ -105,13 +106,24 @@ class EnginePhysics:
         return en.idle_ki * e
 
     def combustion_factor(self, N: float) -> float:
-        """0 at standstill (and backwards), 1 from fire_speed: smoothstep."""
+        """0 at standstill (and backwards), 1 from fire_speed: smoothstep;
+        times the rev limiter's fuel factor."""
         x = N / self.en.fire_speed
         if x <= 0.0:
             return 0.0
         if x >= 1.0:
-            return 1.0
+            return self.fuel_factor(N)
         return x * x * (3.0 - 2.0 * x)
+
+    def fuel_factor(self, N: float) -> float:
+        """The rev limiter's fuel cut-off: 1 up to rev_limit, 0 from rev_cut,
+        linear between."""
+        en = self.en
+        if N <= en.rev_limit:
+            return 1.0
+        if N >= en.rev_cut:
+            return 0.0
+        return (en.rev_cut - N) / (en.rev_cut - en.rev_limit)
 
     def brake_torque(self, m_a: float, N: float, spark: float, afr: float) -> float:
         """Engine torque at the crank: the regression split into its air part

@@ -37,6 +37,7 @@ typedef struct {
     double c0, c_ma, c_af, c_af2, c_sa, c_sa2, c_n, c_n2, c_nsa, c_sama, c_sa2ma;
     double throttle_max, request_lag, request_min, request_max, retard_min_fraction;
     double retard_lag, request_delay, drag_speed, fire_speed, idle_speed, idle_max_flow;
+    double rev_limit, rev_cut;
     double idle_throttle, idle_base, idle_kp, idle_ki, starter_torque, starter_speed;
     double k_m;
     /* state */
@@ -165,13 +166,23 @@ static double idle_rate(const Engine *g, double x_I, double N, double theta)
     return g->idle_ki * err;
 }
 
+/* the rev limiter's fuel cut-off (EnginePhysics.fuel_factor) */
+static double fuel_factor(const Engine *g, double N)
+{
+    if (N <= g->rev_limit)
+        return 1.0;
+    if (N >= g->rev_cut)
+        return 0.0;
+    return (g->rev_cut - N) / (g->rev_cut - g->rev_limit);
+}
+
 static double combustion_factor(const Engine *g, double N)
 {
     double x = N / g->fire_speed;
     if (x <= 0.0)
         return 0.0;
     if (x >= 1.0)
-        return 1.0;
+        return fuel_factor(g, N);
     return x * x * (3.0 - 2.0 * x);
 }
 
@@ -567,6 +578,8 @@ int model_make(void *state, void *cache, const double *v, ModelError *e)
     g->request_delay = v[VR_engine_request_delay];
     g->drag_speed = v[VR_engine_drag_speed];
     g->fire_speed = v[VR_engine_fire_speed];
+    g->rev_limit = v[VR_engine_rev_limit];
+    g->rev_cut = v[VR_engine_rev_cut];
     g->idle_speed = v[VR_engine_idle_speed];
     g->idle_max_flow = v[VR_engine_idle_max_flow];
     g->idle_throttle = v[VR_engine_idle_throttle];
@@ -697,7 +710,7 @@ int model_outputs(void *state, void *cache, const double *v, double *out, ModelE
     out[VR_engine_torque_rate] = rate;
     out[VR_manifold_pressure] = P_m;
     out[VR_air_charge] = charge(g, P_m, N);
-    out[VR_fuel_rate] = port_flow(g, P_m, N) / g->afr; /* EnginePhysics.fuel_rate */
+    out[VR_fuel_rate] = port_flow(g, P_m, N) / g->afr * fuel_factor(g, N); /* EnginePhysics.fuel_rate */
     out[VR_engine_work] = g->x[2];
     out[VR_idle_air] = u;
     out[VR_stalled] = N < 0.5 * g->fire_speed;
