@@ -93,10 +93,11 @@ def _metrics(run):
     """The report's metrics of a run (``hm440 report``'s, and the closed
     loop's where the run has one) as text: every digit compared."""
     from hm440.analysis import closed_loop_metrics, metrics, upshift_quality
+    from hm440.run_report import is_closed_loop
 
     r = Run(*run)
     fns = [("metrics", metrics), ("quality", upshift_quality)]
-    if r["controller.torque_request_active"].max() > 0.5:  # (as hm440 report decides)
+    if is_closed_loop(r):  # (as hm440 report decides)
         fns.append(("closed_loop", closed_loop_metrics))
     out = {}
     for name, fn in fns:

@@ -90,23 +90,21 @@ def load(path) -> dict:
 
 
 def targets(name: str) -> list:
-    """[(component, Var)] the name sets, over the FMUs' interface tables: a
-    "component.variable", else every FMU's parameter of that name."""
+    """[(component, Var)] the name sets, over the FMUs' interface tables, as
+    the master resolves its overrides (:func:`hm440.cosim.parameters.override_targets`):
+    a "component.variable", else every FMU's parameter of that name."""
+    from .cosim.parameters import override_targets
     from .cosim.ssp import COMPONENTS
+    from .cosim.system import MasterError
 
-    comp, _, var = name.partition(".")
-    if comp in COMPONENTS:
-        found = [(comp, v) for v in interfaces.ALL[COMPONENTS[comp]]
-                 if v.name == var and v.causality == "parameter"]
-        if found:
-            return found
-    found = [(c, v) for c, fmu in COMPONENTS.items() for v in interfaces.ALL[fmu]
-             if v.name == name and v.causality == "parameter"]
-    if not found:
+    tables = {c: {v.name: v for v in interfaces.ALL[fmu] if v.causality == "parameter"}
+              for c, fmu in COMPONENTS.items()}
+    try:
+        return override_targets(tables, name)
+    except MasterError:
         raise CalibrationError(f"{name}: no such parameter (give component.variable, e.g. "
                                "driveline.driveline.mass, or a parameter name, e.g. "
-                               "driveline.mass)")
-    return found
+                               "driveline.mass)") from None
 
 
 def by_component(values: dict) -> dict:
@@ -115,16 +113,36 @@ def by_component(values: dict) -> dict:
     out = {}
     for name, val in values.items():
         for comp, v in targets(name):
-            ok, why = interfaces.validator(v)(val)
+            ok, checked = interfaces.validator(v)(val)  # (the value, or why it is refused)
             if not ok:
-                raise CalibrationError(f"{name} = {val!r}: {why}")
-            out.setdefault(comp, {})[v.name] = why
+                raise CalibrationError(f"{name} = {val!r}: {checked}")
+            out.setdefault(comp, {})[v.name] = checked
     return out
 
 
+def _groups() -> dict:
+    """{table: {key: [Var]}} of the calibration's parameters (CALIBRATED),
+    each once (the Driveline's, then the Controller's it does not have), in
+    the file's order: by section, then table; an array's entries under one
+    key."""
+    seen, groups = set(), {}
+    for fmu in ("Driveline", "Controller"):
+        for v in interfaces.ALL[fmu]:
+            if v.causality != "parameter" or not v.name.startswith(CALIBRATED) \
+                    or v.name in seen:
+                continue
+            seen.add(v.name)
+            m = re.fullmatch(r"(.*)\[(\d+)\]", v.name)
+            table, _, key = (m.group(1) if m else v.name).rpartition(".")
+            groups.setdefault(table, {}).setdefault(key, []).append(v)
+    order = sorted(groups, key=lambda t: (list(SECTIONS).index(t.split(".")[0]), t))
+    return {t: groups[t] for t in order}
+
+
 def thesis() -> dict:
-    """The thesis's calibration, {name: value} (what :func:`template` writes)."""
-    return _flatten(tomllib.loads(template()))
+    """The thesis's calibration, {name: value} in the file's order (what
+    :func:`template` writes: each calibrated parameter at its start value)."""
+    return {v.name: v.start for keys in _groups().values() for vs in keys.values() for v in vs}
 
 
 def _toml_value(x) -> str:
@@ -149,17 +167,6 @@ def template() -> str:
     """The thesis's calibration as a TOML file: every calibrated parameter of
     the Controller and the plant at its start value (hm440.params), with its
     description."""
-    seen, groups = set(), {}
-    for fmu in ("Driveline", "Controller"):
-        for v in interfaces.ALL[fmu]:
-            if v.causality != "parameter" or not v.name.startswith(CALIBRATED) \
-                    or v.name in seen:
-                continue
-            seen.add(v.name)
-            m = re.fullmatch(r"(.*)\[(\d+)\]", v.name)
-            base = m.group(1) if m else v.name
-            table, _, key = base.rpartition(".")
-            groups.setdefault(table, {}).setdefault(key, []).append(v)
     lines = ["# The thesis's calibration: the vehicle, the shift map and lock-up schedule,",
              "# the open-loop upshift points and the on-coming pressure profiles.",
              "# Generated from hm440.params by `hm440 ssp-sources`; edit a copy and use it with",
@@ -167,12 +174,12 @@ def template() -> str:
              "#   hm440 build --calibration FILE             (the SSP packages' parameter sets)",
              "# A name is set in every FMU that has it (driveline.mass: the plant's vehicle",
              "# and the controller's model of it); units are the FMUs' (SI)."]
-    for table in sorted(groups, key=lambda t: (list(SECTIONS).index(t.split(".")[0]), t)):
+    for table, keys in _groups().items():
         lines.append("")
         if table in SECTIONS:
             lines.append(f"# {SECTIONS[table]}")
         lines.append(f"[{table}]")
-        for key, vs in groups[table].items():
+        for key, vs in keys.items():
             desc = _short(vs[0])
             unit = vs[0].unit if vs[0].unit not in ("", "1") else ""
             unit = f" [{unit}]" if unit and unit not in desc else ""

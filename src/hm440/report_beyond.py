@@ -36,9 +36,10 @@ def upshifts_section(fig_dir, open_run: Run) -> tuple[str, dict, list]:
     open loop shifting by the same map)."""
     from dataclasses import replace
 
-    from .analysis import FLARE_LIMIT_RPM, TIE_UP_LIMIT_NM, upshift_quality
+    from .analysis import FLARE_LIMIT_RPM, TIE_UP_LIMIT_NM, shift_metrics, upshift_quality
     from .params import with_values
     from .plots import upshift_figures
+    from .plots_shift import shift_panels
     from .reference import closed_loop_upshifts
     from .scenarios import SAMPLED_GAINS
 
@@ -53,9 +54,15 @@ def upshifts_section(fig_dir, open_run: Run) -> tuple[str, dict, list]:
     c, r, _ = closed_loop_upshifts(with_values(base, tip), stop_time=16.0)
     tip_closed = Run(c, r)
     parts, metrics_ = [], {}
-    for name, o, cl in (("chapter-3 drive (70 deg)", open_run, closed),
-                        ("tip-out: 70 deg, 20 deg from 5 s", tip_open, tip_closed)):
-        qo, qc = upshift_quality(o), upshift_quality(cl)
+    figs = upshift_figures(open_run, closed, fig_dir, "drive")
+    figs += upshift_figures(tip_open, tip_closed, fig_dir, "tip_out")
+    for name, tag, caption, o, cl in (
+            ("chapter-3 drive (70 deg)", "closed_upshifts", "every upshift closed loop",
+             open_run, closed),
+            ("tip-out: 70 deg, 20 deg from 5 s", "closed_tip_out", "closed loop, tip-out at 5 s",
+             tip_open, tip_closed)):
+        so, sc = shift_metrics(o), shift_metrics(cl)
+        qo, qc = upshift_quality(o, so), upshift_quality(cl, sc)
         rows = []
         for a, b in zip(qo, qc):
             rows.append(TEMPLATES["upshift_row"].format(
@@ -63,18 +70,9 @@ def upshifts_section(fig_dir, open_run: Run) -> tuple[str, dict, list]:
                 **{f"c_{k}": v for k, v in b.items() if k != "shift"}))
         parts.append(TEMPLATES["upshift_table"].format(name=name, rows="".join(rows)))
         metrics_[name] = {"open_loop": qo, "closed_loop": qc}
-    figs = upshift_figures(open_run, closed, fig_dir, "drive")
-    figs += upshift_figures(tip_open, tip_closed, fig_dir, "tip_out")
-    # a panel per upshift, closed loop, the open loop's same shift dashed over it
-    from .analysis import shift_metrics
-    from .plots_shift import shift_panels
-
-    for tag, caption, o, cl in (("closed_upshifts", "every upshift closed loop", open_run, closed),
-                                ("closed_tip_out", "closed loop, tip-out at 5 s", tip_open,
-                                 tip_closed)):
-        osh = {s["shift"]: ("open loop", o, s) for s in shift_metrics(o)}
-        figs += shift_panels(cl, shift_metrics(cl), fig_dir, tag,
-                             f"{caption}; open loop dashed", osh)
+        # a panel per upshift, closed loop, the open loop's same shift dashed over it
+        figs += shift_panels(cl, sc, fig_dir, tag, f"{caption}; open loop dashed",
+                             {s["shift"]: ("open loop", o, s) for s in so})
     text = TEMPLATES["upshifts"].format(flare=FLARE_LIMIT_RPM, tie=TIE_UP_LIMIT_NM,
                                         tables="".join(parts))
     return text, metrics_, figs

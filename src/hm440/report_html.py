@@ -59,12 +59,13 @@ document.querySelectorAll("table th").forEach(th =>
 
 def _inline(match: re.Match, root: pathlib.Path) -> str:
     """<img alt="..." src="figures/x.png"> -> a figure with the PNG inline and
-    its anchor (the stem; a figure shown twice has it at its place in the
-    Figures section), the caption its file name."""
+    its anchor (the stem), the caption its file name; a glance figure (the
+    report's top, with a width) has no anchor: its copy in the Figures
+    section keeps it."""
     src, alt = match.group("src"), match.group("alt")
     data = base64.b64encode((root / src).read_bytes()).decode("ascii")
     stem = pathlib.Path(src).stem
-    anchor = f' id="{html.escape(stem)}"' if match.group("first") is None else ""
+    anchor = f' id="{html.escape(stem)}"' if match.group("glance") is None else ""
     return (f'<figure{anchor}><img src="data:image/png;base64,{data}" '
             f'alt="{html.escape(alt)}"><figcaption>{html.escape(pathlib.Path(src).name)}'
             "</figcaption></figure>")
@@ -77,7 +78,7 @@ def render(md_text: str, root: pathlib.Path, title: str = "HM440 reproduction re
     body = markdown.markdown(md_text, extensions=["tables"], output_format="html")
     # the glance's figures (raw HTML at the top) are shown again in the Figures
     # section, which keeps their anchors
-    body = re.sub(r'<img alt="(?P<alt>[^"]*)" src="(?P<src>[^"]+\.png)"(?P<first> width="[^"]*")?'
+    body = re.sub(r'<img alt="(?P<alt>[^"]*)" src="(?P<src>[^"]+\.png)"(?P<glance> width="[^"]*")?'
                   r'\s*/?>', lambda m: _inline(m, root), body)
     body = re.sub(r"<p>(<figure .*?</figure>)\s*<em>[^<]*</em></p>", r"\1", body, flags=re.S)
     return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'

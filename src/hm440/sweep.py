@@ -48,7 +48,7 @@ import time
 
 # the spec's part of this module's API (hm440 sweep, the report's studies)
 from .progress import Progress
-from .sweep_report import study_plots, summary_markdown, write_html  # noqa: F401
+from .sweep_report import study_plots, summary_markdown, write_html
 from .sweep_spec import BUILTIN, SpecError, case_id, cases, load_spec, small_version  # noqa: F401
 
 

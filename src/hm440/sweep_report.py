@@ -28,15 +28,11 @@ def metric_unit(name: str) -> str:
 
 
 def parameter_unit(name: str) -> str:
-    """The unit of a study parameter "component.variable" (the FMU's)."""
-    from .cosim.ssp import COMPONENTS
-    from .fmu import interfaces
+    """The unit of a study parameter "component.variable" (the FMU's, as a
+    result column's: "" for counts, flags and dimensionless ones)."""
+    from .fmu.interfaces import column_units
 
-    comp, _, var = name.partition(".")
-    for v in interfaces.ALL.get(COMPONENTS.get(comp, ""), []):
-        if v.name == var:
-            return v.unit if v.unit not in ("", "1") else ""
-    return ""
+    return column_units([name]).get(name, "")
 
 
 def _label(name: str, unit: str) -> str:
