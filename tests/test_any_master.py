@@ -137,10 +137,10 @@ def test_closed_loop_in_every_master(built, master, closed_reference):
         assert within(key, ours), f"{master}: {describe(key, ours)}"
     # |eps1| within 0.05 % of T_S: about 3x the worst achieved at 1 ms (0.017 %, Jacobi)
     assert m["max_abs_eps1_rel"] <= 5e-4, f"{master}: |eps1|/T_S {m['max_abs_eps1_rel']:.4%}"
-    # after the shift: the sampled loop's limit cycle in a co-simulation (the
-    # reference's 0.21 N.m is claimed in test_closed_loop), 9.2 N.m (Ecos) to
-    # 32.8 N.m (Jacobi, libcosim) achieved: bounded at 1.3x the largest
-    assert m["T_S_peak_to_peak_after_Nm"] <= 43.0, (master, m["T_S_peak_to_peak_after_Nm"])
+    # after the shift T_S is quiet: its ringing over 1 s from C2's lock
+    # within 2 N.m (achieved 0.05 Gauss-Seidel, 0.31 Jacobi and libcosim,
+    # 0.22 Ecos; 14-33 N.m when the torque held was the last sampled command)
+    assert m["T_S_ringing_Nm"] <= 2.0, (master, m["T_S_ringing_Nm"])
 
 
 @pytest.mark.parametrize("schedule", ["gauss-seidel", "jacobi"])
@@ -156,6 +156,9 @@ def test_closed_loop_at_2_ms(built, schedule):
         assert within(key, ours), describe(key, ours)
     # within 0.3 % of T_S: about 3x the achieved 0.11 % (Jacobi; Gauss-Seidel 0.05 %)
     assert m["max_abs_eps1_rel"] <= 3e-3, f"|eps1|/T_S {m['max_abs_eps1_rel']:.4%}"
+    # T_S's ringing after the shift within 5 N.m at 2 ms (achieved 0.14
+    # Gauss-Seidel, 0.43 Jacobi)
+    assert m["T_S_ringing_Nm"] <= 5.0, m["T_S_ringing_Nm"]
 
 
 def test_open_loop_needs_no_parameter_set(built):

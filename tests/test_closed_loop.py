@@ -3,6 +3,7 @@ reference run (continuous control law, lambda = eta = 0 as in the thesis)
 and co-simulated (sampled at 1 ms, with robustness terms), and a robustness
 sweep beyond the thesis."""
 import itertools
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -61,7 +62,12 @@ def _check_shift(m, eps2_max=0.01, after_max=None):
     assert m["max_abs_eps1_rel"] <= 0.0025, f"|eps1|/T_S {m['max_abs_eps1_rel']:.3%}"
     assert m["max_abs_eps2_rad_s"] <= eps2_max, f"|eps2| {m['max_abs_eps2_rad_s']:.4g} rad/s"
     # engine torque continuous: no step above 1 % of its ~300 N.m in one ms
+    # through the shift (achieved 2.07 N.m, the ramp at the end) ...
     assert m["max_engine_torque_step_Nm"] < 3.0
+    # ... and into the torque held after it (2nd gear's holding torque at the
+    # measured T_S, where the ramp's next sample would have been about 353.6:
+    # achieved 3.19 N.m co-simulated, 0.001 in the continuous reference)
+    assert m["engine_torque_step_at_end_Nm"] < 0.01 * 355.0
     # after the shift T_S is flat (Figure 4.2.3)
     pp = m["T_S_peak_to_peak_after_Nm"]
     if after_max is None:
@@ -216,10 +222,13 @@ def test_robust_to_plant_model_mismatch(fi, ff):
     lambda, eta > 0 and the on-line friction estimate (the shipped gains):
     |eps1| within 0.05 % of T_S (achieved 0.010 % with lighter, 0.014 % with
     heavier inertias; the estimate cancels the friction error) and the shift
-    ends at 7.549 s."""
+    ends at t_f = 7.549 s, or at the first decision that sees C2 locked
+    before it (heavier inertias: 7.545 s, the slip closing faster than the
+    lighter model expects)."""
     m = _mismatch_run(fi, ff)
     assert m["max_abs_eps1_rel"] <= 5e-4, f"|eps1|/T_S {m['max_abs_eps1_rel']:.4%}"
-    assert abs(m["t_end"] - 7.549) <= 0.002, m["t_end"]
+    first_locked = math.ceil(m["t_lock_C2"] * 1e3 - 1e-6) / 1e3
+    assert m["t_end"] == pytest.approx(min(7.549, first_locked), abs=1e-9), m
     assert m["t_end"] > m["t1"] > m["t0"]
 
 

@@ -64,10 +64,12 @@ def test_the_closed_loop_on_the_observer(jitter, limit):
     ideal sensors: the true |eps1| (the plant's T_S against the controller's
     T_SD) within about 3x the achieved (0.041 %, 0.25 % of T_S; ideal
     sensors 0.012 %), far within the 2 % issue 16 asks; the shift ends at
-    7.549 s."""
+    t_f = 7.549 s, or where C2 is seen locked up to 5 ms before it (with
+    jitter: 7.545 s)."""
     m, e = _shift(observer=True, pickup_jitter=jitter)
     assert e <= limit, f"true |eps1|/T_S {e:.4%}"
-    assert abs(m["t_end"] - 7.549) <= 2e-3 and m["t1"] == pytest.approx(7.248, abs=3e-3)
+    assert 7.549 - 5e-3 <= m["t_end"] <= 7.549 + 1e-9, m["t_end"]
+    assert m["t1"] == pytest.approx(7.248, abs=3e-3)
 
 
 def test_the_observer_state_is_the_controllers():
@@ -106,4 +108,4 @@ def test_the_controller_fmu_runs_the_observer(built):
     sh = (t >= m["t0"]) & (t <= m["t_end"])
     T_S = run["transmission.shaft_torque"][sh]
     e = np.max(np.abs(T_S - run["controller.T_SD"][sh])) / np.mean(T_S)
-    assert e <= 1.5e-3 and abs(m["t_end"] - 7.549) <= 2e-3, (e, m["t_end"])
+    assert e <= 1.5e-3 and 7.549 - 5e-3 <= m["t_end"] <= 7.549 + 1e-9, (e, m["t_end"])

@@ -44,7 +44,10 @@ def test_a_four_case_sweep_on_a_local_cluster(study):
         assert f == pytest.approx(0.95) or f == pytest.approx(1.05)
         assert r["transmission.inertias.I_CR"] == pytest.approx(0.005806 * f)
         assert r["transmission.inertias.I_SI"] == pytest.approx(0.00102 * f)
-        assert r["t_end"] == pytest.approx(7.549, abs=2e-3)  # every case completes the shift
+        # every case completes the shift: at t_f = 7.549 s, or where C2 is seen
+        # locked up to 5 ms before it (heavier inertias: 7.546 s); a loop given
+        # up ends it more than 100 ms earlier
+        assert 7.549 - 5e-3 <= r["t_end"] <= 7.549 + 1e-9, r
         assert 0.0 < r["max_abs_eps1_rel"] < 0.01 and r["wall_s"] > 0.0
     # an inertia error and a gain each change the answer (really different runs)
     assert len({round(r["max_abs_eps1_rel"], 9) for r in rows}) == 4

@@ -13,7 +13,8 @@ from dataclasses import fields, replace
 import numpy as np
 import pytest
 
-from hm440.analysis import FLARE_LIMIT_RPM, TIE_UP_LIMIT_NM, Run, upshift_quality
+from hm440.analysis import (FLARE_LIMIT_RPM, TIE_UP_LIMIT_NM, Run, lockup_events,
+                             upshift_quality)
 from hm440.control.plant_model import shift_model_12
 from hm440.control.plant_model import upshift_model
 from hm440.control.upshift_sequence import ClosedLoopUpshifts
@@ -78,13 +79,16 @@ def test_every_upshift_closed_loop_completes_without_flare_or_tie_up(nominal, op
     complete (4th gear, each on-coming locked), flare and tie-up within the
     limits, T_S peak-to-peak 0.5 s after each shift below 5 % of the open
     loop's (achieved 6.2/1548, 1.5/740, 0.8/331 N.m) and the peak jerk below
-    a fifth of it (13/140, 13/72, 7/41 m/s^3)."""
+    a fifth of it (13/140, 13/72, 7/41 m/s^3); T_S's ringing over 1 s after
+    each shift within 5 N.m (achieved 2.0, 1.0, 0.4: the aim of 2 N.m is
+    just met)."""
     run, q, st = nominal
     _assert_clean(q, "nominal")
     assert run["transmission.gear"][-1] == 4
     for c, o in zip(q, open_quality):
         assert c["T_S_peak_to_peak_after_Nm"] <= 0.05 * o["T_S_peak_to_peak_after_Nm"], (c, o)
         assert c["peak_jerk_m_s3"] <= 0.2 * o["peak_jerk_m_s3"], (c, o)
+        assert c["T_S_ringing_Nm"] <= 5.0, c
     active = run["controller.torque_request_active"] > 0.5
     req = run["controller.torque_request"]
     assert np.all(req[active] <= run["engine.torque_max"][active])
@@ -135,6 +139,31 @@ def test_a_tip_out_upshifts_by_the_map(open_quality):
     assert q[0]["peak_jerk_m_s3"] < 0.2 * qo[0]["peak_jerk_m_s3"]
 
 
+def test_the_lock_up_closes_on_the_slip_without_a_shock(nominal):
+    """The converter's lock-up under slip control (control/lockup.py): its
+    peak jerk below every controlled shift's (achieved 1.7 m/s^3 against
+    7.5, 13.2 and 12.7), T_S quiet after it (ringing 2.4 N.m within 5), and
+    the engine's torque lowered while the slip closes, never below
+    torque_min.  The same drive with the lock-up's pressure ramped open loop
+    (lockup_control = "ramp", 0.5 s) closes with a shock: 29.8 m/s^3, more
+    than any controlled shift."""
+    run, q, _ = nominal
+    (lu,) = lockup_events(run)
+    assert lu["peak_jerk_m_s3"] < min(x["peak_jerk_m_s3"] for x in q), (lu, q)
+    assert lu["T_S_ringing_Nm"] <= 5.0, lu
+    during = (run.t >= lu["command_s"]) & (run.t < lu["end_time"])
+    active = during & (run["controller.torque_request_active"] > 0.5)
+    assert active.any()
+    req = run["controller.torque_request"][active]
+    assert np.all(req <= run["engine.torque_max"][active] + 1e-9)
+    assert np.all(req >= run["engine.torque_min"][active] - 1e-9)
+    cols, rows, _ = closed_loop_upshifts(with_values(BASE, {"shift_map.lockup_control": "ramp"}),
+                                         stop_time=8.0)
+    ramp = Run(cols, rows)
+    (lu_ramp,) = lockup_events(ramp)
+    assert lu_ramp["peak_jerk_m_s3"] > max(x["peak_jerk_m_s3"] for x in q), lu_ramp
+
+
 def test_the_map_interpolates_and_keeps_the_thesis_points():
     c = ClosedLoopUpshifts(DEFAULT)
     assert [c.shift_speed(g, 70.0) for g in (1, 2, 3)] == list(DEFAULT.open_loop.upshift_mph)
@@ -180,3 +209,27 @@ def test_the_closed_loop_upshifts_ssp_in_every_master(built, master, nominal):
     assert len(ours) == 3, ours
     print(master, "gear changes", ours, "reference", theirs)
     assert np.max(np.abs(ours - theirs - d)) <= 0.025, (ours, theirs)
+    # T_S quiet after every shift and the lock-up: ringing within 10 N.m, about
+    # 2.5x the worst achieved (1-2: 2.05 Gauss-Seidel, 0.77 Jacobi and
+    # libcosim, 4.28 Ecos; 2-3 at most 2.52; the lock-up at most 2.94; the
+    # aim of 2 N.m is missed on the 1-2 where the engine's air-path torque at
+    # the shift's end is a little below the one planned at t1)
+    for x in q + lockup_events(run):
+        assert x["T_S_ringing_Nm"] <= 10.0, (master, x)
+
+
+def test_ringing_is_the_oscillation_about_the_trend():
+    """analysis.ringing: a 6 Hz oscillation of 3 N.m amplitude riding on a
+    quadratic drift of 12 N.m over the second reads its 6 N.m peak to peak
+    (the drift removed), up to 13 % more with the wave's phase (the trend's
+    fit takes a little of a wave the window does not hold whole periods of:
+    it errs high); the drift alone reads nothing; a window with fewer than
+    four samples is NaN."""
+    from hm440.analysis import ringing
+
+    t = np.arange(0.0, 3.0, 1e-3)
+    drift = 1100.0 - 12.0 * (t - 1.0) + 2.0 * (t - 1.0) ** 2
+    wave = 3.0 * np.sin(2 * np.pi * 6.0 * (t - 1.0) + 0.3)
+    assert 6.0 <= ringing(t, drift + wave, 1.0) <= 6.0 * 1.14
+    assert ringing(t, drift, 1.0) < 1e-9
+    assert np.isnan(ringing(t, drift, 2.9985))

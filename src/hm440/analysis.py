@@ -180,6 +180,62 @@ FLARE_LIMIT_RPM = 50.0
 TIE_UP_LIMIT_NM = 20.0
 
 
+#: the window over which a shift's ringing is measured, s from the lock
+RINGING_WINDOW = 1.0
+
+
+def ringing(t, y, t_from: float, window: float = RINGING_WINDOW) -> float:
+    """Peak-to-peak of ``y`` about its quadratic trend over [t_from, t_from +
+    window] (ours): what rings after a shift, without the slow drift a
+    gear's torque has as the engine's air-path torque and the road load
+    change with speed (about 12 N.m/s in 2nd at 70 deg; the driveline's surge
+    mode, 6 Hz, makes 6 periods in a second, which a quadratic does not
+    follow; a wave the window does not hold whole periods of reads up to
+    13 % high, the trend taking a little of it).  NaN with fewer than 4
+    samples in the window."""
+    w = (t >= t_from) & (t <= t_from + window)
+    if np.count_nonzero(w) < 4:
+        return math.nan
+    x = t[w] - t_from
+    trend = np.polyval(np.polyfit(x, y[w], 2), x)
+    return float(np.ptp(y[w] - trend))
+
+
+def lockup_events(run: Run, shifts: list[dict] | None = None) -> list[dict]:
+    """Every engagement of the converter's lock-up clutch: {"shift":
+    "lock-up", command_s (the LU pressure command leaving zero, else the
+    applied pressure), end_time (the lock), shift_time_s, oncoming_energy_kJ
+    (the LU clutch's), peak_jerk_m_s3 (command to 0.5 s after the lock),
+    T_S_ringing_Nm (:func:`ringing` over 1 s from the lock)}; both windows
+    end at the next shift command (``shifts``: :func:`shift_metrics`), so
+    a shift's own jerk is not the lock-up's."""
+    if "transmission.locked_LU" not in run.columns:
+        return []
+    commands = [sh["command_time"] for sh in (shift_metrics(run) if shifts is None else shifts)]
+    t, lk = run.t, run["transmission.locked_LU"] > 0.5
+    name = "controller.p_LU" if "controller.p_LU" in run.columns else "transmission.p_LU_applied"
+    p = run[name] if name in run.columns else np.zeros_like(t)
+    j = jerk(run)
+    out = []
+    for i in range(1, len(t)):
+        if not lk[i] or lk[i - 1]:
+            continue
+        k = i
+        while k > 0 and p[k - 1] > 0.0 and not lk[k - 1]:
+            k -= 1
+        t0, te = float(t[k]), float(t[i])
+        nxt = min([c for c in commands if c > te], default=math.inf)
+        out.append({"shift": "lock-up", "command_s": t0, "end_time": te,
+                    "shift_time_s": te - t0,
+                    "oncoming_energy_kJ": (run.at("transmission.E_LU", te)
+                                           - run.at("transmission.E_LU", t0)) / 1e3,
+                    "peak_jerk_m_s3": float(np.max(np.abs(
+                        j[(t >= t0) & (t <= min(te + 0.5, nxt))]))),
+                    "T_S_ringing_Nm": ringing(t, run["transmission.shaft_torque"], te,
+                                              min(RINGING_WINDOW, nxt - te))})
+    return out
+
+
 def upshift_quality(run: Run, shifts: list[dict] | None = None) -> list[dict]:
     """Per shift (:func:`shift_metrics`, up or down, open or closed loop): shift time
     (command to the on-coming's lock), on-coming energy, peak |jerk| from
@@ -211,6 +267,7 @@ def upshift_quality(run: Run, shifts: list[dict] | None = None) -> list[dict]:
                     "oncoming_energy_kJ": sh["clutch_energy_J"] / 1e3,
                     "peak_jerk_m_s3": float(np.max(np.abs(j[(t >= t0) & (t <= te + 0.5)]))),
                     "T_S_peak_to_peak_after_Nm": float(np.ptp(run["transmission.shaft_torque"][after])),
+                    "T_S_ringing_Nm": ringing(t, run["transmission.shaft_torque"], te),
                     "flare_rpm": float(max(flare, 0.0) / RPM), "tie_up_Nm": max(tie, 0.0)})
     return out
 
@@ -231,7 +288,8 @@ def closed_loop_metrics(run: Run, ctl_state: dict | None = None) -> dict:
     phi, Delta,
     the state at t1, the largest tracking errors (as the controller sees them,
     and the plant's T_S against T_SD), and the post-shift T_S
-    flatness (peak-to-peak over 0.5 s after the end, relative to its mean)."""
+    flatness (peak-to-peak over 0.5 s after the end, relative to its mean)
+    and its ringing over 1 s from C2's lock (:func:`ringing`)."""
     t = run.t
     ph = run["controller.shift_phase"]
     i0 = int(np.argmax(ph > 0))
@@ -264,8 +322,13 @@ def closed_loop_metrics(run: Run, ctl_state: dict | None = None) -> dict:
             / run["transmission.shaft_torque"][active]))),
         "T_S_peak_to_peak_after_Nm": float(np.ptp(T_after)) if len(T_after) else math.nan,
         "T_S_mean_after_Nm": float(np.mean(T_after)) if len(T_after) else math.nan,
+        "T_S_ringing_Nm": ringing(t, run["transmission.shaft_torque"], t_lock),
+        # the law's own steps (t0 to the last decision before the end), and
+        # the step into the torque held from t_end
         "max_engine_torque_step_Nm": float(np.max(np.abs(np.diff(
-            run["controller.torque_request"][active])))),
+            run["controller.torque_request"][active][:-1])))),
+        "engine_torque_step_at_end_Nm": float(abs(
+            run["controller.torque_request"][i_end] - run["controller.torque_request"][i_end - 1])),
     }
     if ctl_state:
         out["phi_rad"] = ctl_state.get("phi")

@@ -215,15 +215,16 @@ _RANGES = [
     ("closed_loop.retard_margin", 0.0, 1.0, False),
     ("closed_loop.min_torque_phase", 0.0, math.inf, False),
     ("closed_loop.max_shift_time", 0.0, math.inf, True),
-    ("shift_map.", 0.0, math.inf, False),
+    ("shift_map.", 0.0, math.inf, False), ("shift_map.lockup_slip_time", 1e-3, 10.0, False),
     ("valves.rate", 0.0, math.inf, True), ("valves.resolution", 0.0, math.inf, False),
 ]
 THROTTLE_MODELS = ("cho_hedrick", "crossley_cook")
 ACTUATORS = ("ideal", "realizable")
 TRAJECTORIES = ("thesis", "engine_limited")
+LOCKUP_CONTROLS = ("slip", "ramp")
 #: the string parameters and the values each may take
 CHOICES = {"engine.throttle_model": THROTTLE_MODELS, "engine.actuator": ACTUATORS,
-           "closed_loop.trajectory": TRAJECTORIES}
+           "closed_loop.trajectory": TRAJECTORIES, "shift_map.lockup_control": LOCKUP_CONTROLS}
 
 
 def flat_items(obj, prefix=""):

@@ -121,9 +121,18 @@ class ShiftMap:
     speeds_34: tuple = (28.0, 35.0, 49.0, 70.5, 75.0)  #: mph
     #: the converter's lock-up clutch is applied from this fraction of the
     #: 1-2 speed (section 4.1's controller needs it locked) ...
-    lockup_fraction: float = 0.8
-    #: ... ramped to closed_loop.p_LU over this time, s
+    lockup_fraction: float = 0.7
+    #: how the lock-up clutch is applied: "slip" (closed on the measured
+    #: converter slip, which falls to zero with zero rate over
+    #: lockup_slip_time: no lock-up shock) or "ramp" (its pressure ramped to
+    #: closed_loop.p_LU over lockup_ramp, open loop)
+    lockup_control: str = "slip"
+    #: "ramp": the pressure ramped to closed_loop.p_LU over this time, s
     lockup_ramp: float = 0.5
+    #: "slip": the converter slip brought to zero over this time, s ...
+    lockup_slip_time: float = 1.0
+    #: ... its error fed back with this gain, 1/s
+    lockup_slip_gain: float = 30.0
     #: between shifts, with the converter locked: the engine's torque is cut
     #: by spark retard by this much per N.m/s of rising shaft torque (an
     #: anti-jerk damper: the locked driveline's surge mode has no damping but

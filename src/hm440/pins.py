@@ -54,7 +54,7 @@ def compute(params=None) -> dict:
     for key, kind in (("t1", "time"), ("t_end", "time"), ("t_lock_C2", "time"),
                       ("phi_rad", "angle"), ("Delta_s", "time"),
                       ("max_abs_eps1_Nm", "error"), ("max_abs_eps2_rad_s", "error"),
-                      ("T_S_peak_to_peak_after_Nm", "torque")):
+                      ("T_S_peak_to_peak_after_Nm", "torque"), ("T_S_ringing_Nm", "torque")):
         out[f"closed_loop.{key}"] = (float(m[key]), kind)
     for key in ("w_T", "w_CR", "T_S", "dT_S", "w_V"):
         out[f"closed_loop.state_t1.{key}"] = (float(m["state_t1"][key]), "state")

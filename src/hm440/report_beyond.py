@@ -36,7 +36,8 @@ def upshifts_section(fig_dir, open_run: Run) -> tuple[str, dict, list]:
     open loop shifting by the same map)."""
     from dataclasses import replace
 
-    from .analysis import FLARE_LIMIT_RPM, TIE_UP_LIMIT_NM, shift_metrics, upshift_quality
+    from .analysis import (FLARE_LIMIT_RPM, TIE_UP_LIMIT_NM, lockup_events, shift_metrics,
+                           upshift_quality)
     from .params import with_values
     from .plots import upshift_figures
     from .plots_shift import shift_panels
@@ -63,13 +64,14 @@ def upshifts_section(fig_dir, open_run: Run) -> tuple[str, dict, list]:
              tip_open, tip_closed)):
         so, sc = shift_metrics(o), shift_metrics(cl)
         qo, qc = upshift_quality(o, so), upshift_quality(cl, sc)
-        rows = []
+        lu = lockup_events(cl, sc)  # (the open loop never locks the converter)
+        rows = [TEMPLATES["lockup_row"].format(**e) for e in lu]
         for a, b in zip(qo, qc):
             rows.append(TEMPLATES["upshift_row"].format(
                 shift=a["shift"], **{f"o_{k}": v for k, v in a.items() if k != "shift"},
                 **{f"c_{k}": v for k, v in b.items() if k != "shift"}))
         parts.append(TEMPLATES["upshift_table"].format(name=name, rows="".join(rows)))
-        metrics_[name] = {"open_loop": qo, "closed_loop": qc}
+        metrics_[name] = {"open_loop": qo, "closed_loop": qc, "closed_loop_lockups": lu}
         # a panel per upshift, closed loop, the open loop's same shift dashed over it
         figs += shift_panels(cl, sc, fig_dir, tag, f"{caption}; open loop dashed",
                              {s["shift"]: ("open loop", o, s) for s in so})

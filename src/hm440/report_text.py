@@ -72,26 +72,34 @@ TEMPLATES = {
         "T_S until the off-going one's reaction is zero, the 1-2 band then vented; inertia phase "
         "with engine retard and on-coming torque together; coefficients from the solver for "
         "each shift's locked sets), the realizable engine, the shift map of params.ShiftMap "
-        "(ours but the 70-deg points), the converter locked before the first shift; "
+        "(ours but the 70-deg points), the converter locked before the first shift by slip "
+        "control (its lock-up a row of its own: energy the lock-up clutch's); "
         "monolithic, sampled at 1 ms.  Flare: the turbine's most above its synchronous speed "
         "of the gear being left (limit {flare:.0f} rpm); tie-up: the off-going element's most "
         "torque against its reaction's sign at the command while it holds (limit {tie:.0f} "
         "N.m).  Energy: the on-coming element's, command to lock; jerk: to 0.5 s after the "
-        "lock; T_S peak-to-peak: 0.5 s after the lock.  After the tip-out the closed loop "
+        "lock; T_S peak-to-peak: 0.5 s after the lock; T_S ringing: peak-to-peak about its "
+        "quadratic trend over 1 s after the lock (to the next command at most), the drift "
+        "with speed removed.  After the tip-out the closed loop "
         "starts the 1-2 shift once the surge the tip-out excites has settled (converter locked, "
         "|dT_S/dt| below shift_map.settle_rate for settle_time: about 2 s at 20 deg, where spark "
         "retard has 27 N.m of authority); the open loop shifts at once.\n{tables}"),
     "upshift_table": (
         "\n### {name}\n\n"
         "| shift | command open / closed (s) | time open / closed (s) | energy open / closed (kJ) | peak jerk open / closed "
-        "(m/s^3) | T_S ptp after open / closed (N.m) | flare open / closed (rpm) | tie-up open "
-        "/ closed (N.m) |\n|---|---|---|---|---|---|---|---|\n{rows}"),
+        "(m/s^3) | T_S ptp after open / closed (N.m) | T_S ringing open / closed (N.m) | flare "
+        "open / closed (rpm) | tie-up open / closed (N.m) |\n|---|---|---|---|---|---|---|---|---|\n"
+        "{rows}"),
     "upshift_row": (
         "| {shift} | {o_command_s:.3f} / {c_command_s:.3f} | {o_shift_time_s:.3f} / "
         "{c_shift_time_s:.3f} | {o_oncoming_energy_kJ:.2f} / "
         "{c_oncoming_energy_kJ:.2f} | {o_peak_jerk_m_s3:.1f} / {c_peak_jerk_m_s3:.1f} | "
         "{o_T_S_peak_to_peak_after_Nm:.0f} / {c_T_S_peak_to_peak_after_Nm:.1f} | "
+        "{o_T_S_ringing_Nm:.0f} / {c_T_S_ringing_Nm:.2f} | "
         "{o_flare_rpm:.1f} / {c_flare_rpm:.1f} | {o_tie_up_Nm:.1f} / {c_tie_up_Nm:.1f} |\n"),
+    "lockup_row": (
+        "| lock-up (converter) | - / {command_s:.3f} | - / {shift_time_s:.3f} | - / "
+        "{oncoming_energy_kJ:.2f} | - / {peak_jerk_m_s3:.1f} | - | - / {T_S_ringing_Nm:.2f} | - | - |\n"),
     "realizable_throttle": (
         "\n### {throttle:.0f} deg\n\n"
         "Start t0 = {t0:.3f} s: w_T = {w_T:.1f} rad/s, T_S = {T_S:.1f} N.m (the open loop's "

@@ -3,7 +3,8 @@ co-simulation, open or closed loop, up- and downshifts) for machines
 (metrics.json) and as a table for a person."""
 from __future__ import annotations
 
-from .analysis import Run, closed_loop_metrics, resonance, shift_metrics, upshift_quality
+from .analysis import (Run, closed_loop_metrics, lockup_events, resonance, shift_metrics,
+                       upshift_quality)
 
 
 def is_closed_loop(run: Run) -> bool:
@@ -16,9 +17,11 @@ def is_closed_loop(run: Run) -> bool:
 
 
 def summarize(run: Run) -> dict:
-    """{"shifts", "quality", "resonance", and "closed_loop" for a closed loop}."""
+    """{"shifts", "quality", "lockups", "resonance", and "closed_loop" for a
+    closed loop}."""
     shifts = shift_metrics(run)
     out = {"shifts": shifts, "quality": upshift_quality(run, shifts),
+           "lockups": lockup_events(run, shifts),
            "resonance": resonance(run, shifts) if shifts else {}}
     if is_closed_loop(run):
         out["closed_loop"] = closed_loop_metrics(run)
@@ -46,17 +49,25 @@ _COLUMNS = [("shift", "shift", "{}"), ("kind", "kind", "{}"),
             ("on-coming", "oncoming", "{}"), ("energy (kJ)", "oncoming_energy_kJ", "{:.2f}"),
             ("T_S peak after (N.m)", "shaft_torque_peak_Nm", "{:.0f}"),
             ("peak jerk (m/s^3)", "peak_jerk_m_s3", "{:.1f}"),
+            ("T_S ringing (N.m)", "T_S_ringing_Nm", "{:.2f}"),
             ("flare (rpm)", "flare_rpm", "{:.1f}"), ("tie-up (N.m)", "tie_up_Nm", "{:.1f}")]
+
+
+def _cell(row: dict, key: str, fmt: str) -> str:
+    return fmt.format(row[key]) if key in row else "-"
 
 
 def text(m: dict) -> str:
     """The summary as a table for a person."""
     lines = []
-    if not m["shifts"]:
+    if not m["shifts"] and not m.get("lockups"):
         lines.append("no shift in this run (no change of transmission.gear)")
     else:
-        rows = [[fmt.format({**s, **q}[key]) for _, key, fmt in _COLUMNS]
-                for s, q in zip(m["shifts"], m["quality"])]
+        events = [{**s, **q} for s, q in zip(m["shifts"], m["quality"])]
+        events += [{**e, "command_time": e["command_s"], "kind": "lock-up", "oncoming": "LU"}
+                   for e in m.get("lockups", ())]
+        events.sort(key=lambda e: e["command_time"])
+        rows = [[_cell(e, key, fmt) for _, key, fmt in _COLUMNS] for e in events]
         heads = [h for h, _, _ in _COLUMNS]
         width = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(heads)]
         lines.append("  ".join(h.rjust(w) for h, w in zip(heads, width)))

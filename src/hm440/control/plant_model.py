@@ -47,6 +47,22 @@ class ShiftModel12:
     d_E: float = 0.0  #: 2nd gear, C2 locked (ours): dw_CR/dt per N.m of T_eng
     d_S: float = 0.0  #: 2nd gear, C2 locked (ours): -dw_CR/dt per N.m of R_D T_S
 
+    @property
+    def second_CR(self) -> tuple:
+        """dw_CR/dt in 2nd gear as the triple (per T_eng, per T_on, per R_D
+        T_S) of :func:`holding_torque` and :class:`UpshiftModel`."""
+        return (self.d_E, 0.0, -self.d_S)
+
+
+def holding_torque(c, T_S: float, dw_V: float, R_D: float) -> float:
+    """The engine torque at which a locked gear holds the shaft's twist
+    rate (ours): the output and the wheels accelerate alike, R_D dw_CR/dt =
+    dw_V (eq. 2.3.3 differentiated: d2T_S/dt2 = 0), for dw_CR/dt = c[0] T_eng
+    + c[2] R_D T_S.  Held after a shift, it leaves the undamped shaft and
+    vehicle of section 2.3 at rest relative to each other; any other torque is
+    a step that rings there for ever."""
+    return (dw_V / R_D - c[2] * R_D * T_S) / c[0]
+
 
 def _sensitivity(solver: GearboxSolver, locked, coord: int):
     """d(dw_coord/dt) / d(T_eng), d/d(T_C2 slipping), d/d(R_D T_S)."""

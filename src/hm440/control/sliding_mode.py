@@ -15,7 +15,10 @@ Inertia phase (4.1.2): T_C2 from eq. 4.1.2.3 keeps T_S on T_SD of 4.2.5-7;
 the engine torque of eq. 4.1.2.12 makes dw_t = w_T - G2 w_CR follow dw_tD of
 4.2.4, whose phase phi and period Delta are solved at t1 from 4.1.2.13-19
 and the 0.3 s shift time.  At t_f = t1 + 0.3 s the engine torque is held and
-C2 goes to line pressure (it locks); the shift is over.
+C2 goes to line pressure (it locks); the shift is over.  The torque held is
+the one at which 2nd gear holds the shaft's twist rate at the measured T_S
+(:func:`~hm440.control.plant_model.holding_torque`, ours): where the
+continuous law ends, so the undamped driveline is left still.
 
 Garbled equations, as implemented (derivations in docs/modelling.md):
 * 4.1.1.8: Sat(S) = S/phi for |S| < phi, else Sgn(S) (|S| missing in print);
@@ -41,7 +44,7 @@ from ..physics.elements import ELEMENTS
 from ..physics.gearbox import GearboxSolver
 from .delay_compensation import DelayCompensation
 from .observer import ShaftTorqueObserver, SpeedPickup
-from .plant_model import FIRST_LOCKED, shift_model_12
+from .plant_model import FIRST_LOCKED, holding_torque, shift_model_12
 from .schedule import INERTIA_PHASE, NONE, TORQUE_PHASE, SampledController
 from .trajectory import PhaseError, SlidingModeLaws, limited_T_SD, sat, solve_phase
 from .engine_limited_12 import EngineLimited12
@@ -282,8 +285,11 @@ class ClosedLoop12Controller(DelayCompensation, EngineLimited12, SlidingModeLaws
                 self._start_inertia_phase(t, m)
         if s.phase == INERTIA_PHASE:
             theta = math.pi * (t - s.t1) / s.delta + s.phi
-            if theta >= math.pi:
-                s.update(phase=NONE, done=True, t_f=t, T_hold=s.T_eng)
+            # over at t_f, or where C2 is seen locked first (not run into a locked
+            # gear); held: the torque holding 2nd gear's twist rate at T_S
+            if theta >= math.pi or meas.get("locked_C2", False):
+                T_hold = holding_torque(self.model.second_CR, m["T_S"], m["dw_V"], self.R_D)
+                s.update(phase=NONE, done=True, t_f=t, T_hold=T_hold)
                 s.log.append((t, "end"))
             else:
                 T_eng, T_C2, T_SD, e1, dw_tD, e2 = self._inertia(t, m)

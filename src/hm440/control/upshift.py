@@ -344,7 +344,10 @@ class UpshiftController(SlidingModeLaws):
                     s.log.append((t, "torque_phase_end"))
         if s.phase == INERTIA_PHASE:
             theta = math.pi * (t - s.t1) / s.delta + s.phi
-            if theta >= math.pi:
+            # over at the trajectory's end, or where the on-coming element is
+            # measured locked before it (sampled, its slip reaches zero a few
+            # steps early; the law would go on driving the locked gear)
+            if theta >= math.pi or meas.get(f"locked_{md.on}", False):
                 s.phase, s.done = NONE, True
                 s.log.append((t, "end"))
             else:

@@ -13,6 +13,7 @@ from ..params import HM440
 from ..physics.checks import finite
 from ..physics.elements import ELEMENTS, SPRAG
 from ..physics.gearbox import APPLIED
+from .lockup import LockupSlipControl
 from .schedule import NONE, OpenLoopController, SampledController, map_speed
 from .upshift import UpshiftController, UpshiftState
 
@@ -45,6 +46,9 @@ class ClosedLoopUpshifts(SampledController):
         self.gear = 1
         self.up: UpshiftController | None = None
         self.t_lockup: float | None = None  #: s, when the lock-up was applied
+        #: the lock-up by slip control (ShiftMap.lockup_control "slip")
+        self.lockup = (LockupSlipControl(params, model_params)
+                       if self.map.lockup_control == "slip" else None)
         self.t_done: float | None = None
         #: s, since when the converter is locked and T_S's rate below settle_rate
         self.t_locked: float | None = None
@@ -119,11 +123,17 @@ class ClosedLoopUpshifts(SampledController):
         p = {n: 0.0 for n in ELEMENTS}
         for n in APPLIED[g_p]:
             p[n] = self.ol.p_line_C4 if n == "C4" else self.ol.p_line
-        if self.t_lockup is not None:
+        if self.t_lockup is not None and self.lockup is not None:
+            p["LU"] = self.lockup.pressure(t, g_p, meas)
+        elif self.t_lockup is not None:
             p["LU"] = self.cl.p_LU * min((t - self.t_lockup) / self.map.lockup_ramp, 1.0) \
                 if self.map.lockup_ramp > 0 else self.cl.p_LU
         phase = NONE
         T_req, active = float(meas.get("torque_max", 0.0)), False
+        if self.up is None and self.lockup is not None and self.t_lockup is not None:
+            cut = self.lockup.torque_request(t, T_req, float(meas.get("torque_min", T_req)))
+            if cut is not None:
+                T_req, active = cut, True
         if self.up is None and meas.get("locked_LU", False) and self.map.surge_damping > 0.0:
             # the anti-jerk damper (ShiftMap.surge_damping): retard on a rising T_S
             dT_S = finite("shaft_torque_rate", meas["shaft_torque_rate"])
@@ -158,6 +168,7 @@ class ClosedLoopUpshifts(SampledController):
     def get_state(self) -> dict:
         return {"gear": self.gear, "t_lockup": self.t_lockup, "t_done": self.t_done,
                 "t_locked": self.t_locked,
+                "lockup": None if self.lockup is None else self.lockup.get_state(),
                 "log": [list(e) for e in self.log], "warn": list(self.warn),
                 "up": None if self.up is None else (self.up.model.shift,
                                                     asdict(self.up.s))}
@@ -165,6 +176,8 @@ class ClosedLoopUpshifts(SampledController):
     def set_state(self, st: dict):
         self.gear, self.t_lockup, self.t_done = st["gear"], st["t_lockup"], st["t_done"]
         self.t_locked = st["t_locked"]
+        if self.lockup is not None:
+            self.lockup.set_state(st["lockup"])
         self.log = [tuple(e) for e in st["log"]]
         self.warn = list(st.get("warn", ()))
         if st["up"] is None:

@@ -63,7 +63,8 @@ PARAM_UNITS = {
     "closed_loop.min_torque_phase": "s",
     "valves.rate": "Pa/s", "valves.resolution": "Pa",
     "shift_map.throttle": "deg", "shift_map.speeds_": "mph", "shift_map.lockup_fraction": "1",
-    "shift_map.lockup_ramp": "s", "shift_map.surge_damping": "s",
+    "shift_map.lockup_ramp": "s", "shift_map.lockup_control": "",
+    "shift_map.lockup_slip_time": "s", "shift_map.lockup_slip_gain": "1/s", "shift_map.surge_damping": "s",
     "shift_map.settle_time": "s", "shift_map.settle_rate": "N.m/s",
     "shift_map.in_open_loop": "",
 }

@@ -142,7 +142,8 @@ class PowertrainModel(Hybrid, EngineCore, ClutchPressures):
         out.update(vehicle_outputs(w_V, dw_V, T_L, self.params.driveline.tire_radius),
                    shaft_torque=T_S, shaft_torque_rate=dT_S)
         lo, hi = self.torque_range(self.t, x[IX_PM], w[pl.P], T_air)
-        out.update(engine_torque=T_E, torque_max=hi, torque_min=lo,
+        # (T_E: the name the Controller FMU's input has, from the Transmission FMU)
+        out.update(engine_torque=T_E, T_E=T_E, torque_max=hi, torque_min=lo,
                    manifold_pressure=x[IX_PM], converter_loss=x[IX_CONV],
                    engine_work=x[IX_WE], load_work=x[IX_WL],
                    idle_air=self.eng.idle_opening(x[IX_IDLE], w[pl.P], self.throttle),
