@@ -115,7 +115,7 @@ def test_spark_retard_cuts_the_combustion_torque_to_its_floor_through_a_lag(para
     for _ in range(100):
         m.advance(1e-3)
     out = m.outputs()
-    motoring = EnginePhysics(params.engine).brake_torque(0.0, N, 15.0, 14.6)
+    motoring = EnginePhysics(params.engine).brake_torque(0.0, N, 15.0, 14.6, 70.0)
     T_air = out["torque_max"]
     assert motoring < 0.0 < T_air
     assert out["torque_min"] == pytest.approx(T_air - 0.5 * (T_air - motoring), rel=1e-12)

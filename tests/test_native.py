@@ -324,3 +324,19 @@ def test_native_engine_equals_the_python_one_on_each_side_of_its_thresholds(buil
         rows = [[k * 1e-3] + r for k, r in enumerate(py[1])]
         rows_n = [[k * 1e-3] + r for k, r in enumerate(na[1])]
         assert_equal_runs((["t"] + py[0], rows), (["t"] + na[0], rows_n))
+
+
+def test_native_engine_equals_the_python_one_at_closed_throttle(built, built_python):
+    """With the throttle closed (0 deg, and at the closed-throttle switch
+    idle_throttle): each side of the deceleration cut-off's two speeds, of
+    the throttle follower's full speed and of idle; and just above the
+    switch, where neither acts; every output of 20 steps at 1e-12."""
+    en = DEFAULT.engine
+    for theta in (0.0, en.idle_throttle, 1.01 * en.idle_throttle):
+        for w in (en.idle_speed, en.fuel_resume_speed, en.fuel_cut_speed, en.idle_decel_speed):
+            for f in (0.99, 1.0, 1.01):
+                py = _engine_run(built_python["fmus"] / "Engine.fmu", f * w, False, theta)
+                na = _engine_run(built["fmus"] / "Engine.fmu", f * w, False, theta)
+                rows = [[k * 1e-3] + r for k, r in enumerate(py[1])]
+                rows_n = [[k * 1e-3] + r for k, r in enumerate(na[1])]
+                assert_equal_runs((["t"] + py[0], rows), (["t"] + na[0], rows_n))

@@ -49,17 +49,17 @@ def scenario(name):
 def test_engine_drag_opposes_rotation_and_vanishes_at_standstill():
     e = EnginePhysics(DEFAULT.engine)
     s, af = DEFAULT.engine.spark_advance, DEFAULT.engine.air_fuel_ratio
-    assert e.brake_torque(0.3, 0.0, s, af) == 0.0  # no combustion, no drag at rest
+    assert e.brake_torque(0.3, 0.0, s, af, 70.0) == 0.0  # no combustion, no drag at rest
     for N in (0.5, 5.0, 50.0, 300.0):
-        assert e.brake_torque(0.0, N, s, af) < 0.0 < e.brake_torque(0.0, -N, s, af)
-        assert e.brake_torque(0.0, -N, s, af) == pytest.approx(-e.brake_torque(0.0, N, s, af))
+        assert e.brake_torque(0.0, N, s, af, 70.0) < 0.0 < e.brake_torque(0.0, -N, s, af, 70.0)
+        assert e.brake_torque(0.0, -N, s, af, 70.0) == pytest.approx(-e.brake_torque(0.0, N, s, af, 70.0))
     # continuous through zero (no chattering): |T| <= its slope times |N|
-    slope = abs(e.brake_torque(0.0, 1e-3, s, af)) / 1e-3
+    slope = abs(e.brake_torque(0.0, 1e-3, s, af, 70.0)) / 1e-3
     assert slope == pytest.approx(37.2 / DEFAULT.engine.drag_speed, rel=0.1)
     # the thesis's engine above 400 rpm: the regression, to 1e-5 N.m
     for N in (400 * RPM, 2000 * RPM, 5000 * RPM):
         for m_a in (0.0, 0.3, 0.7):
-            assert abs(e.brake_torque(m_a, N, s, af) - e.indicated_torque(m_a, N, s, af)) < 1e-5
+            assert abs(e.brake_torque(m_a, N, s, af, 70.0) - e.indicated_torque(m_a, N, s, af)) < 1e-5
 
 
 def test_tip_out_in_first_idles_and_never_rolls_back():
@@ -101,6 +101,14 @@ def test_tip_out_in_first_brake_to_a_stop_engine_idles():
 
 
 def test_tip_out_in_second_brakes_with_the_engine():
+    """The throttle closed in 2nd at about 2200 rpm: the wheels drive the engine;
+    the manifold stays in the published range of deceleration vacuum (23-27
+    inHg, 10-23 kPa; achieved 12.4-13.3 kPa: the plate's leakage and the
+    throttle follower) instead of being pumped down to 34 Pa; above
+    fuel_cut_speed no fuel (the engine gives its friction and pumping torque
+    alone), below fuel_resume_speed all of it again; no ringing left."""
+    from hm440.analysis import ringing
+
     r, log = scenario("tip-out in 2nd")
     t = r.t
     w_E, T_S = r["transmission.engine_speed"], r["transmission.shaft_torque"]
@@ -109,7 +117,16 @@ def test_tip_out_in_second_brakes_with_the_engine():
     assert w_E.min() > 600 * RPM
     assert np.all(T_S[late] < 0.0)  # the wheels drive the engine (overrun, coupling)
     assert np.all(np.diff(r["driveline.vehicle_speed_mph"][late]) < 0.0)
-    assert np.ptp(T_S[t > 25.0]) < 5.0  # no ringing left
+    assert np.all(r["engine.manifold_pressure"][late] >= 10e3)
+    en, e = DEFAULT.engine, EnginePhysics(DEFAULT.engine)
+    T_E = r["engine.engine_torque"]
+    motoring = np.array([e.motoring_torque(N, en.spark_advance, en.air_fuel_ratio) for N in w_E])
+    cut = late & (w_E > en.fuel_cut_speed)
+    assert cut.any() and np.all(np.abs(T_E[cut] - motoring[cut]) < 1e-9)
+    back = late & (w_E < en.fuel_cut_speed)  # fuel coming back as the engine slows
+    assert back.any() and np.all(T_E[back] > motoring[back])
+    assert T_E[-1] > motoring[-1] + 20.0  # (1257 rpm at the end: 86 % fuelled)
+    assert ringing(t, T_S, 25.0, t[-1] - 25.0) < 5.0  # no ringing left (the fuel's return is a trend)
 
 
 def test_sixty_seconds_at_closed_throttle_idle_and_creep():

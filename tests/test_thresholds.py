@@ -102,20 +102,20 @@ def test_no_combustion_at_or_below_standstill(params):
     e = EnginePhysics(params.engine)
     spark, afr = params.engine.spark_advance, params.engine.air_fuel_ratio
     for N in (0.0, -1e-9, -1.0, -50.0):
-        assert e.combustion_factor(N) == 0.0
-        assert e.brake_torque(0.7, N, spark, afr) == e.motoring_torque(N, spark, afr)
-    assert e.brake_torque(0.7, 0.0, spark, afr) == 0.0
-    assert e.brake_torque(0.7, -20.0, spark, afr) > 0.0  # friction opposes backwards rotation
+        assert e.combustion_factor(N, 70.0) == 0.0
+        assert e.brake_torque(0.7, N, spark, afr, 70.0) == e.motoring_torque(N, spark, afr)
+    assert e.brake_torque(0.7, 0.0, spark, afr, 70.0) == 0.0
+    assert e.brake_torque(0.7, -20.0, spark, afr, 70.0) > 0.0  # friction opposes backwards rotation
     # above standstill combustion acts (at half the firing speed, half of it)
     N = 0.5 * params.engine.fire_speed
-    assert e.brake_torque(0.7, N, spark, afr) > e.motoring_torque(N, spark, afr) + 10.0
-    assert e.brake_torque(0.0, 20.0, spark, afr) < 0.0
+    assert e.brake_torque(0.7, N, spark, afr, 70.0) > e.motoring_torque(N, spark, afr) + 10.0
+    assert e.brake_torque(0.0, 20.0, spark, afr, 70.0) < 0.0
 
 
 @pytest.mark.parametrize("factor,full", [(0.99, False), (1.01, True), (1.0, True)])
 def test_combustion_is_full_from_the_firing_speed(params, factor, full):
     e = EnginePhysics(params.engine)
-    c = e.combustion_factor(factor * params.engine.fire_speed)
+    c = e.combustion_factor(factor * params.engine.fire_speed, 70.0)
     if full:
         assert c == 1.0
     else:
@@ -151,17 +151,56 @@ def test_the_rev_limiter_cuts_fuel_and_combustion_between_its_two_speeds(params)
 
     en = params.engine
     e = EnginePhysics(en)
-    assert e.fuel_factor(0.99 * en.rev_limit) == 1.0 == e.combustion_factor(en.rev_limit)
+    assert e.fuel_factor(0.99 * en.rev_limit, 70.0) == 1.0 == e.combustion_factor(en.rev_limit, 70.0)
     mid = 0.5 * (en.rev_limit + en.rev_cut)
-    assert e.combustion_factor(mid) == pytest.approx(0.5, rel=1e-12)
-    assert 0.0 < e.fuel_factor(1.01 * en.rev_limit) < 1.0
+    assert e.combustion_factor(mid, 70.0) == pytest.approx(0.5, rel=1e-12)
+    assert 0.0 < e.fuel_factor(1.01 * en.rev_limit, 70.0) < 1.0
     # linear between 6200 and 6500 rpm: at 0.99 x 6500 rpm, 65 of the 300 rpm left
-    assert e.fuel_factor(0.99 * en.rev_cut) == pytest.approx(65.0 / 300.0, rel=1e-9)
-    assert e.fuel_factor(en.rev_cut) == 0.0 == e.fuel_factor(1.01 * en.rev_cut)
+    assert e.fuel_factor(0.99 * en.rev_cut, 70.0) == pytest.approx(65.0 / 300.0, rel=1e-9)
+    assert e.fuel_factor(en.rev_cut, 70.0) == 0.0 == e.fuel_factor(1.01 * en.rev_cut, 70.0)
     m_a, P_m = 0.6, 9.0e4
     below, above = 0.99 * en.rev_limit, 1.01 * en.rev_cut
-    assert e.brake_torque(m_a, below, 20.0, 14.7) > 100.0
-    assert e.brake_torque(m_a, above, 20.0, 14.7) == e.brake_torque(0.0, above, 20.0, 14.7) < 0.0
-    assert e.fuel_rate(P_m, above, 14.7) == 0.0 < e.fuel_rate(P_m, below, 14.7)
-    assert e.fuel_rate(P_m, mid, 14.7) == pytest.approx(
+    assert e.brake_torque(m_a, below, 20.0, 14.7, 70.0) > 100.0
+    assert e.brake_torque(m_a, above, 20.0, 14.7, 70.0) == e.brake_torque(0.0, above, 20.0, 14.7, 70.0) < 0.0
+    assert e.fuel_rate(P_m, above, 14.7, 70.0) == 0.0 < e.fuel_rate(P_m, below, 14.7, 70.0)
+    assert e.fuel_rate(P_m, mid, 14.7, 70.0) == pytest.approx(
         0.5 * e.port_flow(P_m, mid) / 14.7, rel=1e-12)
+
+
+def test_the_deceleration_fuel_cut_off_and_the_throttle_follower(params):
+    """With the throttle closed (at or below idle_throttle): all fuel up to
+    fuel_resume_speed (1200 rpm), linearly less to none at fuel_cut_speed
+    (1600 rpm), each side of each; none of it with the throttle open a hair
+    above the switch.  The follower holds the bypass from none at idle to
+    idle_decel_opening from idle_decel_speed, only with the throttle closed;
+    the idle PI does not wind down while the follower holds the valve.  The
+    throttle passes at least its leakage; at 12 deg (the thesis's warm-up)
+    the characteristic is above it, unchanged."""
+    from hm440.physics.engine import EnginePhysics
+
+    en = params.engine
+    e = EnginePhysics(en)
+    closed, switch, open_ = 0.0, en.idle_throttle, 1.01 * en.idle_throttle
+    lo, hi = en.fuel_resume_speed, en.fuel_cut_speed
+    for th in (closed, switch):
+        assert e.fuel_factor(0.99 * lo, th) == 1.0 == e.fuel_factor(lo, th)
+        assert 0.0 < e.fuel_factor(1.01 * lo, th) < 1.0
+        assert e.fuel_factor(0.5 * (lo + hi), th) == pytest.approx(0.5, rel=1e-12)
+        assert 0.0 < e.fuel_factor(0.99 * hi, th) < 1.0
+        assert e.fuel_factor(hi, th) == 0.0 == e.fuel_factor(1.01 * hi, th)
+        assert e.brake_torque(0.3, 1.01 * hi, 20.0, 14.7, th) == e.motoring_torque(1.01 * hi, 20.0, 14.7)
+    assert e.fuel_factor(1.01 * hi, open_) == 1.0
+    assert e.brake_torque(0.3, 1.01 * hi, 20.0, 14.7, open_) > e.motoring_torque(1.01 * hi, 20.0, 14.7)
+    full, N_idle = en.idle_decel_speed, en.idle_speed
+    assert e.decel_opening(N_idle, closed) == 0.0 < e.decel_opening(1.01 * N_idle, closed)
+    assert e.decel_opening(0.99 * full, closed) < en.idle_decel_opening
+    assert e.decel_opening(full, closed) == en.idle_decel_opening == e.decel_opening(2 * full, closed)
+    assert e.decel_opening(2 * full, open_) == 0.0
+    assert e.idle_opening(0.0, 2 * full, closed) == en.idle_decel_opening
+    assert e.idle_rate(0.0, 2 * full, closed) == 0.0  # held by the follower: no wind-down
+    assert e.idle_rate(0.0, 2 * full, open_) == 0.0  # (the PI saturated at 0 there)
+    assert e.idle_rate(0.0, 0.9 * N_idle, closed) > 0.0
+    assert e.throttle_flow(0.0) == en.throttle_leak_flow
+    assert e.throttle_flow(12.0) > en.throttle_leak_flow
+    assert e.throttle_flow(12.0) == pytest.approx(
+        en.throttle_max_flow * (1.0 - math.cos(math.radians(1.14459 * 12.0 - 1.06))), rel=1e-15)

@@ -197,7 +197,9 @@ _RANGES = [
     ("engine.retard_min_fraction", 0.0, 1.0, False), ("engine.retard_lag", 0.0, math.inf, False),
     ("engine.request_delay", 0.0, 1.0, False),
     ("engine.drag_speed", 0.0, math.inf, True), ("engine.fire_speed", 0.0, math.inf, True),
-    ("engine.rev_", 0.0, math.inf, True),
+    ("engine.rev_", 0.0, math.inf, True), ("engine.fuel_", 0.0, math.inf, True),
+    ("engine.throttle_leak_flow", 0.0, math.inf, False),
+    ("engine.idle_decel_opening", 0.0, 1.0, False),
     ("engine.idle_", 0.0, math.inf, False), ("engine.starter_", 0.0, math.inf, False),
     # pressures: the Transmission FMU's pressure inputs take at most 1e8 Pa
     ("open_loop.p_", 0.0, 1e8, False), ("open_loop.profile", 0.0, 1e8, False),

@@ -105,6 +105,17 @@ class Engine:
     #: rad/s
     rev_limit: float = 6200.0 * RPM
     rev_cut: float = 6500.0 * RPM
+    #: the deceleration fuel cut-off (ours): with the throttle closed (at or
+    #: below idle_throttle) the fuel fades linearly from fuel_resume_speed to
+    #: nothing at fuel_cut_speed, and comes back the same way as the engine
+    #: slows (a fade in speed, no state: nothing to chatter), rad/s
+    fuel_resume_speed: float = 1200.0 * RPM
+    fuel_cut_speed: float = 1600.0 * RPM
+    #: the closed throttle's minimum air (ours): the plate and its bore leak,
+    #: a minimum effective area; the throttle passes at least this at choked
+    #: flow (the characteristic passes it from 8.1 deg: the thesis's runs, 12 and 70 deg,
+    #: do not see it), kg/s
+    throttle_leak_flow: float = 0.002
     #: idle-speed control: a bypass (idle air) valve, opening u in [0, 1],
     #: flow u idle_max_flow through the throttle's pressure-ratio law:
     #: u = idle_base (with the throttle closed, below idle_throttle: the ECU's
@@ -118,6 +129,14 @@ class Engine:
     idle_base: float = 0.25  #: opening with the throttle closed, before the PI
     idle_kp: float = 0.005  #: valve opening per rad/s of speed error
     idle_ki: float = 0.005  #: valve opening per rad/s per s
+    #: the throttle follower (ours; GM's name for it): with the throttle closed
+    #: the ECU holds the bypass open at least idle_decel_opening from
+    #: idle_decel_speed, linearly less down to none at idle_speed, so that a
+    #: closed throttle at speed leaves the manifold at tens of kPa (decel
+    #: vacuum of 23-27 inHg, 10-23 kPa absolute) and the return to idle does
+    #: not stall; rad/s
+    idle_decel_opening: float = 0.7
+    idle_decel_speed: float = 3000.0 * RPM
     #: starter motor (the Engine FMU's ``start`` input): torque falling
     #: linearly to zero at starter_speed, N.m and rad/s
     starter_torque: float = 80.0

@@ -88,7 +88,7 @@ class EngineModel(Hybrid, EngineCore, Continuous):
                 "engine_torque_rate": self._delivered_rate(self.t, P_m, N, self.x[1], dP),
                 "manifold_pressure": P_m,
                 "air_charge": self.eng.charge(P_m, N),
-                "fuel_rate": self.eng.fuel_rate(P_m, N, self.afr),
+                "fuel_rate": self.eng.fuel_rate(P_m, N, self.afr, self.throttle),
                 "engine_work": self.x[2], "idle_air": u,
                 "stalled": N < 0.5 * self.en.fire_speed}
 

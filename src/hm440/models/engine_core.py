@@ -82,12 +82,13 @@ class EngineCore:
 
     def _air_torque(self, t, P_m, N):
         m_a = self._charge_at(t - self.eng.delay(N), P_m, N)
-        T = self.eng.brake_torque(m_a, N, self.spark, self.afr)
+        T = self.eng.brake_torque(m_a, N, self.spark, self.afr, self.throttle)
         return T + self.eng.starter(N) if self.start else T
 
     def _air_rate(self, t, P_m, N, dP_m):
         dm = self._charge_rate_at(t - self.eng.delay(N), P_m, N, dP_m)
-        return self.eng.torque_per_charge(self.spark) * dm
+        return (self.eng.combustion_factor(N, self.throttle)
+                * self.eng.torque_per_charge(self.spark) * dm)
 
     def _lag(self) -> float:
         """The request path's lag: request_lag (ideal) or retard_lag (realizable)."""

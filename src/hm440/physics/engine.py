@@ -31,14 +31,18 @@ class EnginePhysics:
 
     def throttle_flow(self, theta: float) -> float:
         """Throttle characteristic at ambient-to-vacuum flow, kg/s (theta in
-        deg, 0-90): MAX TC(theta) (Cho-Hedrick) or f(theta) (Crossley-Cook)."""
+        deg, 0-90): MAX TC(theta) (Cho-Hedrick) or f(theta) (Crossley-Cook),
+        and at least the closed plate's leakage, throttle_leak_flow (ours)."""
         th = in_range("throttle angle", theta, 0.0, self.en.throttle_max)
         if self.en.throttle_model == "cho_hedrick":
             if th >= 79.46:
-                return self.en.throttle_max_flow
-            return self.en.throttle_max_flow * (1.0 - math.cos(math.radians(1.14459 * th - 1.06)))
-        c = self.en.throttle_flow
-        return 1e-3 * (c[0] + th * (c[1] + th * (c[2] + th * c[3])))
+                f = self.en.throttle_max_flow
+            else:
+                f = self.en.throttle_max_flow * (1.0 - math.cos(math.radians(1.14459 * th - 1.06)))
+        else:
+            c = self.en.throttle_flow
+            f = 1e-3 * (c[0] + th * (c[1] + th * (c[2] + th * c[3])))
+        return max(f, self.en.throttle_leak_flow)
 
     def pressure_factor(self, P_m: float) -> float:
         """Pressure-ratio factor: PRI = 1 - exp(9 (P_m/P_amb - 1)) (Cho-Hedrick),
@@ -65,11 +69,10 @@ class EnginePhysics:
         en = self.en
         return self.eta_v(N) * en.V_d * N * P_m / (4.0 * math.pi * en.R_air * en.T_m)
 
-    def fuel_rate(self, P_m: float, N: float, afr: float) -> float:
-        """kg/s of fuel: the port air flow over the air-fuel ratio, cut by the
-        rev limiter (every other intake event fuelled: no cut-off at closed
-        throttle)."""
-        return self.port_flow(P_m, N) / afr * self.fuel_factor(N)
+    def fuel_rate(self, P_m: float, N: float, afr: float, theta: float) -> float:
+        """kg/s of fuel: the port air flow over the air-fuel ratio, times
+        :meth:`fuel_factor` (the rev limiter and the closed-throttle cut-off)."""
+        return self.port_flow(P_m, N) / afr * self.fuel_factor(N, theta)
 
     def charge(self, P_m: float, N: float) -> float:
         """m_a, g of air per cylinder per intake event."""
@@ -90,51 +93,77 @@ class EnginePhysics:
         base = en.idle_base if theta <= en.idle_throttle else 0.0
         return base + en.idle_kp * (en.idle_speed - N) + x_I
 
+    def decel_opening(self, N: float, theta: float) -> float:
+        """The throttle follower's floor of the bypass opening: with the
+        throttle closed, idle_decel_opening from idle_decel_speed, linearly
+        less to none at idle_speed (none at all with the throttle open)."""
+        en = self.en
+        if theta > en.idle_throttle or N <= en.idle_speed:
+            return 0.0
+        if N >= en.idle_decel_speed:
+            return en.idle_decel_opening
+        return en.idle_decel_opening * (N - en.idle_speed) / (en.idle_decel_speed - en.idle_speed)
+
     def idle_opening(self, x_I: float, N: float, theta: float) -> float:
-        """Bypass opening u = clamp(base + kp (N_idle - N) + x_I, 0, 1) of the
-        idle-speed controller, base = idle_base with the throttle closed."""
-        return min(max(self._idle_u(x_I, N, theta), 0.0), 1.0)
+        """Bypass opening u = clamp(max(base + kp (N_idle - N) + x_I, follower),
+        0, 1) of the idle-speed controller, base = idle_base with the throttle
+        closed, follower :meth:`decel_opening`."""
+        u = max(self._idle_u(x_I, N, theta), self.decel_opening(N, theta))
+        return min(max(u, 0.0), 1.0)
 
     def idle_rate(self, x_I: float, N: float, theta: float) -> float:
         """dx_I/dt = ki (N_idle - N), stopped while the valve is saturated in
-        the direction the error pushes (conditional-integration anti-windup)."""
+        the direction the error pushes, or held by the throttle follower
+        (conditional-integration anti-windup: the PI does not wind down while
+        it is not in control)."""
         en = self.en
         e = en.idle_speed - N
         u = self._idle_u(x_I, N, theta)
-        if (u >= 1.0 and e > 0.0) or (u <= 0.0 and e < 0.0):
+        if (u >= 1.0 and e > 0.0) or (u <= max(0.0, self.decel_opening(N, theta)) and e < 0.0):
             return 0.0
         return en.idle_ki * e
 
-    def combustion_factor(self, N: float) -> float:
+    def combustion_factor(self, N: float, theta: float) -> float:
         """0 at standstill (and backwards), 1 from fire_speed: smoothstep;
-        times the rev limiter's fuel factor."""
+        times the fuel factor."""
         x = N / self.en.fire_speed
         if x <= 0.0:
             return 0.0
         if x >= 1.0:
-            return self.fuel_factor(N)
+            return self.fuel_factor(N, theta)
         return x * x * (3.0 - 2.0 * x)
 
-    def fuel_factor(self, N: float) -> float:
-        """The rev limiter's fuel cut-off: 1 up to rev_limit, 0 from rev_cut,
-        linear between."""
-        en = self.en
-        if N <= en.rev_limit:
+    @staticmethod
+    def _fade(N: float, lo: float, hi: float) -> float:
+        """1 up to lo, 0 from hi, linear between (a step at lo when hi <= lo)."""
+        if N <= lo:
             return 1.0
-        if N >= en.rev_cut:
+        if N >= hi:
             return 0.0
-        return (en.rev_cut - N) / (en.rev_cut - en.rev_limit)
+        return (hi - N) / (hi - lo)
 
-    def brake_torque(self, m_a: float, N: float, spark: float, afr: float) -> float:
-        """Engine torque at the crank: the regression split into its air part
-        (dT/dm_a m_a, scaled by :meth:`combustion_factor`) and its air-free part
+    def fuel_factor(self, N: float, theta: float) -> float:
+        """The fraction of intake events fuelled: the rev limiter's cut-off
+        (rev_limit to rev_cut) and, with the throttle closed (at or below
+        idle_throttle), the deceleration cut-off (fuel_resume_speed to
+        fuel_cut_speed)."""
+        en = self.en
+        f = self._fade(N, en.rev_limit, en.rev_cut)
+        if theta <= en.idle_throttle:
+            f *= self._fade(N, en.fuel_resume_speed, en.fuel_cut_speed)
+        return f
+
+    def brake_torque(self, m_a: float, N: float, spark: float, afr: float, theta: float) -> float:
+        """Engine torque at the crank at throttle ``theta``: the regression
+        split into its air part (dT/dm_a m_a, scaled by
+        :meth:`combustion_factor`) and its air-free part
         (friction and pumping, negative, evaluated at |N| and scaled by
         tanh(N / drag_speed): opposes rotation, zero at standstill).  Equal to
         the regression (:meth:`indicated_torque`) within 1e-5 N.m above 400 rpm."""
         n = finite("engine speed", N)
         motoring = self.indicated_torque(0.0, abs(n), spark, afr)
         air = self.indicated_torque(m_a, abs(n), spark, afr) - motoring
-        return (self.combustion_factor(n) * air
+        return (self.combustion_factor(n, theta) * air
                 + math.tanh(n / self.en.drag_speed) * motoring)
 
     def motoring_torque(self, N: float, spark: float, afr: float) -> float:

@@ -37,7 +37,8 @@ typedef struct {
     double c0, c_ma, c_af, c_af2, c_sa, c_sa2, c_n, c_n2, c_nsa, c_sama, c_sa2ma;
     double throttle_max, request_lag, request_min, request_max, retard_min_fraction;
     double retard_lag, request_delay, drag_speed, fire_speed, idle_speed, idle_max_flow;
-    double rev_limit, rev_cut;
+    double rev_limit, rev_cut, fuel_resume_speed, fuel_cut_speed, throttle_leak_flow;
+    double idle_decel_opening, idle_decel_speed;
     double idle_throttle, idle_base, idle_kp, idle_ki, starter_torque, starter_speed;
     double k_m;
     /* state */
@@ -75,7 +76,7 @@ static int out_of_range(ModelError *e, const char *what, double x, double lo, do
 }
 
 /* ---- physics (EnginePhysics) ---------------------------------------------- */
-/* throttle characteristic, kg/s (theta in deg) */
+/* throttle characteristic, kg/s (theta in deg), at least the closed plate's leakage */
 static int throttle_flow(const Engine *g, double theta, double *f, ModelError *e)
 {
     if (!isfinite(theta))
@@ -87,10 +88,11 @@ static int throttle_flow(const Engine *g, double theta, double *f, ModelError *e
             *f = g->throttle_max_flow;
         else
             *f = g->throttle_max_flow * (1.0 - cos((1.14459 * theta - 1.06) * (PI / 180.0)));
-        return 0;
+    } else {
+        const double *c = g->throttle_flow;
+        *f = 1e-3 * (c[0] + theta * (c[1] + theta * (c[2] + theta * c[3])));
     }
-    const double *c = g->throttle_flow;
-    *f = 1e-3 * (c[0] + theta * (c[1] + theta * (c[2] + theta * c[3])));
+    *f = py_max(*f, g->throttle_leak_flow);
     return 0;
 }
 
@@ -152,37 +154,59 @@ static double idle_u(const Engine *g, double x_I, double N, double theta)
     return base + g->idle_kp * (g->idle_speed - N) + x_I;
 }
 
+/* the throttle follower's floor of the bypass opening (EnginePhysics.decel_opening) */
+static double decel_opening(const Engine *g, double N, double theta)
+{
+    if (theta > g->idle_throttle || N <= g->idle_speed)
+        return 0.0;
+    if (N >= g->idle_decel_speed)
+        return g->idle_decel_opening;
+    return g->idle_decel_opening * (N - g->idle_speed) / (g->idle_decel_speed - g->idle_speed);
+}
+
 static double idle_opening(const Engine *g, double x_I, double N, double theta)
 {
-    return py_min(py_max(idle_u(g, x_I, N, theta), 0.0), 1.0);
+    double u = py_max(idle_u(g, x_I, N, theta), decel_opening(g, N, theta));
+    return py_min(py_max(u, 0.0), 1.0);
 }
 
 static double idle_rate(const Engine *g, double x_I, double N, double theta)
 {
     double err = g->idle_speed - N;
     double u = idle_u(g, x_I, N, theta);
-    if ((u >= 1.0 && err > 0.0) || (u <= 0.0 && err < 0.0))
+    if ((u >= 1.0 && err > 0.0) ||
+        (u <= py_max(0.0, decel_opening(g, N, theta)) && err < 0.0))
         return 0.0;
     return g->idle_ki * err;
 }
 
-/* the rev limiter's fuel cut-off (EnginePhysics.fuel_factor) */
-static double fuel_factor(const Engine *g, double N)
+/* 1 up to lo, 0 from hi, linear between (EnginePhysics._fade) */
+static double fade(double N, double lo, double hi)
 {
-    if (N <= g->rev_limit)
+    if (N <= lo)
         return 1.0;
-    if (N >= g->rev_cut)
+    if (N >= hi)
         return 0.0;
-    return (g->rev_cut - N) / (g->rev_cut - g->rev_limit);
+    return (hi - N) / (hi - lo);
 }
 
-static double combustion_factor(const Engine *g, double N)
+/* the fraction of intake events fuelled: the rev limiter, and with the
+ * throttle closed the deceleration cut-off (EnginePhysics.fuel_factor) */
+static double fuel_factor(const Engine *g, double N, double theta)
+{
+    double f = fade(N, g->rev_limit, g->rev_cut);
+    if (theta <= g->idle_throttle)
+        f *= fade(N, g->fuel_resume_speed, g->fuel_cut_speed);
+    return f;
+}
+
+static double combustion_factor(const Engine *g, double N, double theta)
 {
     double x = N / g->fire_speed;
     if (x <= 0.0)
         return 0.0;
     if (x >= 1.0)
-        return fuel_factor(g, N);
+        return fuel_factor(g, N, theta);
     return x * x * (3.0 - 2.0 * x);
 }
 
@@ -208,7 +232,7 @@ static int indicated_torque(const Engine *g, double m_a, double N, double spark,
 /* engine torque at the crank: the air part scaled by the combustion factor,
  * the air-free part (friction, pumping) by tanh(N / drag_speed) */
 static int brake_torque(const Engine *g, double m_a, double N, double spark, double afr,
-                        double *T, ModelError *e)
+                        double theta, double *T, ModelError *e)
 {
     if (!isfinite(N))
         return not_finite(e, "engine speed", N);
@@ -217,7 +241,7 @@ static int brake_torque(const Engine *g, double m_a, double N, double spark, dou
         indicated_torque(g, m_a, fabs(N), spark, afr, &full, e))
         return 1;
     double air = full - motoring;
-    *T = combustion_factor(g, N) * air + tanh(N / g->drag_speed) * motoring;
+    *T = combustion_factor(g, N, theta) * air + tanh(N / g->drag_speed) * motoring;
     return 0;
 }
 
@@ -383,7 +407,7 @@ static double charge_rate_at(const Engine *g, double t_query, double P_m, double
 static int air_torque(const Engine *g, double t, double P_m, double N, double *T, ModelError *e)
 {
     double m_a = charge_at(g, t - delay(g, N), P_m, N);
-    if (brake_torque(g, m_a, N, g->spark, g->afr, T, e))
+    if (brake_torque(g, m_a, N, g->spark, g->afr, g->throttle, T, e))
         return 1;
     if (g->start)
         *T = *T + starter(g, N);
@@ -393,7 +417,7 @@ static int air_torque(const Engine *g, double t, double P_m, double N, double *T
 static double air_rate(const Engine *g, double t, double P_m, double N, double dP)
 {
     double dm = charge_rate_at(g, t - delay(g, N), P_m, N, dP);
-    return torque_per_charge(g, g->spark) * dm;
+    return combustion_factor(g, N, g->throttle) * torque_per_charge(g, g->spark) * dm;
 }
 
 static double lag(const Engine *g)
@@ -580,6 +604,11 @@ int model_make(void *state, void *cache, const double *v, ModelError *e)
     g->fire_speed = v[VR_engine_fire_speed];
     g->rev_limit = v[VR_engine_rev_limit];
     g->rev_cut = v[VR_engine_rev_cut];
+    g->fuel_resume_speed = v[VR_engine_fuel_resume_speed];
+    g->fuel_cut_speed = v[VR_engine_fuel_cut_speed];
+    g->throttle_leak_flow = v[VR_engine_throttle_leak_flow];
+    g->idle_decel_opening = v[VR_engine_idle_decel_opening];
+    g->idle_decel_speed = v[VR_engine_idle_decel_speed];
     g->idle_speed = v[VR_engine_idle_speed];
     g->idle_max_flow = v[VR_engine_idle_max_flow];
     g->idle_throttle = v[VR_engine_idle_throttle];
@@ -710,7 +739,7 @@ int model_outputs(void *state, void *cache, const double *v, double *out, ModelE
     out[VR_engine_torque_rate] = rate;
     out[VR_manifold_pressure] = P_m;
     out[VR_air_charge] = charge(g, P_m, N);
-    out[VR_fuel_rate] = port_flow(g, P_m, N) / g->afr * fuel_factor(g, N); /* EnginePhysics.fuel_rate */
+    out[VR_fuel_rate] = port_flow(g, P_m, N) / g->afr * fuel_factor(g, N, g->throttle); /* EnginePhysics.fuel_rate */
     out[VR_engine_work] = g->x[2];
     out[VR_idle_air] = u;
     out[VR_stalled] = N < 0.5 * g->fire_speed;
