@@ -159,8 +159,10 @@ def test_simulate_sets_a_parameter_from_the_command_line(built, tmp_path):
 
 
 def test_report_gives_the_fuel_used(built, tmp_path, capsys):
-    """A co-simulation records the Engine's fuel_rate; hm440 report gives the
-    fuel used (the rate integrated over the rows) and says it."""
+    """A co-simulation records the Engine's fuel_rate and fuel_used; hm440
+    report gives the fuel used (fuel_used's change: the rate integrated over
+    the rows agrees to 1e-6, the trapezoid against the FMU's RK4) and says
+    it."""
     import numpy as np
 
     csv = tmp_path / "r.csv"
@@ -173,7 +175,9 @@ def test_report_gives_the_fuel_used(built, tmp_path, capsys):
     cols, rows = read_csv(csv)
     a = np.asarray(rows)
     t, q = a[:, cols.index("time")], a[:, cols.index("engine.fuel_rate")]
+    m = a[:, cols.index("engine.fuel_used")]
+    assert f["fuel_used_kg"] == m[-1] - m[0]
     assert f["fuel_used_kg"] == pytest.approx(float(np.sum(0.5 * (q[1:] + q[:-1]) * np.diff(t))),
-                                              rel=1e-12)
+                                              rel=1e-6)
     assert 1e-4 < f["fuel_used_kg"] < 1e-2 and f["duration_s"] == pytest.approx(1.0)
     assert "fuel used: " in capsys.readouterr().out

@@ -80,7 +80,10 @@ TEMPLATES = {
         "N.m).  Energy: the on-coming element's, command to lock; jerk: to 0.5 s after the "
         "lock; T_S peak-to-peak: 0.5 s after the lock; T_S ringing: peak-to-peak about its "
         "quadratic trend over 1 s after the lock (to the next command at most), the drift "
-        "with speed removed.  After the tip-out the closed loop "
+        "with speed removed.  In the tip-out drive the lock-up closes within a few ms of its "
+        "command, on a slip the tip-out has already nearly closed: the jerk and ringing in its "
+        "row are the surge the tip-out itself excites in the undamped driveline, under way "
+        "before the command.  After the tip-out the closed loop "
         "starts the 1-2 shift once the surge the tip-out excites has settled (converter locked, "
         "|dT_S/dt| below shift_map.settle_rate for settle_time: about 2 s at 20 deg, where spark "
         "retard has 27 N.m of authority); the open loop shifts at once.\n{tables}"),

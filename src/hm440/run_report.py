@@ -31,12 +31,19 @@ def summarize(run: Run) -> dict:
 
 
 def fuel(run: Run) -> dict:
-    """The fuel the engine burnt over the run (the fuel_rate output
-    integrated, trapezoidal over the recorded rows) and its mean rate."""
+    """The fuel the engine burnt over the run and its mean rate: the Engine
+    FMU's fuel_used (its integral of fuel_rate, at every step whatever the
+    output interval) from the first row to the last, else fuel_rate
+    integrated over the recorded rows (trapezoidal; a reference run)."""
     import numpy as np
 
-    t, q = run.t, run["engine.fuel_rate"]
-    used = float(np.sum(0.5 * (q[1:] + q[:-1]) * np.diff(t))) if len(t) > 1 else 0.0
+    t = run.t
+    if "engine.fuel_used" in run.columns:
+        m = run["engine.fuel_used"]
+        used = float(m[-1] - m[0])
+    else:
+        q = run["engine.fuel_rate"]
+        used = float(np.sum(0.5 * (q[1:] + q[:-1]) * np.diff(t))) if len(t) > 1 else 0.0
     span = float(t[-1] - t[0])
     return {"fuel_used_kg": used, "mean_fuel_rate_g_s": 1e3 * used / span if span else 0.0,
             "duration_s": span}

@@ -141,6 +141,7 @@ ENGINE = [
     Var("fuel_rate", "Real", "output", "kg/s",
         "fuel mass flow: the air into the cylinders (speed-density) over the air-fuel ratio",
         depends=("engine_speed", "air_fuel_ratio")),
+    Var("fuel_used", "Real", "output", "kg", "fuel burnt since start, int fuel_rate dt"),
     Var("engine_work", "Real", "output", "J",
         "work delivered at the crank since start, int engine_torque engine_speed dt"),
     Var("idle_air", "Real", "output", "1",

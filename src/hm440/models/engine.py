@@ -9,8 +9,9 @@ from .engine_core import EngineCore
 
 
 class EngineModel(Hybrid, EngineCore, Continuous):
-    """Engine alone: state manifold pressure P_m, the request lag and the
-    work delivered at the crank, int T_E w_E dt.  Input speed over a step:
+    """Engine alone: state manifold pressure P_m, the request lag, the
+    work delivered at the crank, int T_E w_E dt, the idle PI's integral and
+    the fuel burnt, int fuel_rate dt.  Input speed over a step:
     ramped from the step start with the engine acceleration when one is given
     (the engine spins up at 1300 rad/s2 at a tip-in), held when it is 0."""
 
@@ -24,7 +25,7 @@ class EngineModel(Hybrid, EngineCore, Continuous):
         self.t_in = self.t
         self.throttle = in_range("throttle", throttle0, 0.0, params.engine.throttle_max)
         P = self.eng.steady_manifold_pressure(self.throttle, self.speed) if P_m0 is None else P_m0
-        self.x = [nonnegative("manifold pressure", P), 0.0, 0.0, 0.0]
+        self.x = [nonnegative("manifold pressure", P), 0.0, 0.0, 0.0, 0.0]
         self.mode = None
         self.events = []
 
@@ -62,8 +63,10 @@ class EngineModel(Hybrid, EngineCore, Continuous):
         N = self.speed_at(t)
         T_E = self._delivered(t, x[0], N, x[1])
         u = self.eng.idle_opening(x[3], N, self.throttle)
-        dP = self.eng.dP_m(max(x[0], 0.0), self.throttle, N, u)
-        return [dP, self._lag_rate(x[1]), T_E * N, self.eng.idle_rate(x[3], N, self.throttle)]
+        P_m = max(x[0], 0.0)
+        dP = self.eng.dP_m(P_m, self.throttle, N, u)
+        return [dP, self._lag_rate(x[1]), T_E * N, self.eng.idle_rate(x[3], N, self.throttle),
+                self.eng.fuel_rate(P_m, N, self.afr, self.throttle)]
 
     def after_step(self, t, x, mode):
         self._record(t, x[0], self.speed_at(t))
@@ -89,7 +92,7 @@ class EngineModel(Hybrid, EngineCore, Continuous):
                 "manifold_pressure": P_m,
                 "air_charge": self.eng.charge(P_m, N),
                 "fuel_rate": self.eng.fuel_rate(P_m, N, self.afr, self.throttle),
-                "engine_work": self.x[2], "idle_air": u,
+                "engine_work": self.x[2], "fuel_used": self.x[4], "idle_air": u,
                 "stalled": N < 0.5 * self.en.fire_speed}
 
     def get_state(self) -> dict:

@@ -42,7 +42,7 @@ typedef struct {
     double idle_throttle, idle_base, idle_kp, idle_ki, starter_torque, starter_speed;
     double k_m;
     /* state */
-    double t, x[4]; /* P_m, T_lag, W_E, x_I */
+    double t, x[5]; /* P_m, T_lag, W_E, x_I, fuel used */
     double speed, acc, t_in;
     double throttle, spark, afr, torque_request;
     int request_active, start;
@@ -528,6 +528,7 @@ static int derivatives(void *ctx, double t, const double *x, const void *mode, d
     dx[1] = lag_rate(g, x[1]);
     dx[2] = T_E * N;
     dx[3] = idle_rate(g, x[3], N, g->throttle);
+    dx[4] = port_flow(g, py_max(x[0], 0.0), N) / g->afr * fuel_factor(g, N, g->throttle);
     return 0;
 }
 
@@ -707,7 +708,7 @@ int model_step(void *state, void *cache, double h, ModelError *e)
         compact_history(g);
     unsigned char backup[ENGINE_SCALARS];
     memcpy(backup, g, ENGINE_SCALARS);
-    HybridSystem s = {4, g, derivatives, select_mode, NULL, guard_values, on_event, after_step};
+    HybridSystem s = {5, g, derivatives, select_mode, NULL, guard_values, on_event, after_step};
     double t0 = g->t;
     g->t_in = t0;
     if (hybrid_advance(&s, t0, h, g->x, &mode, e)) {
@@ -741,6 +742,7 @@ int model_outputs(void *state, void *cache, const double *v, double *out, ModelE
     out[VR_air_charge] = charge(g, P_m, N);
     out[VR_fuel_rate] = port_flow(g, P_m, N) / g->afr * fuel_factor(g, N, g->throttle); /* EnginePhysics.fuel_rate */
     out[VR_engine_work] = g->x[2];
+    out[VR_fuel_used] = g->x[4];
     out[VR_idle_air] = u;
     out[VR_stalled] = N < 0.5 * g->fire_speed;
     return 0;
