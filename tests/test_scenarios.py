@@ -101,12 +101,13 @@ def test_tip_out_in_first_brake_to_a_stop_engine_idles():
 
 
 def test_tip_out_in_second_brakes_with_the_engine():
-    """The throttle closed in 2nd at about 2200 rpm: the wheels drive the engine;
-    the manifold stays in the published range of deceleration vacuum (23-27
+    """The throttle closed in 2nd at 3020 rpm: the wheels drive the engine;
+    the manifold falls into the published range of deceleration vacuum (23-27
     inHg, 10-23 kPa; achieved 12.4-13.3 kPa: the plate's leakage and the
     throttle follower) instead of being pumped down to 34 Pa; above
     fuel_cut_speed no fuel (the engine gives its friction and pumping torque
-    alone), below fuel_resume_speed all of it again; no ringing left."""
+    alone); as it slows below that speed the fuel comes back (86 % at the
+    end, 1257 rpm); no ringing left."""
     from hm440.analysis import ringing
 
     r, log = scenario("tip-out in 2nd")
@@ -117,7 +118,7 @@ def test_tip_out_in_second_brakes_with_the_engine():
     assert w_E.min() > 600 * RPM
     assert np.all(T_S[late] < 0.0)  # the wheels drive the engine (overrun, coupling)
     assert np.all(np.diff(r["driveline.vehicle_speed_mph"][late]) < 0.0)
-    assert np.all(r["engine.manifold_pressure"][late] >= 10e3)
+    assert np.all(r["engine.manifold_pressure"][t >= 8.0] >= 10e3)  # from the tip-out on
     en, e = DEFAULT.engine, EnginePhysics(DEFAULT.engine)
     T_E = r["engine.engine_torque"]
     motoring = np.array([e.motoring_torque(N, en.spark_advance, en.air_fuel_ratio) for N in w_E])
