@@ -233,3 +233,27 @@ def test_ringing_is_the_oscillation_about_the_trend():
     assert 6.0 <= ringing(t, drift + wave, 1.0) <= 6.0 * 1.14
     assert ringing(t, drift, 1.0) < 1e-9
     assert np.isnan(ringing(t, drift, 2.9985))
+
+
+def test_an_upshift_that_cannot_be_planned_is_postponed_not_an_error(built, capsys):
+    """ClosedLoopUpshifts.ssp (our master) on the tip-out drive with neither
+    the surge damper nor the settle time: the 2-3 falls due at 12.383 s while
+    T_S swings through the surge, where no C3 torque hands the engine's torque
+    over from B12 (the planner's NoHandover).  The Controller keeps 2nd, says
+    so once (information), tries again at every decision and makes the shift
+    74 ms later; the run goes on to its end (it used to stop with an FMU
+    error there)."""
+    from hm440.cosim.master import simulate
+
+    over = {"controller.open_loop.t_tip_out": 5.0, "controller.open_loop.throttle_tip_out": 20.0,
+            "controller.shift_map.surge_damping": 0.0, "controller.shift_map.settle_time": 0.0}
+    capsys.readouterr()
+    cols, rows = simulate(built["ClosedLoopUpshifts.ssp"], stop_time=16.0, logging=True,
+                          overrides=over)
+    out = capsys.readouterr().out
+    run = Run(cols, rows)
+    assert run.t[-1] == pytest.approx(16.0)
+    q = upshift_quality(run)
+    assert [x["shift"] for x in q] == ["1-2", "2-3"]
+    assert out.count("2-3 postponed: no C3 torque hands") == 1, out[-2000:]
+    assert q[1]["command_s"] > 12.383

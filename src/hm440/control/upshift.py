@@ -41,6 +41,12 @@ from .schedule import INERTIA_PHASE, NONE, TORQUE_PHASE
 from .trajectory import SlidingModeLaws, _progress, limited_T_SD, quintic, sat, solve_phase
 
 
+class NoHandover(ValueError):
+    """No on-coming torque hands the engine's torque over from the off-going
+    element now (the quasi-static reaction already of the other sign, or of
+    it at any torque): the shift cannot be planned from this state."""
+
+
 def _rate(c, T_eng, T_on, RT_S):
     return c[0] * T_eng + c[1] * T_on + c[2] * RT_S
 
@@ -149,8 +155,8 @@ class UpshiftController(SlidingModeLaws):
 
         lo, hi = 0.0, 50.0 * max(abs(T_e), 1.0)
         if not holds(lo) or holds(hi):
-            raise ValueError(f"no {md.on} torque hands the engine's {T_e:.1f} N.m over from "
-                             f"{md.off} (is the shift starting in gear {md.shift}?)")
+            raise NoHandover(f"no {md.on} torque hands the engine's {T_e:.1f} N.m over from "
+                             f"{md.off}")
         for _ in range(60):
             mid = 0.5 * (lo + hi)
             if holds(mid):
@@ -377,4 +383,4 @@ class UpshiftController(SlidingModeLaws):
                 "T_SD": T_SD, "e1": e1, "e2": e2, "slip_D": slip_D}
 
 
-__all__ = ["UpshiftController", "UpshiftModel", "UpshiftState", "upshift_model"]
+__all__ = ["NoHandover", "UpshiftController", "UpshiftModel", "UpshiftState", "upshift_model"]

@@ -15,7 +15,7 @@ from ..physics.elements import ELEMENTS, SPRAG
 from ..physics.gearbox import APPLIED
 from .lockup import LockupSlipControl
 from .schedule import NONE, OpenLoopController, SampledController, map_speed
-from .upshift import UpshiftController, UpshiftState
+from .upshift import NoHandover, UpshiftController, UpshiftState
 
 
 def measurements(meas: dict, r: float) -> dict:
@@ -54,6 +54,10 @@ class ClosedLoopUpshifts(SampledController):
         self.t_locked: float | None = None
         self.log: list = []  # (time, event, gear)
         self.warn: list = []
+        self.note: list = []
+        #: an upshift due but not plannable from the state (NoHandover): tried
+        #: again at every decision, said once
+        self.postponed = False
 
     def shift_speed(self, gear: int, throttle: float) -> float:
         """mph: the upshift from ``gear`` at ``throttle`` (the map)."""
@@ -63,18 +67,34 @@ class ClosedLoopUpshifts(SampledController):
         t = finite("time", t)
         v = finite("vehicle_speed_mph", meas["vehicle_speed_mph"])
         theta = self.driver.throttle(t)
-        self.warn = []
+        self.warn, self.note = [], []
         g = self.gear
         if self.t_lockup is None and (g > 1 or v >= self.map.lockup_fraction
                                       * self.shift_speed(1, theta)):
             self.t_lockup = t
             self.log.append((t, "lockup", g))
         settled = self._settled(t, meas)  # (tracked at every decision)
-        if self.up is None and g < 4 and v >= self.shift_speed(g, theta) and settled:
+        fresh = self.up is None and g < 4 and v >= self.shift_speed(g, theta) and settled
+        if fresh:
             self.up = UpshiftController(self.params, g, self.model_params)
             self.t_done = None
             self.log.append((t, "command", g))
-        cmd_up = self._upshift(t, g, theta, meas, age) if self.up is not None else None
+        try:
+            cmd_up = self._upshift(t, g, theta, meas, age) if self.up is not None else None
+        except NoHandover as err:
+            if not fresh:
+                raise
+            # not plannable now (T_S swinging through the handover, a surge):
+            # the gear is kept and the shift tried again at the next decision
+            self.up, cmd_up = None, None
+            self.log.pop()
+            if not self.postponed:
+                self.note.append(f"t = {t:.4f} s: {g}-{g + 1} postponed: {err} now; tried "
+                                 "again at every decision")
+            self.postponed = True
+        else:
+            if fresh:
+                self.postponed = False
         return self._commands(t, g, theta, cmd_up, meas)
 
     def _settled(self, t, meas) -> bool:
@@ -170,6 +190,7 @@ class ClosedLoopUpshifts(SampledController):
                 "t_locked": self.t_locked,
                 "lockup": None if self.lockup is None else self.lockup.get_state(),
                 "log": [list(e) for e in self.log], "warn": list(self.warn),
+                "note": list(self.note), "postponed": self.postponed,
                 "up": None if self.up is None else (self.up.model.shift,
                                                     asdict(self.up.s))}
 
@@ -180,6 +201,8 @@ class ClosedLoopUpshifts(SampledController):
             self.lockup.set_state(st["lockup"])
         self.log = [tuple(e) for e in st["log"]]
         self.warn = list(st.get("warn", ()))
+        self.note = list(st.get("note", ()))
+        self.postponed = st["postponed"]
         if st["up"] is None:
             self.up = None
         else:
