@@ -16,8 +16,9 @@ both ends (D = ``ShiftMap.lockup_slip_time``).  The engine's inertia torque
 (I_E + I_P) ds/dt reaches the shaft multiplied by the gear; a slip
 acceleration left at the lock (a cosine's ends at s_0 pi^2 / 2 D^2, 840
 rad/s^2 for 43 rad/s over 0.5 s) is a kink of T_S, about 1000 N.m/s of
-rate the locked driveline cannot follow, and rings.  The engine side of the converter (engine and
-pump one inertia I_E + I_P: eq. 2.2.4.4 with the lock-up torque) gives
+rate the locked driveline cannot follow, and rings.  The engine side of the
+converter (engine and pump one inertia I_E + I_P: eq. 2.2.4.4 with the
+lock-up torque) gives
 
     (I_E + I_P) (dw_T/dt + ds/dt) = T_E - T_P(w_P, w_T) - T_LU
 
@@ -34,9 +35,9 @@ locked gear g from the measured vehicle acceleration, and lambda =
 (the clutch's friction 10 % off is 20 N.m the proportional term alone would
 leave as a slip that never closes), and stops while the pressure is at 0 or
 at p_LU.  The pressure is T_LU over the clutch's torque per pascal at the
-measured slip (eq. 2.2.3.1).  Once the clutch has locked,
-the pressure goes to ``closed_loop.p_LU`` (a locked clutch's torque does not
-depend on its pressure while it holds).
+measured slip (eq. 2.2.3.1).  Once the clutch has locked, the pressure goes
+to ``closed_loop.p_LU`` (a locked clutch's torque does not depend on its
+pressure while it holds).
 
 The inertia torque the engine and pump give up as they slow to the
 turbine's speed, -(I_E + I_P) ds_D/dt, would reach the shaft multiplied by
@@ -65,9 +66,6 @@ class LockupState:
     t_last: float | None = None  #: s, the last decision
     int_e: float = 0.0  #: rad, the integral of the slip error s - s_D
     p_last: float = 0.0  #: Pa, the last pressure commanded
-
-    def copy(self) -> "LockupState":
-        return LockupState(**asdict(self))
 
 
 class LockupSlipControl:

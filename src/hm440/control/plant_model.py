@@ -54,6 +54,13 @@ class ShiftModel12:
         return (self.d_E, 0.0, -self.d_S)
 
 
+def quasi_static_T_S(c, T_eng: float, T_on: float, T_L: float, R_D: float, I_V: float) -> float:
+    """T_S with its rate held (ours): R_D dw_CR/dt = dw_V/dt, I_V dw_V/dt =
+    T_S - T_L, for dw_CR/dt = c[0] T_eng + c[1] T_on + c[2] R_D T_S; the
+    shaft torque :func:`holding_torque` holds, given the engine's torque."""
+    return (R_D * (c[0] * T_eng + c[1] * T_on) + T_L / I_V) / (1.0 / I_V - R_D * R_D * c[2])
+
+
 def holding_torque(c, T_S: float, dw_V: float, R_D: float) -> float:
     """The engine torque at which a locked gear holds the shaft's twist
     rate (ours): the output and the wheels accelerate alike, R_D dw_CR/dt =

@@ -36,7 +36,7 @@ from ..physics.driveline import DrivelinePhysics
 from ..physics.elements import SPRAG
 from ..physics.engine import EnginePhysics
 from ..physics.gearbox import GearboxSolver
-from .plant_model import UpshiftModel, upshift_model
+from .plant_model import UpshiftModel, quasi_static_T_S, upshift_model
 from .schedule import INERTIA_PHASE, NONE, TORQUE_PHASE
 from .trajectory import SlidingModeLaws, _progress, limited_T_SD, quintic, sat, solve_phase
 
@@ -120,10 +120,8 @@ class UpshiftController(SlidingModeLaws):
 
     # -- quasi-static shaft torques ------------------------------------------
     def _T_S_qs(self, c, T_eng, T_on, T_L):
-        """T_S with its rate held (R_D dw_CR = dw_V, I_V dw_V = T_S - T_L)
-        for dw_CR = e T_eng + o T_on + s R_D T_S."""
-        R = self.R_D
-        return (R * (c[0] * T_eng + c[1] * T_on) + T_L / self.I_V) / (1.0 / self.I_V - R * R * c[2])
+        """:func:`~hm440.control.plant_model.quasi_static_T_S` of this car."""
+        return quasi_static_T_S(c, T_eng, T_on, T_L, self.R_D, self.I_V)
 
     def _reaction(self, T_eng, T_on, T_S):
         """The off-going element's reaction in gear g for these torques."""

@@ -137,8 +137,9 @@ class ClosedLoopUpshifts(SampledController):
         return cmd_up
 
     def _commands(self, t, g, theta, cmd_up, meas) -> dict:
-        """The pressures of the gear (or the shift), the lock-up ramp, and the
-        engine torque: the upshift's, else the surge damper's."""
+        """The pressures of the gear (or the shift), the lock-up's (slip
+        control or ramp), and the engine torque: the upshift's, else the
+        lock-up's and the surge damper's."""
         g_p = self.gear if self.up is None else g
         p = {n: 0.0 for n in ELEMENTS}
         for n in APPLIED[g_p]:
