@@ -19,6 +19,8 @@ COAST = {"open_loop.throttle_warmup": 0.0, "open_loop.t_warmup": 1e9,
 #: cruising at 20 deg, the throttle floored (90 deg) at 2 s; the open-loop downshifts
 KICK = {"open_loop.throttle_warmup": 20.0, "open_loop.t_warmup": 2.0,
         "open_loop.throttle": 90.0, "shift_map.downshift_control": "open"}
+#: the same, the power-on downshifts closed loop
+CLOSED = {**KICK, "shift_map.downshift_control": "closed"}
 _runs = {}
 
 
@@ -48,10 +50,11 @@ def test_a_coast_from_70_mph_to_rest_goes_4_3_2_1():
     """From 70 mph in 4th, throttle closed, braking: the controller shifts
     4-3, 3-2, 2-1 at the map's closed-throttle points, the car stops in 1st
     (creeping against the brake), the engine never stalls nor overspeeds,
-    and ends idling.  When 1st takes up the drive of a braked car (4.6
-    mph) the idling engine is loaded at once and dips to about 600 rpm,
-    8 % below its 650 rpm idle, for half a second; the idle control brings it
-    back."""
+    and ends idling.  Each downshift and the converter's load rising as the
+    car slows load the idling engine; the idle spark reserve answers at the
+    next firing and the idle air follows: the engine stays within 10 rpm
+    (1.5 %) of its 650 rpm idle from the first downshift on (measured: 643
+    rpm at the lowest, at the 4-3)."""
     r, log = run(COAST, 4, 70.0, 25.0)
     downs = [(e[0], e[2]) for e in log if e[1] == "down_end"]
     assert [g for _, g in downs] == [3, 2, 1]
@@ -64,13 +67,27 @@ def test_a_coast_from_70_mph_to_rest_goes_4_3_2_1():
     gear = r["transmission.gear"]
     assert [int(g) for g in gear[np.r_[True, np.diff(gear) != 0]] if g != 0] == [4, 3, 2, 1]
     t, w_E = r.t, r["transmission.engine_speed"]
-    assert w_E.min() > 0.9 * IDLE and w_E.max() < DAMPED.engine.rev_limit  # (no stall)
+    assert w_E.max() < DAMPED.engine.rev_limit
+    assert w_E[t >= downs[0][0] - 0.2].min() > IDLE - 10 * RPM  # (no stall, no lugging)
     assert r["driveline.vehicle_speed_mph"][-1] == 0.0 and gear[-1] == 1
     assert abs(w_E[-1] - IDLE) < 5 * RPM
     q = {s["shift"]: s for s in upshift_quality(r, shift_metrics(r))}
     assert set(q) == {"4-3", "3-2", "2-1"}
     assert q["3-2"]["oncoming_energy_kJ"] > 0.0  # the 1-2 band, slipping in
     assert all(np.isfinite(v) for s in q.values() for v in s.values() if not isinstance(v, str))
+
+
+@pytest.mark.ci_only
+def test_without_the_idle_spark_reserve_the_coasting_engine_dips_and_hunts():
+    """The same coast with the spark reserve off (idle_spark_retard = 0):
+    the idle air alone, at the same gains, lets the engine fall more than
+    40 rpm under its idle when 1st takes up the drive and overshoot more
+    than 60 rpm over it (measured: 584 and 775 rpm)."""
+    r, _ = run({**COAST, "engine.idle_spark_retard": 0.0, "engine.idle_spark_gain": 0.0},
+               4, 70.0, 25.0)
+    t, w_E = r.t, r["transmission.engine_speed"]
+    late = w_E[t >= 16.0]
+    assert late.min() < IDLE - 40 * RPM and late.max() > IDLE + 60 * RPM
 
 
 @pytest.mark.parametrize("gear0,v0,target", [(4, 50.0, 3), (4, 45.0, 2), (3, 40.0, 2),
@@ -96,8 +113,9 @@ def test_kick_down_single_and_skip_shifts(gear0, v0, target):
 def test_the_downshift_vents_the_offgoing_and_fills_the_band():
     """The pressures of a 3-2 downshift: C3 (off-going) vented linearly over
     shift_map.down_release, the 1-2 band (no sprag) along
-    open_loop.profile_down, C1 (its sprag carries it) at line at once, C2
-    held (floored at 2 s in 3rd at 40 mph)."""
+    open_loop.profile_down, C2 held, and C1 (2nd applies it, its sprag
+    overrunning there) at line once 2nd's elements have locked (floored at 2
+    s in 3rd at 40 mph)."""
     ctl = OpenLoopController(with_values(DAMPED, KICK), gear=3)
     meas = {"vehicle_speed_mph": 40.0, **{f"locked_{n}": n in ("C2", "C3") for n in
                                           ("C1", "C2", "C3", "C4", "B12", "BR", "LU")},
@@ -111,8 +129,23 @@ def test_the_downshift_vents_the_offgoing_and_fills_the_band():
     assert p0["C3"] == ol.p_line and p1["C3"] == pytest.approx(0.5 * ol.p_line)
     assert p0["B12"] == ol.profile_down.p_fill
     assert p1["B12"] == pytest.approx(ol.profile_down.pressure(0.5 * T))
-    assert p0["C1"] == p1["C1"] == ol.p_line and p1["C2"] == ol.p_line
+    assert p0["C1"] == p1["C1"] == 0.0 and p1["C2"] == ol.p_line
     assert ctl.step(2.0 + T, meas)["pressures"]["C3"] == 0.0
+    meas.update(locked_C3=False, locked_B12=True)
+    assert ctl.step(2.0 + 1.1 * T, meas)["pressures"]["C1"] == ol.p_line
+
+
+def test_a_skip_downshift_vents_what_would_catch_the_gear_between():
+    """4-2 (floored in 4th at 45 mph): C3, applied in 4th with its sprag
+    overrunning, is vented at the command and C1 (2nd applies it for its
+    sprag) waits for 2nd's elements to lock; without that their sprags
+    catch 3rd on the way down (the gear passes through 3rd: measured a 365
+    m/s3 jerk).  Open and closed loop, the gear goes 4, none, 2."""
+    for vals in (KICK, CLOSED):
+        r, log = run(vals, 4, 45.0, 4.0)
+        gear = r["transmission.gear"][r.t >= 1.9]
+        seen = [int(g) for g in gear[np.r_[True, np.diff(gear) != 0]]]
+        assert seen == [4, 0, 2], (vals["shift_map.downshift_control"], seen)
 
 
 def test_no_kick_down_right_after_an_upshift():
@@ -133,12 +166,11 @@ def test_no_kick_down_right_after_an_upshift():
     assert ctl.phase == DOWNSHIFT and ctl.target == 2
 
 
-CLOSED = {**KICK, "shift_map.downshift_control": "closed"}
-
-
-@pytest.mark.parametrize("gear0,v0,on", [(4, 50.0, "C3"), (3, 40.0, "B12"), (2, 20.0, "C1")])
-def test_closed_loop_power_on_downshifts(gear0, v0, on):
-    """Floored at 2 s, the single kick-downs 4-3, 3-2, 2-1 with the
+@pytest.mark.parametrize("gear0,v0,target,on", [(4, 50.0, 3, "C3"), (3, 40.0, 2, "B12"),
+                                                 (2, 20.0, 1, "C1"), (4, 45.0, 2, "B12")])
+def test_closed_loop_power_on_downshifts(gear0, v0, target, on):
+    """Floored at 2 s, the single kick-downs 4-3, 3-2, 2-1 and the skip 4-2
+    (4th and 2nd share C2) with the
     off-going element's torque shaping the on-coming's slip to zero
     (shift_map.downshift_control = "closed"): the on-coming's slip follows its
     plan within 5 % of where it started, the gear reached, the flare at most
@@ -155,7 +187,7 @@ def test_closed_loop_power_on_downshifts(gear0, v0, on):
     for name, vals in (("open", KICK), ("closed", CLOSED)):
         r, log = run(vals, gear0, v0, 4.0)
         end = [e for e in log if e[1] == "down_end"]
-        assert len(end) == 1 and end[0][2] == gear0 - 1, name
+        assert len(end) == 1 and end[0][2] == target, name
         assert r["transmission.engine_speed"].max() < DAMPED.engine.rev_limit
         (q[name],) = upshift_quality(r, shift_metrics(r))
     print({k: {m: round(v, 2) for m, v in s.items() if not isinstance(v, str)}

@@ -209,3 +209,30 @@ def test_a_step_after_the_outputs_were_read_is_the_step_without(params):
         a.advance(1e-3)
         b.advance(1e-3)
         assert a.x == b.x and a.outputs() == b.outputs()
+
+
+def test_the_idle_spark_reserve_advances_below_idle_and_only_at_a_closed_throttle(params):
+    """With the throttle closed the spark fired is the input spark retarded
+    by idle_spark_retard at the idle speed, advanced idle_spark_gain per
+    rad/s below it up to idle_spark_retard beyond the input and retarded
+    above it to twice idle_spark_retard under it; with the throttle open,
+    and with the fuel cut off, the input spark itself."""
+    en = params.engine
+    e = EnginePhysics(en)
+    s, R, k, N0 = en.spark_advance, en.idle_spark_retard, en.idle_spark_gain, en.idle_speed
+    closed = 0.5 * en.idle_throttle
+    assert e.fired_spark(s, N0, closed) == s - R
+    assert e.fired_spark(s, N0 - 0.5, closed) == pytest.approx(s - R + 0.5 * k)
+    assert e.fired_spark(s, N0 - 100.0, closed) == s + R
+    assert e.fired_spark(s, N0 + 0.5, closed) == pytest.approx(s - R - 0.5 * k)
+    assert e.fired_spark(s, 0.5 * (N0 + en.fuel_resume_speed), closed) == s - 2.0 * R
+    assert e.fired_spark(s, en.fuel_cut_speed, closed) == s  # no fuel, no firing
+    half = 0.5 * (en.fuel_resume_speed + en.fuel_cut_speed)
+    assert e.fired_spark(s, half, closed) == pytest.approx(s - R)  # half fuelled
+    for N in (N0 - 10.0, N0, N0 + 10.0):
+        assert e.fired_spark(s, N, 2.0 * en.idle_throttle) == s
+    # the reserve is torque: at the idle's charge, full advance gives more than 5 N.m
+    m = e.charge(e.steady_manifold_pressure(closed, N0), N0)
+    gain = (e.brake_torque(m, N0, s + R, en.air_fuel_ratio, closed)
+            - e.brake_torque(m, N0, s - R, en.air_fuel_ratio, closed))
+    assert gain > 5.0

@@ -337,11 +337,14 @@ def test_native_engine_equals_the_python_one_on_each_side_of_its_thresholds(buil
 def test_native_engine_equals_the_python_one_at_closed_throttle(built, built_python):
     """With the throttle closed (0 deg, and at the closed-throttle switch
     idle_throttle): each side of the deceleration cut-off's two speeds, of
-    the throttle follower's full speed and of idle; and just above the
-    switch, where neither acts; every output of 20 steps at 1e-12."""
+    the throttle follower's full speed, of idle and of the idle spark
+    reserve's two limits; and just above the switch, where neither acts;
+    every output of 20 steps at 1e-12."""
     en = DEFAULT.engine
+    spark_full = en.idle_spark_retard / en.idle_spark_gain  # rad/s from idle to a limit
     for theta in (0.0, en.idle_throttle, 1.01 * en.idle_throttle):
-        for w in (en.idle_speed, en.fuel_resume_speed, en.fuel_cut_speed, en.idle_decel_speed):
+        for w in (en.idle_speed, en.fuel_resume_speed, en.fuel_cut_speed, en.idle_decel_speed,
+                  en.idle_speed + spark_full, en.idle_speed - 2.0 * spark_full):
             for f in (0.99, 1.0, 1.01):
                 py = _engine_run(built_python["fmus"] / "Engine.fmu", f * w, False, theta)
                 na = _engine_run(built["fmus"] / "Engine.fmu", f * w, False, theta)

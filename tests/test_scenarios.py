@@ -281,8 +281,10 @@ def test_cosimulated_scenarios_match_the_monolithic(built, name, stop):
     from hm440.cosim.master import simulate
 
     vals, _ = SCENARIOS[name]
+    # the Engine starts on the scenario's throttle, as the monolithic model does
+    throttle0 = vals.get("open_loop.throttle_warmup", DEFAULT.open_loop.throttle_warmup)
     cols, rows = simulate(built["HM440.ssp"], stop_time=stop,
-                          overrides={**PROFILES["damped"],
+                          overrides={**PROFILES["damped"], "engine.initial_throttle": throttle0,
                                      **{f"controller.{k}": v for k, v in vals.items()}})
     cs = Run(cols, rows)
     ref, _ = scenario(name)

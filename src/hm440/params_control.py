@@ -178,8 +178,9 @@ class ShiftMap:
     #: the driver brakes and through every shift
     tcc_hysteresis: float = 5.0
     tcc_max_throttle: float = 35.0  #: deg
-    #: the power-on single downshifts (4-3, 3-2, 2-1 at a throttle above
-    #: power_on_throttle): "open" (the off-going vented over down_release,
+    #: the power-on downshifts that swap one element (4-3, 3-2, 2-1 and the
+    #: skip 4-2, at a throttle above power_on_throttle; 3-1 swaps two and is
+    #: always open loop): "open" (the off-going vented over down_release,
     #: the on-coming along open_loop.profile_down) or "closed" (the
     #: off-going's torque shapes the on-coming's slip to zero,
     #: control/downshift.py)

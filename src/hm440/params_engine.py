@@ -127,8 +127,8 @@ class Engine:
     idle_max_flow: float = 0.020  #: kg/s (a 3.8 L engine idles on about 5 g/s)
     idle_throttle: float = 1.0  #: deg: the closed-throttle switch
     idle_base: float = 0.25  #: opening with the throttle closed, before the PI
-    idle_kp: float = 0.005  #: valve opening per rad/s of speed error
-    idle_ki: float = 0.005  #: valve opening per rad/s per s
+    idle_kp: float = 0.02  #: valve opening per rad/s of speed error
+    idle_ki: float = 0.04  #: valve opening per rad/s per s
     #: the throttle follower (ours; GM's name for it): with the throttle closed
     #: the ECU holds the bypass open at least idle_decel_opening from
     #: idle_decel_speed, linearly less down to none at idle_speed, so that a
@@ -137,6 +137,17 @@ class Engine:
     #: not stall; rad/s
     idle_decel_opening: float = 0.7
     idle_decel_speed: float = 3000.0 * RPM
+    #: the idle spark reserve (ours; the fast torque path ECUs pair with the
+    #: slow idle air): with the throttle closed the spark fired is the input
+    #: spark retarded by idle_spark_retard at the idle speed, advanced by
+    #: idle_spark_gain per rad/s below it (at most idle_spark_retard beyond
+    #: the input spark, short of the regression's best spark at idle, 33 deg)
+    #: and retarded above it (at most twice idle_spark_retard under the input
+    #: spark; all of it fading with the deceleration fuel cut-off: no fuel,
+    #: no firing): a load the air path takes a few tenths of a second to
+    #: meet is met at the next firing; deg, and deg per rad/s
+    idle_spark_retard: float = 10.0
+    idle_spark_gain: float = 12.0
     #: starter motor (the Engine FMU's ``start`` input): torque falling
     #: linearly to zero at starter_speed, N.m and rad/s
     starter_torque: float = 80.0

@@ -5,8 +5,8 @@ where the run has it the controller's shift phase (0 none, 1 torque phase,
 
 A shift is a change between two different gears (a launch's brief slip out
 of 1st and back is none); up or down; its on-coming and off-going elements
-from the gearbox's shift table (Table 2.2.1), a downshift's the upshift's
-the other way round.  The command is the last start of a shift phase before
+from the gears' locked sets (Table 2.2.1): the one each gear has that the
+other has not (a single shift, 2-4 and 4-2; none for 1-3 and 3-1).  The command is the last start of a shift phase before
 the new gear locks (the first row, when the run starts inside a shift: the
 closed loop of chapter 4), else the moment the old gear was left.
 """
@@ -14,18 +14,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .physics.gearbox import UPSHIFTS
+from .physics.gearbox import swap
 
 
 def elements(a: int, b: int):
     """(on-coming, off-going) of the shift from gear a to gear b (None, None
-    where the gearbox's table has no single-element shift between them)."""
-    if b == a + 1 and a in UPSHIFTS:
-        return UPSHIFTS[a]
-    if b == a - 1 and b in UPSHIFTS:
-        on, off = UPSHIFTS[b]
-        return off, on
-    return None, None
+    where the two gears do not differ by one element each way: 1-3, 3-1)."""
+    return swap(a, b) or (None, None)
 
 
 def find_shifts(run) -> list[dict]:

@@ -1,10 +1,13 @@
 """Closed-loop power-on downshifts (ours; the thesis only shifts up).
 
-A power-on downshift from gear g to h = g - 1 (4-3, 3-2, 2-1) runs its
-inertia phase first: the off-going element X (C4, C3, C2: in gear g's locked
-set, not in h's) is let slip and the engine's torque speeds the turbine up to
-gear h's synchronous speed, where the on-coming element Y (C3's sprag, the
-1-2 band, C1's sprag) takes the drive.  Open loop (X vented, Y applied along
+A power-on downshift from gear g to a gear h whose locked set differs from
+g's by one element each way (the single 4-3, 3-2, 2-1 and the skip 4-2)
+runs its inertia phase first: the off-going element X (C4, C3, C2, C4: in
+gear g's locked set, not in h's) is let slip and the engine's torque speeds
+the turbine up to gear h's synchronous speed, where the on-coming element Y
+(C3's sprag, the 1-2 band, C1's sprag, the band) takes the drive.  The 3-1
+swaps two elements each way (3rd and 1st share none): no element holds the
+gearbox to one degree of freedom while one slips, so it stays open loop.  Open loop (X vented, Y applied along
 a profile) the turbine reaches that speed at whatever rate it has (a sprag
 catches it with a torque step; a band applied too late lets the engine flare
 past it, too early ties the gearbox up).  Here X's torque shapes Y's slip:
@@ -16,7 +19,8 @@ acceleration at both ends (D = ``ShiftMap.down_slip_time``), the same plan as
 the converter clutch's slip control (:mod:`hm440.control.lockup`).  With
 gear g's and h's common elements locked (and the converter clutch if it is)
 the generic solver gives Y's slip acceleration affine in X's friction torque
-T_X (signed as X's slip):
+T_X (signed as X's slip; an element applied in g and in neither locked set,
+C3's sprag in 4-2, is vented over ``ShiftMap.down_release`` by the caller):
 
     ds_Y/dt = A + B T_X,   A = r_Y S Q(T_E, T_P, T_T, T_S),  B = -r_Y S d_X
 
@@ -45,17 +49,19 @@ from ..physics import friction as fr
 from ..physics import torque_converter as tc
 from ..physics.checks import finite
 from ..physics.elements import SPRAG
-from ..physics.gearbox import GEARS, SLIP_ROWS, GearboxSolver
+from ..physics.gearbox import GEARS, SLIP_ROWS, GearboxSolver, swap
 
 
-def single_downshift(g: int, h: int):
-    """(off-going, on-coming) of the single downshift g -> h = g - 1, from the
-    gears' locked sets; None for any other."""
-    if h != g - 1 or g not in (2, 3, 4):
-        return None
-    (off,) = GEARS[g] - GEARS[h]
-    (on,) = GEARS[h] - GEARS[g]
-    return off, on
+def swap_downshift(g: int, h: int):
+    """(off-going, on-coming) of the downshift g -> h when the two gears'
+    locked sets differ by one element each way (4-3, 3-2, 2-1, 4-2); None
+    for any other (3-1, an upshift)."""
+    pair = swap(g, h) if h < g else None
+    return None if pair is None else (pair[1], pair[0])
+
+
+#: the downshifts this controller runs closed loop
+SWAPS = tuple((g, h) for g in (2, 3, 4) for h in range(1, g) if swap_downshift(g, h))
 
 
 class DownState(NamedTuple):
@@ -83,26 +89,26 @@ class DownshiftSlipControl:
         #: each element's line pressure (the open loop's)
         self.line = {n: ol.p_line_C4 if n == "C4" else ol.p_line for n in SLIP_ROWS}
         #: the sign of each off-going element's slip in the lower gear (its
-        #: friction torque's sign once it slips)
+        #: friction torque's sign once it slips), by (g, h)
         self.sign_off = {}
-        #: {(g, converter clutch locked): (r_Y S, B)}: Y's slip acceleration
+        #: {(g, h, converter clutch locked): (r_Y S, B)}: Y's slip acceleration
         #: per generalized torque and per T_X with the common elements locked
         self.model = {}
-        for g in (2, 3, 4):
-            off, on = single_downshift(g, g - 1)
-            w = self.solver.kinematic_speeds(GEARS[g - 1], 1.0)
+        for g, h in SWAPS:
+            off, on = swap_downshift(g, h)
+            w = self.solver.kinematic_speeds(GEARS[h], 1.0)
             slip = sum(a * b for a, b in zip(SLIP_ROWS[off], w))
-            self.sign_off[g] = 1.0 if slip > 0.0 else -1.0
+            self.sign_off[g, h] = 1.0 if slip > 0.0 else -1.0
             r, d = SLIP_ROWS[on], SLIP_ROWS[off]
             for lu in (False, True):
-                locked = (GEARS[g] & GEARS[g - 1]) | ({"LU"} if lu else set())
+                locked = (GEARS[g] & GEARS[h]) | ({"LU"} if lu else set())
                 S, _, _ = self.solver.response(locked)
                 rS = [sum(r[i] * S[i][j] for i in range(6)) for j in range(6)]
-                self.model[g, lu] = (rS, -sum(a * b for a, b in zip(rS, d)))
+                self.model[g, h, lu] = (rS, -sum(a * b for a, b in zip(rS, d)))
 
-    def start(self, t: float, g: int, meas: dict) -> DownState:
-        """The state at the command of g -> g - 1."""
-        off, on = single_downshift(g, g - 1)
+    def start(self, t: float, g: int, h: int, meas: dict) -> DownState:
+        """The state at the command of g -> h."""
+        off, on = swap_downshift(g, h)
         return DownState(t, finite(f"slip_{on}", meas[f"slip_{on}"]), 0.0, None, None,
                          self.line[off])
 
@@ -116,9 +122,9 @@ class DownshiftSlipControl:
         return (s0 * (1.0 - x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)),
                 -s0 * 30.0 * x * x * (1.0 - x) * (1.0 - x) / D)
 
-    def _rates(self, g: int, meas: dict):
+    def _rates(self, g: int, h: int, meas: dict):
         """(A, B) of ds_Y/dt = A + B T_X for the measurements now."""
-        rS, B = self.model[g, bool(meas.get("locked_LU"))]
+        rS, B = self.model[g, h, bool(meas.get("locked_LU"))]
         w_T = finite("turbine_speed", meas["turbine_speed"])
         w_P = w_T + finite("slip_LU", meas["slip_LU"])
         T_P, T_T, _ = tc.torques(self.params.converter, w_P, w_T)
@@ -126,14 +132,15 @@ class DownshiftSlipControl:
                                            finite("shaft_torque", meas["shaft_torque"]), {})
         return sum(a * q for a, q in zip(rS, Q)), B
 
-    def pressures(self, state: DownState, t: float, g: int, meas: dict, power_on: bool = True):
+    def pressures(self, state: DownState, t: float, g: int, h: int, meas: dict,
+                  power_on: bool = True):
         """({off: p, on: p}, new state) for the step from t.  ``power_on``
         False (the driver has lifted below power_on_throttle) or a plan
         overrun past ``ShiftMap.down_max_time`` ends the inertia phase at once:
         Y applied, X vented, as at synchronism (never a gearbox left in
         neutral)."""
         t0, s0, int_e, t_last, t_sync, p_off = state
-        off, on = single_downshift(g, g - 1)
+        off, on = swap_downshift(g, h)
         s_on = finite(f"slip_{on}", meas[f"slip_{on}"])
         sm = self.map
         if t_sync is None and (abs(s_on) <= sm.down_sync_slip or meas[f"locked_{on}"]
@@ -145,12 +152,12 @@ class DownshiftSlipControl:
                                                                            t_sync=t_sync)
         s_D, ds_D = self.desired_slip(state, t)
         e = s_on - s_D
-        h = 0.0 if t_last is None else t - t_last
-        A, B = self._rates(g, meas)
+        dt = 0.0 if t_last is None else t - t_last
+        A, B = self._rates(g, h, meas)
         slip_off = finite(f"slip_{off}", meas[f"slip_{off}"])
         # X's torque per pascal at its slip now (at rest: its static friction),
         # with the sign its slip takes in the lower gear
-        k = self.sign_off[g] * fr.geometry_factor(getattr(self.params.clutches, off),
+        k = self.sign_off[g, h] * fr.geometry_factor(getattr(self.params.clutches, off),
                                                   fr.mu(slip_off, self.params.friction))
         lam = sm.down_slip_gain
 
@@ -158,9 +165,9 @@ class DownshiftSlipControl:
             return (ds_D - lam * e - 0.25 * lam * lam * ie - A) / (B * k)
 
         p_max = self.line[off]
-        p = p_of(int_e + e * h)
+        p = p_of(int_e + e * dt)
         if 0.0 < p < p_max:
-            int_e += e * h
+            int_e += e * dt
         else:
             p = p_of(int_e)
         p = min(max(p, 0.0), p_max)

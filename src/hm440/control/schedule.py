@@ -34,8 +34,8 @@ from __future__ import annotations
 from ..params import HM440, MPH
 from ..physics.checks import finite
 from ..physics.elements import ELEMENTS, SPRAG
-from .downshift import DownshiftSlipControl, DownState
-from ..physics.gearbox import APPLIED, UPSHIFTS
+from .downshift import DownshiftSlipControl, DownState, swap_downshift
+from ..physics.gearbox import APPLIED, GEARS, UPSHIFTS
 
 #: shift_phase: none, an upshift's torque and inertia phases, a downshift
 NONE, TORQUE_PHASE, INERTIA_PHASE, DOWNSHIFT = 0, 1, 2, 3
@@ -199,9 +199,9 @@ class OpenLoopController(SampledController):
               and (h := self.down_target(g, v, t)) < g):
             self.phase, self.shift_start, self.target = DOWNSHIFT, t, h
             self.log += ((t, "down_command", g),)
-            if (self._down_ctl is not None and h == g - 1
+            if (self._down_ctl is not None and swap_downshift(g, h)
                     and self.throttle(t) > self.map.power_on_throttle):
-                self.down = self._down_ctl.start(t, g, meas)
+                self.down = self._down_ctl.start(t, g, h, meas)
         if self.phase == DOWNSHIFT:
             h = self.target
             off = [n for n in APPLIED[g] if n not in APPLIED[h]]
@@ -245,13 +245,21 @@ class OpenLoopController(SampledController):
         p = {n: 0.0 for n in ELEMENTS}
         for n in APPLIED[g]:
             p[n] = self._line(n)
-        if self.phase == DOWNSHIFT and self.down is not None:
-            closed, self.down = self._down_ctl.pressures(
-                self.down, t, g, meas, self.throttle(t) > self.map.power_on_throttle)
-            p.update(closed)
-            for n in APPLIED[self.target]:  # (C1 of 3-2: its sprag, at line at once)
-                if n not in APPLIED[g] and n in SPRAG:
+        if self.phase == DOWNSHIFT:
+            h = self.target
+            for n in self._idle_sprags(g, h):
+                p[n] = 0.0
+            # one gear h applies that carries nothing there (C1 of 3-2, 4-2:
+            # its sprag overruns in h) once h's elements have locked: on the
+            # way from 4th to 2nd its sprag would catch 3rd
+            if all(meas[f"locked_{n}"] for n in GEARS[h]):
+                for n in self._idle_sprags(h, g):
                     p[n] = self._line(n)
+        if self.phase == DOWNSHIFT and self.down is not None:
+            h = self.target
+            closed, self.down = self._down_ctl.pressures(
+                self.down, t, g, h, meas, self.throttle(t) > self.map.power_on_throttle)
+            p.update(closed)
         elif self.phase == DOWNSHIFT:
             h, tau = self.target, t - self.shift_start
             fade = max(0.0, 1.0 - tau / self.map.down_release)
@@ -259,7 +267,7 @@ class OpenLoopController(SampledController):
                 if n not in APPLIED[h]:
                     p[n] *= fade
             for n in APPLIED[h]:
-                if n not in APPLIED[g]:
+                if n not in APPLIED[g] and n not in self._idle_sprags(h, g):
                     p[n] = self._line(n) if n in SPRAG else min(
                         self._line(n), self.ol.profile_down.pressure(tau))
         elif self.phase != NONE:
@@ -268,6 +276,15 @@ class OpenLoopController(SampledController):
             for n in self.released:
                 p[n] = 0.0
         return p
+
+    @staticmethod
+    def _idle_sprags(g: int, h: int) -> tuple:
+        """The elements applied in gear g that carry nothing there (their
+        sprag overruns: not in g's locked set) and that gear h does not
+        apply: vented at a downshift's command (C3 of 4-2: held applied, its
+        sprag would catch 3rd on the way down to 2nd)."""
+        return tuple(n for n in APPLIED[g] if n in SPRAG and n not in GEARS[g]
+                     and n not in APPLIED[h])
 
     def _line(self, n: str) -> float:
         """Line pressure of an applied element, Pa."""

@@ -30,7 +30,7 @@ UNITS = {
     "Pa/s": dict(kg=1, m=-1, s=-3), "s/rad": dict(s=1, rad=-1), "N": dict(kg=1, m=1, s=-2),
     # N/(km/h)^2 = N / (1/3.6 m/s)^2 = 12.96 N.s2/m2 = 12.96 kg/m
     "N.h2/km2": dict(kg=1, m=-1, factor=12.96), "rad/s2": dict(s=-2, rad=1),
-    "g": dict(kg=1, factor=0.001),
+    "g": dict(kg=1, factor=0.001), "deg.s/rad": dict(s=1, factor=0.017453292519943295),
 }
 
 #: units of the core parameters by dotted name (flat_items(params)); tuples are
@@ -52,7 +52,8 @@ PARAM_UNITS = {
     "engine.throttle_leak_flow": "kg/s", "engine.idle_decel_opening": "1",
     "engine.idle_decel_speed": "rad/s",
     "engine.idle_speed": "rad/s", "engine.idle_max_flow": "kg/s", "engine.idle_kp": "s/rad",
-    "engine.idle_ki": "1/rad", "engine.idle_throttle": "deg", "engine.starter_torque": "N.m", "engine.starter_speed": "rad/s",
+    "engine.idle_ki": "1/rad", "engine.idle_spark_retard": "deg",
+    "engine.idle_spark_gain": "deg.s/rad", "engine.idle_throttle": "deg", "engine.starter_torque": "N.m", "engine.starter_speed": "rad/s",
     "engine.": "1",
     "open_loop.throttle": "deg", "open_loop.t_warmup": "s", "open_loop.t_tip_out": "s", "open_loop.t_brake": "s", "open_loop.t_release": "s",
     "open_loop.brake_torque": "N.m", "open_loop.upshift_mph": "mph",

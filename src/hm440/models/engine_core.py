@@ -80,15 +80,19 @@ class EngineCore:
             return 0.0
         return (self.hist_m[i] - self.hist_m[i - 1]) / (ts[i] - ts[i - 1])
 
+    def _spark_at(self, N) -> float:
+        """The spark fired at engine speed N (EnginePhysics.fired_spark)."""
+        return self.eng.fired_spark(self.spark, N, self.throttle)
+
     def _air_torque(self, t, P_m, N):
         m_a = self._charge_at(t - self.eng.delay(N), P_m, N)
-        T = self.eng.brake_torque(m_a, N, self.spark, self.afr, self.throttle)
+        T = self.eng.brake_torque(m_a, N, self._spark_at(N), self.afr, self.throttle)
         return T + self.eng.starter(N) if self.start else T
 
     def _air_rate(self, t, P_m, N, dP_m):
         dm = self._charge_rate_at(t - self.eng.delay(N), P_m, N, dP_m)
         return (self.eng.combustion_factor(N, self.throttle)
-                * self.eng.torque_per_charge(self.spark) * dm)
+                * self.eng.torque_per_charge(self._spark_at(N)) * dm)
 
     def _lag(self) -> float:
         """The request path's lag: request_lag (ideal) or retard_lag (realizable)."""
@@ -101,7 +105,7 @@ class EngineCore:
         to retard_min_fraction (the friction and pumping part stays)."""
         if T_air is None:
             T_air = self._air_torque(t, P_m, N)
-        motoring = self.eng.motoring_torque(N, self.spark, self.afr)
+        motoring = self.eng.motoring_torque(N, self._spark_at(N), self.afr)
         combustion = max(T_air - motoring, 0.0)
         return T_air - (1.0 - self.en.retard_min_fraction) * combustion, T_air
 

@@ -123,6 +123,20 @@ class EnginePhysics:
             return 0.0
         return en.idle_ki * e
 
+    def fired_spark(self, spark: float, N: float, theta: float) -> float:
+        """The spark advance fired, deg: ``spark`` with the throttle open;
+        with it closed (at or below idle_throttle) the idle spark reserve,
+        spark + clamp(k (N_idle - N), -R, 2 R) - R (R idle_spark_retard, k
+        idle_spark_gain), the idle-speed control's fast torque path, times
+        :meth:`fuel_factor` (no fuel, no firing: under the deceleration
+        cut-off the regression's spark terms stay at the input spark)."""
+        en = self.en
+        if theta > en.idle_throttle:
+            return spark
+        R = en.idle_spark_retard
+        offset = min(max(en.idle_spark_gain * (en.idle_speed - N), -R), 2.0 * R) - R
+        return spark + self.fuel_factor(N, theta) * offset
+
     def combustion_factor(self, N: float, theta: float) -> float:
         """0 at standstill (and backwards), 1 from fire_speed: smoothstep;
         times the fuel factor."""

@@ -206,6 +206,21 @@ def _constraints(locked) -> frozenset:
 #: (on-coming, off-going) element of the upshift from gear g (Table 2.2.1:
 #: the element that each gear adds and the one it releases or overruns)
 UPSHIFTS = {1: ("C2", "C1"), 2: ("C3", "B12"), 3: ("C4", "C3")}
+
+
+def swap(a: int, b: int):
+    """(on-coming, off-going) of the shift from gear a to gear b when their
+    locked sets differ by one element each way (every single shift, and the
+    skip shifts 2-4 and 4-2, which share C2); None otherwise (1-3 and 3-1
+    share no element; reverse)."""
+    if a == b or a not in GEARS or b not in GEARS or min(a, b) < 1:
+        return None
+    on, off = GEARS[b] - GEARS[a], GEARS[a] - GEARS[b]
+    if len(on) != 1 or len(off) != 1:
+        return None
+    return next(iter(on)), next(iter(off))
+
+
 #: elements applied in each gear (Table 2.2.1, sprag-overrunning ones included)
 APPLIED = {1: ("C1", "B12"), 2: ("C1", "C2", "B12"), 3: ("C2", "C3"), 4: ("C2", "C3", "C4")}
 

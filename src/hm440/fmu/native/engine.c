@@ -7,7 +7,7 @@
  * 180 deg crank angle (a history of the charge, interpolated), the torque
  * regression of Crossley & Cook (1991) split into its air and air-free parts,
  * the idle-speed controller's bypass valve (PI with conditional-integration
- * anti-windup), the starter, and the torque request through an ideal
+ * anti-windup) and its spark reserve, the starter, and the torque request through an ideal
  * (lagged, limited) or a realizable (spark-retard) actuator with an optional
  * command delay.  State: P_m, the request lag, the crank work, the idle
  * integrator.
@@ -40,6 +40,7 @@ typedef struct {
     double rev_limit, rev_cut, fuel_resume_speed, fuel_cut_speed, throttle_leak_flow;
     double idle_decel_opening, idle_decel_speed;
     double idle_throttle, idle_base, idle_kp, idle_ki, starter_torque, starter_speed;
+    double idle_spark_retard, idle_spark_gain;
     double k_m;
     /* state */
     double t, x[5]; /* P_m, T_lag, W_E, x_I, fuel used */
@@ -198,6 +199,17 @@ static double fuel_factor(const Engine *g, double N, double theta)
     if (theta <= g->idle_throttle)
         f *= fade(N, g->fuel_resume_speed, g->fuel_cut_speed);
     return f;
+}
+
+/* the spark fired: the input spark with the throttle open, the idle spark
+ * reserve with it closed (EnginePhysics.fired_spark) */
+static double fired_spark(const Engine *g, double spark, double N, double theta)
+{
+    if (theta > g->idle_throttle)
+        return spark;
+    double R = g->idle_spark_retard;
+    double offset = py_min(py_max(g->idle_spark_gain * (g->idle_speed - N), -R), 2.0 * R) - R;
+    return spark + fuel_factor(g, N, theta) * offset;
 }
 
 static double combustion_factor(const Engine *g, double N, double theta)
@@ -407,7 +419,8 @@ static double charge_rate_at(const Engine *g, double t_query, double P_m, double
 static int air_torque(const Engine *g, double t, double P_m, double N, double *T, ModelError *e)
 {
     double m_a = charge_at(g, t - delay(g, N), P_m, N);
-    if (brake_torque(g, m_a, N, g->spark, g->afr, g->throttle, T, e))
+    if (brake_torque(g, m_a, N, fired_spark(g, g->spark, N, g->throttle), g->afr, g->throttle, T,
+                     e))
         return 1;
     if (g->start)
         *T = *T + starter(g, N);
@@ -417,7 +430,8 @@ static int air_torque(const Engine *g, double t, double P_m, double N, double *T
 static double air_rate(const Engine *g, double t, double P_m, double N, double dP)
 {
     double dm = charge_rate_at(g, t - delay(g, N), P_m, N, dP);
-    return combustion_factor(g, N, g->throttle) * torque_per_charge(g, g->spark) * dm;
+    return combustion_factor(g, N, g->throttle) *
+           torque_per_charge(g, fired_spark(g, g->spark, N, g->throttle)) * dm;
 }
 
 static double lag(const Engine *g)
@@ -434,7 +448,7 @@ static int torque_range(const Engine *g, double t, double P_m, double N, const d
         T_air = *T_air_in;
     else if (air_torque(g, t, P_m, N, &T_air, e))
         return 1;
-    if (motoring_torque(g, N, g->spark, g->afr, &motoring, e))
+    if (motoring_torque(g, N, fired_spark(g, g->spark, N, g->throttle), g->afr, &motoring, e))
         return 1;
     double combustion = py_max(T_air - motoring, 0.0);
     *lo = T_air - (1.0 - g->retard_min_fraction) * combustion;
@@ -615,6 +629,8 @@ int model_make(void *state, void *cache, const double *v, ModelError *e)
     g->idle_throttle = v[VR_engine_idle_throttle];
     g->idle_base = v[VR_engine_idle_base];
     g->idle_kp = v[VR_engine_idle_kp];
+    g->idle_spark_retard = v[VR_engine_idle_spark_retard];
+    g->idle_spark_gain = v[VR_engine_idle_spark_gain];
     g->idle_ki = v[VR_engine_idle_ki];
     g->starter_torque = v[VR_engine_starter_torque];
     g->starter_speed = v[VR_engine_starter_speed];
