@@ -244,10 +244,9 @@ def test_ecos_at_2_ms_tracks_with_the_loop_gains_lowered(built, tmp_path):
     reference, |eps1| within 1 % of T_S (achieved 0.23 %); ClosedLoopUpshifts:
     all three upshifts, clean (flare and tie-up within the limits), each
     ending within 40 ms of our master at 1 ms on the shipped package
-    (achieved 28.6, 4.1 and 1.0 ms: the inertia phase's duration is planned
+    (achieved 14.5, 12.8 and 8.2 ms; the inertia phase's duration is planned
     at t1 in 10 ms steps from what the controller sees then, and Ecos shows
-    it values a step late: its 1-2 is planned 0.72 s long, ours 0.75 s), the
-    run ending in 4th gear."""
+    it values a step late), the run ending in 4th gear."""
     _need_ecos()
     from hm440.analysis import FLARE_LIMIT_RPM, TIE_UP_LIMIT_NM, shift_metrics, upshift_quality
     from hm440.cli import main

@@ -127,3 +127,36 @@ def test_an_ssv_file_is_a_calibration_too(built, tmp_path):
                    "SystemStructureParameterValues'/>")
     with pytest.raises(cal.CalibrationError, match="not an SSP 1.0 parameter set"):
         cal.load(bad)
+
+
+def test_a_scenario_keeps_the_damped_vehicle_a_calibration_would_undo():
+    """DriveCycle and ClosedLoopUpshifts run the damped vehicle: the damped
+    profile's every parameter in the parameter set of every component whose
+    FMU has it, under the thesis's calibration (which sets driveline.c = 0)
+    and under a user's (c = 50), whose value the build says it did not apply
+    there; the thesis's own SSDs keep the calibration's."""
+    from lxml import etree
+
+    from hm440.cosim import ssp
+    from hm440.profiles import PROFILES
+
+    def values(data):
+        ns = {"ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
+        return {p.get("name"): float(p[0].get("value"))
+                for p in etree.fromstring(data).iterfind(".//ssv:Parameter", ns)
+                if p[0].tag.endswith("Real")}
+
+    damped = PROFILES["damped"]
+    mine = {**cal.thesis(), "driveline.c": 50.0}
+    for calib in (None, mine):
+        files = ssp.source_files(calib)
+        for ssd in ("DriveCycle", "ClosedLoopUpshifts"):
+            for comp, fmu in ssp.COMPONENTS.items():
+                names = {v.name for v in interfaces.ALL[fmu]} & set(damped)
+                got = values(files[f"resources/{ssd}_{comp}.ssv"]) if names else {}
+                assert {n: got.get(n) for n in names} == {n: damped[n] for n in names}, \
+                    (calib is None, ssd, comp)
+        c_thesis = values(files["resources/SystemStructure_transmission.ssv"])["driveline.c"]
+        assert c_thesis == (0.0 if calib is None else 50.0)
+    said = ssp.scenario_fixed(mine)
+    assert len(said) == 2 and all("driveline.c = 35.0" in m and "50.0" in m for m in said)

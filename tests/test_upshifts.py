@@ -20,11 +20,14 @@ from hm440.control.plant_model import upshift_model
 from hm440.control.upshift_sequence import ClosedLoopUpshifts
 from hm440.cosim.masters import COMMAND_DELAY, run_master
 from hm440.params import DEFAULT, with_values
+from hm440.profiles import PROFILES, profile
 from hm440.reference import closed_loop_upshifts, open_loop
 from hm440.scenarios import SAMPLED_GAINS
 
+#: the damped vehicle (a scenario beyond the thesis), the realizable engine
 BASE = with_values(replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop, **SAMPLED_GAINS)),
-                   {"engine.actuator": "realizable"})
+                   {"engine.actuator": "realizable", **PROFILES["damped"]})
+DAMPED = profile("damped")
 TIP_OUT = {"open_loop.t_tip_out": 5.0, "open_loop.throttle_tip_out": 20.0}
 
 
@@ -41,7 +44,7 @@ def _scaled_friction(f):
 
 @pytest.fixture(scope="module")
 def open_quality():
-    cols, rows, _ = open_loop()
+    cols, rows, _ = open_loop(DAMPED)
     return upshift_quality(Run(cols, rows))
 
 
@@ -78,17 +81,16 @@ def test_every_upshift_closed_loop_completes_without_flare_or_tie_up(nominal, op
     """The 1-4 drive of chapter 3 with every upshift closed loop: the shifts
     complete (4th gear, each on-coming locked), flare and tie-up within the
     limits, T_S peak-to-peak 0.5 s after each shift below 5 % of the open
-    loop's (achieved 6.2/1548, 1.5/740, 0.8/331 N.m) and the peak jerk below
-    a fifth of it (13/140, 13/72, 7/41 m/s^3); T_S's ringing over 1 s after
-    each shift within 5 N.m (achieved 2.0, 1.0, 0.4: the aim of 2 N.m is
-    just met)."""
+    loop's and the peak jerk below a fifth of it (the damped vehicle, both);
+    T_S's ringing over 1 s after each shift within 2 N.m (achieved 0.86,
+    0.53, 0.86)."""
     run, q, st = nominal
     _assert_clean(q, "nominal")
     assert run["transmission.gear"][-1] == 4
     for c, o in zip(q, open_quality):
         assert c["T_S_peak_to_peak_after_Nm"] <= 0.05 * o["T_S_peak_to_peak_after_Nm"], (c, o)
         assert c["peak_jerk_m_s3"] <= 0.2 * o["peak_jerk_m_s3"], (c, o)
-        assert c["T_S_ringing_Nm"] <= 5.0, c
+        assert c["T_S_ringing_Nm"] <= 2.0, c
     active = run["controller.torque_request_active"] > 0.5
     req = run["controller.torque_request"]
     assert np.all(req[active] <= run["engine.torque_max"][active])
@@ -133,7 +135,7 @@ def test_a_tip_out_upshifts_by_the_map(open_quality):
         assert x["flare_rpm"] <= FLARE_LIMIT_RPM and x["tie_up_Nm"] <= TIE_UP_LIMIT_NM
     cmd12 = next(e[0] for e in st["log"] if e[1] == "command" and e[2] == 1)
     assert 5.0 < cmd12 and run.at("driveline.vehicle_speed_mph", cmd12) < 32.3
-    oc, orow, _ = open_loop(with_values(DEFAULT, {**TIP_OUT, "shift_map.in_open_loop": True}),
+    oc, orow, _ = open_loop(with_values(DAMPED, {**TIP_OUT, "shift_map.in_open_loop": True}),
                             stop_time=16.0)
     qo = upshift_quality(Run(oc, orow))
     assert q[0]["peak_jerk_m_s3"] < 0.2 * qo[0]["peak_jerk_m_s3"]
@@ -209,13 +211,14 @@ def test_the_closed_loop_upshifts_ssp_in_every_master(built, master, nominal):
     assert len(ours) == 3, ours
     print(master, "gear changes", ours, "reference", theirs)
     assert np.max(np.abs(ours - theirs - d)) <= 0.025, (ours, theirs)
-    # T_S quiet after every shift and the lock-up: ringing within 10 N.m, about
-    # 2.5x the worst achieved (1-2: 2.05 Gauss-Seidel, 0.77 Jacobi and
-    # libcosim, 4.28 Ecos; 2-3 at most 2.52; the lock-up at most 2.94; the
-    # aim of 2 N.m is missed on the 1-2 where the engine's air-path torque at
-    # the shift's end is a little below the one planned at t1)
-    for x in q + lockup_events(run):
-        assert x["T_S_ringing_Nm"] <= 10.0, (master, x)
+    # T_S quiet after every shift: ringing within 2 N.m (achieved at most 0.85
+    # Gauss-Seidel, 1.39 Jacobi and libcosim, 0.87 Ecos); the lock-up's peak
+    # jerk below every shift's (its ringing at most 2.6 N.m, within 5)
+    for x in q:
+        assert x["T_S_ringing_Nm"] <= 2.0, (master, x)
+    (lu,) = lockup_events(run)
+    assert lu["peak_jerk_m_s3"] < min(x["peak_jerk_m_s3"] for x in q), (master, lu)
+    assert lu["T_S_ringing_Nm"] <= 5.0, (master, lu)
 
 
 def test_ringing_is_the_oscillation_about_the_trend():
@@ -237,7 +240,8 @@ def test_ringing_is_the_oscillation_about_the_trend():
 
 def test_an_upshift_that_cannot_be_planned_is_postponed_not_an_error(built, capsys):
     """ClosedLoopUpshifts.ssp (our master) on the tip-out drive with neither
-    the surge damper nor the settle time: the 2-3 falls due at 12.383 s while
+    the surge damper nor the settle time, on the printed (undamped) vehicle,
+    whose surge the tip-out excites: the 2-3 falls due at 12.383 s while
     T_S swings through the surge, where no C3 torque hands the engine's torque
     over from B12 (the planner's NoHandover).  The Controller keeps 2nd, says
     so once (information), tries again at every decision and makes the shift
@@ -246,7 +250,8 @@ def test_an_upshift_that_cannot_be_planned_is_postponed_not_an_error(built, caps
     from hm440.cosim.master import simulate
 
     over = {"controller.open_loop.t_tip_out": 5.0, "controller.open_loop.throttle_tip_out": 20.0,
-            "controller.shift_map.surge_damping": 0.0, "controller.shift_map.settle_time": 0.0}
+            "controller.shift_map.surge_damping": 0.0, "controller.shift_map.settle_time": 0.0,
+            **{k: 0.0 for k in PROFILES["damped"]}}  # (the thesis's: no damper)
     capsys.readouterr()
     cols, rows = simulate(built["ClosedLoopUpshifts.ssp"], stop_time=16.0, logging=True,
                           overrides=over)

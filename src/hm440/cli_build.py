@@ -36,6 +36,8 @@ def _build(args) -> int:
         if calib is not None:  # the SSVs with the calibration's values
             src = pathlib.Path(tmp)
             ssp.write_sources(src, calib)
+            for msg in ssp.scenario_fixed(calib):
+                print(f"hm440 build: warning: {msg}", file=sys.stderr)
         for p in ssp.package_all(out, src, out / "fmus"):
             print(f"wrote {p}")
     return 0

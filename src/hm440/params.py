@@ -241,11 +241,11 @@ ACTUATORS = ("ideal", "realizable")
 TRAJECTORIES = ("thesis", "engine_limited")
 LOCKUP_CONTROLS = ("slip", "ramp")
 CONVERTER_MODELS = ("static", "dynamic")
-DOWNSHIFT_CONTROLS = ("open", "closed")
 #: the string parameters and the values each may take
 CHOICES = {"engine.throttle_model": THROTTLE_MODELS, "engine.actuator": ACTUATORS,
            "closed_loop.trajectory": TRAJECTORIES, "shift_map.lockup_control": LOCKUP_CONTROLS,
-           "converter.model": CONVERTER_MODELS, "shift_map.downshift_control": DOWNSHIFT_CONTROLS}
+           "converter.model": CONVERTER_MODELS, "shift_map.downshift_control": ("open", "closed"),
+           "closed_loop.upshift_slip": ("quintic", "cosine")}
 
 
 def flat_items(obj, prefix=""):

@@ -110,6 +110,13 @@ class ClosedLoop:
     min_torque_phase: float = 0.1
     #: engine_limited: s, the longest inertia phase planned (ours)
     max_shift_time: float = 3.0
+    #: the on-coming slip's plan in the inertia phase of the closed-loop
+    #: upshifts (control_mode 2; the chapter-4 1-2 controller keeps eq.
+    #: 4.2.4): "quintic" (ours: from the slip and its rate at t1 to zero
+    #: with zero rate, zero acceleration at both ends) or "cosine" (eq.
+    #: 4.2.4: it ends with a slip acceleration, so the engine's retard ends
+    #: with a step of the engine's inertia torque, and T_S swings)
+    upshift_slip: str = "quintic"
 
 
 @dataclass(frozen=True)

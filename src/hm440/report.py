@@ -265,7 +265,7 @@ def _runs(out: pathlib.Path, short: bool, step) -> dict:
     step(6, "the 1-2 shift this engine can make, from the open loop's own state; figures")
     r["real_text"], r["real_m"], real_figs = realizable_section(out / "figures")
     r["up_text"], r["up_m"], up_figs = (("", {}, []) if short
-                                        else upshifts_section(out / "figures", run))
+                                        else upshifts_section(out / "figures"))
     r["veh_text"], r["veh_m"] = ("", {}) if short else vehicle_section()
     figs = open_loop_figures(run, m["shifts"], out / "figures")
     figs += (closed_loop_figures(cl, run, m["shifts"][0], out / "figures", kcs) + real_figs

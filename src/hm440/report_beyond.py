@@ -3,7 +3,6 @@ engine can make, and every upshift closed loop."""
 from __future__ import annotations
 
 from .analysis import Run
-from .params import DEFAULT
 from .reference import open_loop
 from .report_text import TEMPLATES
 
@@ -29,11 +28,11 @@ def realizable_section(fig_dir) -> tuple[str, dict, list]:
     return TEMPLATES["realizable"].format(items="".join(parts)), metrics_, figs
 
 
-def upshifts_section(fig_dir, open_run: Run) -> tuple[str, dict, list]:
+def upshifts_section(fig_dir) -> tuple[str, dict, list]:
     """Every upshift's tables and figures: every upshift closed loop (engine-
     limited, realizable engine, shift map) against the open loop, on the
     chapter-3 drive and on a tip-out (70 deg, back to 20 deg at 5 s; the
-    open loop shifting by the same map)."""
+    open loop shifting by the same map), both on the damped vehicle."""
     from dataclasses import replace
 
     from .analysis import (FLARE_LIMIT_RPM, TIE_UP_LIMIT_NM, lockup_events, shift_metrics,
@@ -41,15 +40,20 @@ def upshifts_section(fig_dir, open_run: Run) -> tuple[str, dict, list]:
     from .params import with_values
     from .plots import upshift_figures
     from .plots_shift import shift_panels
+    from .profiles import profile
     from .reference import closed_loop_upshifts
     from .scenarios import SAMPLED_GAINS
 
-    base = with_values(replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop, **SAMPLED_GAINS)),
+    # the damped vehicle (beyond the thesis), the open loop's too
+    damped = profile("damped")
+    base = with_values(replace(damped, closed_loop=replace(damped.closed_loop, **SAMPLED_GAINS)),
                        {"engine.actuator": "realizable"})
     tip = {"open_loop.t_tip_out": 5.0, "open_loop.throttle_tip_out": 20.0}
     c, r, _ = closed_loop_upshifts(base)
     closed = Run(c, r)
-    oc, orow, _ = open_loop(with_values(DEFAULT, {**tip, "shift_map.in_open_loop": True}),
+    oc, orow, _ = open_loop(damped)
+    open_run = Run(oc, orow)
+    oc, orow, _ = open_loop(with_values(damped, {**tip, "shift_map.in_open_loop": True}),
                             stop_time=16.0)
     tip_open = Run(oc, orow)
     c, r, _ = closed_loop_upshifts(with_values(base, tip), stop_time=16.0)

@@ -34,6 +34,18 @@ SAMPLED_GAINS = {"lambda1": 300.0, "eta1": 6.0e6, "phi1": 2.0e4, "lambda2": 100.
 DRIVE_CYCLE = "FTP-75"
 
 
+def _damp(params: dict):
+    """The damped vehicle's values (profile ``damped``) into a parameter
+    set, in every component whose FMU carries the parameter."""
+    from .cosim.ssp import COMPONENTS
+    from .fmu.interfaces import ALL
+    from .profiles import PROFILES
+
+    for comp, fmu in COMPONENTS.items():
+        names = {v.name for v in ALL[fmu] if v.causality == "parameter"}
+        params[comp].update({k: v for k, v in PROFILES["damped"].items() if k in names})
+
+
 def parameter_sets() -> dict:
     """The SSP's parameter sets {ssd: {name, start, stop, params: {component:
     {parameter: value}}, description}}, written by :mod:`hm440.cosim.ssp`."""
@@ -59,33 +71,35 @@ def parameter_sets() -> dict:
         "driveline": {"initial_wheel_speed": 0.0},
     }
     # the chapter-3 drive with every upshift closed loop (the
-    # realizable engine, the engine-limited controllers, the shift map)
+    # realizable engine, the engine-limited controllers, the shift map), on
+    # the damped vehicle
     upshifts = {k: dict(v) for k, v in open_.items()}
     upshifts["controller"] = {"control_mode": 2, **{f"closed_loop.{k}": v
                                                     for k, v in SAMPLED_GAINS.items()}}
     upshifts["engine"]["engine.actuator"] = "realizable"
-    # a drive cycle: from rest on a closed throttle, the driver in the loop,
-    # the damped vehicle (every FMU carrying a damped parameter gets it)
-    from .cosim.ssp import COMPONENTS
-    from .cycles import load
-    from .fmu.interfaces import ALL
+    _damp(upshifts)
+    # what these scenarios fix against a calibration (cosim.ssp.source_files)
     from .profiles import PROFILES
+    damped = tuple(PROFILES["damped"])
+    # a drive cycle: from rest on a closed throttle, the driver in the loop,
+    # the damped vehicle
+    from .cycles import load
 
     cycle = {k: dict(v) for k, v in open_.items()}
     cycle["engine"]["initial_throttle"] = 0.0
     cycle["controller"] = {"control_mode": 3, "initial_gear": 1, "drive_cycle": DRIVE_CYCLE}
-    for comp, fmu in COMPONENTS.items():
-        names = {v.name for v in ALL[fmu] if v.causality == "parameter"}
-        cycle[comp].update({k: v for k, v in PROFILES["damped"].items() if k in names})
+    _damp(cycle)
     return {
         "DriveCycle": {"name": "HM440_DriveCycle", "start": 0.0,
                        "stop": load(DRIVE_CYCLE)[1][-1], "params": cycle,
+                       "fixed": damped,
                        "description": f"The driver following {DRIVE_CYCLE} from rest, up- and "
                                       "downshifts by the shift map, the damped vehicle"},
         "ClosedLoopUpshifts": {"name": "HM440_ClosedLoopUpshifts", "start": 0.0, "stop": 25.0,
-                               "params": upshifts,
+                               "params": upshifts, "fixed": damped,
                                "description": "The 1-4 drive of chapter 3 with every upshift "
-                                              "closed loop within the engine's limits"},
+                                              "closed loop within the engine's limits, the "
+                                              "damped vehicle"},
         "SystemStructure": {"name": "HM440_OpenLoop", "start": 0.0, "stop": 25.0,
                             "params": open_,
                             "description": "Open-loop 1-4 upshifts of thesis chapter 3"},

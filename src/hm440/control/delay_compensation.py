@@ -135,10 +135,8 @@ class DelayCompensation:
         """The measurements ``m`` carried forward by dt with the model and the
         torques (T_eng, T_C2) acting over it (second order in dt)."""
         dw_T, dw_CR = self._rates(m, T_eng, T_C2)
-        ddT_S = self.k * (self.R_D * dw_CR - m["dw_V"])  # d/dt of eq. 2.3.3
         p = dict(m)
-        p["T_S"] = m["T_S"] + dt * (m["dT_S"] + 0.5 * dt * ddT_S)
-        p["dT_S"] = m["dT_S"] + dt * ddT_S
+        p["T_S"], p["dT_S"] = self._shaft_ahead(m, dt, dw_CR)
         p["w_T"] = m["w_T"] + dt * dw_T
         p["w_CR"] = m["w_CR"] + dt * dw_CR
         p["slip_C2"] = m["slip_C2"] + dt * (dw_T - self.model.G_2 * dw_CR)  # = dw_t, B12 locked

@@ -76,6 +76,7 @@ class ClosedLoop12Controller(DelayCompensation, EngineLimited12, SlidingModeLaws
         self.model = shift_model_12(mp, self.solver)
         self.R_D = mp.planetary.R_D
         self.k = mp.driveline.k
+        self.c = mp.driveline.c
         self.r = mp.driveline.tire_radius
         self.C2 = self.elem = mp.clutches.C2  # the on-coming clutch (SlidingModeLaws)
         self.friction = mp.friction
@@ -84,7 +85,8 @@ class ClosedLoop12Controller(DelayCompensation, EngineLimited12, SlidingModeLaws
         self.engine_limited = self.cl.trajectory == "engine_limited"
         # the engine-limited plan: the upshift planner for shift 1 (one home
         # for the plan of every upshift, control/upshift.py)
-        self.planner = UpshiftController(params, 1, model_params) if self.engine_limited else None
+        self.planner = (UpshiftController(params, 1, model_params, slip="cosine")
+                        if self.engine_limited else None)
         self.observer = None
         if self.cl.observer:
             cl = self.cl

@@ -61,6 +61,9 @@ class SlidingModeState:
     T_S_h: float = 0.0
     plan: list = field(default_factory=list)
     D: float = 0.0
+    #: the slip's plan as a polynomial in (t - t1) (the closed-loop upshifts'
+    #: quintic); always empty here: this controller's slip follows eq. 4.2.4
+    slip_plan: list = field(default_factory=list)
     dw_t1: float = 0.0  #: rad/s, the slip w_T - G_2 w_CR at t1
     T_E_after: float = 0.0
     T_S_end: float = 0.0

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 
 from ..physics import friction as fr
+from ..physics.checks import finite
 
 
 def sat(s: float, phi: float) -> float:
@@ -38,6 +39,19 @@ def _progress(tau, phi, delta, A, dw_t1):
     k = math.pi / delta
     a = 0.5 * A / dw_t1
     return 1.0 - a * (1.0 + math.cos(theta)), a * math.sin(theta) * k, a * math.cos(theta) * k * k
+
+
+def slip_progress(s, tau):
+    """(g, dg/dtau, d2g/dtau2) of the fraction of the slip s.x1 removed tau
+    after t1: along the polynomial s.slip_plan (in tau; all removed from s.D
+    on) where the state has one, else eq. 4.2.4's cosine (s.phi, s.delta,
+    s.A)."""
+    if s.slip_plan:
+        if tau >= s.D:
+            return 1.0, 0.0, 0.0
+        y, dy, ddy = poly3(s.slip_plan, tau)
+        return 1.0 - y / s.x1, -dy / s.x1, -ddy / s.x1
+    return _progress(tau, s.phi, s.delta, s.A, s.x1)
 
 
 def poly3(c, tau):
@@ -100,7 +114,7 @@ def limited_T_SD(s, t):
     controller state ``s`` (t0, t1, plan_tp, D_tp; plan, D, T_S1, T_S_end,
     dT_S_end, phi, delta, A and x1, the slip to remove at t1): the torque
     phase's quintic, then from T_S1 to T_S_end in step with the slip removed,
-    T_S1 + (T_S_end - T_S1) g with g = 1 - slip_D/x1 of eq. 4.2.4 (the
+    T_S1 + (T_S_end - T_S1) g with g = 1 - slip_D/x1 (:func:`slip_progress`; the
     engine's torque rises as its speed falls), plus a quintic that vanishes
     at both ends (it matches the torque phase's slope at t1 and the end slope
     with zero curvature); each continued beyond its end with its end slope.
@@ -114,7 +128,7 @@ def limited_T_SD(s, t):
     tau = t - s.t1
     if tau >= s.D:
         return s.T_S_end + s.dT_S_end * (tau - s.D), s.dT_S_end, 0.0
-    g = _progress(tau, s.phi, s.delta, s.A, s.x1)
+    g = slip_progress(s, tau)
     e = poly3(s.plan, tau)
     dS = s.T_S_end - s.T_S1
     return s.T_S1 + dS * g[0] + e[0], dS * g[1] + e[1], dS * g[2] + e[2]
@@ -123,7 +137,8 @@ def limited_T_SD(s, t):
 class SlidingModeLaws:
     """The pieces of the sliding-mode laws both controllers apply.  The
     controller provides ``s`` (its state: warn, log, n_clipped, h, mu_ratio),
-    ``cl`` (closed_loop parameters), ``k`` (shaft stiffness), ``elem`` (the
+    ``cl`` (closed_loop parameters), ``k`` and ``c`` (shaft stiffness and
+    damping), ``R_D``, ``elem`` (the
     on-coming clutch), ``friction``, ``p_line``, :meth:`desired_T_S` and
     ``limit_label`` (its warnings' prefix)."""
 
@@ -135,13 +150,46 @@ class SlidingModeLaws:
 
     def _torque_loop(self, t, m):
         """The T_S tracking term of 4.1.1.12: w_V' + (1/k)(d2T_SD - l1 e1' - n1 Sat(S1)).
-        Returns (v, T_SD, e1)."""
+        Returns (v, T_SD, e1), e1 = T_S - T_SD.
+
+        On a damped shaft (``c`` > 0: T_S = T_k + c x, T_k' = k x, x = R_D
+        w_CR - w_V, docs/modelling.md "Damped vehicle") T_S follows the
+        commands at once through c x' (its relative degree is one, and a
+        second-order law on it, sampled, is unstable); the law then tracks
+        the spring's torque T_k = T_S - c x, whose relative degree stays two
+        (T_k'' = k (R_D w_CR' - w_V')), along T_kD with T_kD + (c/k) T_kD' =
+        T_SD (to second order in c/k): T_kD = T_SD - (c/k) T_SD' + (c/k)^2
+        T_SD'', T_kD' = T_SD' - (c/k) T_SD'', T_kD'' = T_SD''.  Undamped (c
+        = 0) T_k is T_S: the thesis's law."""
         T_SD, dT_SD, d2 = self.desired_T_S(t)
         e1 = m["T_S"] - T_SD
-        de1 = m["dT_S"] - dT_SD
-        S1 = de1 + self.cl.lambda1 * e1
-        v = m["dw_V"] + (d2 - self.cl.lambda1 * de1 - self.cl.eta1 * sat(S1, self.cl.phi1)) / self.k
+        if self.c > 0.0:
+            tau = self.c / self.k
+            x = self.R_D * finite("w_CR", m["w_CR"]) - finite("wheel_speed", m["w_V"])
+            ek = m["T_S"] - self.c * x - (T_SD - tau * dT_SD + tau * tau * d2)
+            dek = self.k * x - (dT_SD - tau * d2)
+        else:
+            ek, dek = e1, m["dT_S"] - dT_SD
+        S1 = dek + self.cl.lambda1 * ek
+        v = m["dw_V"] + (d2 - self.cl.lambda1 * dek - self.cl.eta1 * sat(S1, self.cl.phi1)) / self.k
         return v, T_SD, e1
+
+    def _shaft_ahead(self, m, dt, dw_CR):
+        """(T_S, dT_S/dt) dt ahead of the measurements ``m`` with the carrier
+        accelerating at dw_CR (the model's, for the commands acting over dt),
+        second order in dt.  Undamped, T_S'' = k (R_D dw_CR - w_V'') (eq.
+        2.3.3 differentiated).  Damped (c > 0) the spring's torque T_k = T_S
+        - c x and the twist rate x = R_D w_CR - w_V are carried forward
+        (T_k' = k x, x' = R_D dw_CR - w_V''), not the measured dT_S: that one
+        holds c x' of the commands before, which dt later no longer act."""
+        dx = self.R_D * dw_CR - m["dw_V"]
+        if self.c > 0.0:
+            x = self.R_D * finite("w_CR", m["w_CR"]) - finite("wheel_speed", m["w_V"])
+            T_k = m["T_S"] - self.c * x
+            x1 = x + dt * dx
+            return T_k + dt * self.k * (x + 0.5 * dt * dx) + self.c * x1, self.k * x1 + self.c * dx
+        ddT_S = self.k * dx
+        return m["T_S"] + dt * (m["dT_S"] + 0.5 * dt * ddT_S), m["dT_S"] + dt * ddT_S
 
     def _pressure(self, T_on, slip, slip_rate=0.0, slip_acc=0.0):
         """The on-coming pressure for T_on (eq. 2.2.3.1 with "Clutch torque"): mu(slip)

@@ -13,12 +13,15 @@ The converter is locked (section 4.1).  Shift g -> g+1 (on-coming element
   1-2 band has none: it is vented then, the moment its torque is zero, so
   neither a flare (released early) nor a tie-up (held late));
 * inertia phase, the off-going element released: T_eng and T_on together
-  keep T_S on T_SD and the on-coming slip on the cosine of eq. 4.2.4 (a 2x2
-  solve of the carrier and slip equations; for the 1-2 shift it is eqs.
-  4.1.2.3 and 4.1.2.12); the duration is the shortest that keeps the
+  keep T_S on T_SD and the on-coming slip on its plan (a 2x2 solve of the
+  carrier and slip equations; for the 1-2 shift it is eqs. 4.1.2.3 and
+  4.1.2.12): a quintic that starts as the cosine of eq. 4.2.4 and ends at
+  rest with zero acceleration, or the cosine itself
+  (closed_loop.upshift_slip); the duration is the shortest that keeps the
   planned engine torque within the engine's limits (spark retard alone
   pulls the engine down); T_S ends at the quasi-static torque of gear g+1
-  under the engine's torque there.
+  under the engine's torque there, re-aimed at every decision at what the
+  air path gives.
 
 Every coefficient is a sensitivity of the gearbox solver for the locked sets
 involved (never typed in).  The T_S trajectories and the phase plan are those
@@ -28,7 +31,6 @@ mode, written for any shift.  Standard library only.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
 
 from ..params import HM440
 from ..physics import friction as fr
@@ -38,7 +40,9 @@ from ..physics.engine import EnginePhysics
 from ..physics.gearbox import GearboxSolver
 from .plant_model import UpshiftModel, quasi_static_T_S, upshift_model
 from .schedule import INERTIA_PHASE, NONE, TORQUE_PHASE
-from .trajectory import SlidingModeLaws, _progress, limited_T_SD, quintic, sat, solve_phase
+from .trajectory import (SlidingModeLaws, limited_T_SD, quintic, sat, slip_progress,
+                         solve_phase)
+from .upshift_state import UpshiftState
 
 
 class NoHandover(ValueError):
@@ -51,46 +55,6 @@ def _rate(c, T_eng, T_on, RT_S):
     return c[0] * T_eng + c[1] * T_on + c[2] * RT_S
 
 
-@dataclass
-class UpshiftState:
-    """One upshift's controller state (plain data: an FMU state saves it)."""
-
-    phase: int = NONE
-    done: bool = False
-    t0: float | None = None
-    t1: float | None = None
-    sign0: float = 1.0  #: the off-going reaction's sign at t0
-    plan_tp: list = field(default_factory=list)
-    D_tp: float = 0.0
-    T_on_h: float = 0.0
-    T_S_h: float = 0.0
-    T_S1: float = 0.0
-    x1: float = 0.0  #: the on-coming slip's magnitude at t1
-    plan: list = field(default_factory=list)
-    D: float = 0.0
-    phi: float = 0.0
-    delta: float = 0.0
-    A: float = 0.0
-    T_S_end: float = 0.0
-    dT_S_end: float = 0.0
-    T_E_after: float = 0.0
-    int_e2: float = 0.0
-    e2_last: float = 0.0
-    t_last: float | None = None
-    h: float | None = None
-    T_eng: float = 0.0
-    T_on: float = 0.0
-    mu_ratio: float = 1.0
-    hist_p: list = field(default_factory=list)
-    n_clipped: int = 0
-    log: list = field(default_factory=list)
-    warn: list = field(default_factory=list)
-
-    def copy(self) -> "UpshiftState":
-        return replace(self, plan_tp=list(self.plan_tp), plan=list(self.plan),
-                       hist_p=list(self.hist_p), log=list(self.log), warn=list(self.warn))
-
-
 class UpshiftController(SlidingModeLaws):
     """The engine-limited sliding-mode controller of one upshift.
     :meth:`step` takes the measurements at t (the Controller FMU's inputs:
@@ -100,7 +64,11 @@ class UpshiftController(SlidingModeLaws):
     on-coming and off-going pressures, or None for those once the shift is
     over."""
 
-    def __init__(self, params: HM440, shift: int, model_params: HM440 | None = None):
+    def __init__(self, params: HM440, shift: int, model_params: HM440 | None = None,
+                 slip: str | None = None):
+        """``slip``: the on-coming slip's plan, "quintic" or "cosine"
+        (default closed_loop.upshift_slip; the chapter-4 1-2 controller's
+        planner asks for eq. 4.2.4's cosine)."""
         mp = model_params or params
         self.cl = params.closed_loop
         self.p_line = params.open_loop.p_line
@@ -108,6 +76,7 @@ class UpshiftController(SlidingModeLaws):
         self.model = upshift_model(mp, shift, self.solver)
         self.R_D = mp.planetary.R_D
         self.k = mp.driveline.k
+        self.c = mp.driveline.c
         self.r = mp.driveline.tire_radius
         self.elem = getattr(mp.clutches, self.model.on)
         self.limit_label = f"{shift}-{shift + 1}: "
@@ -116,6 +85,7 @@ class UpshiftController(SlidingModeLaws):
         self.I_V = self.road.I_V
         self.engine = EnginePhysics(mp.engine)
         self.retard_fraction = mp.engine.retard_min_fraction
+        self.quintic_slip = (slip or params.closed_loop.upshift_slip) == "quintic"
         self.s = UpshiftState()
 
     # -- quasi-static shaft torques ------------------------------------------
@@ -174,13 +144,24 @@ class UpshiftController(SlidingModeLaws):
         return limited_T_SD(self.s, t)
 
     def desired_slip(self, t):
-        """(slip_D, d/dt) of eq. 4.2.4 for the on-coming slip (signed)."""
+        """(slip_D, d/dt) for the on-coming slip (signed): the quintic plan,
+        or eq. 4.2.4's cosine."""
         s, sg = self.s, self.model.sign
+        if s.slip_plan:
+            g, dg, _ = slip_progress(s, t - s.t1)
+            return sg * s.x1 * (1.0 - g), -sg * s.x1 * dg
         theta = math.pi * (t - s.t1) / s.delta + s.phi
         if theta >= math.pi:
             return 0.0, 0.0
         return (sg * 0.5 * s.A * (1 + math.cos(theta)),
                 -sg * 0.5 * s.A * math.sin(theta) * math.pi / s.delta)
+
+    def _slip_plan_over(self, t) -> bool:
+        """The slip's plan has reached zero at t."""
+        s = self.s
+        if s.slip_plan:
+            return t - s.t1 >= s.D
+        return math.pi * (t - s.t1) / s.delta + s.phi >= math.pi
 
     def _inertia_torques(self, T_SD, v, dslip, T_S):
         """(T_eng, T_on) that give R_D dw_CR = v and d slip/dt = dslip at T_S
@@ -226,6 +207,11 @@ class UpshiftController(SlidingModeLaws):
         D = cl.shift_time
         while True:
             phi, delta, A = solve_phase(x1, dx1, D, clip=True)
+            if self.quintic_slip:  # eq. 4.2.4's start (slip, rate, acceleration), to rest
+                k = math.pi / delta
+                s.slip_plan = quintic(x1, -0.5 * A * math.sin(phi) * k,
+                                      -0.5 * A * math.cos(phi) * k * k, 0.0, 0.0, 0.0, D)
+            s.x1, s.D, s.phi, s.delta, s.A = x1, D, phi, delta, A
             T_S_end = m["T_S"]
             for _ in range(3):
                 w_V_end = w_V1 + D * (0.5 * (m["T_S"] + T_S_end) - T_L1) / self.I_V
@@ -238,11 +224,10 @@ class UpshiftController(SlidingModeLaws):
             dT_S_end = (self._T_S_qs(md.next_CR, dTdN * dN, 0.0, 0.0)
                         - self._T_S_qs(md.next_CR, 0.0, 0.0, 0.0))
             dS = T_S_end - T1
-            g0, g1 = _progress(0.0, phi, delta, A, x1), _progress(D, phi, delta, A, x1)
+            g0, g1 = slip_progress(s, 0.0), slip_progress(s, D)
             s.plan = quintic(0.0, dT1 - dS * g0[1], -dS * g0[2],
                              0.0, dT_S_end - dS * g1[1], -dS * g1[2], D)
-            s.x1, s.T_S1, s.T_S_end, s.dT_S_end = x1, T1, T_S_end, dT_S_end
-            s.D, s.phi, s.delta, s.A = D, phi, delta, A
+            s.T_S1, s.T_S_end, s.dT_S_end = T1, T_S_end, dT_S_end
             low = high = -math.inf
             w_V, T_prev = w_V1, T1
             for i in range(41):
@@ -264,7 +249,21 @@ class UpshiftController(SlidingModeLaws):
             self._warn(t, f"{md.shift}-{md.shift + 1}: no inertia phase up to max_shift_time "
                           f"keeps the planned engine torque within the engine's limits "
                           f"({low:.1f} N.m below, {high:.1f} N.m above): cut at the limits")
-        s.T_E_after = T_E_after
+        s.T_E_after, s.N_end, s.T_L_end = T_E_after, N_end, T_L_end
+
+    def _aim_end(self, m):
+        """T_S's end re-aimed at each decision of the inertia phase (ours): the
+        engine torque after the shift, T_E_after, is the air path's torque
+        now (torque_max, measured) moved along the steady-state map from the
+        engine speed now to the plan's end speed, and T_S_end the quasi-static
+        T_S of gear g+1 under it.  Planned at t1 from the map alone it missed
+        the air path's torque at the end by 0.2-0.4 N.m (T_S by 0.5-1.3 N.m):
+        a swing of T_S when the shift ends."""
+        s, md = self.s, self.model
+        N_now = m["w_T"]  # (the converter locked: the engine speed)
+        s.T_E_after = (m["T_max"] + self.engine.steady_torque(m["throttle"], s.N_end)
+                       - self.engine.steady_torque(m["throttle"], N_now))
+        s.T_S_end = self._T_S_qs(md.next_CR, s.T_E_after, 0.0, s.T_L_end)
 
     # -- the laws ------------------------------------------------------------------
     def _update_friction_estimate(self, meas, slip):
@@ -294,10 +293,8 @@ class UpshiftController(SlidingModeLaws):
         cCR, cslip = (md.tp_CR, md.tp_slip) if s.phase == TORQUE_PHASE else (md.ip_CR, md.ip_slip)
         dw_CR = _rate(cCR, T_e, s.T_on, R * m["T_S"])
         dslip = _rate(cslip, T_e, s.T_on, R * m["T_S"])
-        ddT_S = self.k * (R * dw_CR - m["dw_V"])
         p = dict(m)
-        p["T_S"] = m["T_S"] + age * (m["dT_S"] + 0.5 * age * ddT_S)
-        p["dT_S"] = m["dT_S"] + age * ddT_S
+        p["T_S"], p["dT_S"] = self._shaft_ahead(m, age, dw_CR)
         p["w_CR"] = m["w_CR"] + age * dw_CR
         p["slip"] = m["slip"] + age * dslip
         p["w_T"] = (md.G_from * p["w_CR"] if s.phase == TORQUE_PHASE
@@ -347,14 +344,14 @@ class UpshiftController(SlidingModeLaws):
                     s.phase, s.int_e2 = INERTIA_PHASE, 0.0
                     s.log.append((t, "torque_phase_end"))
         if s.phase == INERTIA_PHASE:
-            theta = math.pi * (t - s.t1) / s.delta + s.phi
             # over at the trajectory's end, or where the on-coming element is
             # measured locked before it (sampled, its slip reaches zero a few
             # steps early; the law would go on driving the locked gear)
-            if theta >= math.pi or meas.get(f"locked_{md.on}", False):
+            if self._slip_plan_over(t) or meas.get(f"locked_{md.on}", False):
                 s.phase, s.done = NONE, True
                 s.log.append((t, "end"))
             else:
+                self._aim_end(m)
                 v, T_SD, e1 = self._torque_loop(t, m)
                 slip_D, dslip_D = self.desired_slip(t)
                 e2 = slip - slip_D

@@ -168,8 +168,10 @@ def ssd_document(ssd: str, calibrated=frozenset()) -> bytes:
 def source_files(calibration: dict | None = None) -> dict[str, bytes]:
     """{relative path: content} of the ssp/ sources (the .ssd and .ssv files):
     each SSD's scenario parameters and the calibration's ({name: value},
-    :mod:`hm440.calibration`; default the thesis's, which sets none of the
-    scenarios' parameters), the calibration's winning where both set one."""
+    :mod:`hm440.calibration`; default the thesis's), the calibration's
+    winning where both set one but for what the scenario fixes (its
+    ``fixed`` names: the damped vehicle in DriveCycle and ClosedLoopUpshifts;
+    :func:`scenario_fixed` lists what of a calibration they keep out)."""
     from .. import calibration as cal
 
     extra = cal.by_component(cal.thesis() if calibration is None else calibration)
@@ -177,10 +179,32 @@ def source_files(calibration: dict | None = None) -> dict[str, bytes]:
     for ssd, sc in parameter_sets().items():
         out[f"{ssd}.ssd"] = ssd_document(ssd, calibrated=set(extra))
         for comp in COMPONENTS:
-            values = {**sc["params"].get(comp, {}), **extra.get(comp, {})}
+            own, fixed = sc["params"].get(comp, {}), sc.get("fixed", ())
+            values = {**own, **{k: v for k, v in extra.get(comp, {}).items()
+                                if k not in fixed or k not in own}}
             if values:
                 out[f"resources/{ssd}_{comp}.ssv"] = ssv_document(
                     PARAMETER_SET, values, interfaces.ALL[COMPONENTS[comp]])
+    return out
+
+
+def scenario_fixed(calibration: dict) -> list[str]:
+    """What of a calibration an SSD keeps its own value of (the scenario's
+    wins, :func:`source_files`): one line per SSD and parameter whose values
+    differ."""
+    from .. import calibration as cal
+
+    extra = cal.by_component(calibration)
+    out = []
+    for ssd, sc in parameter_sets().items():
+        seen = {}
+        for comp in COMPONENTS:
+            for name, v in sc["params"].get(comp, {}).items():
+                if (name in sc.get("fixed", ()) and name in extra.get(comp, {})
+                        and extra[comp][name] != v):
+                    seen[name] = (v, extra[comp][name])
+        out += [f"{ssd} keeps {name} = {v!r} (the scenario's), not the calibration's {c!r}"
+                for name, (v, c) in seen.items()]
     return out
 
 

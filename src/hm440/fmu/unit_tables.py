@@ -77,7 +77,7 @@ PARAM_UNITS = {
     "shift_map.in_open_loop": "", "shift_map.hysteresis": "mph", "shift_map.down_release": "s",
     "shift_map.min_time_in_gear": "s", "shift_map.tcc_speeds": "mph",
     "shift_map.tcc_hysteresis": "mph", "shift_map.tcc_max_throttle": "deg",
-    "shift_map.downshift_control": "", "shift_map.power_on_throttle": "deg",
+    "shift_map.downshift_control": "", "closed_loop.upshift_slip": "", "shift_map.power_on_throttle": "deg",
     "shift_map.down_slip_time": "s", "shift_map.down_slip_gain": "1/s",
     "shift_map.down_sync_slip": "rad/s", "shift_map.down_max_time": "s",
 }
