@@ -82,15 +82,16 @@ def test_every_upshift_closed_loop_completes_without_flare_or_tie_up(nominal, op
     complete (4th gear, each on-coming locked), flare and tie-up within the
     limits, T_S peak-to-peak 0.5 s after each shift below 5 % of the open
     loop's and the peak jerk below a fifth of it (the damped vehicle, both);
-    T_S's ringing over 1 s after each shift within 2 N.m (achieved 0.86,
-    0.53, 0.86)."""
+    T_S's ringing over 1 s after each shift within 1 N.m, monolithic (no
+    master's delay; achieved 0.72, 0.47, 0.73; with T_S's end planned at t1
+    only, not re-aimed, 1.68, 1.24, 0.77)."""
     run, q, st = nominal
     _assert_clean(q, "nominal")
     assert run["transmission.gear"][-1] == 4
     for c, o in zip(q, open_quality):
         assert c["T_S_peak_to_peak_after_Nm"] <= 0.05 * o["T_S_peak_to_peak_after_Nm"], (c, o)
         assert c["peak_jerk_m_s3"] <= 0.2 * o["peak_jerk_m_s3"], (c, o)
-        assert c["T_S_ringing_Nm"] <= 2.0, c
+        assert c["T_S_ringing_Nm"] <= 1.0, c
     active = run["controller.torque_request_active"] > 0.5
     req = run["controller.torque_request"]
     assert np.all(req[active] <= run["engine.torque_max"][active])
