@@ -7,10 +7,11 @@ gear g's locked set, not in h's) is let slip and the engine's torque speeds
 the turbine up to gear h's synchronous speed, where the on-coming element Y
 (C3's sprag, the 1-2 band, C1's sprag, the band) takes the drive.  The 3-1
 swaps two elements each way (3rd and 1st share none): no element holds the
-gearbox to one degree of freedom while one slips, so it stays open loop.  Open loop (X vented, Y applied along
-a profile) the turbine reaches that speed at whatever rate it has (a sprag
-catches it with a torque step; a band applied too late lets the engine flare
-past it, too early ties the gearbox up).  Here X's torque shapes Y's slip:
+gearbox to one degree of freedom while one slips, so it stays open loop.
+Open loop (X vented, Y applied along a profile) the turbine reaches that
+speed at whatever rate it has (a sprag catches it with a torque step; a band
+applied too late lets the engine flare past it, too early ties the gearbox
+up).  Here X's torque shapes Y's slip:
 
     s_D(tau) = s_0 (1 - 10 x^3 + 15 x^4 - 6 x^5),   x = tau / D in [0, 1],
 

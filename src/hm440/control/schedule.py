@@ -245,8 +245,8 @@ class OpenLoopController(SampledController):
         p = {n: 0.0 for n in ELEMENTS}
         for n in APPLIED[g]:
             p[n] = self._line(n)
+        h = self.target
         if self.phase == DOWNSHIFT:
-            h = self.target
             for n in self._idle_sprags(g, h):
                 p[n] = 0.0
             # one gear h applies that carries nothing there (C1 of 3-2, 4-2:
@@ -256,12 +256,11 @@ class OpenLoopController(SampledController):
                 for n in self._idle_sprags(h, g):
                     p[n] = self._line(n)
         if self.phase == DOWNSHIFT and self.down is not None:
-            h = self.target
             closed, self.down = self._down_ctl.pressures(
                 self.down, t, g, h, meas, self.throttle(t) > self.map.power_on_throttle)
             p.update(closed)
         elif self.phase == DOWNSHIFT:
-            h, tau = self.target, t - self.shift_start
+            tau = t - self.shift_start
             fade = max(0.0, 1.0 - tau / self.map.down_release)
             for n in APPLIED[g]:
                 if n not in APPLIED[h]:

@@ -165,7 +165,7 @@ class SlidingModeLaws:
         e1 = m["T_S"] - T_SD
         if self.c > 0.0:
             tau = self.c / self.k
-            x = self.R_D * finite("w_CR", m["w_CR"]) - finite("wheel_speed", m["w_V"])
+            x = self._twist_rate(m)
             ek = m["T_S"] - self.c * x - (T_SD - tau * dT_SD + tau * tau * d2)
             dek = self.k * x - (dT_SD - tau * d2)
         else:
@@ -173,6 +173,10 @@ class SlidingModeLaws:
         S1 = dek + self.cl.lambda1 * ek
         v = m["dw_V"] + (d2 - self.cl.lambda1 * dek - self.cl.eta1 * sat(S1, self.cl.phi1)) / self.k
         return v, T_SD, e1
+
+    def _twist_rate(self, m) -> float:
+        """x = R_D w_CR - w_V, the shaft's twist rate, from the measurements."""
+        return self.R_D * finite("w_CR", m["w_CR"]) - finite("wheel_speed", m["w_V"])
 
     def _shaft_ahead(self, m, dt, dw_CR):
         """(T_S, dT_S/dt) dt ahead of the measurements ``m`` with the carrier
@@ -184,7 +188,7 @@ class SlidingModeLaws:
         holds c x' of the commands before, which dt later no longer act."""
         dx = self.R_D * dw_CR - m["dw_V"]
         if self.c > 0.0:
-            x = self.R_D * finite("w_CR", m["w_CR"]) - finite("wheel_speed", m["w_V"])
+            x = self._twist_rate(m)
             T_k = m["T_S"] - self.c * x
             x1 = x + dt * dx
             return T_k + dt * self.k * (x + 0.5 * dt * dx) + self.c * x1, self.k * x1 + self.c * dx

@@ -179,13 +179,20 @@ def source_files(calibration: dict | None = None) -> dict[str, bytes]:
     for ssd, sc in parameter_sets().items():
         out[f"{ssd}.ssd"] = ssd_document(ssd, calibrated=set(extra))
         for comp in COMPONENTS:
-            own, fixed = sc["params"].get(comp, {}), sc.get("fixed", ())
-            values = {**own, **{k: v for k, v in extra.get(comp, {}).items()
-                                if k not in fixed or k not in own}}
+            kept = _kept(sc, comp, extra)
+            values = {**sc["params"].get(comp, {}),
+                      **{k: v for k, v in extra.get(comp, {}).items() if k not in kept}}
             if values:
                 out[f"resources/{ssd}_{comp}.ssv"] = ssv_document(
                     PARAMETER_SET, values, interfaces.ALL[COMPONENTS[comp]])
     return out
+
+
+def _kept(sc: dict, comp: str, extra: dict) -> set:
+    """The calibration's names (``extra``, by component) a scenario keeps its
+    own value of in ``comp``: those it fixes and sets."""
+    own = sc["params"].get(comp, {})
+    return {k for k in extra.get(comp, {}) if k in sc.get("fixed", ()) and k in own}
 
 
 def scenario_fixed(calibration: dict) -> list[str]:
@@ -199,10 +206,10 @@ def scenario_fixed(calibration: dict) -> list[str]:
     for ssd, sc in parameter_sets().items():
         seen = {}
         for comp in COMPONENTS:
-            for name, v in sc["params"].get(comp, {}).items():
-                if (name in sc.get("fixed", ()) and name in extra.get(comp, {})
-                        and extra[comp][name] != v):
-                    seen[name] = (v, extra[comp][name])
+            for name in _kept(sc, comp, extra):
+                v, c = sc["params"][comp][name], extra[comp][name]
+                if c != v:
+                    seen[name] = (v, c)
         out += [f"{ssd} keeps {name} = {v!r} (the scenario's), not the calibration's {c!r}"
                 for name, (v, c) in seen.items()]
     return out
