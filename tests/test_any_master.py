@@ -224,16 +224,27 @@ def test_ecos_at_2_ms_gives_the_loop_up_and_completes_the_shift(built):
     ClosedLoop12 controller's margin.  It does not track (t1 146 ms early:
     control through such delays is not done), but it no longer diverges
     silently (|eps1| 86 % of T_S, T_S -13000..+19700 N.m before): it gives
-    the closed loop up (eps1 zero from then, C2 at line pressure) and the
-    run ends in 2nd gear with C2 locked."""
+    the closed loop up (eps1 zero from then, C2 ramped to line pressure) and
+    the run ends in 2nd gear with C2 locked.  ClosedLoopUpshifts there (the
+    default gains; kept on, its 1-2 ended 2.36 s late, the 3-4 was never
+    made and the run ended between gears, every status OK) gives each
+    upshift's loop up the same way and completes it open loop: all three
+    upshifts are made and the run ends in 4th."""
+    from hm440.analysis import shift_metrics
+    from hm440.cosim.ecos import simulate as ecos
+
     _need_ecos()
     run = _run(built, "ecos", "closed", step=2e-3)
     t = run.t
     off = t > 7.3
     assert (run["controller.eps1"][off] == 0.0).all()
-    assert (run["controller.p_C2"][off] == DEFAULT.open_loop.p_line).all()
+    p = run["controller.p_C2"][off]
+    assert (np.diff(p) >= 0.0).all() and p[-1] == DEFAULT.open_loop.p_line  # the ramp
     assert run["transmission.gear"][-1] == 2 and run["transmission.locked_C2"][-1] == 1.0
     assert (run["transmission.locked_C2"][t > 7.5] == 1.0).all()
+    up = Run(*ecos(built["ClosedLoopUpshifts.ssp"], step_size=2e-3))
+    assert [s["shift"] for s in shift_metrics(up)] == ["1-2", "2-3", "3-4"]
+    assert up["transmission.gear"][-1] == 4 and np.isfinite(up.data).all()
 
 
 @_THIRD
@@ -243,7 +254,7 @@ def test_ecos_at_2_ms_tracks_with_the_loop_gains_lowered(built, tmp_path):
     built into the packages.  ClosedLoop12: t1 and the end within 5 ms of the
     reference, |eps1| within 1 % of T_S (achieved 0.23 %); ClosedLoopUpshifts:
     all three upshifts, clean (flare and tie-up within the limits), each
-    ending within 40 ms of our master at 1 ms on the shipped package
+    ending within 20 ms of our master at 1 ms on the shipped package
     (achieved 14.5, 12.8 and 8.2 ms; the inertia phase's duration is planned
     at t1 in 10 ms steps from what the controller sees then, and Ecos shows
     it values a step late), the run ending in 4th gear."""
@@ -266,7 +277,66 @@ def test_ecos_at_2_ms_tracks_with_the_loop_gains_lowered(built, tmp_path):
     a, b = shift_metrics(ref), shift_metrics(up)
     assert [s["shift"] for s in b] == ["1-2", "2-3", "3-4"]
     for x, y in zip(a, b):
-        assert abs(y["end_time"] - x["end_time"]) <= 0.04, (x["shift"], x["end_time"], y["end_time"])
+        assert abs(y["end_time"] - x["end_time"]) <= 0.02, (x["shift"], x["end_time"], y["end_time"])
     for q in upshift_quality(up, b):
         assert q["flare_rpm"] <= FLARE_LIMIT_RPM and q["tie_up_Nm"] <= TIE_UP_LIMIT_NM, q
     assert up["transmission.gear"][-1] == 4
+
+
+def _commands_late(pkg, n, stop=None):
+    """Our master with every Controller command (pressures, torque request,
+    throttle) reaching the plant ``n`` communication points late: the run,
+    and the Controller's warnings and errors."""
+    import collections
+
+    from hm440.cosim.master import Master, System
+
+    with System(pkg) as s, Master(s, batched=False) as m:
+        plain, queues = m.set, {}
+
+        def late(comp, v, value):
+            src = m.source_of.get((comp, v.name))
+            if src is not None and src[0] == "controller":
+                q = queues.setdefault((comp, v.name), collections.deque([value] * n))
+                q.append(value)
+                value = q.popleft()
+            plain(comp, v, value)
+        m.set = late
+        cols, rows = m.run(stop_time=stop)
+        return Run(cols, rows), list(m.messages.get("controller", []))
+
+
+@pytest.mark.parametrize("ssp,stop,shifts", [("ClosedLoop12.ssp", None, ["1-2"]),
+                                             ("ClosedLoopUpshifts.ssp", 12.5, ["1-2", "2-3"])])
+def test_commands_two_steps_late_give_the_loop_up_and_complete_every_shift(
+        built, ssp, stop, shifts):
+    """Every Controller command two 1 ms steps late (a host's bus, pressures
+    and engine torque alike): beyond the controllers' margin (no estimate of
+    the C2 path's delay; kept on, ClosedLoop12 locked C2 at 7.406 s, slipped
+    again and ended in neutral, the engine at 9092 rpm, every status OK).
+    Each shift's loop is given up with one warning saying so ("the
+    shaft-torque loop is lost"), from then eps1 is zero and the on-coming
+    pressure ramps to line pressure, and every shift is made, once: the run
+    ends in the gear after the last, locked, every output finite."""
+    from hm440.analysis import shift_metrics
+
+    run, msgs = _commands_late(built[ssp], 2, stop)
+    lost = [x for x in msgs if x.startswith("[WARNING]") and "loop is lost" in x]
+    assert len(lost) == len(shifts), msgs
+    assert all("%%" not in x for x in msgs), msgs  # (a printf format's escape, shown as "%")
+    assert [s["shift"] for s in shift_metrics(run)] == shifts
+    last = int(shifts[-1][-1])
+    assert run["transmission.gear"][-1] == last
+    assert np.isfinite(run.data).all()
+    t_lost = float(lost[-1].split("t = ")[1].split(" s")[0])
+    after = run.t > t_lost + 2e-3
+    assert (run["controller.eps1"][after] == 0.0).all()
+    on = {2: "C2", 3: "C3", 4: "C4"}[last]
+    line = DEFAULT.open_loop.p_line_C4 if on == "C4" else DEFAULT.open_loop.p_line
+    p = run[f"controller.p_{on}"][after]
+    assert (np.diff(p) >= 0.0).all() and p[-1] == line  # ramped, then held at line pressure
+    ol = DEFAULT.open_loop
+    rate = {2: ol.profile_12, 3: ol.profile_23, 4: ol.profile_34}[last].rate
+    d = np.diff(p)[p[1:] < line]  # the ramp: the open-loop profile's rate
+    assert d.size > 10 and np.allclose(d, rate * 1e-3, rtol=1e-9), d[:5]
+    assert run[f"transmission.locked_{on}"][-1] == 1.0

@@ -300,11 +300,12 @@ def test_an_open_converter_is_outside_the_design_and_the_controller_says_so():
     the converter's, not the engine's: the controller, whose model has the
     engine on the turbine (section 4.1), loses T_S (|eps1| 59 % of T_S when it
     kept on).  A documented limit of the thesis's design (docs/modelling.md).
-    It notices: |eps1| beyond LOST_FRACTION of T_S at LOST_SAMPLES decisions
-    in a row ends the closed loop with one warning, and C2 goes to line
-    pressure (the open-loop completion; with the converter open even that
-    does not hold C2: the warning is what tells)."""
-    from hm440.control.sliding_mode import LOST_FRACTION
+    It notices: |eps1| beyond closed_loop.lost_fraction of T_S at three decisions
+    in a row ends the closed loop with one warning, and C2 ramps to line
+    pressure at the open-loop profile's rate from the pressure commanded then
+    (the open-loop completion; with the converter open even that does not
+    hold C2: the warning is what tells)."""
+    LOST_FRACTION = DEFAULT.closed_loop.lost_fraction
 
     gains = dict(SAMPLED_GAINS, p_LU=0.0)
     nominal = replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop, **gains))
@@ -317,7 +318,10 @@ def test_an_open_converter_is_outside_the_design_and_the_controller_says_so():
     assert m["max_abs_eps1_rel"] > LOST_FRACTION  # what it saw before it gave up
     t_fb = next(e[0] for e in st["log"] if e[1] == "fallback")
     after = run.t > t_fb + 1e-9
-    assert (run["controller.p_C2"][after] == nominal.open_loop.p_line).all()
+    ol = nominal.open_loop
+    ramp = np.minimum(ol.p_line, st["p_fb"] + ol.profile_12.rate * (run.t[after] - t_fb))
+    assert np.allclose(run["controller.p_C2"][after], ramp, rtol=1e-12, atol=1e-6)
+    assert run["controller.p_C2"][-1] == ol.p_line
     assert (run["controller.eps1"][after] == 0.0).all()
 
 
@@ -406,12 +410,12 @@ def test_the_thesis_plan_is_not_realizable_by_this_engine():
     where this engine's air path gives 216 N.m.  With the realizable actuator
     (engine.actuator = "realizable") the delivered torque never exceeds the
     air path's (216 N.m), the requests wind up (far above it) and the shift
-    does not track: |eps1| passes LOST_FRACTION of T_S, and the controller
+    does not track: |eps1| passes closed_loop.lost_fraction of T_S, and the controller
     gives the closed loop up with one warning (kept on, |eps1| grew beyond
     100 % of T_S) and completes the shift open loop.  The thesis's
     trajectory needs the ideal actuator; the engine-limited one
     (tests/test_engine_limited.py) plans within the limits."""
-    from hm440.control.sliding_mode import LOST_FRACTION
+    LOST_FRACTION = DEFAULT.closed_loop.lost_fraction
 
     p = with_values(replace(DEFAULT, closed_loop=replace(DEFAULT.closed_loop, **SAMPLED_GAINS)),
                     {"engine.actuator": "realizable"})

@@ -242,12 +242,18 @@ def test_ringing_is_the_oscillation_about_the_trend():
 def test_an_upshift_that_cannot_be_planned_is_postponed_not_an_error(built, capsys):
     """ClosedLoopUpshifts.ssp (our master) on the tip-out drive with neither
     the surge damper nor the settle time, on the printed (undamped) vehicle,
-    whose surge the tip-out excites: the 2-3 falls due at 12.383 s while
+    whose surge the tip-out excites.  With the loop kept on whatever it sees
+    (closed_loop.lost_fraction = 1e9) the 2-3 falls due at 12.383 s while
     T_S swings through the surge, where no C3 torque hands the engine's torque
     over from B12 (the planner's NoHandover).  The Controller keeps 2nd, says
     so once (information), tries again at every decision and makes the shift
     74 ms later; the run goes on to its end (it used to stop with an FMU
-    error there)."""
+    error there).  Both shifts take 3 s there (|eps1| up to 406 and 2812 N.m:
+    the engine, cut to its 12 N.m, cannot steer the surge); with the default
+    lost_fraction each loop is given up with one warning within 20 ms and
+    completed open loop (the on-coming ramped to line pressure): 2nd and
+    then 3rd engaged, each within 0.4 s of its command (achieved 0.25 and
+    0.22 s)."""
     from hm440.cosim.master import simulate
 
     over = {"controller.open_loop.t_tip_out": 5.0, "controller.open_loop.throttle_tip_out": 20.0,
@@ -255,7 +261,7 @@ def test_an_upshift_that_cannot_be_planned_is_postponed_not_an_error(built, caps
             **{k: 0.0 for k in PROFILES["damped"]}}  # (the thesis's: no damper)
     capsys.readouterr()
     cols, rows = simulate(built["ClosedLoopUpshifts.ssp"], stop_time=16.0, logging=True,
-                          overrides=over)
+                          overrides={**over, "controller.closed_loop.lost_fraction": 1e9})
     out = capsys.readouterr().out
     run = Run(cols, rows)
     assert run.t[-1] == pytest.approx(16.0)
@@ -263,3 +269,18 @@ def test_an_upshift_that_cannot_be_planned_is_postponed_not_an_error(built, caps
     assert [x["shift"] for x in q] == ["1-2", "2-3"]
     assert out.count("2-3 postponed: no C3 torque hands") == 1, out[-2000:]
     assert q[1]["command_s"] > 12.383
+    assert "loop is lost" not in out
+
+    cols, rows = simulate(built["ClosedLoopUpshifts.ssp"], stop_time=16.0, logging=True,
+                          overrides=over)
+    out = capsys.readouterr().out
+    run = Run(cols, rows)
+    lost = [x for x in out.splitlines() if "loop is lost" in x]
+    assert [x.split(": ")[2][:3] for x in lost] == ["1-2", "2-3"], out[-2000:]
+    g = run["controller.gear_command"]
+    for shift in (1, 2):
+        t_cmd = run.t[np.argmax(run["controller.shift_phase"] * (g == shift) > 0)]
+        t_lost = float(lost[shift - 1].split("t = ")[1].split(" s")[0])
+        t_gear = run.t[np.argmax(g == shift + 1)]
+        assert t_lost - t_cmd <= 0.02 and t_gear - t_cmd <= 0.4, (shift, t_cmd, t_lost, t_gear)
+    assert run["transmission.gear"][-1] == 3 and g[-1] == 3

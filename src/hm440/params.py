@@ -222,7 +222,7 @@ _RANGES = [
     ("open_loop.profile_34.rate", 0.0, math.inf, False),
     ("open_loop.throttle", 0.0, THROTTLE_FULL, False), ("open_loop.brake_torque", 0.0, math.inf, False),
     ("closed_loop.shift_time", 0.0, math.inf, True), ("closed_loop.phi", 0.0, math.inf, True),
-    ("closed_loop.sample_time", 0.0, math.inf, False),
+    ("closed_loop.sample_time", 0.0, math.inf, False), ("closed_loop.lost_fraction", 0.0, math.inf, True),
     ("closed_loop.mu_adaptation", 0.0, 1.0, False), ("closed_loop.p_LU", 0.0, 1e8, False),
     ("closed_loop.pickup_teeth", 1, 100000, False), ("closed_loop.pickup_resolution", 0.0, 1.0, True),
     ("closed_loop.pickup_jitter", 0.0, 1.0, False), ("closed_loop.pickup_seed", 0, 2**31 - 1, False),

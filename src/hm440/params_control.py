@@ -117,6 +117,12 @@ class ClosedLoop:
     #: 4.2.4: it ends with a slip acceleration, so the engine's retard ends
     #: with a step of the engine's inertia torque, and T_S swings)
     upshift_slip: str = "quintic"
+    #: the closed loop is given up when the tracking error eps1 exceeds this
+    #: fraction of T_S in magnitude at three decisions in a row (every run
+    #: within the controllers' delay margin stays below 1 %): the shift is
+    #: then completed open loop, with a warning (1e9: kept on whatever it
+    #: sees; ours)
+    lost_fraction: float = 0.2
 
 
 @dataclass(frozen=True)

@@ -52,15 +52,6 @@ from .sliding_mode_state import SlidingModeState
 from .upshift import UpshiftController
 
 
-#: the shaft-torque loop counts as lost when |eps1| exceeds this fraction of
-#: T_S at LOST_SAMPLES decisions in a row (every run within the delay margin
-#: stays below 1 %; slow clutch valves reach 5.4 %): the measurements or
-#: commands are delayed beyond what the predictor carries, and feedback on
-#: them would only drive the plant further off.  The shift is then completed
-#: open loop: C2 to line pressure, the engine torque held at its value at the
-#: shift command, with one warning; the shift is never left half done.
-LOST_FRACTION = 0.2
-LOST_SAMPLES = 3
 
 
 class ClosedLoop12Controller(DelayCompensation, EngineLimited12, SlidingModeLaws,
@@ -71,7 +62,8 @@ class ClosedLoop12Controller(DelayCompensation, EngineLimited12, SlidingModeLaws
     def __init__(self, params: HM440, model_params: HM440 | None = None):
         mp = model_params or params
         self.cl = params.closed_loop
-        self.p_line = params.open_loop.p_line
+        self.p_line = self.p_on_line = params.open_loop.p_line
+        self.ramp_rate = params.open_loop.profile_12.rate
         self.solver = GearboxSolver(mp)
         self.model = shift_model_12(mp, self.solver)
         self.R_D = mp.planetary.R_D
@@ -250,6 +242,7 @@ class ClosedLoop12Controller(DelayCompensation, EngineLimited12, SlidingModeLaws
         if self.observer is not None:
             m["T_S"], m["dT_S"] = self._observe(t, m)
         self._estimate_delay(t, meas, age)
+        self._seen_locked(bool(meas.get("locked_C2", False)))
         m_now = self._predict(m, t, age) if (age > 0.0 or s.d_T) else m
         m_lead = self._predict(m, t, age, s.d_T) if s.d_T else m_now
         m = m_now
@@ -301,23 +294,19 @@ class ClosedLoop12Controller(DelayCompensation, EngineLimited12, SlidingModeLaws
 
     def _check_loop(self, t, e1, T_S, age, T_eng):
         """The shift completed open loop (one warning) when |eps1| has stayed
-        beyond LOST_FRACTION of T_S for LOST_SAMPLES decisions."""
+        beyond closed_loop.lost_fraction of T_S for LOST_SAMPLES decisions
+        (:meth:`SlidingModeLaws._loop_lost`)."""
         s = self.s
-        s.n_lost = s.n_lost + 1 if abs(e1) > LOST_FRACTION * abs(T_S) else 0
-        if s.n_lost < LOST_SAMPLES:
+        if not self._loop_lost(e1, T_S):
             return
-        self._warn(t, f"the shaft-torque loop is lost (|eps1| = {abs(e1):.0f} N.m, "
-                      f"{100 * abs(e1) / abs(T_S):.0f} % of T_S, {s.n_lost} "
-                      f"decisions in a row; measurements {1e3 * age:g} ms old, engine "
-                      f"torque {s.d_T} sample(s) late): measurements or commands are "
-                      "delayed beyond the controller's margin; the shift is completed "
-                      "open loop (C2 to line pressure, engine torque held at its value "
-                      "at the shift command)")
+        self._warn(t, self._lost_message(e1, T_S, f"measurements {1e3 * age:g} ms old, "
+                                                  f"engine torque {s.d_T} sample(s) late")
+                   + "; the shift is completed open loop (C2 ramped to line pressure, engine "
+                     "torque held at its value at the shift command)")
         # held: the engine torque measured at the command, else the first commanded
         held = s.T_E0 if math.isfinite(s.T_E0) else (s.hist[0] if s.hist else T_eng)
-        s.update(phase=NONE, done=True, t_f=t, fallback=True, T_hold=held)
-        s.log.append((t, "fallback"))
-        s.log.append((t, "end"))
+        s.update(phase=NONE, done=True, t_f=t, T_hold=held)
+        self._fall_back(t)
 
     def _commit_commands(self, t, m, T_eng, T_C2, e2, signals) -> dict:
         """The pressures for T_C2 (None: line pressure), the commands kept in
@@ -326,7 +315,7 @@ class ClosedLoop12Controller(DelayCompensation, EngineLimited12, SlidingModeLaws
         p = {n: 0.0 for n in ELEMENTS}
         p.update(C1=self.p_line, B12=self.p_line, LU=self.cl.p_LU)
         _, rate, acc = self.desired_dw_t(t) if s.phase == INERTIA_PHASE else (0, 0, 0)
-        p["C2"] = (self.p_line if T_C2 is None
+        p["C2"] = (self._completion_pressure(t) if T_C2 is None
                    else self._pressure(T_C2, m["slip_C2"], rate, acc))
         if not (math.isfinite(T_eng) and math.isfinite(p["C2"])):
             self._warn(t, f"non-finite command (T_eng {T_eng!r}, p_C2 {p['C2']!r}): the last "
@@ -364,7 +353,7 @@ class ClosedLoop12Controller(DelayCompensation, EngineLimited12, SlidingModeLaws
             if self.engine_limited:
                 T_eng = min(max(T_eng, m["T_min"]), m["T_max"])
         else:
-            return (m["T_max"] if self.engine_limited else s.T_hold), self.p_line
+            return (m["T_max"] if self.engine_limited else s.T_hold), self._completion_pressure(t)
         return T_eng, self._pressure(T_C2, m["slip_C2"])  # sample time 0: mu at the slip
 
     # a decision works on a copy of the typed state (no dict round trip)

@@ -47,9 +47,11 @@ class SlidingModeState:
     d_T: int = 0  #: the engine path's delay, samples
     #: N.m, the engine torque at the shift command (held if the loop is lost)
     T_E0: float = math.nan
-    n_lost: int = 0  #: consecutive decisions with |eps1| beyond LOST_FRACTION of T_S
-    #: the loop was lost and the shift completed open loop (see LOST_FRACTION)
+    n_lost: int = 0  #: consecutive decisions with |eps1| beyond closed_loop.lost_fraction of T_S
+    #: the loop was lost and the shift completed open loop (see closed_loop.lost_fraction)
     fallback: bool = False
+    t_fb: float = 0.0  #: s, when the loop was given up
+    p_fb: float = 0.0  #: Pa, the on-coming pressure commanded then
     #: the engine-limited trajectory (closed_loop.trajectory): the torque
     #: phase's quintic T_SD in (t - t0) and its duration, s; the handover's
     #: C2 torque and T_S, N.m; the inertia phase's quintic in (t - t1), its

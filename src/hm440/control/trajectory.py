@@ -134,19 +134,76 @@ def limited_T_SD(s, t):
     return s.T_S1 + dS * g[0] + e[0], dS * g[1] + e[1], dS * g[2] + e[2]
 
 
+#: the shaft-torque loop counts as lost when |eps1| exceeds
+#: closed_loop.lost_fraction of T_S at LOST_SAMPLES decisions in a row: the
+#: measurements or commands are delayed beyond what the predictor carries, or
+#: the plant is beyond what the controller can steer (an engine at its limits,
+#: an open converter), and feedback would only drive the plant further off.
+#: The shift is then completed open loop (the on-coming pressure ramped to
+#: line pressure as the open-loop profile ramps it; the engine torque the
+#: driver's, or for the 1-2 controller held), with one warning; the shift is
+#: never left half done.
+LOST_SAMPLES = 3
+
+
 class SlidingModeLaws:
     """The pieces of the sliding-mode laws both controllers apply.  The
     controller provides ``s`` (its state: warn, log, n_clipped, h, mu_ratio),
     ``cl`` (closed_loop parameters), ``k`` and ``c`` (shaft stiffness and
     damping), ``R_D``, ``elem`` (the
     on-coming clutch), ``friction``, ``p_line``, :meth:`desired_T_S` and
-    ``limit_label`` (its warnings' prefix)."""
+    ``limit_label`` (its warnings' prefix), ``p_on_line`` (the on-coming
+    element's line pressure) and ``ramp_rate`` (its open-loop profile's).
+    The state also holds ``n_lost``, ``fallback``, ``t_fb`` and ``p_fb``."""
 
     limit_label = ""
 
     def _warn(self, t, msg):
         self.s.warn.append(f"t = {t:.4f} s: {msg}")
         self.s.log.append((t, "warning"))
+
+    def _loop_lost(self, e1, T_S) -> bool:
+        """|eps1| beyond closed_loop.lost_fraction of |T_S| at LOST_SAMPLES
+        decisions in a row (counted in the state's ``n_lost``)."""
+        s = self.s
+        s.n_lost = s.n_lost + 1 if abs(e1) > self.cl.lost_fraction * abs(T_S) else 0
+        return s.n_lost >= LOST_SAMPLES
+
+    def _lost_message(self, e1, T_S, delays: str) -> str:
+        """The warning's account of a lost loop (``delays``: what the
+        controller assumed of the measurements' age and the commands' delay)."""
+        return (f"the shaft-torque loop is lost (|eps1| = {abs(e1):.0f} N.m, "
+                f"{100 * abs(e1) / max(abs(T_S), 1e-9):.0f} % of T_S, {self.s.n_lost} "
+                f"decisions in a row; {delays}): the measurements or commands arrive "
+                "later than the controller's margin, or the plant does not follow its "
+                "model (an engine at its limits, an open converter)")
+
+    def _fall_back(self, t):
+        """The closed loop given up at t: from here the shift is completed on
+        the open-loop profile (:meth:`_completion_pressure`)."""
+        s = self.s
+        s.fallback, s.t_fb = True, t
+        s.p_fb = s.hist_p[-1] if s.hist_p else 0.0
+        s.log += [(t, "fallback"), (t, "end")]
+
+    def _completion_pressure(self, t) -> float:
+        """The on-coming pressure once the shift is over: line pressure
+        (``p_on_line``); after a lost loop, as the open-loop profile: a ramp
+        (``ramp_rate``, open_loop.profile_12/23/34.rate) from the last
+        command at the fallback up to line pressure, and line pressure once
+        the element has been seen locked (:meth:`_seen_locked`; a step to
+        line pressure at a large slip is a jerk the loop was there to avoid;
+        a profile without a ramp, rate 0: line pressure at once)."""
+        s = self.s
+        if not s.fallback or self.ramp_rate <= 0.0:
+            return self.p_on_line
+        return min(self.p_on_line, s.p_fb + self.ramp_rate * (t - s.t_fb))
+
+    def _seen_locked(self, locked: bool):
+        """At a decision after a lost loop: the on-coming element measured
+        ``locked`` holds line pressure from here on (the ramp restarted there)."""
+        if self.s.fallback and locked:
+            self.s.p_fb = self.p_on_line
 
     def _torque_loop(self, t, m):
         """The T_S tracking term of 4.1.1.12: w_V' + (1/k)(d2T_SD - l1 e1' - n1 Sat(S1)).

@@ -86,6 +86,9 @@ class UpshiftController(SlidingModeLaws):
         self.engine = EnginePhysics(mp.engine)
         self.retard_fraction = mp.engine.retard_min_fraction
         self.quintic_slip = (slip or params.closed_loop.upshift_slip) == "quintic"
+        ol = params.open_loop
+        self.p_on_line = ol.p_line_C4 if self.model.on == "C4" else ol.p_line
+        self.ramp_rate = (ol.profile_12, ol.profile_23, ol.profile_34)[shift - 1].rate
         self.s = UpshiftState()
 
     # -- quasi-static shaft torques ------------------------------------------
@@ -302,6 +305,19 @@ class UpshiftController(SlidingModeLaws):
         p["w_V"] = m["w_V"] + age * m["dw_V"]
         return p
 
+    def _give_up(self, t, e1, T_S, age):
+        """The loop lost (:meth:`SlidingModeLaws._loop_lost`): the shift is
+        completed open loop, one warning; the on-coming pressure ramps to
+        line pressure (:meth:`_completion_pressure`), a band off-going is
+        vented, the engine gives the driver's torque (the air path's)."""
+        md = self.model
+        self._warn(t, f"{md.shift}-{md.shift + 1}: "
+                   + self._lost_message(e1, T_S, f"measurements {1e3 * age:g} ms old")
+                   + f"; the shift is completed open loop ({md.on} ramped to line pressure, "
+                     "the engine torque the driver's)")
+        self.s.phase, self.s.done = NONE, True
+        self._fall_back(t)
+
     def step(self, t: float, m: dict, meas: dict, age: float = 0.0) -> dict:
         """Decide at t.  ``m``: the measurements as the sliding-mode 1-2
         controller parses them (T_S, dT_S, dw_V, w_T, w_CR, w_V, T_max, T_min,
@@ -315,6 +331,7 @@ class UpshiftController(SlidingModeLaws):
             if s.phase == INERTIA_PHASE:
                 s.int_e2 += s.e2_last * (t - s.t_last)
         self._update_friction_estimate(meas, m["slip"])
+        self._seen_locked(bool(meas.get(f"locked_{md.on}", False)))
         m = self._predict(m, meas, age)
         slip = m["slip"]
         if s.phase == NONE and not s.done:
@@ -363,10 +380,12 @@ class UpshiftController(SlidingModeLaws):
             # a band without a sprag is vented the moment its torque is zero (no
             # tie-up, no flare); a sprag's clutch stays applied, overrunning
             p_off = None if md.off in SPRAG else 0.0
+        if s.phase in (TORQUE_PHASE, INERTIA_PHASE) and self._loop_lost(e1, m["T_S"]):
+            self._give_up(t, e1, m["T_S"], age)
         if s.phase == NONE:
             T_eng, T_on = None, None
             p_off = None if (md.off in SPRAG or not s.done) else 0.0
-        p_on = None
+        p_on = self._completion_pressure(t) if s.fallback else None
         if T_on is not None:
             p_on = self._pressure(T_on, slip, dslip_D)
             s.T_on = T_on

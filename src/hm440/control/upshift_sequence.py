@@ -130,11 +130,22 @@ class ClosedLoopUpshifts(SampledController):
             if self.t_done is None:
                 self.t_done = t
                 self.log.append((t, "end", g))
-            if meas.get(f"locked_{on}", False) or t - self.t_done > 0.2:
+            # (once over, the gear is engaged when the on-coming element is
+            # seen locked, or 0.2 s on; after a lost loop 0.2 s after its
+            # pressure's ramp has reached line pressure)
+            if meas.get(f"locked_{on}", False) or t - self.t_done > 0.2 + self._ramp_left():
                 self.gear = g + 1
                 self.log.append((t, "gear", g + 1))
                 self.up, cmd_up = None, None
         return cmd_up
+
+    def _ramp_left(self) -> float:
+        """s, from the end of the running upshift to its on-coming pressure
+        at line pressure (0 but after a lost loop, whose completion ramps)."""
+        u = self.up
+        if not u.s.fallback or u.ramp_rate <= 0.0:
+            return 0.0
+        return max(u.p_on_line - u.s.p_fb, 0.0) / u.ramp_rate
 
     def _commands(self, t, g, theta, cmd_up, meas) -> dict:
         """The pressures of the gear (or the shift), the lock-up's (slip

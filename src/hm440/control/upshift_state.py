@@ -44,6 +44,11 @@ class UpshiftState:
     mu_ratio: float = 1.0
     hist_p: list = field(default_factory=list)
     n_clipped: int = 0
+    n_lost: int = 0  #: consecutive decisions with |eps1| beyond closed_loop.lost_fraction of T_S
+    #: the loop was lost and the shift completed open loop (see closed_loop.lost_fraction)
+    fallback: bool = False
+    t_fb: float = 0.0  #: s, when the loop was given up
+    p_fb: float = 0.0  #: Pa, the on-coming pressure commanded then
     log: list = field(default_factory=list)
     warn: list = field(default_factory=list)
 

@@ -11,7 +11,8 @@ ECHO: set = set()
 
 def _logger(component, instance, status, category, message):
     name = instance.decode("utf-8", "replace") if instance else "?"
-    text = message.decode("utf-8", "replace") if message else ""
+    # (the message is a printf format without arguments: "%%" is a percent sign)
+    text = message.decode("utf-8", "replace").replace("%%", "%") if message else ""
     label = _LABELS[status] if 0 <= status < len(_LABELS) else str(status)
     if status >= 1:
         msgs = MESSAGES.setdefault(name, [])

@@ -66,6 +66,7 @@ PARAM_UNITS = {
     "closed_loop.pickup_resolution": "s", "closed_loop.pickup_jitter": "s",
     "closed_loop.observer_pole": "1/s", "closed_loop.handover_overshoot": "1",
     "closed_loop.retard_margin": "1", "closed_loop.max_shift_time": "s",
+    "closed_loop.lost_fraction": "1",
     "closed_loop.min_torque_phase": "s",
     "valves.rate": "Pa/s", "valves.resolution": "Pa",
     "shift_map.throttle": "deg", "shift_map.speeds_": "mph", "shift_map.lockup_fraction": "1",
