@@ -104,12 +104,15 @@ def test_every_upshift_closed_loop_completes_without_flare_or_tie_up(nominal, op
     ("friction +10 %", lambda: _scaled_friction(1.10), 0.0),
     ("friction -10 %", lambda: _scaled_friction(0.90), 0.0),
     ("2 ms command delay", lambda: BASE, 0.002),
+    ("3 ms command delay", lambda: BASE, 0.003),
 ])
 def test_every_upshift_survives_model_errors_and_delay(label, plant, delay, open_quality):
     """The plant off the controller's model (the controller keeps the
-    nominal parameters) or the engine request 2 ms late: every shift
+    nominal parameters) or the engine request 2 or 3 ms late: every shift
     completes, no flare, no tie-up, T_S after each shift still below 10 %
-    of the open loop's swing."""
+    of the open loop's swing (3 ms: |eps1| 2.8 % of T_S, the upshifts do not
+    predict over a delay beyond the engine's own; 23 N.m against 572 after
+    the 2-3)."""
     p = with_values(plant(), {"engine.request_delay": delay}) if delay else plant()
     cols, rows, st = closed_loop_upshifts(p, model_params=BASE)
     run = Run(cols, rows)

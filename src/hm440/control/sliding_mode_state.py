@@ -71,6 +71,7 @@ class SlidingModeState:
     T_S_end: float = 0.0
     dT_S_end: float = 0.0
     n_clipped: int = 0  #: decisions whose engine torque the limits cut
+    cut_warned: bool = False  #: a cut beyond CUT_TOLERANCE was warned of
     #: the shaft-torque observer's estimate [w_CR, T_S, w_V] and its pickups'
     #: states (closed_loop.observer; None without it)
     obs_x: list | None = None

@@ -144,6 +144,9 @@ def limited_T_SD(s, t):
 #: driver's, or for the 1-2 controller held), with one warning; the shift is
 #: never left half done.
 LOST_SAMPLES = 3
+#: a cut of the engine torque to its limits is warned of beyond this fraction
+#: of the engine's range (torque_max - torque_min); every cut is counted
+CUT_TOLERANCE = 0.01
 
 
 class SlidingModeLaws:
@@ -278,12 +281,17 @@ class SlidingModeLaws:
     def _cut_to_limits(self, t, T_eng, m):
         """The engine-limited commands stay within what the engine can do now
         (torque_min, torque_max as measured): a law asking beyond is cut there
-        (counted, a warning at the first)."""
+        (counted; a warning at the first cut of a shift beyond CUT_TOLERANCE
+        of the engine's range: a plan that ends on the air path's torque has
+        its feedback ask a fraction of a N.m beyond it, which is no news)."""
         lo, hi = m["T_min"], m["T_max"]
         if lo <= T_eng <= hi:
             return T_eng
-        if not self.s.n_clipped:
+        cut = min(max(T_eng, lo), hi)
+        s = self.s
+        s.n_clipped += 1
+        if not s.cut_warned and abs(T_eng - cut) > CUT_TOLERANCE * (hi - lo):
+            s.cut_warned = True
             self._warn(t, f"{self.limit_label}engine torque {T_eng:.1f} N.m outside the "
                           f"engine's [{lo:.1f}, {hi:.1f}] N.m: cut to the limit")
-        self.s.n_clipped += 1
-        return min(max(T_eng, lo), hi)
+        return cut

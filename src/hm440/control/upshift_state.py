@@ -44,6 +44,7 @@ class UpshiftState:
     mu_ratio: float = 1.0
     hist_p: list = field(default_factory=list)
     n_clipped: int = 0
+    cut_warned: bool = False  #: a cut beyond CUT_TOLERANCE was warned of
     n_lost: int = 0  #: consecutive decisions with |eps1| beyond closed_loop.lost_fraction of T_S
     #: the loop was lost and the shift completed open loop (see closed_loop.lost_fraction)
     fallback: bool = False
