@@ -82,7 +82,7 @@ def test_open_loop_in_every_master(built, master, open_reference):
     lines = []
     for a, b in zip(m["shifts"], mr["shifts"]):
         for key in ("command_time", "torque_phase_end_time", "end_time"):
-            d = a[key] - b[key] - COMMAND_DELAY.get(master.removeprefix("ours-"), 0.0)
+            d = a[key] - b[key] - COMMAND_DELAY.get(master.removeprefix("ours-"), 0) * 1e-3
             lines.append(f"{a['shift']} {key} {1e3 * d:+.2f} ms")
             assert abs(d) <= 2e-3 + 1e-9, (master, a["shift"], key, a[key], b[key])
         for key in ("clutch_energy_J", "shaft_torque_peak_Nm"):
@@ -218,61 +218,28 @@ def test_delay_margin(built, schedule, step, delay, limit):
 
 
 @_THIRD
-def test_ecos_at_2_ms_gives_the_loop_up_and_completes_the_shift(built):
-    """Ecos at 2 ms hands every value on a step late (measurements 2 ms old,
-    the C2 pressure 2 ms and the engine torque 4 ms late): beyond the
-    ClosedLoop12 controller's margin.  It does not track (t1 146 ms early:
-    control through such delays is not done), but it no longer diverges
-    silently (|eps1| 86 % of T_S, T_S -13000..+19700 N.m before): it gives
-    the closed loop up (eps1 zero from then, C2 ramped to line pressure) and
-    the run ends in 2nd gear with C2 locked.  ClosedLoopUpshifts there (the
-    default gains; kept on, its 1-2 ended 2.36 s late, the 3-4 was never
-    made and the run ended between gears, every status OK) gives each
-    upshift's loop up the same way and completes it open loop: all three
-    upshifts are made and the run ends in 4th."""
-    from hm440.analysis import shift_metrics
-    from hm440.cosim.ecos import simulate as ecos
-
-    _need_ecos()
-    run = _run(built, "ecos", "closed", step=2e-3)
-    t = run.t
-    off = t > 7.3
-    assert (run["controller.eps1"][off] == 0.0).all()
-    p = run["controller.p_C2"][off]
-    assert (np.diff(p) >= 0.0).all() and p[-1] == DEFAULT.open_loop.p_line  # the ramp
-    assert run["transmission.gear"][-1] == 2 and run["transmission.locked_C2"][-1] == 1.0
-    assert (run["transmission.locked_C2"][t > 7.5] == 1.0).all()
-    up = Run(*ecos(built["ClosedLoopUpshifts.ssp"], step_size=2e-3))
-    assert [s["shift"] for s in shift_metrics(up)] == ["1-2", "2-3", "3-4"]
-    assert up["transmission.gear"][-1] == 4 and np.isfinite(up.data).all()
-
-
-@_THIRD
-def test_ecos_at_2_ms_tracks_with_the_loop_gains_lowered(built, tmp_path):
-    """The documented way through Ecos at 2 ms (docs/cosim.md): the
-    shaft-torque loop's gains lowered to a 100 rad/s loop by a calibration
-    built into the packages.  ClosedLoop12: t1 and the end within 5 ms of the
-    reference, |eps1| within 1 % of T_S (achieved 0.23 %); ClosedLoopUpshifts:
-    all three upshifts, clean (flare and tie-up within the limits), each
-    ending within 20 ms of our master at 1 ms on the shipped package
-    (achieved 14.5, 12.8 and 8.2 ms; the inertia phase's duration is planned
-    at t1 in 10 ms steps from what the controller sees then, and Ecos shows
-    it values a step late), the run ending in 4th gear."""
-    _need_ecos()
+def test_ecos_at_2_ms_tracks_with_the_default_gains(built):
+    """Ecos at 2 ms hands every value on a step late (measurements 2 ms old
+    while they look current, the C2 pressure a step and the engine torque
+    two steps late) and reads the Controller's outputs twice a point (after
+    the step, what it delivers, and after its transfer, for its observers).
+    The Controller commits the first decision of a point (it committed the
+    last: its command histories then held commands Ecos never delivered, and
+    ClosedLoop12 lost its loop, t1 146 ms early; ClosedLoopUpshifts ended its
+    1-2 1.85 s late and the run between gears).  ClosedLoop12: t1 and the end
+    within 5 ms of the reference, |eps1| within 1 % of T_S (achieved t1
+    7.248 s, end 7.546 s, 0.13 %); ClosedLoopUpshifts: all three upshifts,
+    clean, each ending within 20 ms of our master at 1 ms (achieved 11, 11
+    and 3 ms), the run ending in 4th gear."""
     from hm440.analysis import FLARE_LIMIT_RPM, TIE_UP_LIMIT_NM, shift_metrics, upshift_quality
-    from hm440.cli import main
     from hm440.cosim.ecos import simulate as ecos
     from hm440.cosim.master import simulate as ours
 
-    f = tmp_path / "delayed_master.toml"
-    f.write_text("[controller.closed_loop]\nlambda1 = 100.0\neta1 = 2.0e6\n")
-    out = tmp_path / "b"
-    assert main(["build", "--out", str(out), "--calibration", str(f)]) == 0
-    run = Run(*ecos(out / "ClosedLoop12.ssp", step_size=2e-3))
-    m = closed_loop_metrics(run)
+    _need_ecos()
+    m = closed_loop_metrics(_run(built, "ecos", "closed", step=2e-3))
     assert abs(m["t1"] - 7.248) <= 5e-3 and abs(m["t_end"] - 7.548) <= 5e-3, m
     assert m["max_abs_eps1_rel"] <= 0.01, m["max_abs_eps1_rel"]
-    up = Run(*ecos(out / "ClosedLoopUpshifts.ssp", step_size=2e-3))
+    up = Run(*ecos(built["ClosedLoopUpshifts.ssp"], step_size=2e-3))
     ref = Run(*ours(built["ClosedLoopUpshifts.ssp"]))
     a, b = shift_metrics(ref), shift_metrics(up)
     assert [s["shift"] for s in b] == ["1-2", "2-3", "3-4"]
@@ -280,7 +247,7 @@ def test_ecos_at_2_ms_tracks_with_the_loop_gains_lowered(built, tmp_path):
         assert abs(y["end_time"] - x["end_time"]) <= 0.02, (x["shift"], x["end_time"], y["end_time"])
     for q in upshift_quality(up, b):
         assert q["flare_rpm"] <= FLARE_LIMIT_RPM and q["tie_up_Nm"] <= TIE_UP_LIMIT_NM, q
-    assert up["transmission.gear"][-1] == 4
+    assert up["transmission.gear"][-1] == 4 and np.isfinite(up.data).all()
 
 
 def _commands_late(pkg, n, stop=None):

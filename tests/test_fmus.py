@@ -400,7 +400,11 @@ def _closed_loop_meas(k, rng):
 
 def test_closed_loop_controller_fmu_equals_the_core_and_restores_state(fmus):
     """control_mode 1: the FMU's commands equal ClosedLoop12Controller's step
-    for step, and a restored state continues exactly."""
+    for step, and a restored state continues exactly.  The host sets the
+    measurements, reads the commands and steps; a second read at a point,
+    after other inputs were set, decides again (other outputs) but the step
+    commits the first read's decision, the one a master such as Ecos
+    delivers (it reads after the step and again after its transfer)."""
     from hm440.control.sliding_mode import ClosedLoop12Controller
 
     f = Fmu(fmus["Controller"])
@@ -422,9 +426,12 @@ def test_closed_loop_controller_fmu_equals_the_core_and_restores_state(fmus):
         assert got["p_C2"] == pytest.approx(cmd["pressures"]["C2"], rel=1e-12, abs=1e-9)
         if k == 200:
             blob = f.f.serializeFMUstate(f.f.getFMUstate())
-        f.f.doStep(t, 1e-3)
         if k >= 200:
-            outs.append(f.outputs())
+            outs.append(got)
+        if k % 7 == 3:  # a second read with other inputs: not what the step commits
+            f.set(**_closed_loop_meas(k + 1, np.random.default_rng(k)))
+            assert f.outputs() != got
+        f.f.doStep(t, 1e-3)
     assert core.s.phase == 2  # the run reached the inertia phase
     st = f.f.deSerializeFMUstate(blob)
     f.f.setFMUstate(st)
@@ -436,9 +443,8 @@ def test_closed_loop_controller_fmu_equals_the_core_and_restores_state(fmus):
         if k < 200:
             continue
         f.set(**meas)
-        f.outputs()  # read before the step, as above: the step commits what was read
-        f.f.doStep(t, 1e-3)
         assert f.outputs() == outs[k - 200], k
+        f.f.doStep(t, 1e-3)
 
 
 @pytest.mark.parametrize("name,param,value,says", [

@@ -210,7 +210,7 @@ def test_the_closed_loop_upshifts_ssp_in_every_master(built, master, nominal):
         g = r["controller.gear_command"]
         return r.t[np.nonzero(np.diff(g))[0] + 1]
 
-    d = COMMAND_DELAY.get(master, 0.0)
+    d = COMMAND_DELAY.get(master, 0) * 1e-3
     ours, theirs = changes(run), changes(ref)
     assert len(ours) == 3, ours
     print(master, "gear changes", ours, "reference", theirs)

@@ -48,10 +48,16 @@ class Controller(_slave.Hm440Slave):
     def read_outputs(self, m, u):
         # decide when read, with the measurements' age (0 when the master set
         # them at this communication point, one step in a Jacobi master); the
-        # step commits this decision, the one the master delivered
+        # step commits the decision the master delivered: in a run the first
+        # read at this point (a master that reads again after it has set the
+        # inputs -- Ecos, whose observers read after its transfer -- has
+        # delivered the first already: it transfers what it read after the
+        # step); in initialization the last, the inputs' values settle there
         # (the measurements as a read-only view: a decision keeps none of them)
-        self._decision = m.decide(self._t, MappingProxyType(u), self._input_age())
-        cmd = self._decision[0]
+        decision = m.decide(self._t, MappingProxyType(u), self._input_age())
+        if getattr(self, "_decision", None) is None or self._phase != "run":
+            self._decision = decision
+        cmd = decision[0]
         out = dict(_DEFAULTS)
         out.update(cmd)  # (the keys the contract has not are never read)
         out.update(zip(_P_KEYS, map(cmd["pressures"].__getitem__, ELEMENTS)))

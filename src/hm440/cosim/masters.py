@@ -15,16 +15,17 @@ import math
 from ..analysis import Run, closed_loop_metrics, metrics
 from ..thesis import TABLE_4_2_2
 
-#: extra delay of every controller command, s, by master kind: Ecos 0.7.2
-#: hands each FMU at t_k the outputs its connections read at t_(k-1) (it
-#: caches the values it gets after a step and transfers them after the next
-#: one), so its throttle step reaches the engine at 3.001 s.  Its shift times
-#: are compared with the reference's one step later; nothing else is adjusted
-COMMAND_DELAY = {"ecos": 1e-3}
+#: extra delay of every controller command, in communication steps, by
+#: master kind: Ecos 0.7.2 hands each FMU at t_k the outputs its connections
+#: read at t_(k-1) (it caches the values it gets after a step and transfers
+#: them after the next one), so at 1 ms its throttle step reaches the engine
+#: at 3.001 s.  Its shift times are compared with the reference's one step
+#: later; nothing else is adjusted
+COMMAND_DELAY = {"ecos": 1}
 MASTERS = [("ours, Gauss-Seidel", "gauss-seidel", 1e-3), ("ours, Jacobi", "jacobi", 1e-3),
            ("libcosim", "libcosim", 1e-3), ("Ecos", "ecos", 1e-3),
            ("ours, Gauss-Seidel, 2 ms", "gauss-seidel", 2e-3),
-           ("ours, Jacobi, 2 ms", "jacobi", 2e-3)]
+           ("ours, Jacobi, 2 ms", "jacobi", 2e-3), ("Ecos, 2 ms", "ecos", 2e-3)]
 
 
 def run_master(kind, pkg, step, stop_time=None):
@@ -85,7 +86,7 @@ def compare(pkg_open, pkg_closed, ref: Run, mr: dict, masters=MASTERS, progress=
         except Exception as e:  # a master that fails is reported, not hidden
             out[name] = {"error": f"{type(e).__name__}: {e}"}
             continue
-        d = COMMAND_DELAY.get(kind, 0.0)
+        d = COMMAND_DELAY.get(kind, 0) * step
         out[name] = {"open": open_loop_deviation(o, ref, mr, d), "closed": closed_loop_deviation(c)}
     return out
 
