@@ -287,3 +287,19 @@ def test_an_upshift_that_cannot_be_planned_is_postponed_not_an_error(built, caps
         t_gear = run.t[np.argmax(g == shift + 1)]
         assert t_lost - t_cmd <= 0.02 and t_gear - t_cmd <= 0.4, (shift, t_cmd, t_lost, t_gear)
     assert run["transmission.gear"][-1] == 3 and g[-1] == 3
+
+
+def test_poor_tracking_is_said_once_a_shift(built, capsys):
+    """The closed-loop upshifts with the engine's request 3 ms late track,
+    but not as designed (|eps1| up to 2.8 % of T_S; 0.1 % on time): a
+    warning says so once in each shift that passes 1 % of T_S at three
+    decisions in a row (the 2-3 and the 3-4); on time, nothing is said."""
+    from hm440.cosim.master import simulate
+
+    capsys.readouterr()
+    simulate(built["ClosedLoopUpshifts.ssp"], logging=True)
+    assert "tracks poorly" not in capsys.readouterr().out
+    simulate(built["ClosedLoopUpshifts.ssp"], logging=True,
+             overrides={"engine.engine.request_delay": 0.003})
+    said = [x for x in capsys.readouterr().out.splitlines() if "tracks poorly" in x]
+    assert [x.split(": ")[2][:3] for x in said] == ["2-3", "3-4"], said

@@ -257,6 +257,8 @@ class ClosedLoop12Controller(DelayCompensation, EngineLimited12, SlidingModeLaws
             s.log.append((t, "command"))
         T_eng, T_C2, T_SD, e1, dw_tD, e2 = self._phase_law(t, m, m_lead, meas)
         if s.phase in (TORQUE_PHASE, INERTIA_PHASE):
+            self._check_tracking(t, e1, m["T_S"], f"measurements {1e3 * age:g} ms old, "
+                                                  f"engine torque {s.d_T} sample(s) late")
             self._check_loop(t, e1, m["T_S"], age, T_eng)
         if s.phase == NONE:  # after the shift: engine torque held, C2 at line pressure
             # (engine-limited: the engine's air-path torque, its own again)

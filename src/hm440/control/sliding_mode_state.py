@@ -48,6 +48,8 @@ class SlidingModeState:
     #: N.m, the engine torque at the shift command (held if the loop is lost)
     T_E0: float = math.nan
     n_lost: int = 0  #: consecutive decisions with |eps1| beyond closed_loop.lost_fraction of T_S
+    n_poor: int = 0  #: consecutive decisions with |eps1| beyond POOR_FRACTION of T_S
+    poor_warned: bool = False  #: the shift's poor tracking was warned of
     #: the loop was lost and the shift completed open loop (see closed_loop.lost_fraction)
     fallback: bool = False
     t_fb: float = 0.0  #: s, when the loop was given up

@@ -144,6 +144,10 @@ def limited_T_SD(s, t):
 #: driver's, or for the 1-2 controller held), with one warning; the shift is
 #: never left half done.
 LOST_SAMPLES = 3
+#: a shift's loop is said to track poorly (one warning a shift) when |eps1|
+#: exceeds this fraction of T_S at LOST_SAMPLES decisions in a row: every run
+#: within the controllers' margin stays below 0.2 %
+POOR_FRACTION = 0.01
 #: a cut of the engine torque to its limits is warned of beyond this fraction
 #: of the engine's range (torque_max - torque_min); every cut is counted
 CUT_TOLERANCE = 0.01
@@ -171,6 +175,23 @@ class SlidingModeLaws:
         s = self.s
         s.n_lost = s.n_lost + 1 if abs(e1) > self.cl.lost_fraction * abs(T_S) else 0
         return s.n_lost >= LOST_SAMPLES
+
+    def _check_tracking(self, t, e1, T_S, delays: str):
+        """One warning a shift when |eps1| has stayed beyond POOR_FRACTION of
+        |T_S| for LOST_SAMPLES decisions (counted in ``n_poor``): the loop
+        holds but does not track as designed (``delays``: what the controller
+        assumed of the measurements' age and the commands' delay)."""
+        s = self.s
+        s.n_poor = s.n_poor + 1 if abs(e1) > POOR_FRACTION * abs(T_S) else 0
+        if s.n_poor < LOST_SAMPLES or s.poor_warned:
+            return
+        s.poor_warned = True
+        self._warn(t, f"{self.limit_label}the shaft-torque loop tracks poorly (|eps1| = "
+                      f"{abs(e1):.1f} N.m, {100 * abs(e1) / max(abs(T_S), 1e-9):.1f} % of T_S, "
+                      f"{s.n_poor} decisions in a row; {delays}): the measurements or commands "
+                      "arrive later than the controller carries, or the plant is off its model "
+                      "(an engine at its limits, a clutch or valve slower than modelled); the "
+                      "loop stays closed")
 
     def _lost_message(self, e1, T_S, delays: str) -> str:
         """The warning's account of a lost loop (``delays``: what the

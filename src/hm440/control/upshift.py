@@ -92,8 +92,7 @@ class UpshiftController(SlidingModeLaws):
         self.s = UpshiftState()
 
     # -- quasi-static shaft torques ------------------------------------------
-    def _T_S_qs(self, c, T_eng, T_on, T_L):
-        """:func:`~hm440.control.plant_model.quasi_static_T_S` of this car."""
+    def _T_S_qs(self, c, T_eng, T_on, T_L):  # (plant_model.quasi_static_T_S of this car)
         return quasi_static_T_S(c, T_eng, T_on, T_L, self.R_D, self.I_V)
 
     def _reaction(self, T_eng, T_on, T_S):
@@ -305,16 +304,17 @@ class UpshiftController(SlidingModeLaws):
         p["w_V"] = m["w_V"] + age * m["dw_V"]
         return p
 
-    def _give_up(self, t, e1, T_S, age):
-        """The loop lost (:meth:`SlidingModeLaws._loop_lost`): the shift is
-        completed open loop, one warning; the on-coming pressure ramps to
-        line pressure (:meth:`_completion_pressure`), a band off-going is
-        vented, the engine gives the driver's torque (the air path's)."""
-        md = self.model
-        self._warn(t, f"{md.shift}-{md.shift + 1}: "
-                   + self._lost_message(e1, T_S, f"measurements {1e3 * age:g} ms old")
-                   + f"; the shift is completed open loop ({md.on} ramped to line pressure, "
-                     "the engine torque the driver's)")
+    def _watch_loop(self, t, e1, T_S, age):
+        """Poor tracking said once a shift; a lost loop given up, one warning:
+        the shift completed open loop (:meth:`_completion_pressure`), a band
+        off-going vented, the engine giving the driver's torque."""
+        delays = f"measurements {1e3 * age:g} ms old"
+        self._check_tracking(t, e1, T_S, delays)
+        if not self._loop_lost(e1, T_S):
+            return
+        self._warn(t, self.limit_label + self._lost_message(e1, T_S, delays)
+                   + f"; the shift is completed open loop ({self.model.on} ramped to line "
+                     "pressure, the engine torque the driver's)")
         self.s.phase, self.s.done = NONE, True
         self._fall_back(t)
 
@@ -380,8 +380,8 @@ class UpshiftController(SlidingModeLaws):
             # a band without a sprag is vented the moment its torque is zero (no
             # tie-up, no flare); a sprag's clutch stays applied, overrunning
             p_off = None if md.off in SPRAG else 0.0
-        if s.phase in (TORQUE_PHASE, INERTIA_PHASE) and self._loop_lost(e1, m["T_S"]):
-            self._give_up(t, e1, m["T_S"], age)
+        if s.phase in (TORQUE_PHASE, INERTIA_PHASE):
+            self._watch_loop(t, e1, m["T_S"], age)
         if s.phase == NONE:
             T_eng, T_on = None, None
             p_off = None if (md.off in SPRAG or not s.done) else 0.0

@@ -46,6 +46,8 @@ class UpshiftState:
     n_clipped: int = 0
     cut_warned: bool = False  #: a cut beyond CUT_TOLERANCE was warned of
     n_lost: int = 0  #: consecutive decisions with |eps1| beyond closed_loop.lost_fraction of T_S
+    n_poor: int = 0  #: consecutive decisions with |eps1| beyond POOR_FRACTION of T_S
+    poor_warned: bool = False  #: the shift's poor tracking was warned of
     #: the loop was lost and the shift completed open loop (see closed_loop.lost_fraction)
     fallback: bool = False
     t_fb: float = 0.0  #: s, when the loop was given up
