@@ -273,8 +273,9 @@ def _commands_late(pkg, n, stop=None):
         return Run(cols, rows), list(m.messages.get("controller", []))
 
 
-@pytest.mark.parametrize("ssp,stop,shifts", [("ClosedLoop12.ssp", None, ["1-2"]),
-                                             ("ClosedLoopUpshifts.ssp", 12.5, ["1-2", "2-3"])])
+@pytest.mark.parametrize("ssp,stop,shifts", [
+    ("ClosedLoop12.ssp", None, ["1-2"]),
+    pytest.param("ClosedLoopUpshifts.ssp", 12.5, ["1-2", "2-3"], marks=pytest.mark.ci_only)])
 def test_commands_two_steps_late_give_the_loop_up_and_complete_every_shift(
         built, ssp, stop, shifts):
     """Every Controller command two 1 ms steps late (a host's bus, pressures

@@ -104,7 +104,7 @@ def test_every_upshift_closed_loop_completes_without_flare_or_tie_up(nominal, op
     ("friction +10 %", lambda: _scaled_friction(1.10), 0.0),
     ("friction -10 %", lambda: _scaled_friction(0.90), 0.0),
     ("2 ms command delay", lambda: BASE, 0.002),
-    ("3 ms command delay", lambda: BASE, 0.003),
+    pytest.param("3 ms command delay", lambda: BASE, 0.003, marks=pytest.mark.ci_only),
 ])
 def test_every_upshift_survives_model_errors_and_delay(label, plant, delay, open_quality):
     """The plant off the controller's model (the controller keeps the
@@ -297,9 +297,9 @@ def test_poor_tracking_is_said_once_a_shift(built, capsys):
     from hm440.cosim.master import simulate
 
     capsys.readouterr()
-    simulate(built["ClosedLoopUpshifts.ssp"], logging=True)
+    simulate(built["ClosedLoopUpshifts.ssp"], logging=True, stop_time=20.5)
     assert "tracks poorly" not in capsys.readouterr().out
-    simulate(built["ClosedLoopUpshifts.ssp"], logging=True,
+    simulate(built["ClosedLoopUpshifts.ssp"], logging=True, stop_time=20.5,
              overrides={"engine.engine.request_delay": 0.003})
     said = [x for x in capsys.readouterr().out.splitlines() if "tracks poorly" in x]
     assert [x.split(": ")[2][:3] for x in said] == ["2-3", "3-4"], said

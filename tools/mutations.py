@@ -231,7 +231,7 @@ MUTANTS = [
     ("an upshift's lost loop kept on", "control/upshift.py",
      "        if not self._loop_lost(e1, T_S):\n            return\n        self._warn(",
      "        if True:\n            return\n        self._warn(",
-     ["tests/test_any_master.py::test_commands_two_steps_late_give_the_loop_up_and_complete_every_shift"]),
+     ["tests/test_upshifts.py::test_an_upshift_that_cannot_be_planned_is_postponed_not_an_error"]),
     ("a lost loop completed by a step to line pressure", "control/trajectory.py",
      "        if not s.fallback or self.ramp_rate <= 0.0:",
      "        if True:",
