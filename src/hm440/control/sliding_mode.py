@@ -257,8 +257,7 @@ class ClosedLoop12Controller(DelayCompensation, EngineLimited12, SlidingModeLaws
             s.log.append((t, "command"))
         T_eng, T_C2, T_SD, e1, dw_tD, e2 = self._phase_law(t, m, m_lead, meas)
         if s.phase in (TORQUE_PHASE, INERTIA_PHASE):
-            self._check_tracking(t, e1, m["T_S"], f"measurements {1e3 * age:g} ms old, "
-                                                  f"engine torque {s.d_T} sample(s) late")
+            self._check_tracking(t, e1, m["T_S"], age)
             self._check_loop(t, e1, m["T_S"], age, T_eng)
         if s.phase == NONE:  # after the shift: engine torque held, C2 at line pressure
             # (engine-limited: the engine's air-path torque, its own again)
@@ -294,6 +293,9 @@ class ClosedLoop12Controller(DelayCompensation, EngineLimited12, SlidingModeLaws
                     T_eng = self._cut_to_limits(t, T_eng, m)
         return T_eng, T_C2, T_SD, e1, dw_tD, e2
 
+    def _delays(self, age) -> str:
+        return f"measurements {1e3 * age:g} ms old, engine torque {self.s.d_T} sample(s) late"
+
     def _check_loop(self, t, e1, T_S, age, T_eng):
         """The shift completed open loop (one warning) when |eps1| has stayed
         beyond closed_loop.lost_fraction of T_S for LOST_SAMPLES decisions
@@ -301,8 +303,7 @@ class ClosedLoop12Controller(DelayCompensation, EngineLimited12, SlidingModeLaws
         s = self.s
         if not self._loop_lost(e1, T_S):
             return
-        self._warn(t, self._lost_message(e1, T_S, f"measurements {1e3 * age:g} ms old, "
-                                                  f"engine torque {s.d_T} sample(s) late")
+        self._warn(t, self._lost_message(e1, T_S, age)
                    + "; the shift is completed open loop (C2 ramped to line pressure, engine "
                      "torque held at its value at the shift command)")
         # held: the engine torque measured at the command, else the first commanded

@@ -6,11 +6,12 @@ import copy
 import math
 from dataclasses import dataclass, field, replace
 
+from .loop_watch_state import LoopWatchState
 from .schedule import NONE
 
 
 @dataclass
-class SlidingModeState:
+class SlidingModeState(LoopWatchState):
     """The 1-2 controller's state (what an FMU state saves), typed: the phase
     and its instants, the trajectory parameters fixed at t0 and t1, the
     commands in effect, the friction estimate, the loop-delay estimate, the
@@ -47,13 +48,6 @@ class SlidingModeState:
     d_T: int = 0  #: the engine path's delay, samples
     #: N.m, the engine torque at the shift command (held if the loop is lost)
     T_E0: float = math.nan
-    n_lost: int = 0  #: consecutive decisions with |eps1| beyond closed_loop.lost_fraction of T_S
-    n_poor: int = 0  #: consecutive decisions with |eps1| beyond POOR_FRACTION of T_S
-    poor_warned: bool = False  #: the shift's poor tracking was warned of
-    #: the loop was lost and the shift completed open loop (see closed_loop.lost_fraction)
-    fallback: bool = False
-    t_fb: float = 0.0  #: s, when the loop was given up
-    p_fb: float = 0.0  #: Pa, the on-coming pressure commanded then
     #: the engine-limited trajectory (closed_loop.trajectory): the torque
     #: phase's quintic T_SD in (t - t0) and its duration, s; the handover's
     #: C2 torque and T_S, N.m; the inertia phase's quintic in (t - t1), its
@@ -72,8 +66,6 @@ class SlidingModeState:
     T_E_after: float = 0.0
     T_S_end: float = 0.0
     dT_S_end: float = 0.0
-    n_clipped: int = 0  #: decisions whose engine torque the limits cut
-    cut_warned: bool = False  #: a cut beyond CUT_TOLERANCE was warned of
     #: the shaft-torque observer's estimate [w_CR, T_S, w_V] and its pickups'
     #: states (closed_loop.observer; None without it)
     obs_x: list | None = None

@@ -176,11 +176,15 @@ class SlidingModeLaws:
         s.n_lost = s.n_lost + 1 if abs(e1) > self.cl.lost_fraction * abs(T_S) else 0
         return s.n_lost >= LOST_SAMPLES
 
-    def _check_tracking(self, t, e1, T_S, delays: str):
+    def _delays(self, age) -> str:
+        """What the controller assumes of the measurements' age and the
+        commands' delay, for its warnings."""
+        return f"measurements {1e3 * age:g} ms old"
+
+    def _check_tracking(self, t, e1, T_S, age):
         """One warning a shift when |eps1| has stayed beyond POOR_FRACTION of
         |T_S| for LOST_SAMPLES decisions (counted in ``n_poor``): the loop
-        holds but does not track as designed (``delays``: what the controller
-        assumed of the measurements' age and the commands' delay)."""
+        holds but does not track as designed."""
         s = self.s
         s.n_poor = s.n_poor + 1 if abs(e1) > POOR_FRACTION * abs(T_S) else 0
         if s.n_poor < LOST_SAMPLES or s.poor_warned:
@@ -188,17 +192,16 @@ class SlidingModeLaws:
         s.poor_warned = True
         self._warn(t, f"{self.limit_label}the shaft-torque loop tracks poorly (|eps1| = "
                       f"{abs(e1):.1f} N.m, {100 * abs(e1) / max(abs(T_S), 1e-9):.1f} % of T_S, "
-                      f"{s.n_poor} decisions in a row; {delays}): the measurements or commands "
-                      "arrive later than the controller carries, or the plant is off its model "
+                      f"{s.n_poor} decisions in a row; {self._delays(age)}): the measurements or "
+                      "commands arrive later than the controller carries, or the plant is off its model "
                       "(an engine at its limits, a clutch or valve slower than modelled); the "
                       "loop stays closed")
 
-    def _lost_message(self, e1, T_S, delays: str) -> str:
-        """The warning's account of a lost loop (``delays``: what the
-        controller assumed of the measurements' age and the commands' delay)."""
+    def _lost_message(self, e1, T_S, age) -> str:
+        """The warning's account of a lost loop."""
         return (f"the shaft-torque loop is lost (|eps1| = {abs(e1):.0f} N.m, "
                 f"{100 * abs(e1) / max(abs(T_S), 1e-9):.0f} % of T_S, {self.s.n_lost} "
-                f"decisions in a row; {delays}): the measurements or commands arrive "
+                f"decisions in a row; {self._delays(age)}): the measurements or commands arrive "
                 "later than the controller's margin, or the plant does not follow its "
                 "model (an engine at its limits, an open converter)")
 

@@ -308,11 +308,10 @@ class UpshiftController(SlidingModeLaws):
         """Poor tracking said once a shift; a lost loop given up, one warning:
         the shift completed open loop (:meth:`_completion_pressure`), a band
         off-going vented, the engine giving the driver's torque."""
-        delays = f"measurements {1e3 * age:g} ms old"
-        self._check_tracking(t, e1, T_S, delays)
+        self._check_tracking(t, e1, T_S, age)
         if not self._loop_lost(e1, T_S):
             return
-        self._warn(t, self.limit_label + self._lost_message(e1, T_S, delays)
+        self._warn(t, self.limit_label + self._lost_message(e1, T_S, age)
                    + f"; the shift is completed open loop ({self.model.on} ramped to line "
                      "pressure, the engine torque the driver's)")
         self.s.phase, self.s.done = NONE, True

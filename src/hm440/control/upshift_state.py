@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+from .loop_watch_state import LoopWatchState
 from .schedule import NONE
 
 
 @dataclass
-class UpshiftState:
+class UpshiftState(LoopWatchState):
     """One upshift's controller state (plain data: an FMU state saves it)."""
 
     phase: int = NONE
@@ -43,15 +44,6 @@ class UpshiftState:
     T_on: float = 0.0
     mu_ratio: float = 1.0
     hist_p: list = field(default_factory=list)
-    n_clipped: int = 0
-    cut_warned: bool = False  #: a cut beyond CUT_TOLERANCE was warned of
-    n_lost: int = 0  #: consecutive decisions with |eps1| beyond closed_loop.lost_fraction of T_S
-    n_poor: int = 0  #: consecutive decisions with |eps1| beyond POOR_FRACTION of T_S
-    poor_warned: bool = False  #: the shift's poor tracking was warned of
-    #: the loop was lost and the shift completed open loop (see closed_loop.lost_fraction)
-    fallback: bool = False
-    t_fb: float = 0.0  #: s, when the loop was given up
-    p_fb: float = 0.0  #: Pa, the on-coming pressure commanded then
     log: list = field(default_factory=list)
     warn: list = field(default_factory=list)
 
