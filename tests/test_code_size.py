@@ -46,12 +46,16 @@ def test_the_binary_calls_only_the_bridges_documented_methods():
     from hm440.fmu import bridge
 
     documented = {"instantiate"} | {m for m in dir(bridge.Instance) if not m.startswith("_")}
-    called = set()
+    called, read = set(), set()
     for p in (ROOT / "src" / "hm440" / "fmu" / "c").glob("*.c"):
         text = p.read_text()
-        called |= set(re.findall(r'invoke\(c, "(\w+)"', text))
+        called |= set(re.findall(r'invoke(?:_only)?\(c, "(\w+)"', text))
+        called |= set(re.findall(r'py\.CallMethod\(c->inst, "(\w+)"', text))
+        read |= set(re.findall(r'py\.GetAttrString\(c->inst, "(\w+)"', text))
         called |= set(re.findall(r'call\(c, "(\w+)"', text))
         called |= set(re.findall(r'call_for_id\(c, "(\w+)"', text))
         called |= set(re.findall(r'py\.CallMethod\(bridge, "(\w+)"', text))
         assert "_u" not in re.findall(r'"(_\w+)"', text), p
     assert called and called <= documented, called - documented
+    # the one attribute it reads, named in the bridge's contract
+    assert read == {"settable"} and "``settable``" in bridge.__doc__, read

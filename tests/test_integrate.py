@@ -112,7 +112,7 @@ def test_runtime_code_imports_its_modules_at_load_time():
                             f"{f.relative_to(SRC)}:{sub.lineno} imports .{sub.module} late")
 
 
-@pytest.mark.parametrize("name", ["slave.py", "bridge.py", "fmu_state.py"])
+@pytest.mark.parametrize("name", ["slave.py", "bridge.py", "fmu_state.py", "loading.py"])
 def test_fmu_slave_imports_only_stdlib_and_pythonfmu(name):
     """fmu/slave.py and fmu/bridge.py run inside the FMU next to the
     pythonfmu copy it ships."""
@@ -126,7 +126,8 @@ def test_the_build_ships_exactly_the_checked_runtime():
 
     shipped = {str(f.relative_to(SRC)) for f in runtime_files()}
     checked = set()
-    for item in RUNTIME + ["fmu/slave.py", "fmu/bridge.py", "fmu/fmu_state.py", "__init__.py",
+    for item in RUNTIME + ["fmu/slave.py", "fmu/bridge.py", "fmu/fmu_state.py", "fmu/loading.py",
+                           "__init__.py",
                            "fmu/__init__.py"]:
         p = SRC / item
         checked |= {str(f.relative_to(SRC)) for f in (p.rglob("*.py") if p.is_dir() else [p])}

@@ -28,6 +28,18 @@ follows; neither side reads the other's data.
   result above (None where there is none) and the messages to log, in
   order, as ``(status, category, text)``.  Nothing raises out of a call; a
   refused call changes nothing.
+* The binary's own share, so that a step costs two or three calls, not one
+  per fmi2 call: ``layout()`` (a plain method, once per instance) gives
+  ``[(vr, kind, role, lo, hi)]``: ``kind`` 0-3 for Real, Integer, Boolean,
+  String; ``role`` 0 for an input any value ``lo <= x <= hi`` of which is
+  valid, 1 for an output never evaluated live, 2 for anything else.  A set of inputs only, each
+  inside its bounds, while ``settable`` (an attribute, true when the state
+  allows a set) is kept by the binary and handed over with
+  ``set_inputs(vrs, values)`` before its next call of any other method; any
+  other set goes to ``set``.  ``outputs(kind)`` gives the values of the
+  outputs of role 1 in ``layout()``'s order (evaluated as ``get`` would);
+  the binary serves them until its next call of any method or its next set
+  (nothing else can change the model); every other get goes to ``get``.
 
 FMI semantics live here: the co-simulation state machine of FMI 2.0
 (section 4.2.4), value references and types, all-or-nothing sets, the
@@ -36,16 +48,12 @@ fixed-parameter rule, the FMU state and its serialization.  The model side
 """
 from __future__ import annotations
 
-import importlib.util
 import math
-import os
-import sys
 import traceback
-import urllib.parse
-import urllib.request
-import xml.etree.ElementTree as ET
 
 from . import fmu_state
+from .loading import Refused as _Refused
+from .loading import guid_of, resources_path, slave_class
 from .slave import FmiError, OutputError
 
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
@@ -79,66 +87,18 @@ _FMI_NAMES = {
     "get": "fmi2Get", "set": "fmi2Set",
 }
 _CONVERT = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
-
-
-class _Refused(Exception):
-    def __init__(self, msg, status=ERROR):
-        super().__init__(msg)
-        self.status = status
-
-
-def resources_path(uri: str, fallback: str) -> str:
-    """The folder of an fmuResourceLocation URI (file:///..., file:/...,
-    file://localhost/...); the binary's own ../../resources when the URI is
-    empty or names no folder."""
-    if uri:
-        parsed = urllib.parse.urlparse(uri)
-        if parsed.scheme == "file" and parsed.netloc in ("", "localhost"):
-            path = urllib.request.url2pathname(parsed.path)
-            if os.path.isdir(path):
-                return path
-    return fallback
-
-
-def _guid_of(resources: str):
-    md = os.path.join(os.path.dirname(os.path.abspath(resources)), "modelDescription.xml")
-    try:
-        return ET.parse(md).getroot().get("guid")
-    except (OSError, ET.ParseError):
-        return None
-
-
-_CLASSES = {}
-
-
-def _slave_class(resources: str, model: str):
-    """The FMU's slave class, from resources/<model>.py loaded under a name
-    unique to this runtime (two builds of one FMU in a process never share
-    a module)."""
-    path = os.path.join(resources, model + ".py")
-    key = (os.path.realpath(path), __name__)
-    if key not in _CLASSES:
-        if resources not in sys.path:
-            sys.path.insert(0, resources)
-        name = __name__.split(".")[0] + "_wrapper_" + model
-        spec = importlib.util.spec_from_file_location(name, path)
-        if spec is None:
-            raise _Refused(f"cannot load {path}")
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-        _CLASSES[key] = getattr(mod, model)
-    return _CLASSES[key]
+_KINDS = tuple(_CONVERT)  # (the binary's K_REAL, K_INTEGER, K_BOOLEAN, K_STRING)
 
 
 def instantiate(model, instance_name, guid, uri, own_resources, visible, logging_on):
     """(status, Instance or None, messages)."""
     try:
         resources = resources_path(uri, own_resources)
-        expected = _guid_of(resources)
+        expected = guid_of(resources)
         if expected is not None and guid != expected:
             return ERROR, None, [(ERROR, "logStatusError", f"fmi2Instantiate: GUID {guid!r} "
                                   f"is not this FMU's ({expected!r})")]
-        cls = _slave_class(resources, model)
+        cls = slave_class(resources, model)
         inst = Instance(cls, instance_name, resources, bool(visible), bool(logging_on))
         return OK, inst, inst._drain()
     except BaseException as e:  # noqa: BLE001 - nothing may raise into the host
@@ -160,20 +120,27 @@ class Instance:
         self._states = {}
         self._next_id = 1
         self.slave = self._new_slave()
-        self.guid = _guid_of(self.resources) or ""
+        self.guid = guid_of(self.resources) or ""
+        #: a set is allowed in this state (the binary reads it after each call)
+        self.settable = True
 
     def _new_slave(self):
         s = self.cls(instance_name=self.instance_name, resources=self.resources,
                      visible=self.visible)
         #: value reference -> (type, name, causality)
         self.vars = {vr: (type(v).__name__, v.name, v.causality.name) for vr, v in s.vars.items()}
-        #: type -> {value reference: (name, causality, its validation or None,
-        #: (lo, hi) within which every float is valid or None)}: the variables
-        #: a call of that type may name
+        #: type -> {value reference: (name, causality, its validation or
+        #: None)}: the variables a call of that type may name
         self.refs = {kind: {} for kind in _CONVERT}
+        #: [(value reference, name, type)] of the outputs never evaluated
+        #: live, in layout() order: those outputs() gives
+        live = s.live_in_some_phase()
+        self.outs = [(vr, v[1], v[0]) for vr, v in sorted(self.vars.items())
+                     if v[2] == "output" and v[1] not in live]
+        self._out_names = [n for _, n, _ in self.outs]
         for vr, (kind, name, caus) in self.vars.items():
             check = s.validator(name) if caus != "output" else None
-            self.refs[kind][vr] = (name, caus, check, s.valid_range(name) if check else None)
+            self.refs[kind][vr] = (name, caus, check)
         return s
 
     # -- plumbing -----------------------------------------------------------
@@ -214,6 +181,7 @@ class Instance:
             self._log(ERROR, f"internal error in {what}: {type(e).__name__}: {e}\n"
                              f"{traceback.format_exc()}")
         msgs = self._drain()
+        self.settable = self.state in ALLOWED["set"]
         if msgs and status == OK and any(st == WARNING for st, _, _ in msgs):
             status = WARNING
         return status, (result if status <= WARNING else None), msgs
@@ -265,7 +233,7 @@ class Instance:
 
     # -- values -----------------------------------------------------------------
     def _lookup(self, kind, vrs):
-        """[(name, causality, validation, valid range)] of the value references
+        """[(name, causality, validation)] of the value references
         (each known and of the type asked for)."""
         table = self.refs[kind]
         try:
@@ -284,15 +252,43 @@ class Instance:
         return self._run("get", self._get, kind, vrs)
 
     def _get(self, kind, vrs):
-        found = self._lookup(kind, vrs)
+        vals = self._values(kind, self.slave.values, [v[0] for v in self._lookup(kind, vrs)])
+        # (Real values are floats already: checked finite where they are outputs)
+        return vals if kind == "Real" else list(map(_CONVERT[kind], vals))
+
+    def _values(self, kind, values, names):
         try:
-            vals = self.slave.values([v[0] for v in found])
+            return values(names)
         except OutputError as e:
             self._log(ERROR, str(e))
             raise _Refused(f"fmi2Get{kind}: {e.name} not finite (the model could not "
                            "evaluate it; see the messages above)") from None
-        # (Real values are floats already: checked finite where they are outputs)
-        return vals if kind == "Real" else list(map(_CONVERT[kind], vals))
+
+    def layout(self):
+        """[(vr, kind, role, lo, hi)] of every variable (the module docstring)."""
+        out, cached = [], {vr for vr, _, _ in self.outs}
+        for vr, (kind, name, caus) in sorted(self.vars.items()):
+            role, lo, hi = (1 if vr in cached else 2), 0.0, 0.0
+            if caus == "input" and kind != "String":
+                role = 0
+                if kind != "Boolean":  # (a Boolean input takes any value)
+                    lo, hi = self.slave.valid_range(name)
+            out.append((vr, _KINDS.index(kind), role, float(lo), float(hi)))
+        return out
+
+    def set_inputs(self, vrs, values):
+        """Inputs the binary took on its fast path: each known, an input and
+        inside its valid range (the module docstring)."""
+        return self._run("set", lambda: self.slave.set_inputs(
+            [self.vars[vr][1] for vr in vrs], values))
+
+    def outputs(self, kind):
+        """The values of the outputs of role 1 in layout(), for an fmi2Get<kind>."""
+        return self._run("get", self._outputs, kind)
+
+    def _outputs(self, kind):
+        # (the binary takes each value as its type: a float's, an int's or a truth value)
+        return self._values(kind, self.slave.evaluated, self._out_names)
 
     def set(self, kind, vrs, values):
         return self._run("set", self._set, kind, vrs, values)
@@ -304,19 +300,16 @@ class Instance:
             raise _Refused(f"fmi2Set{kind}: {len(found)} value references, {len(values)} values")
         fixed = self.state not in ("instantiated", "initializationMode")
         names, vals, params = [], [], []
-        for (name, caus, check, bounds), x in zip(found, values):
+        for (name, caus, check), x in zip(found, values):
             if check is None:
                 raise _Refused(f"fmi2Set{kind}: {name} is an output; it cannot be set")
             if caus == "parameter" and fixed:
                 raise _Refused(f"fmi2Set{kind}: {name} is a fixed parameter; set it before "
                                "fmi2ExitInitializationMode (or after fmi2Reset). Nothing "
                                "was changed")
-            if bounds is not None and type(x) is float and bounds[0] <= x <= bounds[1]:
-                val = x  # (inside the valid range: the validation's verdict too)
-            else:
-                ok, val = check(x)
-                if not ok:
-                    raise _Refused(f"fmi2Set{kind}: refused {val}; nothing was changed")
+            ok, val = check(x)
+            if not ok:
+                raise _Refused(f"fmi2Set{kind}: refused {val}; nothing was changed")
             if caus == "parameter":
                 params.append((name, val))
             else:

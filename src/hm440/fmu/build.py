@@ -37,7 +37,7 @@ RUNTIME_FILES = ["__init__.py", "params.py", "params_engine.py", "params_control
                  "integrate.py", "models/*.py", "physics/*.py", "control/*.py", "cycles/__init__.py",
                  "cycles/*.csv", "cycles/SOURCE.md", "fmu/__init__.py",
                  "fmu/interfaces.py", "fmu/unit_tables.py", "fmu/slave.py", "fmu/bridge.py",
-                 "fmu/fmu_state.py"]
+                 "fmu/fmu_state.py", "fmu/loading.py"]
 #: the Python FMUs' binary: its sources (fmu/c/) and the headers it shares
 #: with the native FMUs (fmu/native/: the FMI headers, the unsupported calls)
 C_DIR = SRC / "fmu" / "c"
@@ -164,7 +164,7 @@ def compile_binary(name: str, rt: str, work: pathlib.Path):
            "-Wextra", "-Wl,-z,nodelete", f"-ffile-prefix-map={C_DIR}=.",
            f"-I{C_DIR.parent / 'native'}", f"-DHM440_MODEL={q(name)}", f"-DHM440_RUNTIME={q(rt)}",
            f"-DHM440_BUILD_LIBPYTHON={q(lib)}", f"-DHM440_BUILD_HOME={q(home)}",
-           "-o", str(out)] + C_SOURCES + ["-ldl", "-lpthread"]
+           "-o", str(out)] + C_SOURCES + ["-ldl", "-lpthread", "-lm"]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=C_DIR)
     if r.returncode != 0 or not out.is_file() or r.stderr.strip():
         raise BuildError(f"compiling the FMI binary of {name} failed:\n{' '.join(cmd)}\n"

@@ -131,11 +131,11 @@ class Hm440Slave(Fmi2Slave):
         return self._vars[name].causality
 
     def valid_range(self, name):
-        """(lo, hi): every float x with lo <= x <= hi is a valid value of the
-        Real input or parameter ``name`` (finite bounds: NaN and infinities
-        are outside); None for other types."""
+        """(lo, hi): every number x with lo <= x <= hi is a valid value of the
+        Real or Integer input or parameter ``name`` (finite bounds: NaN and
+        infinities are outside); None for other types."""
         v = self._vars[name]
-        if v.type != "Real":
+        if v.type not in ("Real", "Integer"):
             return None
         kind, lo, hi = interfaces.checker(v)
         big = sys.float_info.max
@@ -194,6 +194,16 @@ class Hm440Slave(Fmi2Slave):
                 res.append(out[n])
         return res
 
+    def evaluated(self, names) -> list:
+        """The values of the outputs ``names``, none of them live, from one
+        evaluation (:meth:`values` for outputs only)."""
+        if self._out is None:
+            try:
+                self._evaluate()
+            except (ValueError, ArithmeticError) as e:
+                raise OutputError(names[0], f"cannot evaluate the outputs: {e}") from None
+        return list(map(self._out.__getitem__, names))
+
     def _live_values(self, live) -> dict:
         """{name: value} of the live outputs ``live``, each checked finite."""
         try:
@@ -213,6 +223,11 @@ class Hm440Slave(Fmi2Slave):
             self._u_applied = False
         return self._model
 
+    def live_in_some_phase(self) -> set:
+        """The outputs that may be evaluated live (each on its own, with the
+        inputs as they are at the read): never served from a cache."""
+        return self._live | self._live_init
+
     def _live_now(self):
         """The outputs evaluated live in this phase (the explicitly live ones
         in initialization too: a master may read them before it has set the
@@ -230,8 +245,10 @@ class Hm440Slave(Fmi2Slave):
             self.apply_inputs(m, self._u)
             self._u_applied = True
         out = self.read_outputs(m, self._u)
-        for n, x in out.items():
-            _finite(n, x, self._t)
+        # (every float finite; ints and truth values always are)
+        bad = [n for n, x in out.items() if isinstance(x, float) and not math.isfinite(x)]
+        if bad:
+            _finite(bad[0], out[bad[0]], self._t)
         self._out = out
 
     # -- FMI calls ---------------------------------------------------------

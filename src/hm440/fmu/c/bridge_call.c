@@ -104,10 +104,8 @@ fmi2Status read_reply(Comp *c, PyObject *r, PyObject **result)
     return (fmi2Status)st;
 }
 
-/* The GIL held: inst.<method>(*args), args a new tuple (consumed; NULL when
- * building it failed).  *result: a new reference to the call's result (None
- * when there is none), or NULL after an error. */
-fmi2Status invoke(Comp *c, const char *method, PyObject *args, PyObject **result)
+/* The GIL held: inst.<method>(*args) and its reply read, nothing more. */
+static fmi2Status invoke_only(Comp *c, const char *method, PyObject *args, PyObject **result)
 {
     PyObject *fn = args ? py.GetAttrString(c->inst, method) : NULL;
     PyObject *r = fn ? py.CallObject(fn, args) : NULL;
@@ -119,6 +117,107 @@ fmi2Status invoke(Comp *c, const char *method, PyObject *args, PyObject **result
     if (args)
         py.DecRef(args);
     return st;
+}
+
+/* The GIL held: the inputs the fast path kept (fmi2Functions.c) handed to
+ * the Python part in one set_inputs call. */
+static fmi2Status hand_over(Comp *c)
+{
+    size_t n = c->npend;
+    PyObject *vrs = py.ListNew((Py_ssize_t)n), *xs = py.ListNew((Py_ssize_t)n), *res;
+    for (size_t i = 0; i < n; i++) {
+        Var *v = &c->vars[c->pend[i]];
+        v->pending = -1;
+        PyObject *vr = py.LongFromLongLong((long long)c->pend[i]);
+        PyObject *x = v->kind == K_REAL      ? py.FloatFromDouble(v->value)
+                      : v->kind == K_INTEGER ? py.LongFromLongLong((long long)v->value)
+                                             : py.BoolFromLong(v->value != 0.0);
+        if (vrs && vr)
+            py.ListSetItem(vrs, (Py_ssize_t)i, vr); /* (SetItem takes it) */
+        else if (vr)
+            py.DecRef(vr);
+        if (xs && x)
+            py.ListSetItem(xs, (Py_ssize_t)i, x);
+        else if (x)
+            py.DecRef(x);
+    }
+    c->npend = 0;
+    PyObject *args = vrs && xs && !py.ErrOccurred() ? py.BuildValue("(NN)", vrs, xs) : NULL;
+    if (!args) {
+        if (vrs)
+            py.DecRef(vrs);
+        if (xs)
+            py.DecRef(xs);
+    }
+    fmi2Status st = invoke_only(c, "set_inputs", args, &res);
+    if (res)
+        py.DecRef(res);
+    return st;
+}
+
+/* The GIL held: inst.<method>(*args), args a new tuple (consumed; NULL when
+ * building it failed).  *result: a new reference to the call's result (None
+ * when there is none), or NULL after an error.  The inputs kept on the fast
+ * path are handed over first (a failure there is the call's); the outputs
+ * cached are the model's no more; settable is read again after the call. */
+fmi2Status invoke(Comp *c, const char *method, PyObject *args, PyObject **result)
+{
+    *result = NULL;
+    c->cache_ok = 0;
+    fmi2Status before = c->npend ? hand_over(c) : fmi2OK;
+    fmi2Status st;
+    if (before > fmi2Warning) {
+        if (args)
+            py.DecRef(args);
+        st = before;
+    } else {
+        st = invoke_only(c, method, args, result);
+        if (before > st)
+            st = before;
+    }
+    PyObject *settable = py.GetAttrString(c->inst, "settable");
+    c->settable = settable && py.ObjectIsTrue(settable) == 1;
+    if (settable)
+        py.DecRef(settable);
+    else
+        py.ErrClear();
+    return st;
+}
+
+/* The GIL held: the bridge's layout() into c->vars (by value reference). */
+int read_layout(Comp *c)
+{
+    PyObject *l = py.CallMethod(c->inst, "layout", "()");
+    Py_ssize_t n = l ? py.ListSize(l) : -1;
+    size_t size = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        long long vr = py.LongAsLongLong(py.TupleGetItem(py.ListGetItem(l, i), 0));
+        if (vr >= 0 && (size_t)vr + 1 > size)
+            size = (size_t)vr + 1;
+    }
+    c->vars = n >= 0 && !py.ErrOccurred() ? malloc((size ? size : 1) * sizeof *c->vars) : NULL;
+    c->pend = c->vars ? malloc((size ? size : 1) * sizeof *c->pend) : NULL;
+    if (c->pend) {
+        c->nvars = size;
+        for (size_t k = 0; k < size; k++)
+            c->vars[k] = (Var){-1, ROLE_OTHER, 0.0, 0.0, 0.0, -1};
+        for (Py_ssize_t i = 0; i < n; i++) {
+            PyObject *t = py.ListGetItem(l, i);
+            long long k = py.LongAsLongLong(py.TupleGetItem(t, 0));
+            if (k < 0 || (size_t)k >= size)
+                continue;
+            Var *v = &c->vars[k];
+            v->kind = (signed char)py.LongAsLongLong(py.TupleGetItem(t, 1));
+            v->role = (signed char)py.LongAsLongLong(py.TupleGetItem(t, 2));
+            v->lo = py.FloatAsDouble(py.TupleGetItem(t, 3));
+            v->hi = py.FloatAsDouble(py.TupleGetItem(t, 4));
+        }
+    }
+    int ok = c->pend && !py.ErrOccurred();
+    if (l)
+        py.DecRef(l);
+    py.ErrClear();
+    return ok;
 }
 
 /* A call whose result is not needed: the GIL taken, the messages logged. */

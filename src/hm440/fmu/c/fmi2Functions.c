@@ -15,6 +15,7 @@
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <limits.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -87,6 +88,8 @@ static void free_comp(Comp *c)
         free(c->states[i]);
     }
     free(c->states);
+    free(c->vars);
+    free(c->pend);
     free(c->msgs);
     free(c->strbuf);
     free(c->strptr);
@@ -139,6 +142,12 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
         c->inst = inst; /* an Instance, not None */
     else if (inst)
         py.DecRef(inst);
+    if (c->inst && !read_layout(c)) {
+        snprintf(err, sizeof err, "no variable layout from the FMU's Python part");
+        py.DecRef(c->inst);
+        c->inst = NULL;
+    }
+    c->settable = 1; /* (the state is instantiated) */
     if (r)
         py.DecRef(r);
     if (bridge)
@@ -314,6 +323,70 @@ static int take_values(Comp *c, int kind, PyObject *res, size_t nvr, void *out)
     return 1;
 }
 
+/* All nvr value references cached outputs (role 1 of the layout) of this kind. */
+static int all_cached(const Comp *c, int kind, const fmi2ValueReference vr[], size_t nvr)
+{
+    for (size_t i = 0; i < nvr; i++)
+        if (vr[i] >= c->nvars || c->vars[vr[i]].kind != kind ||
+            c->vars[vr[i]].role != ROLE_OUTPUT)
+            return 0;
+    return nvr > 0;
+}
+
+/* The outputs served from the cache (they are the model's at this point). */
+static void cached_values(const Comp *c, int kind, const fmi2ValueReference vr[], size_t nvr,
+                          void *out)
+{
+    for (size_t i = 0; i < nvr; i++) {
+        double x = c->vars[vr[i]].value;
+        if (kind == K_REAL)
+            ((fmi2Real *)out)[i] = x;
+        else if (kind == K_INTEGER)
+            ((fmi2Integer *)out)[i] = (fmi2Integer)x;
+        else
+            ((fmi2Boolean *)out)[i] = x != 0.0 ? fmi2True : fmi2False;
+    }
+}
+
+/* The GIL held: an Integer output's value as int() takes it (an int, a
+ * bool, or a float truncated toward zero). */
+static double as_integer(PyObject *x)
+{
+    long long i = py.LongAsLongLong(x);
+    if (i == -1 && py.ErrOccurred()) {
+        py.ErrClear();
+        return trunc(py.FloatAsDouble(x));
+    }
+    return (double)i;
+}
+
+/* The GIL held: the cached outputs' values from the bridge's outputs(). */
+static fmi2Status fill_cache(Comp *c, int kind)
+{
+    PyObject *res;
+    fmi2Status st = invoke(c, "outputs", py.BuildValue("(s)", KIND[kind]), &res);
+    Py_ssize_t n = st <= fmi2Warning && res ? py.ListSize(res) : -1, k = 0;
+    for (size_t i = 0; i < c->nvars && n >= 0; i++) {
+        Var *v = &c->vars[i];
+        PyObject *x = v->role == ROLE_OUTPUT && k < n ? py.ListGetItem(res, k) : NULL;
+        k += v->role == ROLE_OUTPUT;
+        if (x && v->kind == K_INTEGER)
+            v->value = as_integer(x);
+        else if (x)
+            v->value = v->kind == K_REAL ? py.FloatAsDouble(x) : (double)(py.ObjectIsTrue(x) == 1);
+    }
+    if (st <= fmi2Warning && (k != n || py.ErrOccurred())) {
+        py.ErrClear();
+        keep_message(c, fmi2Error, "logStatusError", "fmi2Get: malformed outputs from the "
+                     "FMU's Python part");
+        st = fmi2Error;
+    }
+    c->cache_ok = st <= fmi2Warning;
+    if (res)
+        py.DecRef(res);
+    return st;
+}
+
 static fmi2Status get_values(Comp *c, int kind, const fmi2ValueReference vr[], size_t nvr,
                              void *out)
 {
@@ -322,6 +395,18 @@ static fmi2Status get_values(Comp *c, int kind, const fmi2ValueReference vr[], s
     if (nvr && (!vr || !out)) {
         log_error(c, "fmi2Get: NULL array");
         return fmi2Error;
+    }
+    if (all_cached(c, kind, vr, nvr)) {
+        fmi2Status st = fmi2OK;
+        if (!c->cache_ok) {
+            PyGILState_STATE g = py.GILEnsure();
+            st = fill_cache(c, kind);
+            py.GILRelease(g);
+            log_messages(c);
+        }
+        if (st <= fmi2Warning)
+            cached_values(c, kind, vr, nvr, out);
+        return st;
     }
     PyGILState_STATE g = py.GILEnsure();
     PyObject *vrs = vr_list(vr, nvr), *res;
@@ -356,6 +441,33 @@ static PyObject *value_list(int kind, const void *vals, size_t nvr)
     return l;
 }
 
+/* The value of a set as a double (Real, Integer, Boolean). */
+static double value_at(int kind, const void *vals, size_t i)
+{
+    return kind == K_REAL      ? ((const fmi2Real *)vals)[i]
+           : kind == K_INTEGER ? (double)((const fmi2Integer *)vals)[i]
+                               : (double)(((const fmi2Boolean *)vals)[i] != 0);
+}
+
+/* A set the fast path takes: the state allows it, and every value is of an
+ * input of this kind and inside its valid range (NaN is not). */
+static int fast_set(const Comp *c, int kind, const fmi2ValueReference vr[], size_t nvr,
+                    const void *vals)
+{
+    if (!c->settable || kind == K_STRING || !nvr)
+        return 0;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= c->nvars)
+            return 0;
+        const Var *v = &c->vars[vr[i]];
+        double x = value_at(kind, vals, i);
+        if (v->kind != kind || v->role != ROLE_INPUT ||
+            (kind != K_BOOLEAN && !(x >= v->lo && x <= v->hi)))
+            return 0;
+    }
+    return 1;
+}
+
 static fmi2Status set_values(Comp *c, int kind, const fmi2ValueReference vr[], size_t nvr,
                              const void *vals)
 {
@@ -363,6 +475,19 @@ static fmi2Status set_values(Comp *c, int kind, const fmi2ValueReference vr[], s
     if (nvr && (!vr || !vals)) {
         log_error(c, "fmi2Set: NULL array");
         return fmi2Error;
+    }
+    if (fast_set(c, kind, vr, nvr, vals)) {
+        /* kept, and handed to the Python part before its next call */
+        for (size_t i = 0; i < nvr; i++) {
+            Var *v = &c->vars[vr[i]];
+            if (v->pending < 0) {
+                v->pending = (long)c->npend;
+                c->pend[c->npend++] = vr[i];
+            }
+            v->value = value_at(kind, vals, i);
+        }
+        c->cache_ok = 0;
+        return fmi2OK;
     }
     PyGILState_STATE g = py.GILEnsure();
     PyObject *vrs = vr_list(vr, nvr), *xs = value_list(kind, vals, nvr), *res;

@@ -24,8 +24,27 @@ typedef struct {
     char *category, *text;
 } Message;
 
+enum { K_REAL, K_INTEGER, K_BOOLEAN, K_STRING };
+
+/* A variable as the binary's fast path sees it (the bridge's layout()). */
+enum { ROLE_INPUT, ROLE_OUTPUT, ROLE_OTHER };
+typedef struct {
+    signed char kind;   /* K_REAL..K_STRING; -1: no variable has this value reference */
+    signed char role;   /* ROLE_INPUT: any value lo <= x <= hi is valid; ROLE_OUTPUT:
+                           never evaluated live, its value below cached (cache_ok) */
+    double lo, hi;
+    double value;       /* a cached output's value; an input's pending value */
+    long pending;       /* the input's index in the pending list, or -1 */
+} Var;
+
 typedef struct {
     PyObject *inst;
+    Var *vars;           /* by value reference, nvars of them */
+    size_t nvars;
+    fmi2ValueReference *pend; /* inputs set and not yet handed to the Python part */
+    size_t npend;
+    int settable;        /* the state allows a set (the bridge's settable) */
+    int cache_ok;        /* the cached outputs are the model's at this point */
     fmi2CallbackFunctions cb;
     char *name;
     char *strbuf;        /* fmi2GetString values, valid until the next call */
@@ -36,7 +55,6 @@ typedef struct {
     size_t nmsgs, capmsgs;
 } Comp;
 
-enum { K_REAL, K_INTEGER, K_BOOLEAN, K_STRING };
 
 /* The instance of an fmi2 call's fmi2Component c_, or fmi2Error. */
 #define COMP(c)                                                                     \
@@ -62,5 +80,7 @@ fmi2Status invoke(Comp *c, const char *method, PyObject *args, PyObject **result
 fmi2Status call(Comp *c, const char *method, PyObject *(*args)(void *), void *arg);
 /* Arguments of a call without any. */
 PyObject *no_args(void *unused);
+/* The GIL held: the variables of the bridge's layout() into c->vars; 0 on failure. */
+int read_layout(Comp *c);
 
 #endif
