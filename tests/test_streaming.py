@@ -80,3 +80,19 @@ def test_sink_records_an_exception(tmp_path):
         == {"state": "failed", "complete": False, "rows": 1, "last_time": 0.0, "columns": 2,
             "error": "RuntimeError: boom"}
     assert read_csv(p) == (["time", "a"], [[0.0, 1.0]])
+
+
+def test_rows_at_an_output_interval_are_the_rows_of_every_step(built, tmp_path):
+    """Points whose row is not kept are exchanged without reading the
+    recorded outputs; the rows kept are those of a run that records every
+    step, to the last bit (the closed 1-2 shift, whose decisions are read
+    as outputs, from its start through t1)."""
+    every, sparse = tmp_path / "every.csv", tmp_path / "sparse.csv"
+    for out, dt in ((every, "0.001"), (sparse, "0.007")):
+        assert main(["simulate", str(built["ClosedLoop12.ssp"]), "--stop-time", "7.4",
+                     "--output-interval", dt, "--output", str(out)]) == 0
+    cols, rows = read_csv(every)
+    cols2, rows2 = read_csv(sparse)
+    assert cols2 == cols and len(rows2) == 72
+    assert rows2 == rows[::7]
+    assert any(r[cols.index("controller.eps1")] != 0.0 for r in rows2)  # the loop ran

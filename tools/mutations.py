@@ -138,6 +138,14 @@ MUTANTS = [
     ("non-finite outputs served", "fmu/slave.py",
      "    if x != x or x in (math.inf, -math.inf):", "    if False:",
      ["tests/test_fmu_statuses.py::test_a_non_finite_output_is_an_error_never_ok"]),
+    # the Python FMUs' binary: its fast path and its cache of outputs
+    ("Python binary: outputs kept across a step", "fmu/c/bridge_call.c",
+     '    if (strcmp(method, "get") != 0) /* (a get reads; it changes nothing) */',
+     '    if (strcmp(method, "get") != 0 && strcmp(method, "do_step") != 0)',
+     ["tests/test_python_binary.py"]),
+    ("Python binary: an input's range not checked", "fmu/c/fmi2Functions.c",
+     "(kind != K_BOOLEAN && !(x >= v->lo && x <= v->hi)))", "(0))",
+     ["tests/test_python_binary.py"]),
     # the native plant FMUs: their FMI layer, and their C physics (the twin of
     # the Python model, caught by the native-against-Python comparison)
     ("native: fmi2DoStep at any time", "fmu/native/fmi2Functions.c",

@@ -122,6 +122,14 @@ class CsvSink:
         self._flush()
 
     # -- rows ---------------------------------------------------------------
+    def skip(self) -> bool:
+        """True, with the row counted as offered, when the next row offered
+        would not be kept (its values need not be read); False when it would."""
+        if self.offered % self.every:
+            self.offered += 1
+            return True
+        return False
+
     def row(self, values):
         k = self.offered
         self.offered += 1

@@ -228,7 +228,9 @@ class Master:
 
     def run(self, stop_time: float | None = None, progress=None, record=True, sink=None):
         """Initialize and step to stop_time.  Returns (columns, rows); with
-        ``sink`` (``.row(values)``, e.g. :class:`hm440.results.CsvSink`, or
+        ``sink`` (``.row(values)``, optionally ``.skip()``: true when the
+        next row would not be kept, counted as offered, so that its values
+        are not read; e.g. :class:`hm440.results.CsvSink`, or
         a function of the column names that makes one once initialization has
         succeeded) each row goes there as it is recorded and ``rows`` is
         empty, so memory does not grow with the stop time; on a failed step
@@ -256,7 +258,8 @@ class Master:
                 # is until then)
                 sink = sink(columns)
             emit = (sink.row if sink is not None else rows.append) if outputs else None
-            self._steps(t0, int(round((t_stop - t0) / self.h)), outputs, emit, progress)
+            self._steps(t0, int(round((t_stop - t0) / self.h)), outputs, emit, progress,
+                        getattr(sink, "skip", None))
             for comp, f in self.fmus.items():
                 self._call(comp, "fmi2Terminate", f.terminate)
                 self._state[comp] = "terminated"
@@ -289,15 +292,24 @@ class Master:
         for comp, f in self.fmus.items():
             self._call(comp, "fmi2ExitInitializationMode", f.exitInitializationMode)
 
-    def _steps(self, t0, n, outputs, emit, progress):
+    def _steps(self, t0, n, outputs, emit, progress, skip=None):
         """The communication points t0 + k h, k = 0 .. n: the exchange, the
-        row to ``emit`` (None: no record), then every FMU's step."""
+        row to ``emit`` (None: no record), then every FMU's step.  A point
+        for which ``skip()`` is true (the sink will not keep its row) only
+        exchanges: its recorded outputs are not read."""
         keys = [(c, v.name) for c, v in outputs]
         point = self.point(keys)
+        bare = self.point() if skip is not None and point is not None else None
         h, next_report = self.h, 1.0
         for k in range(n + 1):
             t = t0 + k * h
-            if point is not None:  # the exchange, the row and the steps in one call
+            if emit is not None and skip is not None and skip():
+                if bare is not None:
+                    bare(t, k < n)
+                else:
+                    self.propagate([])
+                    self._step_all(t, h, k < n)
+            elif point is not None:  # the exchange, the row and the steps in one call
                 row = point(t, k < n, emit)
                 if emit is not None:
                     emit(row)
@@ -307,13 +319,16 @@ class Master:
                     # the values exchanged, not a second read (a read after the
                     # inputs were set can differ from what was delivered)
                     emit([t] + [float(values[key]) for key in keys])
-                for comp, f in self.fmus.items() if k < n else ():
-                    st = f.dll.fmi2DoStep(f.component, t, h, 1)
-                    if st > 1:
-                        self._failed(comp, f"fmi2DoStep at t = {t:.6f} s", st)
+                self._step_all(t, h, k < n)
             if progress and k < n and t - t0 >= next_report:
                 progress(t, n, k)
                 next_report += 1.0
+
+    def _step_all(self, t, h, step=True):
+        for comp, f in self.fmus.items() if step else ():
+            st = f.dll.fmi2DoStep(f.component, t, h, 1)
+            if st > 1:
+                self._failed(comp, f"fmi2DoStep at t = {t:.6f} s", st)
 
     def _call(self, comp, name, fn, *args, **kw):
         """An fmpy call whose failure becomes a MasterError naming the FMU,

@@ -32,14 +32,16 @@ follows; neither side reads the other's data.
   per fmi2 call: ``layout()`` (a plain method, once per instance) gives
   ``[(vr, kind, role, lo, hi)]``: ``kind`` 0-3 for Real, Integer, Boolean,
   String; ``role`` 0 for an input any value ``lo <= x <= hi`` of which is
-  valid, 1 for an output never evaluated live, 2 for anything else.  A set of inputs only, each
+  valid, 1 for an output never evaluated live (not a String), 2 for anything
+  else.  A set of inputs only, each
   inside its bounds, while ``settable`` (an attribute, true when the state
   allows a set) is kept by the binary and handed over with
   ``set_inputs(vrs, values)`` before its next call of any other method; any
   other set goes to ``set``.  ``outputs(kind)`` gives the values of the
   outputs of role 1 in ``layout()``'s order (evaluated as ``get`` would);
-  the binary serves them until its next call of any method or its next set
-  (nothing else can change the model); every other get goes to ``get``.
+  the binary serves them until its next set or call of a method other than
+  ``get`` (nothing else can change the model); the other values a get asks
+  for go to ``get``.
 
 FMI semantics live here: the co-simulation state machine of FMI 2.0
 (section 4.2.4), value references and types, all-or-nothing sets, the
@@ -136,7 +138,7 @@ class Instance:
         #: live, in layout() order: those outputs() gives
         live = s.live_in_some_phase()
         self.outs = [(vr, v[1], v[0]) for vr, v in sorted(self.vars.items())
-                     if v[2] == "output" and v[1] not in live]
+                     if v[2] == "output" and v[1] not in live and v[0] != "String"]
         self._out_names = [n for _, n, _ in self.outs]
         for vr, (kind, name, caus) in self.vars.items():
             check = s.validator(name) if caus != "output" else None

@@ -125,6 +125,7 @@ static fmi2Status hand_over(Comp *c)
 {
     size_t n = c->npend;
     PyObject *vrs = py.ListNew((Py_ssize_t)n), *xs = py.ListNew((Py_ssize_t)n), *res;
+    c->cache_ok = 0;
     for (size_t i = 0; i < n; i++) {
         Var *v = &c->vars[c->pend[i]];
         v->pending = -1;
@@ -158,12 +159,14 @@ static fmi2Status hand_over(Comp *c)
 /* The GIL held: inst.<method>(*args), args a new tuple (consumed; NULL when
  * building it failed).  *result: a new reference to the call's result (None
  * when there is none), or NULL after an error.  The inputs kept on the fast
- * path are handed over first (a failure there is the call's); the outputs
- * cached are the model's no more; settable is read again after the call. */
+ * path are handed over first (a failure there is the call's); after any
+ * call but a get the outputs cached are the model's no more; settable is
+ * read again after the call. */
 fmi2Status invoke(Comp *c, const char *method, PyObject *args, PyObject **result)
 {
     *result = NULL;
-    c->cache_ok = 0;
+    if (strcmp(method, "get") != 0) /* (a get reads; it changes nothing) */
+        c->cache_ok = 0;
     fmi2Status before = c->npend ? hand_over(c) : fmi2OK;
     fmi2Status st;
     if (before > fmi2Warning) {

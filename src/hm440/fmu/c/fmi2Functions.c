@@ -323,21 +323,13 @@ static int take_values(Comp *c, int kind, PyObject *res, size_t nvr, void *out)
     return 1;
 }
 
-/* All nvr value references cached outputs (role 1 of the layout) of this kind. */
-static int all_cached(const Comp *c, int kind, const fmi2ValueReference vr[], size_t nvr)
-{
-    for (size_t i = 0; i < nvr; i++)
-        if (vr[i] >= c->nvars || c->vars[vr[i]].kind != kind ||
-            c->vars[vr[i]].role != ROLE_OUTPUT)
-            return 0;
-    return nvr > 0;
-}
-
-/* The outputs served from the cache (they are the model's at this point). */
+/* The cached outputs among vr served from the cache (the model's at this point). */
 static void cached_values(const Comp *c, int kind, const fmi2ValueReference vr[], size_t nvr,
                           void *out)
 {
     for (size_t i = 0; i < nvr; i++) {
+        if (c->vars[vr[i]].role != ROLE_OUTPUT)
+            continue;
         double x = c->vars[vr[i]].value;
         if (kind == K_REAL)
             ((fmi2Real *)out)[i] = x;
@@ -387,27 +379,10 @@ static fmi2Status fill_cache(Comp *c, int kind)
     return st;
 }
 
-static fmi2Status get_values(Comp *c, int kind, const fmi2ValueReference vr[], size_t nvr,
+/* The values asked for from the bridge's get. */
+static fmi2Status bridge_get(Comp *c, int kind, const fmi2ValueReference vr[], size_t nvr,
                              void *out)
 {
-    /* a zero-length get goes to the bridge like any other: it obeys the state
-       machine (fmi2Error outside the states that allow a get) */
-    if (nvr && (!vr || !out)) {
-        log_error(c, "fmi2Get: NULL array");
-        return fmi2Error;
-    }
-    if (all_cached(c, kind, vr, nvr)) {
-        fmi2Status st = fmi2OK;
-        if (!c->cache_ok) {
-            PyGILState_STATE g = py.GILEnsure();
-            st = fill_cache(c, kind);
-            py.GILRelease(g);
-            log_messages(c);
-        }
-        if (st <= fmi2Warning)
-            cached_values(c, kind, vr, nvr, out);
-        return st;
-    }
     PyGILState_STATE g = py.GILEnsure();
     PyObject *vrs = vr_list(vr, nvr), *res;
     fmi2Status st = invoke(c, "get", vrs ? py.BuildValue("(sN)", KIND[kind], vrs) : NULL, &res);
@@ -421,6 +396,55 @@ static fmi2Status get_values(Comp *c, int kind, const fmi2ValueReference vr[], s
     py.GILRelease(g);
     log_messages(c);
     return st;
+}
+
+static fmi2Status get_values(Comp *c, int kind, const fmi2ValueReference vr[], size_t nvr,
+                             void *out)
+{
+    /* a zero-length get goes to the bridge like any other: it obeys the state
+       machine (fmi2Error outside the states that allow a get) */
+    if (nvr && (!vr || !out)) {
+        log_error(c, "fmi2Get: NULL array");
+        return fmi2Error;
+    }
+    size_t ncached = 0;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= c->nvars || c->vars[vr[i]].kind != kind)
+            return bridge_get(c, kind, vr, nvr, out); /* (which says what is wrong) */
+        ncached += c->vars[vr[i]].role == ROLE_OUTPUT;
+    }
+    if (!ncached)
+        return bridge_get(c, kind, vr, nvr, out);
+    fmi2Status st = fmi2OK;
+    if (!c->cache_ok) {
+        PyGILState_STATE g = py.GILEnsure();
+        st = fill_cache(c, kind);
+        py.GILRelease(g);
+        log_messages(c);
+        if (st > fmi2Warning)
+            return st;
+    }
+    cached_values(c, kind, vr, nvr, out); /* (the others overwritten below) */
+    if (ncached == nvr)
+        return st;
+    /* the others (inputs, parameters, live outputs) from the bridge, in one get */
+    size_t nrest = nvr - ncached, size = kind == K_REAL ? sizeof(fmi2Real) : sizeof(fmi2Integer);
+    fmi2ValueReference *rest = malloc(nrest * sizeof *rest);
+    char *vals = malloc(nrest * size);
+    if (!rest || !vals) {
+        free(rest), free(vals);
+        log_error(c, "fmi2Get: out of memory");
+        return fmi2Error;
+    }
+    for (size_t i = 0, j = 0; i < nvr; i++)
+        if (c->vars[vr[i]].role != ROLE_OUTPUT)
+            rest[j++] = vr[i];
+    fmi2Status st2 = bridge_get(c, kind, rest, nrest, vals);
+    for (size_t i = 0, j = 0; st2 <= fmi2Warning && i < nvr; i++)
+        if (c->vars[vr[i]].role != ROLE_OUTPUT)
+            memcpy((char *)out + i * size, vals + size * j++, size);
+    free(rest), free(vals);
+    return st2 > st ? st2 : st;
 }
 
 /* The GIL held: the values as a new list of Python objects of their kind. */
