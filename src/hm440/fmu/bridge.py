@@ -28,20 +28,20 @@ follows; neither side reads the other's data.
   result above (None where there is none) and the messages to log, in
   order, as ``(status, category, text)``.  Nothing raises out of a call; a
   refused call changes nothing.
-* The binary's own share, so that a step costs two or three calls, not one
-  per fmi2 call: ``layout()`` (a plain method, once per instance) gives
+* The binary's own share, so that a step costs a few calls, not one per
+  fmi2 call: ``layout()`` (a plain method, once per instance) gives
   ``[(vr, kind, role, lo, hi)]``: ``kind`` 0-3 for Real, Integer, Boolean,
   String; ``role`` 0 for an input any value ``lo <= x <= hi`` of which is
-  valid, 1 for an output never evaluated live (not a String), 2 for anything
-  else.  A set of inputs only, each
-  inside its bounds, while ``settable`` (an attribute, true when the state
-  allows a set) is kept by the binary and handed over with
-  ``set_inputs(vrs, values)`` before its next call of any other method; any
-  other set goes to ``set``.  ``outputs(kind)`` gives the values of the
-  outputs of role 1 in ``layout()``'s order (evaluated as ``get`` would);
-  the binary serves them until its next set or call of a method other than
-  ``get`` (nothing else can change the model); the other values a get asks
-  for go to ``get``.
+  valid, 1 for an output never evaluated live (not a String), 2 for
+  anything else.  A set of inputs only, each inside its bounds, while
+  ``settable`` (an attribute, true when the state allows a set) is kept by
+  the binary and handed over with its next call of any other method, as
+  ``with_inputs(vrs, values, method, args)``; any other set goes to
+  ``set``.  ``outputs(kind, vrs)`` gives the values of the outputs of role
+  1 in ``layout()``'s order (evaluated as ``get`` would) and those of
+  ``vrs`` (the others a get asks for) as ``get`` gives them; the binary
+  serves the first until its next set or call of a method other than
+  ``get`` (nothing else can change the model).
 
 FMI semantics live here: the co-simulation state machine of FMI 2.0
 (section 4.2.4), value references and types, all-or-nothing sets, the
@@ -284,13 +284,24 @@ class Instance:
         return self._run("set", lambda: self.slave.set_inputs(
             [self.vars[vr][1] for vr in vrs], values))
 
-    def outputs(self, kind):
-        """The values of the outputs of role 1 in layout(), for an fmi2Get<kind>."""
-        return self._run("get", self._outputs, kind)
+    def with_inputs(self, vrs, values, method, args):
+        """set_inputs(vrs, values), then, unless that was refused, the
+        method ``method`` with ``args``: one call of the binary for both."""
+        status, _, msgs = self.set_inputs(vrs, values)
+        if status > WARNING:
+            return status, None, msgs
+        st, result, more = getattr(self, method)(*args)
+        return max(status, st), result, msgs + more
 
-    def _outputs(self, kind):
+    def outputs(self, kind, vrs):
+        """[the values of the outputs of role 1 in layout(), the values of
+        ``vrs`` as get gives them], for an fmi2Get<kind>."""
+        return self._run("get", self._outputs, kind, vrs)
+
+    def _outputs(self, kind, vrs):
         # (the binary takes each value as its type: a float's, an int's or a truth value)
-        return self._values(kind, self.slave.evaluated, self._out_names)
+        return [self._values(kind, self.slave.evaluated, self._out_names),
+                self._get(kind, vrs) if vrs else []]
 
     def set(self, kind, vrs, values):
         return self._run("set", self._set, kind, vrs, values)

@@ -119,13 +119,13 @@ static fmi2Status invoke_only(Comp *c, const char *method, PyObject *args, PyObj
     return st;
 }
 
-/* The GIL held: the inputs the fast path kept (fmi2Functions.c) handed to
- * the Python part in one set_inputs call. */
-static fmi2Status hand_over(Comp *c)
+/* The GIL held: the inputs the fast path kept (fmi2Functions.c) as two new
+ * lists (value references, values), none kept any more; 0 on failure. */
+static int take_pending(Comp *c, PyObject **vrs, PyObject **xs)
 {
     size_t n = c->npend;
-    PyObject *vrs = py.ListNew((Py_ssize_t)n), *xs = py.ListNew((Py_ssize_t)n), *res;
-    c->cache_ok = 0;
+    *vrs = py.ListNew((Py_ssize_t)n);
+    *xs = py.ListNew((Py_ssize_t)n);
     for (size_t i = 0; i < n; i++) {
         Var *v = &c->vars[c->pend[i]];
         v->pending = -1;
@@ -133,50 +133,45 @@ static fmi2Status hand_over(Comp *c)
         PyObject *x = v->kind == K_REAL      ? py.FloatFromDouble(v->value)
                       : v->kind == K_INTEGER ? py.LongFromLongLong((long long)v->value)
                                              : py.BoolFromLong(v->value != 0.0);
-        if (vrs && vr)
-            py.ListSetItem(vrs, (Py_ssize_t)i, vr); /* (SetItem takes it) */
+        if (*vrs && vr)
+            py.ListSetItem(*vrs, (Py_ssize_t)i, vr); /* (SetItem takes it) */
         else if (vr)
             py.DecRef(vr);
-        if (xs && x)
-            py.ListSetItem(xs, (Py_ssize_t)i, x);
+        if (*xs && x)
+            py.ListSetItem(*xs, (Py_ssize_t)i, x);
         else if (x)
             py.DecRef(x);
     }
     c->npend = 0;
-    PyObject *args = vrs && xs && !py.ErrOccurred() ? py.BuildValue("(NN)", vrs, xs) : NULL;
-    if (!args) {
-        if (vrs)
-            py.DecRef(vrs);
-        if (xs)
-            py.DecRef(xs);
-    }
-    fmi2Status st = invoke_only(c, "set_inputs", args, &res);
-    if (res)
-        py.DecRef(res);
-    return st;
+    if (*vrs && *xs && !py.ErrOccurred())
+        return 1;
+    if (*vrs)
+        py.DecRef(*vrs);
+    if (*xs)
+        py.DecRef(*xs);
+    return 0;
 }
 
 /* The GIL held: inst.<method>(*args), args a new tuple (consumed; NULL when
  * building it failed).  *result: a new reference to the call's result (None
  * when there is none), or NULL after an error.  The inputs kept on the fast
- * path are handed over first (a failure there is the call's); after any
+ * path go with it (with_inputs: a failure there is the call's); after any
  * call but a get the outputs cached are the model's no more; settable is
  * read again after the call. */
 fmi2Status invoke(Comp *c, const char *method, PyObject *args, PyObject **result)
 {
     *result = NULL;
-    if (strcmp(method, "get") != 0) /* (a get reads; it changes nothing) */
+    if (c->npend || strcmp(method, "get") != 0) /* (a get reads; it changes nothing) */
         c->cache_ok = 0;
-    fmi2Status before = c->npend ? hand_over(c) : fmi2OK;
     fmi2Status st;
-    if (before > fmi2Warning) {
-        if (args)
-            py.DecRef(args);
-        st = before;
-    } else {
+    PyObject *vrs, *xs;
+    if (!c->npend || !args)
         st = invoke_only(c, method, args, result);
-        if (before > st)
-            st = before;
+    else if (take_pending(c, &vrs, &xs))
+        st = invoke_only(c, "with_inputs", py.BuildValue("(NNsN)", vrs, xs, method, args), result);
+    else { /* (out of memory: the Python error is the call's) */
+        py.DecRef(args);
+        st = invoke_only(c, method, NULL, result);
     }
     PyObject *settable = py.GetAttrString(c->inst, "settable");
     c->settable = settable && py.ObjectIsTrue(settable) == 1;

@@ -352,22 +352,28 @@ static double as_integer(PyObject *x)
     return (double)i;
 }
 
-/* The GIL held: the cached outputs' values from the bridge's outputs(). */
-static fmi2Status fill_cache(Comp *c, int kind)
+/* The GIL held: the cached outputs' values, and those of the nrest others
+ * rest of the same get into rest_out, from the bridge's outputs(). */
+static fmi2Status fill_cache(Comp *c, int kind, const fmi2ValueReference rest[], size_t nrest,
+                             void *rest_out)
 {
-    PyObject *res;
-    fmi2Status st = invoke(c, "outputs", py.BuildValue("(s)", KIND[kind]), &res);
-    Py_ssize_t n = st <= fmi2Warning && res ? py.ListSize(res) : -1, k = 0;
+    PyObject *res, *vrs = vr_list(rest, nrest);
+    fmi2Status st = invoke(c, "outputs", vrs ? py.BuildValue("(sN)", KIND[kind], vrs) : NULL,
+                           &res);
+    PyObject *cached = st <= fmi2Warning && res && py.ListSize(res) == 2
+                           ? py.ListGetItem(res, 0) : NULL;
+    Py_ssize_t n = cached ? py.ListSize(cached) : -1, k = 0;
     for (size_t i = 0; i < c->nvars && n >= 0; i++) {
         Var *v = &c->vars[i];
-        PyObject *x = v->role == ROLE_OUTPUT && k < n ? py.ListGetItem(res, k) : NULL;
+        PyObject *x = v->role == ROLE_OUTPUT && k < n ? py.ListGetItem(cached, k) : NULL;
         k += v->role == ROLE_OUTPUT;
         if (x && v->kind == K_INTEGER)
             v->value = as_integer(x);
         else if (x)
             v->value = v->kind == K_REAL ? py.FloatAsDouble(x) : (double)(py.ObjectIsTrue(x) == 1);
     }
-    if (st <= fmi2Warning && (k != n || py.ErrOccurred())) {
+    if (st <= fmi2Warning && (k != n || py.ErrOccurred() ||
+                              !take_values(c, kind, py.ListGetItem(res, 1), nrest, rest_out))) {
         py.ErrClear();
         keep_message(c, fmi2Error, "logStatusError", "fmi2Get: malformed outputs from the "
                      "FMU's Python part");
@@ -415,23 +421,11 @@ static fmi2Status get_values(Comp *c, int kind, const fmi2ValueReference vr[], s
     }
     if (!ncached)
         return bridge_get(c, kind, vr, nvr, out);
-    fmi2Status st = fmi2OK;
-    if (!c->cache_ok) {
-        PyGILState_STATE g = py.GILEnsure();
-        st = fill_cache(c, kind);
-        py.GILRelease(g);
-        log_messages(c);
-        if (st > fmi2Warning)
-            return st;
-    }
-    cached_values(c, kind, vr, nvr, out); /* (the others overwritten below) */
-    if (ncached == nvr)
-        return st;
-    /* the others (inputs, parameters, live outputs) from the bridge, in one get */
+    /* the others (inputs, parameters, live outputs) from the bridge, in the same call */
     size_t nrest = nvr - ncached, size = kind == K_REAL ? sizeof(fmi2Real) : sizeof(fmi2Integer);
-    fmi2ValueReference *rest = malloc(nrest * sizeof *rest);
-    char *vals = malloc(nrest * size);
-    if (!rest || !vals) {
+    fmi2ValueReference *rest = nrest ? malloc(nrest * sizeof *rest) : NULL;
+    char *vals = nrest ? malloc(nrest * size) : NULL;
+    if (nrest && (!rest || !vals)) {
         free(rest), free(vals);
         log_error(c, "fmi2Get: out of memory");
         return fmi2Error;
@@ -439,12 +433,22 @@ static fmi2Status get_values(Comp *c, int kind, const fmi2ValueReference vr[], s
     for (size_t i = 0, j = 0; i < nvr; i++)
         if (c->vars[vr[i]].role != ROLE_OUTPUT)
             rest[j++] = vr[i];
-    fmi2Status st2 = bridge_get(c, kind, rest, nrest, vals);
-    for (size_t i = 0, j = 0; st2 <= fmi2Warning && i < nvr; i++)
-        if (c->vars[vr[i]].role != ROLE_OUTPUT)
-            memcpy((char *)out + i * size, vals + size * j++, size);
+    fmi2Status st = fmi2OK;
+    if (!c->cache_ok) {
+        PyGILState_STATE g = py.GILEnsure();
+        st = fill_cache(c, kind, rest, nrest, vals);
+        py.GILRelease(g);
+        log_messages(c);
+    } else if (nrest)
+        st = bridge_get(c, kind, rest, nrest, vals);
+    if (st <= fmi2Warning) {
+        cached_values(c, kind, vr, nvr, out);
+        for (size_t i = 0, j = 0; i < nvr; i++)
+            if (c->vars[vr[i]].role != ROLE_OUTPUT)
+                memcpy((char *)out + i * size, vals + size * j++, size);
+    }
     free(rest), free(vals);
-    return st2 > st ? st2 : st;
+    return st;
 }
 
 /* The GIL held: the values as a new list of Python objects of their kind. */
