@@ -13,6 +13,8 @@ average printed with the results:
 * libcosim and Ecos on the same two SSPs;
 * the monolithic Python reference run (no FMI) to the same stop time, the
   yardstick of the Python-FMU co-simulation;
+* libcosim's and Ecos's own work per step (their native-plant step less our
+  master's whole one) and the ratio it caps them at;
 * (``--long``) 1000 s of the open loop at ``--output-interval 0.1``, once,
   native plant.
 
@@ -178,6 +180,16 @@ def main(argv=None):
               f"({1e6 * a / n:.1f} vs {1e6 * p / n:.1f} us per step)")
     print(f"  {'reference':10s} {ref_cpu:11.2f} s  (the monolithic Python model, no FMI; "
           f"Python-FMU co-simulation / reference {cpu[('ours', 'python')] / ref_cpu:.2f})")
+    ours = cpu[("ours", "native")]
+    for master in masters[1:]:
+        # our master's whole native step (the four FMUs, the exchange, the
+        # recording) bounds what our side costs in any master: the rest is
+        # the master's own work, which no FMU can make faster
+        own = (cpu[(master, "native")] - ours) / n
+        if own > 0:
+            print(f"  {master}'s own work: at least {1e6 * own:.0f} us per step, so its ratio "
+                  f"could not pass {cpu[(master, 'python')] / n / own:.1f}x even with FMUs "
+                  "that cost nothing")
     print("  wall time:")
     for master in masters:
         a, p = wall[(master, "native")], wall[(master, "python")]
