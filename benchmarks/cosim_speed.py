@@ -11,6 +11,8 @@ average printed with the results:
   every step into a CSV: native plant + Python Controller against all four
   Python FMUs;
 * libcosim and Ecos on the same two SSPs;
+* what recording costs in our master: the native run to CSV, to Arrow IPC
+  and recording nothing;
 * the monolithic Python reference run (no FMI) to the same stop time, the
   yardstick of the Python-FMU co-simulation;
 * libcosim's and Ecos's own work per step (their native-plant step less our
@@ -88,20 +90,24 @@ def cpu_of(fn) -> tuple[float, float]:
     return time.process_time() - t, time.perf_counter() - w
 
 
-def our_master(pkg, stop, csv_path, every=1):
-    """Our master to ``stop``, every ``every``-th row into a CSV (as hm440
-    simulate does)."""
+def our_master(pkg, stop, path, every=1, record=True):
+    """Our master to ``stop``, every ``every``-th row into a result file (CSV,
+    or Arrow for a name ending .arrow; as hm440 simulate does), or nothing
+    recorded."""
     from hm440.cosim.master import Master, System
-    from hm440.results import CsvSink
+    from hm440.results import result_sink
 
     def run():
         made = {}
 
         def sink(columns):
-            made["s"] = CsvSink(csv_path, columns, every)
+            made["s"] = result_sink(path, columns, every)
             return made["s"]
 
         with System(pkg) as system, Master(system) as m:
+            if not record:
+                m.run(stop_time=stop, record=False)
+                return
             m.run(stop_time=stop, sink=sink)
             made["s"].close()
     return run
@@ -159,6 +165,14 @@ def main(argv=None):
                     wall[key] = min(wall.get(key, float("inf")), w)
                     print(f"  repeat {r + 1}: {master:8s} {kind:6s} {c:7.2f} s CPU, {w:7.2f} s "
                           "wall", flush=True)
+            # what recording costs: the same native run to Arrow and recording nothing
+            for key, fn in ((("ours", "arrow"), our_master(b["native"]["HM440.ssp"], args.stop,
+                                                          tmp / "native.arrow")),
+                            (("ours", "none"), our_master(b["native"]["HM440.ssp"], args.stop,
+                                                         None, record=False))):
+                c, _ = cpu_of(fn)
+                cpu[key] = min(cpu.get(key, float("inf")), c)
+                print(f"  repeat {r + 1}: ours     native, {key[1]:5s} {c:7.2f} s CPU", flush=True)
         long_cpu = None
         if args.long:
             long_cpu = cpu_of(our_master(b["native"]["HM440.ssp"], 1000.0, tmp / "long.csv",
@@ -190,6 +204,11 @@ def main(argv=None):
             print(f"  {master}'s own work: at least {1e6 * own:.0f} us per step, so its ratio "
                   f"could not pass {cpu[(master, 'python')] / n / own:.1f}x even with FMUs "
                   "that cost nothing")
+    none = cpu[("ours", "none")]
+    print(f"  recording every output of every step, our master, native plant: CSV "
+          f"{1e6 * (cpu[('ours', 'native')] - none) / n:.1f} us per step, Arrow IPC "
+          f"{1e6 * (cpu[('ours', 'arrow')] - none) / n:.1f} us per step (nothing recorded: "
+          f"{none:.2f} s; the native physics: {sum(alone.values()):.2f} us per step)")
     print("  wall time:")
     for master in masters:
         a, p = wall[(master, "native")], wall[(master, "python")]

@@ -19,7 +19,7 @@ import zipfile
 import pytest
 
 from hm440 import sweep, tempdirs
-from hm440.results import ResultFileError, read_csv, read_status, status_path
+from hm440.results import ResultFileError, read_csv, read_result, read_status, status_path
 
 HM440 = [sys.executable, "-m", "hm440.cli"]
 
@@ -297,7 +297,7 @@ def test_rows_are_formatted_in_bulk_and_read_back_to_the_last_bit(tmp_path):
     a block boundary."""
     import random
 
-    from hm440.results import _BLOCK_ROWS, CsvSink, read_csv
+    from hm440.results import _BLOCK_ROWS, ArrowSink, CsvSink, read_result
 
     rnd = random.Random(3)
     special = [0.1, 1 / 3, -0.0, 0.0, 5e-324, 2.2250738585072014e-308, 1.7976931348623157e308,
@@ -307,13 +307,33 @@ def test_rows_are_formatted_in_bulk_and_read_back_to_the_last_bit(tmp_path):
         r = [i * 1e-3] + [rnd.choice(special) if rnd.random() < 0.3 else
                           rnd.uniform(-1, 1) * 10.0 ** rnd.randint(-300, 300) for _ in range(9)]
         rows.append(r)
-    with CsvSink(tmp_path / "r.csv", [f"c{j}" for j in range(10)]) as sink:
-        for r in rows:
-            sink.row(r)
-    cols, back = read_csv(tmp_path / "r.csv")
-    assert cols == [f"c{j}" for j in range(10)] and len(back) == len(rows)
-    for a, b in zip(rows, back):
-        assert [x.hex() for x in a] == [x.hex() for x in b]
+    for name, sink_class in (("r.csv", CsvSink), ("r.arrow", ArrowSink)):
+        with sink_class(tmp_path / name, [f"c{j}" for j in range(10)]) as sink:
+            for r in rows:
+                sink.row(r)
+        cols, back = read_result(tmp_path / name)
+        assert cols == [f"c{j}" for j in range(10)] and len(back) == len(rows)
+        for a, b in zip(rows, back):
+            assert [x.hex() for x in a] == [x.hex() for x in b], name
+
+
+def test_an_arrow_result_is_the_csv_one_and_a_cut_one_is_refused(built, tmp_path):
+    """``--output F.arrow``: the same columns, rows and sidecar as the CSV of
+    the same run, bit for bit; a file cut inside a block of rows is refused
+    naming the file; one cut at a block's end reads as the rows before it."""
+    from hm440.cli import main
+
+    out = {}
+    for name in ("run.csv", "run.arrow"):
+        assert main(["simulate", str(built["HM440.ssp"]), "--stop-time", "0.6",
+                     "--output-interval", "0.001", "--output", str(tmp_path / name)]) == 0
+        out[name] = read_result(tmp_path / name)
+        assert read_status(tmp_path / name)["rows"] == len(out[name][1]) == 601
+    assert out["run.arrow"] == out["run.csv"]
+    data = (tmp_path / "run.arrow").read_bytes()
+    (tmp_path / "cut.arrow").write_bytes(data[:len(data) // 2])
+    with pytest.raises(ResultFileError, match="cut.arrow"):
+        read_result(tmp_path / "cut.arrow")
 
 
 def test_the_sidecar_gives_every_columns_unit(tmp_path):

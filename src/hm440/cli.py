@@ -94,7 +94,7 @@ def _reference(args) -> int:
     from .integrate import IntegrationError
     from .interrupt import Interrupted, check
     from .reference import CLOSED_LOOP_COLUMNS, COLUMNS, closed_loop, open_loop
-    from .results import CsvSink, ResultWriteError
+    from .results import ResultWriteError, result_sink
     from .thesis import TABLE_4_2_1
 
     closed = args.scenario == "closed-loop"
@@ -105,7 +105,7 @@ def _reference(args) -> int:
     if closed and params.driveline.c != 0.0:
         raise UsageError("the closed-loop reference is the thesis's continuous controller on "
                          "its undamped shaft: give --profile thesis")
-    sink = CsvSink(args.output, CLOSED_LOOP_COLUMNS if closed else COLUMNS, every)
+    sink = result_sink(args.output, CLOSED_LOOP_COLUMNS if closed else COLUMNS, every)
     bar = Progress("hm440 reference", None if stop is None else stop - t0, "s simulated",
                    quiet=args.quiet)
 
@@ -198,7 +198,7 @@ def _simulate(args) -> int:
 
     from .cosim.master import Master, MasterError, System
     from .interrupt import Interrupted, check
-    from .results import CsvSink, ResultWriteError
+    from .results import ResultWriteError, result_sink
 
     tool = getattr(args, "tool", "hm440 simulate")  # (hm440 cycle runs through here)
     # (what can be checked before the SSP is opened; again below with its step)
@@ -206,7 +206,7 @@ def _simulate(args) -> int:
     made = {}
 
     def sink(columns):  # made once the FMUs have initialized
-        made["sink"] = CsvSink(args.output, columns, every)
+        made["sink"] = result_sink(args.output, columns, every)
         return made["sink"]
 
     try:
@@ -262,7 +262,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="cmd", required=True)
     p = sub.add_parser("reference", help="monolithic reference run (no FMI)")
     p.add_argument("scenario", choices=["open-loop", "closed-loop"])
-    p.add_argument("--output", required=True, help="result CSV")
+    p.add_argument("--output", required=True, help="result CSV (Arrow IPC for a name ending .arrow)")
     p.add_argument("--stop-time", type=float, default=None,
                    help="stop time, s (default: 3 s after the 3-4 shift)")
     p.add_argument("--step-size", type=float, default=1e-3, help="step, s (default 0.001)")
@@ -332,7 +332,7 @@ def _run_parsers(sub):
     p.add_argument("--schedule", choices=["gauss-seidel", "jacobi"], default="gauss-seidel")
     _quiet(p)
     p.add_argument("--debug-logging", action="store_true", help="FMU logging on")
-    p.add_argument("--output", required=True, help="result CSV (written as the run goes)")
+    p.add_argument("--output", required=True, help="result CSV, written as the run goes (Arrow IPC for a name ending .arrow)")
     p.add_argument("--output-interval", type=float, default=None,
                    help="record every this many seconds (a multiple of the step; default: "
                         "every step)")

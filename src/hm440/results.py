@@ -1,4 +1,5 @@
-"""Result files: CSV rows written as a run goes, a status sidecar, reading.
+"""Result files: CSV (or Arrow) rows written as a run goes, a status sidecar,
+reading.
 
 A run's rows go to a :class:`CsvSink` as they are computed, so a run's
 memory does not grow with its stop time and a run that stops early leaves
@@ -104,8 +105,10 @@ class CsvSink:
         #: why the final sidecar could not be written (None: it was)
         self.status_error = None
         self._closed = False
-        self._pending: list[str] = []  # text to write (the header)
-        self._values: list = []  # rows not yet formatted
+        self._pending: list[bytes] = []  # bytes to write (the header)
+        #: rows not yet formatted: the first _n rows of the block
+        self._block = np.empty((_BLOCK_ROWS, len(self.columns)))
+        self._n = 0
         self._pending_rows = 0
         self._pending_last = None
         self._started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
@@ -116,10 +119,16 @@ class CsvSink:
                            reserve=True)
         self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
         self._size = 0  # bytes of whole rows in the file
+        self._pending.append(self._header())
+        self._flush()
+
+    def _header(self) -> bytes:
         buf = io.StringIO()
         csv.writer(buf, lineterminator="\n").writerow(self.columns)
-        self._pending.append(buf.getvalue())
-        self._flush()
+        return buf.getvalue().encode()
+
+    def _trailer(self) -> bytes:
+        return b""
 
     # -- rows ---------------------------------------------------------------
     def skip(self) -> bool:
@@ -137,36 +146,39 @@ class CsvSink:
             return
         if len(values) != len(self.columns):
             raise ValueError(f"a row of {len(values)} values for {len(self.columns)} columns")
-        self._values.append(values)
+        self._block[self._n] = values  # (a copy: the caller may reuse its row)
+        self._n += 1
         self._pending_rows += 1
-        self._pending_last = values[0]
-        if len(self._values) >= _BLOCK_ROWS:
+        self._pending_last = self._block[self._n - 1, 0]
+        if self._n >= _BLOCK_ROWS:
             self._flush()
 
-    def _format(self) -> str:
+    def _taken(self) -> np.ndarray:
+        """The pending rows as an array (the block is free again)."""
+        A, self._n = self._block[:self._n], 0
+        return A
+
+    def _format(self) -> bytes:
         """The pending rows as CSV text, formatted in bulk (pyarrow's CSV
         writer: each number as the shortest text that reads back as the same
         double, like Python's repr)."""
-        rows, self._values = self._values, []
-        if not rows:
-            return ""
-        A = np.asarray(rows, dtype=float)
+        A = self._taken()
         table = pa.Table.from_arrays([pa.array(A[:, j]) for j in range(A.shape[1])],
                                      names=[f"c{j}" for j in range(A.shape[1])])
         buf = pa.BufferOutputStream()
         pacsv.write_csv(table, buf, pacsv.WriteOptions(include_header=False,
                                                        quoting_style="none"))
-        return buf.getvalue().to_pybytes().decode()
+        return buf.getvalue().to_pybytes()
 
     def _flush(self):
         """Hand the pending whole rows to the file; on a refused write the
         file is cut back to the rows before them and ResultWriteError says
         why (the sink is then closed with state ``write-error``)."""
-        if self._values:
+        if self._n:
             self._pending.append(self._format())
         if not self._pending:
             return
-        data = "".join(self._pending).encode()
+        data = b"".join(self._pending)
         self._pending = []
         rows, last = self._pending_rows, self._pending_last
         self._pending_rows, self._pending_last = 0, None
@@ -196,6 +208,9 @@ class CsvSink:
         if self._closed:
             return
         try:
+            if self._n:
+                self._pending.append(self._format())
+            self._pending.append(self._trailer())
             self._flush()
         except ResultWriteError:
             return  # closed by _flush, the sidecar says why
@@ -255,6 +270,41 @@ class CsvSink:
         return False
 
 
+class ArrowSink(CsvSink):
+    """The rows as an Arrow IPC stream (``F.arrow``) instead of CSV text:
+    the same columns (every one float64), values, blocks of whole rows and
+    sidecar, each value as its 8 bytes (nothing to format).  pyarrow,
+    pandas and polars read it; :func:`read_result` too."""
+
+    def _header(self) -> bytes:
+        self._schema = pa.schema([(c, pa.float64()) for c in self.columns])
+        self._buf = io.BytesIO()
+        self._writer = pa.ipc.new_stream(self._buf, self._schema)
+        return self._written()
+
+    def _written(self) -> bytes:
+        data = self._buf.getvalue()
+        self._buf.seek(0)
+        self._buf.truncate()
+        return data
+
+    def _format(self) -> bytes:
+        A = self._taken()
+        self._writer.write_batch(pa.record_batch([pa.array(A[:, j]) for j in range(A.shape[1])],
+                                                 schema=self._schema))
+        return self._written()
+
+    def _trailer(self) -> bytes:
+        self._writer.close()  # (the end-of-stream mark)
+        return self._written()
+
+
+def result_sink(path, columns, every: int = 1) -> CsvSink:
+    """The sink of result file ``path``: Arrow for ``.arrow``, CSV otherwise."""
+    cls = ArrowSink if pathlib.Path(path).suffix == ".arrow" else CsvSink
+    return cls(path, columns, every)
+
+
 class ListSink:
     """Rows kept in memory (for callers that want them as a list)."""
 
@@ -267,13 +317,32 @@ class ListSink:
         k = self.offered
         self.offered += 1
         if k % self.every == 0:
-            self.rows_list.append(list(values))
+            self.rows_list.append([float(x) for x in values])
 
 
 def write_csv(path, columns, rows):
     with CsvSink(path, columns) as s:
         for r in rows:
             s.row(r)
+
+
+def read_result(path):
+    """(columns, list of float rows) of a result file, CSV or Arrow."""
+    return read_arrow(path) if pathlib.Path(path).suffix == ".arrow" else read_csv(path)
+
+
+def read_arrow(path):
+    """(columns, list of float rows) of an :class:`ArrowSink` file;
+    ResultFileError for a stream that is cut inside a block of rows."""
+    try:
+        with pa.OSFile(str(path)) as f:
+            table = pa.ipc.open_stream(f).read_all()
+    except (pa.ArrowInvalid, OSError) as e:
+        raise ResultFileError(f"{path}: not a whole Arrow stream of rows ({e}): cut, or not "
+                              "a result of this run") from None
+    cols = table.column_names
+    A = np.column_stack([c.to_numpy() for c in table.columns]) if cols else np.empty((0, 0))
+    return cols, A.tolist()
 
 
 def read_csv(path):

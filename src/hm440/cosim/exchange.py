@@ -16,6 +16,8 @@ from __future__ import annotations
 import ctypes
 from dataclasses import dataclass
 
+import numpy as np
+
 from . import stepper
 
 #: the C type of each FMI type's values (fmi2Boolean is an int)
@@ -120,7 +122,8 @@ class Point:
     """A plan bound to the FMUs and run by the stepper (``stepper.c``):
     ``point(t, step)`` makes the point's exchange calls in order (and with
     ``step`` every FMU's fmi2DoStep from t over h) in one call and returns
-    the row ``[t, recorded values...]`` (floats).  The values of each type
+    the row ``[t, recorded values...]``: a float64 array over the point's
+    own memory, valid until its next call (copy what you keep).  The values of each type
     live in one array: a get writes into its slice, a set's buffer is
     gathered from it, the row is taken from it (the values exchanged, not a
     second read)."""
@@ -160,6 +163,8 @@ class Point:
                                   None, None))
             self.labels.append((b.comp, f"fmi2{b.kind.capitalize()}{b.typ}"))
         self.row = (ctypes.c_double * (len(record) + 1))()
+        #: the row as an array over the same memory (no copy per point)
+        self.view = np.frombuffer(self.row, dtype=np.float64)
         ops.append(stepper.Op(stepper.OP_TIME, 0, None, None, None, 1,
                               ctypes.addressof(self.row), None, None, None))
         self.labels.append(None)
@@ -191,11 +196,11 @@ class Point:
         n = len(self.ops) if step else self.n_exchange
         i = self.run(self.ops, n, t, self.h, ctypes.byref(self.status))
         if i < 0:
-            return self.row[:]
+            return self.view
         comp, call = self.labels[i]
         if i >= self.n_exchange:  # a step failed: the point's row is complete
             if emit_failed is not None:
-                emit_failed(self.row[:])
+                emit_failed(self.view)
             call = f"{call} at t = {t:.6f} s"
         self.fail(comp, call, self.status.value)
 

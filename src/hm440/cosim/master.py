@@ -228,7 +228,8 @@ class Master:
 
     def run(self, stop_time: float | None = None, progress=None, record=True, sink=None):
         """Initialize and step to stop_time.  Returns (columns, rows); with
-        ``sink`` (``.row(values)``, optionally ``.skip()``: true when the
+        ``sink`` (``.row(values)``, which copies what it keeps: ``values``
+        may be reused after the call; optionally ``.skip()``: true when the
         next row would not be kept, counted as offered, so that its values
         are not read; e.g. :class:`hm440.results.CsvSink`, or
         a function of the column names that makes one once initialization has
@@ -257,7 +258,9 @@ class Master:
                 # parameters and initialized (an existing result stays as it
                 # is until then)
                 sink = sink(columns)
-            emit = (sink.row if sink is not None else rows.append) if outputs else None
+            # (a row is the point's own memory until its next call: copied here)
+            emit = (sink.row if sink is not None else
+                    lambda r: rows.append([float(x) for x in r])) if outputs else None
             self._steps(t0, int(round((t_stop - t0) / self.h)), outputs, emit, progress,
                         getattr(sink, "skip", None))
             for comp, f in self.fmus.items():
