@@ -260,7 +260,8 @@ class Master:
                 sink = sink(columns)
             # (a row is the point's own memory until its next call: copied here)
             emit = (sink.row if sink is not None else
-                    lambda r: rows.append([float(x) for x in r])) if outputs else None
+                    lambda r: rows.append(r.tolist() if hasattr(r, "tolist") else list(r))
+                    ) if outputs else None
             self._steps(t0, int(round((t_stop - t0) / self.h)), outputs, emit, progress,
                         getattr(sink, "skip", None))
             for comp, f in self.fmus.items():
