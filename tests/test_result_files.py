@@ -330,6 +330,11 @@ def test_an_arrow_result_is_the_csv_one_and_a_cut_one_is_refused(built, tmp_path
         out[name] = read_result(tmp_path / name)
         assert read_status(tmp_path / name)["rows"] == len(out[name][1]) == 601
     assert out["run.arrow"] == out["run.csv"]
+    # hm440 report takes either: the same metrics
+    for name in ("run.csv", "run.arrow"):
+        assert main(["report", str(tmp_path / name),
+                     "--output", str(tmp_path / f"{name}.json")]) == 0
+    assert (tmp_path / "run.arrow.json").read_text() == (tmp_path / "run.csv.json").read_text()
     data = (tmp_path / "run.arrow").read_bytes()
     (tmp_path / "cut.arrow").write_bytes(data[:len(data) // 2])
     with pytest.raises(ResultFileError, match="cut.arrow"):

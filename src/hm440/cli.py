@@ -129,11 +129,11 @@ def _reference(args) -> int:
 
 def _report(args) -> int:
     from .analysis import Run
-    from .results import read_csv
+    from .results import read_result
     from .run_report import summarize, text
 
     try:
-        run = Run(*read_csv(args.result))
+        run = Run(*read_result(args.result))
         m = summarize(run)
     except (OSError, KeyError, ValueError) as e:
         print(f"hm440 report: {e}", file=sys.stderr)
@@ -272,7 +272,8 @@ def _parser() -> argparse.ArgumentParser:
                         "every step)")
     _profile_arg(p)
     p.set_defaults(func=_reference)
-    p = sub.add_parser("report", help="the shifts of a result CSV, as a table (and metrics.json)")
+    p = sub.add_parser("report", help="the shifts of a result (CSV or .arrow), as a table (and "
+                       "metrics.json)")
     p.add_argument("result")
     p.add_argument("--output", default=None, help="also write the metrics as JSON here")
     p.set_defaults(func=_report)
