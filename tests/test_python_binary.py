@@ -16,7 +16,7 @@ from helpers import Fmu
 from hm440.fmu import bridge
 from hm440.fmu.build import ROOT
 
-KIND = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean"}
+KINDS = ("Real", "Integer", "Boolean")
 
 
 def _slave_class(name):
@@ -77,7 +77,7 @@ class Twins:
         return [n for n, v in self.vars.items() if v.type == kind and v.causality == causality]
 
 
-def _inputs(tw, k, rng):
+def _inputs(tw, k):
     """Real inputs near their start values (the Controller's vehicle speed
     ramping through the 1-2 and 2-3 shift points), Boolean inputs random."""
     names = tw.names("Real", "input")
@@ -98,17 +98,17 @@ def test_the_binary_answers_as_the_bridge(request, fmu, build, tmp_path):
     if fmu == "Controller":  # the closed 1-2 shift: outputs that follow the inputs at every step
         tw.set("Integer", ["control_mode"], [1])
     tw.call("exit")
-    outs = {k: tw.names(k, "output") for k in KIND}
+    outs = {k: tw.names(k, "output") for k in KINDS}
     every = [n for n, v in tw.vars.items() if v.type == "Real"]
     t, h, seen = 0.0, 1e-3, set()
     for k in range(400):
-        names, vals = _inputs(tw, k, rng)
+        names, vals = _inputs(tw, k)
         tw.set("Real", names, vals)
         bools = tw.names("Boolean", "input")
         if bools:
             tw.set("Boolean", bools, [rng.random() < 0.5 for _ in bools])
         # the same outputs read in different batches: each answer the bridge's
-        for kind in KIND:
+        for kind in KINDS:
             if outs[kind]:
                 tw.get(kind, outs[kind])
                 tw.get(kind, rng.sample(outs[kind], max(1, len(outs[kind]) // 3)))

@@ -262,7 +262,8 @@ def _parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="cmd", required=True)
     p = sub.add_parser("reference", help="monolithic reference run (no FMI)")
     p.add_argument("scenario", choices=["open-loop", "closed-loop"])
-    p.add_argument("--output", required=True, help="result CSV (Arrow IPC for a name ending .arrow)")
+    p.add_argument("--output", required=True,
+                   help="result CSV (Arrow IPC for a name ending .arrow)")
     p.add_argument("--stop-time", type=float, default=None,
                    help="stop time, s (default: 3 s after the 3-4 shift)")
     p.add_argument("--step-size", type=float, default=1e-3, help="step, s (default 0.001)")
@@ -333,7 +334,8 @@ def _run_parsers(sub):
     p.add_argument("--schedule", choices=["gauss-seidel", "jacobi"], default="gauss-seidel")
     _quiet(p)
     p.add_argument("--debug-logging", action="store_true", help="FMU logging on")
-    p.add_argument("--output", required=True, help="result CSV, written as the run goes (Arrow IPC for a name ending .arrow)")
+    p.add_argument("--output", required=True, help="result CSV, written as the run goes (Arrow "
+                   "IPC for a name ending .arrow)")
     p.add_argument("--output-interval", type=float, default=None,
                    help="record every this many seconds (a multiple of the step; default: "
                         "every step)")

@@ -78,6 +78,16 @@ def read_status(path) -> dict | None:
     return st
 
 
+def _columns(A: np.ndarray) -> list:
+    """The columns of a block of rows as Arrow arrays (each copied contiguous)."""
+    return [pa.array(A[:, j]) for j in range(A.shape[1])]
+
+
+def _is_arrow(path) -> bool:
+    """A result file named ``*.arrow`` is an Arrow IPC stream; any other, CSV."""
+    return pathlib.Path(path).suffix == ".arrow"
+
+
 class CsvSink:
     """Write ``columns`` then rows; every ``every``-th row offered is kept
     (the first always).  Use as a context manager: leaving it by an
@@ -163,19 +173,21 @@ class CsvSink:
         writer: each number as the shortest text that reads back as the same
         double, like Python's repr)."""
         A = self._taken()
-        table = pa.Table.from_arrays([pa.array(A[:, j]) for j in range(A.shape[1])],
-                                     names=[f"c{j}" for j in range(A.shape[1])])
+        table = pa.Table.from_arrays(_columns(A), names=[f"c{j}" for j in range(A.shape[1])])
         buf = pa.BufferOutputStream()
         pacsv.write_csv(table, buf, pacsv.WriteOptions(include_header=False,
                                                        quoting_style="none"))
         return buf.getvalue().to_pybytes()
 
-    def _flush(self):
-        """Hand the pending whole rows to the file; on a refused write the
-        file is cut back to the rows before them and ResultWriteError says
-        why (the sink is then closed with state ``write-error``)."""
+    def _flush(self, final=False):
+        """Hand the pending whole rows (``final``: and the format's trailer)
+        to the file; on a refused write the file is cut back to the rows
+        before them and ResultWriteError says why (the sink is then closed
+        with state ``write-error``)."""
         if self._n:
             self._pending.append(self._format())
+        if final:
+            self._pending.append(self._trailer())
         if not self._pending:
             return
         data = b"".join(self._pending)
@@ -208,10 +220,7 @@ class CsvSink:
         if self._closed:
             return
         try:
-            if self._n:
-                self._pending.append(self._format())
-            self._pending.append(self._trailer())
-            self._flush()
+            self._flush(final=True)
         except ResultWriteError:
             return  # closed by _flush, the sidecar says why
         self._finish(state or ("complete" if error is None else "failed"), error)
@@ -289,9 +298,7 @@ class ArrowSink(CsvSink):
         return data
 
     def _format(self) -> bytes:
-        A = self._taken()
-        self._writer.write_batch(pa.record_batch([pa.array(A[:, j]) for j in range(A.shape[1])],
-                                                 schema=self._schema))
+        self._writer.write_batch(pa.record_batch(_columns(self._taken()), schema=self._schema))
         return self._written()
 
     def _trailer(self) -> bytes:
@@ -301,7 +308,7 @@ class ArrowSink(CsvSink):
 
 def result_sink(path, columns, every: int = 1) -> CsvSink:
     """The sink of result file ``path``: Arrow for ``.arrow``, CSV otherwise."""
-    cls = ArrowSink if pathlib.Path(path).suffix == ".arrow" else CsvSink
+    cls = ArrowSink if _is_arrow(path) else CsvSink
     return cls(path, columns, every)
 
 
@@ -317,7 +324,7 @@ class ListSink:
         k = self.offered
         self.offered += 1
         if k % self.every == 0:
-            self.rows_list.append([float(x) for x in values])
+            self.rows_list.append(list(values))
 
 
 def write_csv(path, columns, rows):
@@ -328,7 +335,7 @@ def write_csv(path, columns, rows):
 
 def read_result(path):
     """(columns, list of float rows) of a result file, CSV or Arrow."""
-    return read_arrow(path) if pathlib.Path(path).suffix == ".arrow" else read_csv(path)
+    return read_arrow(path) if _is_arrow(path) else read_csv(path)
 
 
 def read_arrow(path):

@@ -20,6 +20,11 @@ import numpy as np
 
 from . import stepper
 
+def as_list(row) -> list:
+    """A row (a :class:`Point`'s array, or a list) as a new list of floats."""
+    return row.tolist() if isinstance(row, np.ndarray) else list(row)
+
+
 #: the C type of each FMI type's values (fmi2Boolean is an int)
 _CTYPE = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}
 

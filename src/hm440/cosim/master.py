@@ -24,7 +24,7 @@ from fmpy.fmi2 import FMU2Slave
 from .. import tempdirs
 from . import fmi_log, parameters, stepper
 from .connections import Wiring
-from .exchange import Point, plan
+from .exchange import Point, as_list, plan
 from .system import MasterError, System  # noqa: F401 (part of this module's API)
 
 
@@ -259,8 +259,7 @@ class Master:
                 # is until then)
                 sink = sink(columns)
             # (a row is the point's own memory until its next call: copied here)
-            emit = (sink.row if sink is not None else
-                    lambda r: rows.append(r.tolist() if hasattr(r, "tolist") else list(r))
+            emit = (sink.row if sink is not None else lambda r: rows.append(as_list(r))
                     ) if outputs else None
             self._steps(t0, int(round((t_stop - t0) / self.h)), outputs, emit, progress,
                         getattr(sink, "skip", None))

@@ -186,23 +186,24 @@ class Hm440Slave(Fmi2Slave):
                 res.append(p[n])
             else:
                 if out is None:
-                    try:
-                        self._evaluate()
-                    except (ValueError, ArithmeticError) as e:
-                        raise OutputError(n, f"cannot evaluate the outputs: {e}") from None
-                    out = self._out
+                    out = self._evaluated_for(n)
                 res.append(out[n])
         return res
 
     def evaluated(self, names) -> list:
         """The values of the outputs ``names``, none of them live, from one
         evaluation (:meth:`values` for outputs only)."""
-        if self._out is None:
-            try:
-                self._evaluate()
-            except (ValueError, ArithmeticError) as e:
-                raise OutputError(names[0], f"cannot evaluate the outputs: {e}") from None
-        return list(map(self._out.__getitem__, names))
+        out = self._out if self._out is not None else self._evaluated_for(names[0])
+        return list(map(out.__getitem__, names))
+
+    def _evaluated_for(self, name) -> dict:
+        """The outputs evaluated now; :class:`OutputError` naming ``name``, the
+        output asked for, when the model cannot evaluate them."""
+        try:
+            self._evaluate()
+        except (ValueError, ArithmeticError) as e:
+            raise OutputError(name, f"cannot evaluate the outputs: {e}") from None
+        return self._out
 
     def _live_values(self, live) -> dict:
         """{name: value} of the live outputs ``live``, each checked finite."""

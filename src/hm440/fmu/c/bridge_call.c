@@ -119,26 +119,35 @@ static fmi2Status invoke_only(Comp *c, const char *method, PyObject *args, PyObj
     return st;
 }
 
+/* The GIL held: the value references as a new list of int. */
+PyObject *vr_list(const fmi2ValueReference vr[], size_t nvr)
+{
+    PyObject *l = py.ListNew((Py_ssize_t)nvr);
+    for (size_t i = 0; l && i < nvr; i++) {
+        PyObject *x = py.LongFromLongLong((long long)vr[i]);
+        if (!x || py.ListSetItem(l, (Py_ssize_t)i, x) != 0) { /* (SetItem takes x) */
+            py.DecRef(l);
+            return NULL;
+        }
+    }
+    return l;
+}
+
 /* The GIL held: the inputs the fast path kept (fmi2Functions.c) as two new
  * lists (value references, values), none kept any more; 0 on failure. */
 static int take_pending(Comp *c, PyObject **vrs, PyObject **xs)
 {
     size_t n = c->npend;
-    *vrs = py.ListNew((Py_ssize_t)n);
+    *vrs = vr_list(c->pend, n);
     *xs = py.ListNew((Py_ssize_t)n);
     for (size_t i = 0; i < n; i++) {
         Var *v = &c->vars[c->pend[i]];
         v->pending = -1;
-        PyObject *vr = py.LongFromLongLong((long long)c->pend[i]);
         PyObject *x = v->kind == K_REAL      ? py.FloatFromDouble(v->value)
                       : v->kind == K_INTEGER ? py.LongFromLongLong((long long)v->value)
                                              : py.BoolFromLong(v->value != 0.0);
-        if (*vrs && vr)
-            py.ListSetItem(*vrs, (Py_ssize_t)i, vr); /* (SetItem takes it) */
-        else if (vr)
-            py.DecRef(vr);
         if (*xs && x)
-            py.ListSetItem(*xs, (Py_ssize_t)i, x);
+            py.ListSetItem(*xs, (Py_ssize_t)i, x); /* (SetItem takes it) */
         else if (x)
             py.DecRef(x);
     }

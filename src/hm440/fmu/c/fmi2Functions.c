@@ -262,20 +262,6 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c_, fmi2Real currentCommunicatio
 }
 
 /* ---- values ------------------------------------------------------------------ */
-/* The GIL held: the value references as a new list of int. */
-static PyObject *vr_list(const fmi2ValueReference vr[], size_t nvr)
-{
-    PyObject *l = py.ListNew((Py_ssize_t)nvr);
-    for (size_t i = 0; l && i < nvr; i++) {
-        PyObject *x = py.LongFromLongLong((long long)vr[i]);
-        if (!x || py.ListSetItem(l, (Py_ssize_t)i, x) != 0) { /* (SetItem takes x) */
-            py.DecRef(l);
-            return NULL;
-        }
-    }
-    return l;
-}
-
 /* The GIL held: the get's result list into out (strings: copied into c's
  * buffer, valid until the next get); 0 when it is not nvr values. */
 static int take_values(Comp *c, int kind, PyObject *res, size_t nvr, void *out)

@@ -80,6 +80,8 @@ fmi2Status invoke(Comp *c, const char *method, PyObject *args, PyObject **result
 fmi2Status call(Comp *c, const char *method, PyObject *(*args)(void *), void *arg);
 /* Arguments of a call without any. */
 PyObject *no_args(void *unused);
+/* The GIL held: the value references as a new list of int (NULL on failure). */
+PyObject *vr_list(const fmi2ValueReference vr[], size_t nvr);
 /* The GIL held: the variables of the bridge's layout() into c->vars; 0 on failure. */
 int read_layout(Comp *c);
 
