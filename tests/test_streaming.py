@@ -7,6 +7,7 @@ import zipfile
 import pytest
 
 from hm440.cli import main
+from hm440.cosim.master import Master, MasterError, System
 from hm440.results import CsvSink, read_csv, status_path
 
 
@@ -96,3 +97,72 @@ def test_rows_at_an_output_interval_are_the_rows_of_every_step(built, tmp_path):
     assert cols2 == cols and len(rows2) == 72
     assert rows2 == rows[::7]
     assert any(r[cols.index("controller.eps1")] != 0.0 for r in rows2)  # the loop ran
+
+
+class _RowSink:
+    """A sink that takes rows one at a time (no block of its own): the
+    master then runs one point a call of its stepper."""
+
+    def __init__(self, every=1):
+        self.every, self.offered, self.rows = every, 0, []
+
+    def row(self, values):
+        if self.offered % self.every == 0:
+            self.rows.append(list(values))
+        self.offered += 1
+
+
+def _run(built, pkg, sink, schedule="gauss-seidel", stop=None, reports=None, tmp_path=None):
+    with System(built[pkg]) as system, Master(system, schedule=schedule) as m:
+        if isinstance(sink, int):  # a CsvSink keeping every sink-th row, read back
+            path = tmp_path / "block.csv"
+            with CsvSink(path, m.columns(), sink) as s:
+                m.run(stop_time=stop, sink=s, progress=lambda *a: reports.append(a))
+            return read_csv(path)[1]
+        m.run(stop_time=stop, sink=sink, progress=lambda *a: reports.append(a))
+        return sink.rows
+
+
+@pytest.mark.parametrize("schedule", ["gauss-seidel", "jacobi"])
+def test_points_run_many_a_call_give_the_rows_of_one_point_a_call(built, tmp_path, schedule):
+    """With a sink that lends its block (CsvSink), the master's stepper runs
+    many points a call and writes each kept row straight into the block;
+    with a sink of rows, one point a call.  The same rows to the last bit and
+    the same progress reports, at every step and at an interval (7 ms: kept
+    rows fall across the blocks' edges), over the closed 1-2 shift."""
+    for every in (1, 7):
+        reports = {"block": [], "row": []}
+        block = _run(built, "ClosedLoop12.ssp", every, schedule, None, reports["block"], tmp_path)
+        rows = _run(built, "ClosedLoop12.ssp", _RowSink(every), schedule, None, reports["row"])
+        assert len(rows) == len(block) == 1600 // every + 1
+        assert block == rows
+        assert reports["block"] == reports["row"] and len(reports["row"]) == 1
+
+
+def test_a_run_without_a_record_ends_where_a_recorded_one_does(built):
+    """Without a record the points run many a call with no row at all: the
+    FMUs end in the state of a recorded run (their outputs at the stop time
+    equal its last row)."""
+    with System(built["HM440.ssp"]) as system, Master(system) as m:
+        cols, rows = m.run(stop_time=6.6)
+        m.run(stop_time=6.6, record=False)
+        after = [m.get(c, v) for c, v in m.outputs()]
+    assert after == rows[-1][1:] and rows[-1][0] == pytest.approx(6.6)
+
+
+def test_a_failed_step_keeps_the_rows_of_one_point_a_call(built, tmp_path):
+    """The failed run of the first test, in blocks and one point a call: the
+    same rows up to and with the failed step's point."""
+    d = _variant(built, tmp_path, "transmission", {"inertias.I_T": ("1e-6", "kg.m2")})
+    got = {}
+    for kind in ("block", "row"):
+        with System(d) as system, Master(system) as m:
+            sink = CsvSink(tmp_path / "f.csv", m.columns(), 1) if kind == "block" else _RowSink()
+            with pytest.raises(MasterError, match="transmission: fmi2DoStep at t = 6.6"):
+                m.run(stop_time=7.0, sink=sink)
+            if kind == "block":
+                sink.close(error="failed")
+                got[kind] = read_csv(tmp_path / "f.csv")[1]
+            else:
+                got[kind] = sink.rows
+    assert got["block"] == got["row"] and 6.413 < got["row"][-1][0] < 7.0

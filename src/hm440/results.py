@@ -79,8 +79,9 @@ def read_status(path) -> dict | None:
 
 
 def _columns(A: np.ndarray) -> list:
-    """The columns of a block of rows as Arrow arrays (each copied contiguous)."""
-    return [pa.array(A[:, j]) for j in range(A.shape[1])]
+    """The columns of a block of rows (one column per row of ``A``) as Arrow
+    arrays over the block's memory."""
+    return [pa.array(col) for col in A]
 
 
 def _is_arrow(path) -> bool:
@@ -116,8 +117,9 @@ class CsvSink:
         self.status_error = None
         self._closed = False
         self._pending: list[bytes] = []  # bytes to write (the header)
-        #: rows not yet formatted: the first _n rows of the block
-        self._block = np.empty((_BLOCK_ROWS, len(self.columns)))
+        #: rows not yet formatted: the first _n rows of the block, stored by
+        #: column (the block's row j is column j)
+        self._block = np.empty((len(self.columns), _BLOCK_ROWS))
         self._n = 0
         self._pending_rows = 0
         self._pending_last = None
@@ -150,22 +152,35 @@ class CsvSink:
         return False
 
     def row(self, values):
-        k = self.offered
-        self.offered += 1
-        if k % self.every:
+        if self.offered % self.every:
+            self.took(1, 0)
             return
         if len(values) != len(self.columns):
             raise ValueError(f"a row of {len(values)} values for {len(self.columns)} columns")
-        self._block[self._n] = values  # (a copy: the caller may reuse its row)
-        self._n += 1
-        self._pending_rows += 1
-        self._pending_last = self._block[self._n - 1, 0]
-        if self._n >= _BLOCK_ROWS:
-            self._flush()
+        self._block[:, self._n] = values  # (a copy: the caller may reuse its row)
+        self.took(1, 1)
+
+    def free(self):
+        """(block, offered, every): the block's free rows to be written in
+        place (a float64 array, one row per column), the rows offered so far
+        and the keep rule (the offered row k is kept when k % every is 0);
+        :meth:`took` then says how many were."""
+        return self._block[:, self._n:], self.offered, self.every
+
+    def took(self, offered, rows):
+        """``offered`` more rows offered, of which the first ``rows`` rows of
+        :meth:`free`'s block were written (the kept ones)."""
+        self.offered += offered
+        if rows:
+            self._n += rows
+            self._pending_rows += rows
+            self._pending_last = self._block[0, self._n - 1]
+            if self._n >= _BLOCK_ROWS:
+                self._flush()
 
     def _taken(self) -> np.ndarray:
-        """The pending rows as an array (the block is free again)."""
-        A, self._n = self._block[:self._n], 0
+        """The pending rows, one row per column (the block is free again)."""
+        A, self._n = self._block[:, :self._n], 0
         return A
 
     def _format(self) -> bytes:
@@ -173,7 +188,7 @@ class CsvSink:
         writer: each number as the shortest text that reads back as the same
         double, like Python's repr)."""
         A = self._taken()
-        table = pa.Table.from_arrays(_columns(A), names=[f"c{j}" for j in range(A.shape[1])])
+        table = pa.Table.from_arrays(_columns(A), names=[f"c{j}" for j in range(len(A))])
         buf = pa.BufferOutputStream()
         pacsv.write_csv(table, buf, pacsv.WriteOptions(include_header=False,
                                                        quoting_style="none"))

@@ -170,9 +170,10 @@ class Point:
         self.row = (ctypes.c_double * (len(record) + 1))()
         #: the row as an array over the same memory (no copy per point)
         self.view = np.frombuffer(self.row, dtype=np.float64)
-        ops.append(stepper.Op(stepper.OP_TIME, 0, None, None, None, 1,
-                              ctypes.addressof(self.row), None, None, None))
-        self.labels.append(None)
+        if record:  # (a point without a record writes no row)
+            ops.append(stepper.Op(stepper.OP_TIME, 0, None, None, None, 1, None, None, None,
+                                  None))
+            self.labels.append(None)
         for typ in self.store:
             cols = [(pos, where[k][1]) for pos, k in enumerate(record, start=1)
                     if where[k][0] == typ]
@@ -180,7 +181,7 @@ class Point:
                 pos = self._array(ctypes.c_longlong, [c[0] for c in cols])
                 idx = self._array(ctypes.c_longlong, [c[1] for c in cols])
                 ops.append(stepper.Op(stepper.OP_ROW_REAL if typ == "Real" else stepper.OP_ROW_INT,
-                                      0, None, None, None, len(cols), ctypes.addressof(self.row),
+                                      0, None, None, None, len(cols), None,
                                       ctypes.addressof(self.store[typ]), ctypes.addressof(idx),
                                       ctypes.addressof(pos)))
                 self.labels.append(None)
@@ -199,15 +200,80 @@ class Point:
 
     def __call__(self, t: float, step: bool = False, emit_failed=None) -> list:
         n = len(self.ops) if step else self.n_exchange
-        i = self.run(self.ops, n, t, self.h, ctypes.byref(self.status))
+        i = self.run.hm440_point(self.ops, n, t, self.h, self.row, ctypes.byref(self.status))
         if i < 0:
             return self.view
+        if i >= self.n_exchange and emit_failed is not None:
+            emit_failed(self.view)  # a step failed: the point's row is complete
+        self.failed(i, t, self.status.value)
+
+    def failed(self, i, t, status):
+        """Raise (by ``fail``) for the failed operation ``i`` at time ``t``."""
         comp, call = self.labels[i]
-        if i >= self.n_exchange:  # a step failed: the point's row is complete
-            if emit_failed is not None:
-                emit_failed(self.view)
+        if i >= self.n_exchange:
             call = f"{call} at t = {t:.6f} s"
-        self.fail(comp, call, self.status.value)
+        self.fail(comp, call, status)
+
+
+class Run:
+    """The points of a run, many in one call of the stepper
+    (``hm440_points``): ``point`` for a point whose row is kept, ``bare``
+    (the exchange without the record) for one whose row is not, each kept
+    row written straight into the sink's block of rows.  The points k = 0
+    .. n at t0 + k h; all but the last step."""
+
+    #: points run in one call at most (between two calls the master's
+    #: Python runs: the progress report, the sink's flush)
+    CALL = 4096
+
+    def __init__(self, point, bare, t0, n):
+        self.point, self.bare, self.t0, self.n = point, bare, t0, n
+        self.p = stepper.Points(ctypes.addressof(point.ops), point.n_exchange, len(point.ops),
+                                ctypes.addressof(bare.ops), bare.n_exchange, len(bare.ops),
+                                t0, point.h, n, None, 0, 0, 0, 0)
+        self.done = stepper.Done()
+
+    def __call__(self, sink=None, progress=None):
+        """Run every point.  ``sink``: None (nothing recorded) or one with
+        ``free()`` -> (block, offered, every): a float64 array (columns,
+        rows free) with contiguous columns, the count of points offered so
+        far and its keep rule (a point is kept when its count % every is 0),
+        and ``took(points, rows)``: that many points offered, the first
+        ``rows`` rows of the block written.  ``progress(t, n, k)`` after
+        the first point at or past each whole simulated second."""
+        k, h, next_report = 0, self.point.h, 1.0
+        while k <= self.n:
+            end = min(self.n + 1, k + self.CALL)
+            report = None
+            if progress:  # the first point k < n at or past the next second
+                r = max(k, int((next_report / h)) - 2)
+                while r < self.n and (self.t0 + r * h) - self.t0 < next_report:
+                    r += 1
+                if r < self.n and r < end:
+                    end, report = r + 1, r
+            k += self._call(k, end, sink)
+            if report is not None and k == end:
+                progress(self.t0 + report * h, self.n, report)
+                next_report += 1.0
+
+    def _call(self, k, end, sink):
+        p, d = self.p, self.done
+        if sink is None:
+            p.rows, p.room, p.every = None, 0, 0
+        else:
+            block, p.offered, p.every = sink.free()
+            if block.dtype != np.float64 or block.strides[1] != 8:
+                raise ValueError("a sink's block: float64 with contiguous columns")
+            p.rows, p.col_stride, p.room = block.ctypes.data, block.strides[0] // 8, block.shape[1]
+        self.point.run.hm440_points(ctypes.byref(p), k, end, ctypes.byref(d))
+        failed = d.failed_op >= 0
+        if sink is not None:  # (a point whose step failed has its row: offered and kept)
+            sink.took(d.points + (failed and not d.failed_bare
+                                  and d.failed_op >= self.point.n_exchange), d.rows)
+        if failed:
+            (self.bare if d.failed_bare else self.point).failed(
+                d.failed_op, self.t0 + (k + d.points) * self.point.h, d.status)
+        return d.points
 
 
 def _address(fn) -> int:

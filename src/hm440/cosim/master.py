@@ -24,7 +24,7 @@ from fmpy.fmi2 import FMU2Slave
 from .. import tempdirs
 from . import fmi_log, parameters, stepper
 from .connections import Wiring
-from .exchange import Point, as_list, plan
+from .exchange import Point, Run, as_list, plan
 from .system import MasterError, System  # noqa: F401 (part of this module's API)
 
 
@@ -261,8 +261,7 @@ class Master:
             # (a row is the point's own memory until its next call: copied here)
             emit = (sink.row if sink is not None else lambda r: rows.append(as_list(r))
                     ) if outputs else None
-            self._steps(t0, int(round((t_stop - t0) / self.h)), outputs, emit, progress,
-                        getattr(sink, "skip", None))
+            self._steps(t0, int(round((t_stop - t0) / self.h)), outputs, emit, progress, sink)
             for comp, f in self.fmus.items():
                 self._call(comp, "fmi2Terminate", f.terminate)
                 self._state[comp] = "terminated"
@@ -295,13 +294,20 @@ class Master:
         for comp, f in self.fmus.items():
             self._call(comp, "fmi2ExitInitializationMode", f.exitInitializationMode)
 
-    def _steps(self, t0, n, outputs, emit, progress, skip=None):
+    def _steps(self, t0, n, outputs, emit, progress, sink=None):
         """The communication points t0 + k h, k = 0 .. n: the exchange, the
         row to ``emit`` (None: no record), then every FMU's step.  A point
-        for which ``skip()`` is true (the sink will not keep its row) only
-        exchanges: its recorded outputs are not read."""
+        whose row the sink will not keep only exchanges: its recorded
+        outputs are not read.  With the C stepper, and a sink that offers
+        its block (``free``, ``took``) or no record, many points run in one
+        call of the stepper (:class:`.exchange.Run`); otherwise one call a
+        point."""
         keys = [(c, v.name) for c, v in outputs]
         point = self.point(keys)
+        if point is not None and (emit is None or hasattr(sink, "free")):
+            bare = self.point() if keys else point
+            return Run(point, bare, t0, n)(sink if emit is not None else None, progress)
+        skip = getattr(sink, "skip", None)
         bare = self.point() if skip is not None and point is not None else None
         h, next_report = self.h, 1.0
         for k in range(n + 1):

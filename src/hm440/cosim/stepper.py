@@ -27,6 +27,24 @@ class Op(ctypes.Structure):
                 ("pos", ctypes.c_void_p)]
 
 
+class Points(ctypes.Structure):
+    """stepper.c's Points: the points of a run, and where their rows go."""
+    _fields_ = [("ops", ctypes.c_void_p), ("n_exchange", ctypes.c_size_t),
+                ("n_ops", ctypes.c_size_t), ("bare", ctypes.c_void_p),
+                ("bare_exchange", ctypes.c_size_t), ("bare_ops", ctypes.c_size_t),
+                ("t0", ctypes.c_double), ("h", ctypes.c_double), ("n", ctypes.c_longlong),
+                ("rows", ctypes.c_void_p), ("col_stride", ctypes.c_longlong),
+                ("room", ctypes.c_longlong), ("offered", ctypes.c_longlong),
+                ("every", ctypes.c_longlong)]
+
+
+class Done(ctypes.Structure):
+    """stepper.c's Done: what a call of hm440_points did."""
+    _fields_ = [("points", ctypes.c_longlong), ("rows", ctypes.c_longlong),
+                ("failed_op", ctypes.c_longlong), ("status", ctypes.c_int),
+                ("failed_bare", ctypes.c_int)]
+
+
 _LOADED = {}
 
 
@@ -55,13 +73,13 @@ def _compile(cc: str, out: pathlib.Path) -> None:
 
 
 def library():
-    """The stepper's ``hm440_point`` (a ctypes function), or None without a C
-    compiler (said once on stderr)."""
-    if "fn" in _LOADED:
-        return _LOADED["fn"]
+    """The stepper's library (ctypes, with ``hm440_point`` and
+    ``hm440_points``), or None without a C compiler (said once on stderr)."""
+    if "lib" in _LOADED:
+        return _LOADED["lib"]
     from ..fmu.build import c_compiler
 
-    fn = None
+    lib = None
     cc = c_compiler() if sys.platform.startswith("linux") else None
     if cc is None or not SOURCE.is_file():
         why = f"{SOURCE} is missing" if cc else "no C compiler ($CC, gcc or cc)"
@@ -72,9 +90,13 @@ def library():
         out = _cache_dir() / f"hm440_stepper_{digest}.so"
         if not out.is_file():
             _compile(cc, out)
-        fn = ctypes.CDLL(str(out)).hm440_point
-        fn.restype = ctypes.c_longlong
-        fn.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_double, ctypes.c_double,
-                       ctypes.POINTER(ctypes.c_int)]
-    _LOADED["fn"] = fn
-    return fn
+        lib = ctypes.CDLL(str(out))
+        lib.hm440_point.restype = ctypes.c_longlong
+        lib.hm440_point.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_double,
+                                    ctypes.c_double, ctypes.c_void_p,
+                                    ctypes.POINTER(ctypes.c_int)]
+        lib.hm440_points.restype = None
+        lib.hm440_points.argtypes = [ctypes.POINTER(Points), ctypes.c_longlong,
+                                     ctypes.c_longlong, ctypes.POINTER(Done)]
+    _LOADED["lib"] = lib
+    return lib
