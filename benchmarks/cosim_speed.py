@@ -12,7 +12,10 @@ average printed with the results:
   Python FMUs;
 * libcosim and Ecos on the same two SSPs;
 * what recording costs in our master: the native run to CSV, to Arrow IPC
-  and recording nothing;
+  and recording nothing; and the same for the native plant alone in our
+  master (no Controller: its inputs held, 70 deg in 1st gear), where no
+  Python runs between the stepper's calls, so the recording's cost stands
+  against the native physics it records;
 * the monolithic Python reference run (no FMI) to the same stop time, the
   yardstick of the Python-FMU co-simulation;
 * libcosim's and Ecos's own work per step (their native-plant step less our
@@ -34,7 +37,9 @@ import tempfile
 import time
 import zipfile
 
+import numpy as np
 from fmpy import read_model_description
+from lxml import etree
 
 from hm440.cosim import ssp as sspmod
 from hm440.fmu.build import ROOT, build_all, c_compiler
@@ -82,6 +87,79 @@ def plant_alone(fmus: pathlib.Path, tmp: pathlib.Path, steps: int) -> dict:
     return {line.split()[0]: float(line.split()[1]) for line in out.splitlines()}
 
 
+#: the Controller's plant inputs, held when the plant runs alone in our master
+HELD = {"engine.throttle": 70.0, "transmission.p_C1": 1e6, "transmission.p_B12": 1e6}
+_SSD = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
+
+
+def plant_package(pkg: pathlib.Path, out: pathlib.Path) -> pathlib.Path:
+    """``pkg`` without its Controller: the component and its connections
+    removed from the main SSD."""
+    with zipfile.ZipFile(pkg) as z, zipfile.ZipFile(out, "w") as w:
+        for info in z.infolist():
+            data = z.read(info)
+            if info.filename == "SystemStructure.ssd":
+                root = etree.fromstring(data)
+                for el in list(root.iter(f"{_SSD}Component", f"{_SSD}Connection")):
+                    if "controller" in (el.get("name"), el.get("startElement"),
+                                        el.get("endElement")):
+                        el.getparent().remove(el)
+                data = etree.tostring(root, xml_declaration=True, encoding="UTF-8")
+            w.writestr(info, data)
+    return out
+
+
+class Discard:
+    """A sink that lends the master a block and never writes it: the rows are
+    read (the outputs evaluated, the values moved into the block), not
+    written."""
+
+    def __init__(self, columns):
+        self.block, self.offered = np.empty((len(columns), 2048)), 0
+
+    def free(self):
+        return self.block, self.offered, 1
+
+    def took(self, offered, rows):
+        self.offered += offered
+
+    def row(self, values):  # (the master's path without its C stepper)
+        self.offered += 1
+
+
+def plant_recording(pkg, tmp, stop) -> dict:
+    """{what: fn} of the native plant alone in our master to ``stop``:
+    recording nothing, every step read but not written (:class:`Discard`),
+    to Arrow, to CSV; fn() returns the CPU seconds of the run alone (loading
+    the FMUs, a fixed cost, left out: here it would be a large part of the
+    whole)."""
+    from hm440.cosim.master import Master, System
+    from hm440.results import result_sink
+
+    def run(path):
+        def go():
+            with System(pkg) as system, Master(system, overrides=HELD) as m:
+                t = time.process_time()
+                if path is None:
+                    m.run(stop_time=stop, record=False)
+                elif path == "read":
+                    m.run(stop_time=stop, sink=Discard(m.columns()))
+                else:
+                    with result_sink(path, m.columns()) as s:
+                        m.run(stop_time=stop, sink=s)
+                return time.process_time() - t
+        return go
+    return {"none": run(None), "read": run("read"), "arrow": run(tmp / "plant.arrow"),
+            "csv": run(tmp / "plant.csv")}
+
+
+def interfaces_outputs() -> list:
+    """The plant's output columns (and time) that the plant-alone run records."""
+    from hm440.fmu import interfaces
+    return ["time"] + [v.name for comp in ("Engine", "Transmission", "Driveline")
+                       for v in interfaces.ALL[comp] if v.causality == "output"]
+
+
 def cpu_of(fn) -> tuple[float, float]:
     """(CPU, wall) seconds of fn(): CPU counts every thread of this process
     (libcosim and Ecos step FMUs in threads of their own)."""
@@ -92,8 +170,8 @@ def cpu_of(fn) -> tuple[float, float]:
 
 def our_master(pkg, stop, path, every=1, record=True):
     """Our master to ``stop``, every ``every``-th row into a result file (CSV,
-    or Arrow for a name ending .arrow; as hm440 simulate does), or nothing
-    recorded."""
+    or Arrow for a name ending .arrow; as hm440 simulate does), read but not
+    written (``path`` "read": :class:`Discard`), or nothing recorded."""
     from hm440.cosim.master import Master, System
     from hm440.results import result_sink
 
@@ -101,7 +179,7 @@ def our_master(pkg, stop, path, every=1, record=True):
         made = {}
 
         def sink(columns):
-            made["s"] = result_sink(path, columns, every)
+            made["s"] = Discard(columns) if path == "read" else result_sink(path, columns, every)
             return made["s"]
 
         with System(pkg) as system, Master(system) as m:
@@ -109,7 +187,8 @@ def our_master(pkg, stop, path, every=1, record=True):
                 m.run(stop_time=stop, record=False)
                 return
             m.run(stop_time=stop, sink=sink)
-            made["s"].close()
+            if path != "read":
+                made["s"].close()
     return run
 
 
@@ -147,7 +226,9 @@ def main(argv=None):
                 "libcosim": lambda pkg, kind: libcosim(pkg, args.stop),
                 "Ecos": lambda pkg, kind: ecos(pkg, args.stop)}
         cpu, wall = {}, {}
-        alone = {}
+        alone, plant = {}, {}
+        plant_fns = plant_recording(plant_package(b["native"]["HM440.ssp"], tmp / "plant.ssp"),
+                                    tmp, args.stop)
         ref_cpu = float("inf")
         for r in range(args.repeats):
             from hm440.reference import open_loop
@@ -165,14 +246,20 @@ def main(argv=None):
                     wall[key] = min(wall.get(key, float("inf")), w)
                     print(f"  repeat {r + 1}: {master:8s} {kind:6s} {c:7.2f} s CPU, {w:7.2f} s "
                           "wall", flush=True)
-            # what recording costs: the same native run to Arrow and recording nothing
-            for key, fn in ((("ours", "arrow"), our_master(b["native"]["HM440.ssp"], args.stop,
-                                                          tmp / "native.arrow")),
-                            (("ours", "none"), our_master(b["native"]["HM440.ssp"], args.stop,
-                                                         None, record=False))):
+            # what recording costs: the same native run to Arrow, read but not
+            # written, and recording nothing
+            pkg = b["native"]["HM440.ssp"]
+            for key, fn in ((("ours", "arrow"), our_master(pkg, args.stop, tmp / "native.arrow")),
+                            (("ours", "read"), our_master(pkg, args.stop, "read")),
+                            (("ours", "none"), our_master(pkg, args.stop, None, record=False))):
                 c, _ = cpu_of(fn)
                 cpu[key] = min(cpu.get(key, float("inf")), c)
                 print(f"  repeat {r + 1}: ours     native, {key[1]:5s} {c:7.2f} s CPU", flush=True)
+            for key, fn in plant_fns.items():
+                c = fn()
+                plant[key] = min(plant.get(key, float("inf")), c)
+                print(f"  repeat {r + 1}: ours     plant alone, {key:5s} {c:7.2f} s CPU",
+                      flush=True)
         long_cpu = None
         if args.long:
             long_cpu = cpu_of(our_master(b["native"]["HM440.ssp"], 1000.0, tmp / "long.csv",
@@ -204,11 +291,20 @@ def main(argv=None):
             print(f"  {master}'s own work: at least {1e6 * own:.0f} us per step, so its ratio "
                   f"could not pass {cpu[(master, 'python')] / n / own:.1f}x even with FMUs "
                   "that cost nothing")
-    none = cpu[("ours", "none")]
-    print(f"  recording every output of every step, our master, native plant: CSV "
-          f"{1e6 * (cpu[('ours', 'native')] - none) / n:.1f} us per step, Arrow IPC "
-          f"{1e6 * (cpu[('ours', 'arrow')] - none) / n:.1f} us per step (nothing recorded: "
+    none, read = cpu[("ours", "none")], cpu[("ours", "read")]
+    print(f"  recording every output of every step, our master, native plant, per step: "
+          f"reading the rows {1e6 * (read - none) / n:.1f} us (the Python Controller "
+          f"evaluates the outputs no FMU reads), writing them as Arrow IPC "
+          f"{1e6 * (cpu[('ours', 'arrow')] - read) / n:.1f} us, as CSV "
+          f"{1e6 * (cpu[('ours', 'native')] - read) / n:.1f} us (nothing recorded: "
           f"{none:.2f} s; the native physics: {sum(alone.values()):.2f} us per step)")
+    p0, rd = plant["none"], plant["read"]
+    print(f"  the native plant alone in our master (no Python between the stepper's calls), "
+          f"per step: nothing recorded {1e6 * p0 / n:.2f} us; its "
+          f"{len(interfaces_outputs())} columns every step read (outputs evaluated, rows "
+          f"filled) {1e6 * (rd - p0) / n:.2f} us more; written as Arrow IPC "
+          f"{1e6 * (plant['arrow'] - rd) / n:.2f} us more, as CSV "
+          f"{1e6 * (plant['csv'] - rd) / n:.2f} us more")
     print("  wall time:")
     for master in masters:
         a, p = wall[(master, "native")], wall[(master, "python")]

@@ -297,13 +297,13 @@ def test_rows_are_formatted_in_bulk_and_read_back_to_the_last_bit(tmp_path):
     a block boundary."""
     import random
 
-    from hm440.results import _BLOCK_ROWS, ArrowSink, CsvSink, read_result
+    from hm440.results import ArrowSink, CsvSink, read_result
 
     rnd = random.Random(3)
     special = [0.1, 1 / 3, -0.0, 0.0, 5e-324, 2.2250738585072014e-308, 1.7976931348623157e308,
                -1e-7, 123456789012345680.0, 1e16, 0.30000000000000004, 2.0 ** 53 + 2]
     rows = []
-    for i in range(2 * _BLOCK_ROWS + 17):
+    for i in range(2 * ArrowSink.BLOCK_ROWS + 17):  # (CSV's blocks are smaller)
         r = [i * 1e-3] + [rnd.choice(special) if rnd.random() < 0.3 else
                           rnd.uniform(-1, 1) * 10.0 ** rnd.randint(-300, 300) for _ in range(9)]
         rows.append(r)

@@ -40,10 +40,6 @@ from .tempdirs import pid_alive
 #: the running sidecar is padded to this size, so that the final status
 #: can be written over it in place when the disk has no room for a new file
 _SIDECAR_RESERVE = 16384
-#: rows are handed to the operating system in blocks of about this many bytes
-#: rows formatted and written at a time (about 400 kB at 82 columns): the file
-#: grows as the run goes, the formatting is in bulk
-_BLOCK_ROWS = 256
 
 
 class ResultWriteError(OSError):
@@ -98,6 +94,10 @@ class CsvSink:
     and writes its header: open it only once everything that can be checked
     before a run has been."""
 
+    #: rows formatted and written at a time (about 400 kB of text at 95
+    #: columns): the file grows as the run goes, the formatting is in bulk
+    BLOCK_ROWS = 256
+
     def __init__(self, path, columns, every: int = 1):
         if every < 1:
             raise ValueError(f"output every {every} rows: must be at least 1")
@@ -119,7 +119,7 @@ class CsvSink:
         self._pending: list[bytes] = []  # bytes to write (the header)
         #: rows not yet formatted: the first _n rows of the block, stored by
         #: column (the block's row j is column j)
-        self._block = np.empty((len(self.columns), _BLOCK_ROWS))
+        self._block = np.empty((len(self.columns), self.BLOCK_ROWS))
         self._n = 0
         self._pending_rows = 0
         self._pending_last = None
@@ -143,14 +143,6 @@ class CsvSink:
         return b""
 
     # -- rows ---------------------------------------------------------------
-    def skip(self) -> bool:
-        """True, with the row counted as offered, when the next row offered
-        would not be kept (its values need not be read); False when it would."""
-        if self.offered % self.every:
-            self.offered += 1
-            return True
-        return False
-
     def row(self, values):
         if self.offered % self.every:
             self.took(1, 0)
@@ -175,7 +167,7 @@ class CsvSink:
             self._n += rows
             self._pending_rows += rows
             self._pending_last = self._block[0, self._n - 1]
-            if self._n >= _BLOCK_ROWS:
+            if self._n >= self.BLOCK_ROWS:
                 self._flush()
 
     def _taken(self) -> np.ndarray:
@@ -192,7 +184,7 @@ class CsvSink:
         buf = pa.BufferOutputStream()
         pacsv.write_csv(table, buf, pacsv.WriteOptions(include_header=False,
                                                        quoting_style="none"))
-        return buf.getvalue().to_pybytes()
+        return buf.getvalue()
 
     def _flush(self, final=False):
         """Hand the pending whole rows (``final``: and the format's trailer)
@@ -205,15 +197,17 @@ class CsvSink:
             self._pending.append(self._trailer())
         if not self._pending:
             return
-        data = b"".join(self._pending)
-        self._pending = []
+        pieces, self._pending = self._pending, []
         rows, last = self._pending_rows, self._pending_last
         self._pending_rows, self._pending_last = 0, None
-        view = memoryview(data)
+        size = 0
         try:
-            while view:
-                n = os.write(self._fd, view)
-                view = view[n:]
+            for piece in pieces:  # (bytes or an Arrow buffer: written as they are)
+                view = memoryview(piece)
+                size += len(view)
+                while view:
+                    n = os.write(self._fd, view)
+                    view = view[n:]
         except OSError as e:
             try:
                 os.ftruncate(self._fd, self._size)
@@ -223,7 +217,7 @@ class CsvSink:
             err = ResultWriteError(e.errno, f"writing {self.path} failed: {e.strerror}")
             self._finish("write-error", str(err))
             raise err from None
-        self._size += len(data)
+        self._size += size
         self.rows += rows
         if last is not None:
             self.last_time = float(last)
@@ -297,28 +291,23 @@ class CsvSink:
 class ArrowSink(CsvSink):
     """The rows as an Arrow IPC stream (``F.arrow``) instead of CSV text:
     the same columns (every one float64), values, blocks of whole rows and
-    sidecar, each value as its 8 bytes (nothing to format).  pyarrow,
-    pandas and polars read it; :func:`read_result` too."""
+    sidecar, each value as its 8 bytes (nothing to format: a block is one
+    record batch, written from the block's memory).  pyarrow, pandas and
+    polars read it; :func:`read_result` too."""
 
-    def _header(self) -> bytes:
+    #: larger blocks than CSV's (about 1.5 MB at 95 columns): a block costs
+    #: a fixed amount of Python, so per row it is negligible
+    BLOCK_ROWS = 2048
+
+    def _header(self):
         self._schema = pa.schema([(c, pa.float64()) for c in self.columns])
-        self._buf = io.BytesIO()
-        self._writer = pa.ipc.new_stream(self._buf, self._schema)
-        return self._written()
+        return self._schema.serialize()
 
-    def _written(self) -> bytes:
-        data = self._buf.getvalue()
-        self._buf.seek(0)
-        self._buf.truncate()
-        return data
-
-    def _format(self) -> bytes:
-        self._writer.write_batch(pa.record_batch(_columns(self._taken()), schema=self._schema))
-        return self._written()
+    def _format(self):
+        return pa.record_batch(_columns(self._taken()), schema=self._schema).serialize()
 
     def _trailer(self) -> bytes:
-        self._writer.close()  # (the end-of-stream mark)
-        return self._written()
+        return b"\xff\xff\xff\xff\x00\x00\x00\x00"  # the end-of-stream mark
 
 
 def result_sink(path, columns, every: int = 1) -> CsvSink:

@@ -246,7 +246,7 @@ class Run:
             end = min(self.n + 1, k + self.CALL)
             report = None
             if progress:  # the first point k < n at or past the next second
-                r = max(k, int((next_report / h)) - 2)
+                r = max(k, int(next_report / h) - 2)
                 while r < self.n and (self.t0 + r * h) - self.t0 < next_report:
                     r += 1
                 if r < self.n and r < end:
@@ -270,6 +270,8 @@ class Run:
         if sink is not None:  # (a point whose step failed has its row: offered and kept)
             sink.took(d.points + (failed and not d.failed_bare
                                   and d.failed_op >= self.point.n_exchange), d.rows)
+        if not failed and d.points == 0:  # (a sink whose block has no room)
+            raise ValueError("a sink's block lent with no free row")
         if failed:
             (self.bare if d.failed_bare else self.point).failed(
                 d.failed_op, self.t0 + (k + d.points) * self.point.h, d.status)

@@ -228,18 +228,19 @@ class Master:
 
     def run(self, stop_time: float | None = None, progress=None, record=True, sink=None):
         """Initialize and step to stop_time.  Returns (columns, rows); with
-        ``sink`` (``.row(values)``, which copies what it keeps: ``values``
-        may be reused after the call; optionally ``.skip()``: true when the
-        next row would not be kept, counted as offered, so that its values
-        are not read; e.g. :class:`hm440.results.CsvSink`, or
-        a function of the column names that makes one once initialization has
-        succeeded) each row goes there as it is recorded and ``rows`` is
-        empty, so memory does not grow with the stop time; on a failed step
-        the rows up to it are in the sink when MasterError is raised.
-        ``record``: every output (True, the default), none (False: ``rows``
-        stays empty), or the column names listed ("component.variable", in
-        that order, after time): an output neither connected nor recorded is
-        not read, so an FMU evaluates it only when it must."""
+        ``sink`` each row goes there as it is recorded and ``rows`` is empty,
+        so memory does not grow with the stop time; on a failed step the rows
+        up to it are in the sink when MasterError is raised.  A sink has
+        ``.row(values)``, which copies what it keeps (``values`` may be
+        reused after the call), and may also lend its block of rows
+        (``free``, ``took``: :class:`.exchange.Run`; e.g.
+        :class:`hm440.results.CsvSink`), which the master then fills; or
+        ``sink`` is a function of the column names that makes one once
+        initialization has succeeded.  ``record``: every output (True, the
+        default), none (False: ``rows`` stays empty), or the column names
+        listed ("component.variable", in that order, after time): an output
+        neither connected nor recorded is not read, so an FMU evaluates it
+        only when it must."""
         t0 = self.sys.start_time or 0.0
         t_stop = stop_time if stop_time is not None else self.sys.stop_time
         if t_stop is None or not t0 < t_stop < math.inf:  # (NaN fails too)
@@ -296,29 +297,19 @@ class Master:
 
     def _steps(self, t0, n, outputs, emit, progress, sink=None):
         """The communication points t0 + k h, k = 0 .. n: the exchange, the
-        row to ``emit`` (None: no record), then every FMU's step.  A point
-        whose row the sink will not keep only exchanges: its recorded
-        outputs are not read.  With the C stepper, and a sink that offers
-        its block (``free``, ``took``) or no record, many points run in one
-        call of the stepper (:class:`.exchange.Run`); otherwise one call a
-        point."""
+        row to ``emit`` (None: no record), then every FMU's step.  With the
+        C stepper, and a sink that lends its block or no record, many points
+        a call of the stepper (:class:`.exchange.Run`: a point whose row the
+        sink will not keep only exchanges); otherwise one point a call."""
         keys = [(c, v.name) for c, v in outputs]
         point = self.point(keys)
         if point is not None and (emit is None or hasattr(sink, "free")):
             bare = self.point() if keys else point
             return Run(point, bare, t0, n)(sink if emit is not None else None, progress)
-        skip = getattr(sink, "skip", None)
-        bare = self.point() if skip is not None and point is not None else None
         h, next_report = self.h, 1.0
         for k in range(n + 1):
             t = t0 + k * h
-            if emit is not None and skip is not None and skip():
-                if bare is not None:
-                    bare(t, k < n)
-                else:
-                    self.propagate([])
-                    self._step_all(t, h, k < n)
-            elif point is not None:  # the exchange, the row and the steps in one call
+            if point is not None:  # the exchange, the row and the steps in one call
                 row = point(t, k < n, emit)
                 if emit is not None:
                     emit(row)

@@ -650,6 +650,7 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c_, fmi2Real t, fmi2Real h,
 }
 
 /* ---- get and set ------------------------------------------------------------ */
+/* values of one call converted on the stack (a longer call: malloc) */
 #define MAX_STACK 256
 
 FMI2_Export fmi2Status fmi2GetReal(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
@@ -664,7 +665,7 @@ FMI2_Export fmi2Status fmi2GetReal(fmi2Component c_, const fmi2ValueReference vr
                               CTYPE value[])                                               \
     {                                                                                      \
         COMP(c);                                                                           \
-        double stack[MAX_STACK] = {0}, *x = nvr <= MAX_STACK ? stack : malloc(nvr * sizeof *x);  \
+        double stack[MAX_STACK], *x = nvr <= MAX_STACK ? stack : malloc(nvr * sizeof *x);        \
         if (!x)                                                                            \
             return refuse(c, #FN ": out of memory");                                       \
         fmi2Status st = get_values(c, TYPE, vr, nvr, x, #FN);                              \
@@ -682,7 +683,7 @@ FMI2_Export fmi2Status fmi2GetString(fmi2Component c_, const fmi2ValueReference 
                                      fmi2String value[])
 {
     COMP(c);
-    double stack[MAX_STACK] = {0}, *x = nvr <= MAX_STACK ? stack : malloc(nvr * sizeof *x);
+    double stack[MAX_STACK], *x = nvr <= MAX_STACK ? stack : malloc(nvr * sizeof *x);
     if (!x)
         return refuse(c, "fmi2GetString: out of memory");
     fmi2Status st = get_values(c, VT_STRING, vr, nvr, x, "fmi2GetString");
