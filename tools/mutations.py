@@ -138,6 +138,14 @@ MUTANTS = [
     ("non-finite outputs served", "fmu/slave.py",
      "    if x != x or x in (math.inf, -math.inf):", "    if False:",
      ["tests/test_fmu_statuses.py::test_a_non_finite_output_is_an_error_never_ok"]),
+    # the master's stepper running many points a call
+    ("master: a block's kept rows one point late", "cosim/stepper.c",
+     "(p->offered + d->points) % p->every == 0", "(p->offered + d->points + 1) % p->every == 0",
+     ["tests/test_streaming.py"]),
+    ("master: a failed step's row dropped", "cosim/stepper.c",
+     "                d->rows++; /* a step failed: the point's row is complete */",
+     "                (void)0;",
+     ["tests/test_streaming.py"]),
     # the Python FMUs' binary: its fast path and its cache of outputs
     ("Python binary: outputs kept across a step", "fmu/c/bridge_call.c",
      '    if (c->npend || strcmp(method, "get") != 0) /* (a get reads; it changes nothing) */',
