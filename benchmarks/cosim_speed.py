@@ -127,14 +127,17 @@ class Discard:
         self.offered += 1
 
 
-def plant_recording(pkg, tmp, stop) -> dict:
-    """{what: fn} of the native plant alone in our master to ``stop``:
-    recording nothing, every step read but not written (:class:`Discard`),
-    to Arrow, to CSV; fn() returns the CPU seconds of the run alone (loading
-    the FMUs, a fixed cost, left out: here it would be a large part of the
-    whole)."""
+def plant_recording(pkg, tmp, stop) -> tuple[dict, int]:
+    """({what: fn}, columns) of the native plant alone in our master to
+    ``stop``: recording nothing, every step read but not written
+    (:class:`Discard`), to Arrow, to CSV; fn() returns the CPU seconds of the
+    run alone (loading the FMUs, a fixed cost, left out: here it would be a
+    large part of the whole); columns: how many a recorded row has."""
     from hm440.cosim.master import Master, System
     from hm440.results import result_sink
+
+    with System(pkg) as system, Master(system, overrides=HELD) as m:
+        columns = len(m.columns())
 
     def run(path):
         def go():
@@ -150,14 +153,7 @@ def plant_recording(pkg, tmp, stop) -> dict:
                 return time.process_time() - t
         return go
     return {"none": run(None), "read": run("read"), "arrow": run(tmp / "plant.arrow"),
-            "csv": run(tmp / "plant.csv")}
-
-
-def interfaces_outputs() -> list:
-    """The plant's output columns (and time) that the plant-alone run records."""
-    from hm440.fmu import interfaces
-    return ["time"] + [v.name for comp in ("Engine", "Transmission", "Driveline")
-                       for v in interfaces.ALL[comp] if v.causality == "output"]
+            "csv": run(tmp / "plant.csv")}, columns
 
 
 def cpu_of(fn) -> tuple[float, float]:
@@ -227,7 +223,7 @@ def main(argv=None):
                 "Ecos": lambda pkg, kind: ecos(pkg, args.stop)}
         cpu, wall = {}, {}
         alone, plant = {}, {}
-        plant_fns = plant_recording(plant_package(b["native"]["HM440.ssp"], tmp / "plant.ssp"),
+        plant_fns, plant_columns = plant_recording(plant_package(b["native"]["HM440.ssp"], tmp / "plant.ssp"),
                                     tmp, args.stop)
         ref_cpu = float("inf")
         for r in range(args.repeats):
@@ -301,7 +297,7 @@ def main(argv=None):
     p0, rd = plant["none"], plant["read"]
     print(f"  the native plant alone in our master (no Python between the stepper's calls), "
           f"per step: nothing recorded {1e6 * p0 / n:.2f} us; its "
-          f"{len(interfaces_outputs())} columns every step read (outputs evaluated, rows "
+          f"{plant_columns} columns every step read (outputs evaluated, rows "
           f"filled) {1e6 * (rd - p0) / n:.2f} us more; written as Arrow IPC "
           f"{1e6 * (plant['arrow'] - rd) / n:.2f} us more, as CSV "
           f"{1e6 * (plant['csv'] - rd) / n:.2f} us more")

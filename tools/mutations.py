@@ -140,7 +140,7 @@ MUTANTS = [
      ["tests/test_fmu_statuses.py::test_a_non_finite_output_is_an_error_never_ok"]),
     # the master's stepper running many points a call
     ("master: a block's kept rows one point late", "cosim/stepper.c",
-     "(p->offered + d->points) % p->every == 0", "(p->offered + d->points + 1) % p->every == 0",
+     "(p->offered + d->offered) % p->every == 0", "(p->offered + d->offered + 1) % p->every == 0",
      ["tests/test_streaming.py"]),
     ("master: a failed step's row dropped", "cosim/stepper.c",
      "                d->rows++; /* a step failed: the point's row is complete */",

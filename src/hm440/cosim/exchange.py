@@ -25,6 +25,15 @@ def as_list(row) -> list:
     return row.tolist() if isinstance(row, np.ndarray) else list(row)
 
 
+def report_point(t0: float, h: float, n: int, k: int, second: float):
+    """The point of a run's next progress report: the first k' >= k, k' < n
+    (the last point is not reported), whose time t0 + k' h is ``second``
+    seconds or more past t0; None when no point is."""
+    while k < n and (t0 + k * h) - t0 < second:
+        k += 1
+    return k if k < n else None
+
+
 #: the C type of each FMI type's values (fmi2Boolean is an int)
 _CTYPE = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}
 
@@ -241,20 +250,17 @@ class Run:
         and ``took(points, rows)``: that many points offered, the first
         ``rows`` rows of the block written.  ``progress(t, n, k)`` after
         the first point at or past each whole simulated second."""
-        k, h, next_report = 0, self.point.h, 1.0
-        while k <= self.n:
-            end = min(self.n + 1, k + self.CALL)
-            report = None
-            if progress:  # the first point k < n at or past the next second
-                r = max(k, int(next_report / h) - 2)
-                while r < self.n and (self.t0 + r * h) - self.t0 < next_report:
-                    r += 1
-                if r < self.n and r < end:
-                    end, report = r + 1, r
+        h, n, second = self.point.h, self.n, 1.0
+        k, report = 0, report_point(self.t0, h, n, 0, second) if progress else None
+        while k <= n:
+            end = min(n + 1, k + self.CALL)
+            if report is not None:  # (a call ends with the point reported)
+                end = min(end, report + 1)
             k += self._call(k, end, sink)
-            if report is not None and k == end:
-                progress(self.t0 + report * h, self.n, report)
-                next_report += 1.0
+            if report is not None and k > report:
+                progress(self.t0 + report * h, n, report)
+                second += 1.0
+                report = report_point(self.t0, h, n, k, second)
 
     def _call(self, k, end, sink):
         p, d = self.p, self.done
@@ -267,9 +273,8 @@ class Run:
             p.rows, p.col_stride, p.room = block.ctypes.data, block.strides[0] // 8, block.shape[1]
         self.point.run.hm440_points(ctypes.byref(p), k, end, ctypes.byref(d))
         failed = d.failed_op >= 0
-        if sink is not None:  # (a point whose step failed has its row: offered and kept)
-            sink.took(d.points + (failed and not d.failed_bare
-                                  and d.failed_op >= self.point.n_exchange), d.rows)
+        if sink is not None:
+            sink.took(d.offered, d.rows)
         if not failed and d.points == 0:  # (a sink whose block has no room)
             raise ValueError("a sink's block lent with no free row")
         if failed:

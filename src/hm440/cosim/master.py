@@ -24,7 +24,7 @@ from fmpy.fmi2 import FMU2Slave
 from .. import tempdirs
 from . import fmi_log, parameters, stepper
 from .connections import Wiring
-from .exchange import Point, Run, as_list, plan
+from .exchange import Point, Run, as_list, plan, report_point
 from .system import MasterError, System  # noqa: F401 (part of this module's API)
 
 
@@ -306,7 +306,8 @@ class Master:
         if point is not None and (emit is None or hasattr(sink, "free")):
             bare = self.point() if keys else point
             return Run(point, bare, t0, n)(sink if emit is not None else None, progress)
-        h, next_report = self.h, 1.0
+        h, second = self.h, 1.0
+        report = report_point(t0, h, n, 0, second) if progress else None
         for k in range(n + 1):
             t = t0 + k * h
             if point is not None:  # the exchange, the row and the steps in one call
@@ -320,9 +321,10 @@ class Master:
                     # inputs were set can differ from what was delivered)
                     emit([t] + [float(values[key]) for key in keys])
                 self._step_all(t, h, k < n)
-            if progress and k < n and t - t0 >= next_report:
+            if k == report:
                 progress(t, n, k)
-                next_report += 1.0
+                second += 1.0
+                report = report_point(t0, h, n, k + 1, second)
 
     def _step_all(self, t, h, step=True):
         for comp, f in self.fmus.items() if step else ():

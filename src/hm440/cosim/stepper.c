@@ -117,6 +117,7 @@ typedef struct {
 
 typedef struct {
     long long points;    /* points run to their end */
+    long long offered;   /* points offered to the result: those, and a failed step's point */
     long long rows;      /* rows written (a failed step's point's row included) */
     long long failed_op; /* -1, or the operation that failed ... */
     int status, failed_bare; /* ... its status, and 1 when it is one of bare's */
@@ -127,11 +128,11 @@ typedef struct {
  * call whose status is above fmi2Warning. */
 EXPORT void hm440_points(const Points *p, long long k, long long k_end, Done *d)
 {
-    d->points = d->rows = 0;
+    d->points = d->offered = d->rows = 0;
     d->failed_op = -1;
     d->status = d->failed_bare = 0;
     for (; k < k_end; k++) {
-        int kept = p->every > 0 && (p->offered + d->points) % p->every == 0;
+        int kept = p->every > 0 && (p->offered + d->offered) % p->every == 0;
         if (kept && d->rows >= p->room)
             return;
         const Op *ops = kept ? p->ops : p->bare;
@@ -143,11 +144,14 @@ EXPORT void hm440_points(const Points *p, long long k, long long k_end, Done *d)
         if (i >= 0) {
             d->failed_op = i;
             d->failed_bare = !kept;
-            if (kept && (size_t)i >= n_exchange)
+            if (kept && (size_t)i >= n_exchange) {
+                d->offered++;
                 d->rows++; /* a step failed: the point's row is complete */
+            }
             return;
         }
         d->points++;
+        d->offered++;
         d->rows += kept;
     }
 }

@@ -40,7 +40,8 @@ class Points(ctypes.Structure):
 
 class Done(ctypes.Structure):
     """stepper.c's Done: what a call of hm440_points did."""
-    _fields_ = [("points", ctypes.c_longlong), ("rows", ctypes.c_longlong),
+    _fields_ = [("points", ctypes.c_longlong), ("offered", ctypes.c_longlong),
+                ("rows", ctypes.c_longlong),
                 ("failed_op", ctypes.c_longlong), ("status", ctypes.c_int),
                 ("failed_bare", ctypes.c_int)]
 
